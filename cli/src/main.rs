@@ -1,0 +1,2 @@
+//! The `ropetrick` command (placeholder).
+fn main() {}

@@ -1,0 +1,1 @@
+//! ropetrick jobs (placeholder; filled by its issue).

@@ -1,0 +1,1 @@
+//! ropetrick pattern (placeholder; filled by its issue).

@@ -1,0 +1,1 @@
+//! ropetrick trainer (placeholder; filled by its issue).

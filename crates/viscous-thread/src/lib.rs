@@ -1,0 +1,1 @@
+//! ropetrick viscous-thread (placeholder; filled by its issue).

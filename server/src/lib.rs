@@ -1,0 +1,1 @@
+//! ropetrick server (placeholder; filled by its issue).

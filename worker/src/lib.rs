@@ -1,0 +1,1 @@
+//! ropetrick worker (placeholder; filled by its issue).
