@@ -1,0 +1,416 @@
+// One job: state, attempt and timestamps; progress with ETA; the live reward curve; target,
+// deposited pattern and nozzle path overlaid; policy against baselines; coherence and aligned
+// curvature; downloads; Cancel. Live through the job's SSE stream, with a slow poll as backstop.
+
+import { ApiError, cancelJob, followEvents, getJob, getResult, isTerminal, normaliseTarget, previewTarget, toXY } from '../api.js';
+import { h, badge } from '../dom.js';
+import { drawPattern } from '../svgview.js';
+import { rewardChart, multiChart, COLOURS } from '../plots.js';
+import { duration, length, number, parseTime, timestamp } from '../units.js';
+
+const POLL_MS = 5000;
+
+/** How each known metric is shown: [key, label, format, better]. Unknown scalars follow as they are. */
+const METRIC_ROWS = [
+  ['reward', 'Reward (−∫|Δx| dS)', (v) => number(v, 4), 'high'],
+  ['mean_deviation_m', 'Mean deviation', length, 'low'],
+  ['rms_deviation_m', 'RMS deviation', length, 'low'],
+  ['frechet_m', 'Fréchet distance', length, 'low'],
+  ['hausdorff_m', 'Hausdorff distance', length, 'low'],
+  ['curvature_error', 'Aligned curvature error ε', (v) => number(v, 3), 'low'],
+  ['curvature_error_rel', 'Aligned curvature error (relative)', (v) => number(v, 3), 'low'],
+  ['printed_length_m', 'Printed length', length, null],
+  ['print_time_s', 'Print time', (v) => `${number(v, 3)} s`, null],
+  ['v_star', 'Printing speed v*', (v) => number(v, 3), null],
+];
+
+/** Numeric arrays of an object, by key: {frequency_per_m: [...], coherence: [...]}. */
+function numericArrays(obj) {
+  const out = {};
+  if (!obj || typeof obj !== 'object') return out;
+  for (const [k, v] of Object.entries(obj)) {
+    if (Array.isArray(v) && v.length && v.every((x) => typeof x === 'number' || x === null)) out[k] = v;
+  }
+  return out;
+}
+
+function pick(arrays, ...patterns) {
+  for (const re of patterns) {
+    const key = Object.keys(arrays).find((k) => re.test(k));
+    if (key) return { key, values: arrays[key] };
+  }
+  return null;
+}
+
+/** x in 1/m or m to 1/mm or mm, as the key's unit says. */
+function scaleFor(key) {
+  if (/per_m$|_inv_m$|1_m$/.test(key)) return 1e-3;
+  if (/_m$/.test(key)) return 1e3;
+  return 1;
+}
+
+function rolloutsOf(result) {
+  if (!result) return [];
+  const list = [];
+  if (result.policy) list.push({ ...result.policy, name: result.policy.name ?? 'policy' });
+  for (const b of result.baselines ?? []) list.push(b);
+  if (list.length === 0 && Array.isArray(result.rollouts)) list.push(...result.rollouts);
+  return list;
+}
+
+export async function renderJob(main, { id }) {
+  document.title = `Job ${id} — ropetrick`;
+  let job;
+  try {
+    job = await getJob(id);
+  } catch (e) {
+    main.append(h('h1', {}, `Job ${id}`),
+      h('p', { class: 'form-error', role: 'alert' }, e instanceof ApiError && e.status === 404 ? 'No such job.' : `Could not load the job: ${e.message}`),
+      h('p', {}, h('a', { href: '#/jobs' }, 'Back to the jobs')));
+    return () => {};
+  }
+
+  // --- skeleton --------------------------------------------------------------------------------
+  const stateSlot = h('span', { class: 'state-slot', 'aria-live': 'polite' });
+  const meta = h('dl', { class: 'facts meta' });
+  const errorBox = h('p', { class: 'form-error', role: 'alert', hidden: true });
+  const cancelBtn = h('button', { type: 'button', class: 'danger', id: 'cancel-job' }, 'Cancel job');
+  const cancelMsg = h('span', { class: 'muted small', 'aria-live': 'polite' });
+  const downloads = h('ul', { class: 'downloads', 'aria-label': 'Downloads' });
+
+  const progressBar = h('progress', { id: 'job-progress', max: 1, value: 0 });
+  const progressText = h('p', { class: 'progress-text', 'aria-live': 'off' });
+  const rewardBox = h('div', { class: 'chart', id: 'reward-chart' });
+  const smoothing = h('input', { type: 'range', id: 'smoothing', min: 0, max: 0.99, step: 0.01, value: 0.6 });
+  const smoothingOut = h('output', { for: 'smoothing' }, '0.60');
+  const rewardEmpty = h('p', { class: 'muted' }, 'No episodes yet.');
+
+  const overlayBox = h('div', { class: 'overlay-box', id: 'overlay' }, h('p', { class: 'muted' }, 'Loading target…'));
+  const layerToggles = h('div', { class: 'checks layer-toggles' });
+  const rolloutSelect = h('select', { id: 'rollout-select', disabled: true }, h('option', { value: '' }, 'no result yet'));
+  const overlayNote = h('p', { class: 'help' });
+
+  const metricsBox = h('div', { class: 'table-wrap' }, h('p', { class: 'muted' }, 'Metrics appear when the job has succeeded.'));
+  const coherenceBox = h('div', { class: 'chart', id: 'coherence-chart' }, h('p', { class: 'muted' }, 'Appears with the result.'));
+  const curvatureBox = h('div', { class: 'chart', id: 'curvature-chart' }, h('p', { class: 'muted' }, 'Appears with the result.'));
+  const specBox = h('pre', { class: 'spec' });
+
+  main.append(
+    h('div', { class: 'page-head' },
+      h('h1', {}, `Job #${job.id} `, stateSlot),
+      h('div', { class: 'head-actions' }, cancelBtn, cancelMsg)),
+    errorBox,
+    h('div', { class: 'job-grid' },
+      h('section', { class: 'panel summary', 'aria-labelledby': 'h-summary' },
+        h('h2', { id: 'h-summary' }, 'Status'), meta,
+        h('div', { class: 'progress-block' }, h('label', { for: 'job-progress' }, 'Progress'), progressBar, progressText),
+        h('h3', {}, 'Downloads'), downloads),
+      h('section', { class: 'panel reward', 'aria-labelledby': 'h-reward' },
+        h('h2', { id: 'h-reward' }, 'Reward per episode'),
+        h('div', { class: 'control-row' }, h('label', { for: 'smoothing' }, 'Smoothing'), smoothing, smoothingOut),
+        rewardEmpty, rewardBox),
+      h('section', { class: 'panel pattern-panel', 'aria-labelledby': 'h-pattern' },
+        h('h2', { id: 'h-pattern' }, 'Pattern'),
+        h('div', { class: 'control-row' }, h('label', { for: 'rollout-select' }, 'Rollout'), rolloutSelect),
+        layerToggles, overlayBox, overlayNote),
+      h('section', { class: 'panel metrics', 'aria-labelledby': 'h-metrics' },
+        h('h2', { id: 'h-metrics' }, 'Policy against baselines'), metricsBox),
+      h('section', { class: 'panel', 'aria-labelledby': 'h-coherence' },
+        h('h2', { id: 'h-coherence' }, 'Curvature coherence'),
+        h('p', { class: 'help' }, 'Magnitude-squared coherence of printed and target curvature against spatial frequency: 1 = the scale is reproduced.'),
+        coherenceBox),
+      h('section', { class: 'panel', 'aria-labelledby': 'h-curvature' },
+        h('h2', { id: 'h-curvature' }, 'Aligned curvature'),
+        h('p', { class: 'help' }, 'Curvature along the target\'s arc length, after SRVF (Fisher–Rao) alignment of each print to the target.'),
+        curvatureBox),
+      h('details', { class: 'panel spec-panel' }, h('summary', {}, 'Job spec (normalised)'), specBox)));
+
+  // --- state -----------------------------------------------------------------------------------
+  const reports = new Map(); // episode -> report
+  let chart = null;
+  let target = null; // {points, bridge}
+  let latestDeposit = null; // from progress events, if the worker sends one
+  let result = null;
+  let closeEvents = null;
+  let pollTimer = null;
+  let stopped = false;
+  const plots = [];
+  const layerState = { target: true, deposited: true, nozzle: true };
+
+  const renderMeta = () => {
+    stateSlot.replaceChildren(badge(job.state));
+    const rows = [
+      ['State', job.state],
+      ['Attempt', job.max_attempts ? `${job.attempt} of ${job.max_attempts}` : String(job.attempt)],
+      ['Created', timestamp(job.created_at)],
+      ['Started', timestamp(job.started_at)],
+      ['Finished', timestamp(job.finished_at)],
+      ['Best reward', number(job.progress.best_reward, 4)],
+    ];
+    if (job.worker_id || job.worker) rows.push(['Worker', String(job.worker_id ?? job.worker)]);
+    meta.replaceChildren(...rows.flatMap(([k, v]) => [h('dt', {}, k), h('dd', { 'data-meta': k.toLowerCase() }, v)]));
+    errorBox.hidden = !job.error;
+    errorBox.textContent = job.error ? `Error: ${job.error}` : '';
+    const cancellable = !isTerminal(job.state);
+    cancelBtn.disabled = !cancellable;
+    cancelBtn.hidden = !cancellable;
+    specBox.textContent = JSON.stringify(job.spec, (k, v) => (k === 'svg' && typeof v === 'string' && v.length > 400 ? `${v.slice(0, 400)}… (${v.length} characters)` : v), 2);
+    renderDownloads();
+    renderProgress();
+  };
+
+  const renderDownloads = () => {
+    const ok = job.state === 'succeeded';
+    const base = `api/jobs/${encodeURIComponent(job.id)}`;
+    const items = [
+      ['G-code', `${base}/gcode`, `ropetrick-${job.id}.gcode`, 'gcode'],
+      ['Pattern SVG', `${base}/pattern.svg`, `ropetrick-${job.id}-pattern.svg`, 'pattern-svg'],
+      ['Result JSON', `${base}/result`, `ropetrick-${job.id}-result.json`, 'result'],
+      ['Policy checkpoint', `${base}/policy`, `ropetrick-${job.id}-policy`, 'policy'],
+    ];
+    downloads.replaceChildren(...items.map(([label, href, file, key]) => h('li', {},
+      ok ? h('a', { class: 'button secondary', href, download: file, 'data-download': key }, label)
+        : h('span', { class: 'button secondary disabled', 'aria-disabled': 'true', title: 'Available when the job has succeeded' }, label))));
+  };
+
+  const sortedReports = () => [...reports.values()].sort((a, b) => a.episode - b.episode);
+
+  const renderProgress = () => {
+    const episodes = job.progress.episodes ?? job.spec?.training?.episodes ?? 0;
+    const lastEpisode = Math.max(job.progress.episode ?? 0, ...[...reports.keys()].map((e) => e + 1));
+    const done = job.state === 'succeeded' ? episodes : Math.min(lastEpisode, episodes || lastEpisode);
+    progressBar.max = Math.max(1, episodes);
+    progressBar.value = done;
+    let text = episodes ? `${done} / ${episodes} episodes` : `${done} episodes`;
+    if (job.state === 'running' && done > 0 && episodes > done) {
+      const started = parseTime(job.started_at);
+      if (started !== null) {
+        const elapsed = (Date.now() - started) / 1000;
+        text += ` · about ${duration((elapsed / done) * (episodes - done))} left`;
+      }
+    } else if (job.state === 'queued') {
+      text += ' · waiting for a worker';
+    }
+    progressText.textContent = text;
+  };
+
+  const renderReward = () => {
+    const list = sortedReports();
+    rewardEmpty.hidden = list.length > 0;
+    if (list.length === 0) return;
+    if (!chart) chart = rewardChart(rewardBox);
+    chart.update(list, Number(smoothing.value));
+  };
+  smoothing.addEventListener('input', () => {
+    smoothingOut.textContent = Number(smoothing.value).toFixed(2);
+    renderReward();
+  });
+
+  const addReport = (r) => {
+    if (!r || typeof r !== 'object') return;
+    const episode = r.episode ?? r.episodes_done;
+    if (!Number.isFinite(episode)) return;
+    reports.set(episode, { ...r, episode });
+  };
+
+  // --- pattern overlay -------------------------------------------------------------------------
+  const selectedRollout = () => rolloutsOf(result).find((r) => r.name === rolloutSelect.value) ?? rolloutsOf(result)[0] ?? null;
+
+  const renderOverlay = () => {
+    if (!target) return;
+    const ro = selectedRollout();
+    const deposited = ro ? toXY(ro.deposited ?? ro.deposited_m ?? ro.pattern ?? []) : latestDeposit;
+    // Nozzle samples are [t, x, y, z, phi, theta]; objects carry x_m, y_m.
+    const nozzle = ro ? toXY(ro.nozzle ?? ro.nozzle_path ?? [], { xIndex: Array.isArray(ro.nozzle?.[0]) ? 1 : 0 }) : null;
+    const layers = [
+      { key: 'target', points: target.points, bridge: target.bridge, className: 'target', title: 'target' },
+      { key: 'deposited', points: deposited ?? [], className: 'deposited', title: 'deposited thread' },
+      { key: 'nozzle', points: nozzle ?? [], className: 'nozzle', title: 'nozzle path' },
+    ].filter((l) => l.points.length > 0);
+    const svg = drawPattern(layers.map((l) => ({ ...l, hidden: !layerState[l.key] })), {
+      physical: false,
+      label: `Job ${job.id}: ${layers.map((l) => l.title).join(', ')}`,
+    });
+    overlayBox.replaceChildren(svg);
+    layerToggles.replaceChildren(...layers.map((l) => {
+      const cid = `layer-${l.key}`;
+      const box = h('input', { type: 'checkbox', id: cid, checked: layerState[l.key], 'data-layer-toggle': l.key });
+      box.addEventListener('change', () => {
+        layerState[l.key] = box.checked;
+        svg.querySelector(`[data-layer="${l.className}"]`)?.toggleAttribute('hidden', !box.checked);
+      });
+      return h('span', { class: `check legend-${l.className}` }, box, h('label', { for: cid }, h('span', { class: 'swatch', 'aria-hidden': 'true' }), l.title));
+    }));
+    overlayNote.textContent = ro
+      ? `${ro.name}: ${toXY(ro.deposited ?? []).length} deposited points${ro.print_time_s ? `, printed in ${number(ro.print_time_s, 3)} s` : ''}.`
+      : 'The deposited thread and the nozzle path appear with the result.';
+  };
+  rolloutSelect.addEventListener('change', renderOverlay);
+
+  const loadTarget = async () => {
+    if (result?.target) {
+      target = normaliseTarget(result.target);
+    } else if (!target && job.spec?.target) {
+      try {
+        target = await previewTarget({ target: job.spec.target, fit: job.spec.fit ?? null });
+      } catch (e) {
+        overlayBox.replaceChildren(h('p', { class: 'muted' }, `Could not draw the target: ${e.message}`));
+        return;
+      }
+    }
+    renderOverlay();
+  };
+
+  // --- result: metrics and plots ---------------------------------------------------------------
+  const renderMetrics = () => {
+    const rollouts = rolloutsOf(result);
+    if (rollouts.length === 0) return;
+    const metricsOf = (r) => r.metrics ?? {};
+    const known = new Set(METRIC_ROWS.map((m) => m[0]));
+    const extra = [...new Set(rollouts.flatMap((r) => Object.entries(metricsOf(r)).filter(([k, v]) => typeof v === 'number' && !known.has(k)).map(([k]) => k)))];
+    const rows = [...METRIC_ROWS, ...extra.map((k) => [k, k.replaceAll('_', ' '), (v) => (k.endsWith('_m') ? length(v) : number(v, 4)), null])];
+    const headCells = rollouts.map((r) => h('th', { scope: 'col', class: 'num' }, r.name));
+    const body = rows.filter(([k]) => rollouts.some((r) => typeof metricsOf(r)[k] === 'number')).map(([k, label, fmt, better]) => {
+      const vals = rollouts.map((r) => metricsOf(r)[k]);
+      const finite = vals.filter((v) => Number.isFinite(v));
+      const best = better === 'high' ? Math.max(...finite) : better === 'low' ? Math.min(...finite) : null;
+      return h('tr', {}, h('th', { scope: 'row' }, label),
+        ...vals.map((v) => h('td', { class: `num${best !== null && v === best && finite.length > 1 ? ' best' : ''}` }, Number.isFinite(v) ? fmt(v) : '—')));
+    });
+    metricsBox.replaceChildren(h('table', { class: 'metrics-table', id: 'metrics-table' },
+      h('caption', {}, 'Bold: the best of each row where lower or higher is better.'),
+      h('thead', {}, h('tr', {}, h('th', { scope: 'col' }, 'Metric'), ...headCells)),
+      h('tbody', {}, body)));
+  };
+
+  const renderCurvePlots = () => {
+    const rollouts = rolloutsOf(result);
+    for (const p of plots.splice(0)) p.destroy();
+    // Coherence: one series per rollout, x = spatial frequency.
+    const coh = [];
+    for (const r of rollouts) {
+      const arrays = numericArrays(r.metrics?.coherence);
+      const x = pick(arrays, /freq/i, /^f/i);
+      const y = pick(arrays, /coherence|^c$|msc/i, /value/i);
+      if (x && y && x.key !== y.key) coh.push({ label: r.name, x: x.values.map((v) => v * scaleFor(x.key)), y: y.values });
+    }
+    coherenceBox.replaceChildren();
+    if (coh.length) plots.push(multiChart(coherenceBox, coh, { xLabel: 'spatial frequency (1/mm)', yLabel: 'coherence', yRange: [0, 1] }));
+    else coherenceBox.append(h('p', { class: 'muted' }, 'No coherence data in the result.'));
+
+    // Aligned curvature: the target once (dashed), then each rollout's aligned curvature.
+    const curv = [];
+    let targetDone = false;
+    rollouts.forEach((r, i) => {
+      const arrays = numericArrays(r.metrics?.srvf);
+      const s = pick(arrays, /^s(_m)?$|arc|^s_/i);
+      const tk = pick(arrays, /target/i, /kappa0|reference/i);
+      const ak = pick(arrays, /aligned/i, /printed|warped/i);
+      if (!s) return;
+      const ks = scaleFor(s.key);
+      // Curvature in 1/m shown in 1/mm.
+      if (tk && !targetDone) {
+        curv.push({ label: 'target', x: s.values.map((v) => v * ks), y: tk.values.map((v) => v * 1e-3), colour: '#555', dash: [6, 4], width: 2 });
+        targetDone = true;
+      }
+      if (ak) curv.push({ label: r.name, x: s.values.map((v) => v * ks), y: ak.values.map((v) => v * 1e-3), colour: COLOURS[i % COLOURS.length] });
+    });
+    curvatureBox.replaceChildren();
+    if (curv.length) plots.push(multiChart(curvatureBox, curv, { xLabel: 'arc length S (mm)', yLabel: 'curvature (1/mm)' }));
+    else curvatureBox.append(h('p', { class: 'muted' }, 'No aligned-curvature data in the result.'));
+  };
+
+  const loadResult = async () => {
+    try {
+      result = await getResult(job.id);
+    } catch (e) {
+      metricsBox.replaceChildren(h('p', { class: 'muted' }, `Could not load the result: ${e.message}`));
+      return;
+    }
+    for (const r of result.reward_curve ?? []) addReport(r);
+    renderReward();
+    renderProgress();
+    const rollouts = rolloutsOf(result);
+    rolloutSelect.replaceChildren(...rollouts.map((r) => h('option', { value: r.name }, r.name)));
+    rolloutSelect.disabled = rollouts.length === 0;
+    await loadTarget();
+    renderMetrics();
+    renderCurvePlots();
+  };
+
+  // --- live updates ----------------------------------------------------------------------------
+  const refreshJob = async () => {
+    const before = job.state;
+    try {
+      job = await getJob(job.id);
+    } catch {
+      return;
+    }
+    renderMeta();
+    if (job.state === 'succeeded' && before !== 'succeeded') await loadResult();
+    if (isTerminal(job.state)) stopLive();
+  };
+
+  const stopLive = () => {
+    closeEvents?.();
+    closeEvents = null;
+    clearTimeout(pollTimer);
+  };
+
+  const poll = async () => {
+    if (stopped) return;
+    await refreshJob();
+    if (!stopped && !isTerminal(job.state)) pollTimer = setTimeout(poll, POLL_MS);
+  };
+
+  renderMeta();
+  loadTarget();
+  // The stream replays the history from the start, then follows.
+  closeEvents = followEvents(job.id, {
+    onEvent: (type, data) => {
+      if (type === 'progress' || type === 'episode' || type === 'metric' || type === 'message') {
+        const r = data?.report ?? data;
+        addReport(r);
+        if (r?.best_return !== undefined || r?.best_reward !== undefined) job.progress.best_reward = r.best_reward ?? r.best_return;
+        if (Number.isFinite(r?.episodes)) job.progress.episodes = r.episodes;
+        if (r?.deposited && !result) {
+          latestDeposit = toXY(r.deposited);
+          renderOverlay();
+        }
+        renderReward();
+        renderProgress();
+      } else if (type === 'state' || type === 'done') {
+        if (data && typeof data === 'object' && data.state) job.state = data.state;
+        refreshJob();
+      }
+    },
+  });
+  if (isTerminal(job.state)) {
+    if (job.state === 'succeeded') await loadResult();
+  } else {
+    pollTimer = setTimeout(poll, POLL_MS);
+  }
+
+  cancelBtn.addEventListener('click', async () => {
+    cancelBtn.disabled = true;
+    cancelMsg.textContent = 'Cancelling…';
+    try {
+      const j = await cancelJob(job.id);
+      if (j?.state) job = j;
+      cancelMsg.textContent = 'Cancel requested.';
+      await refreshJob();
+      clearTimeout(pollTimer);
+      if (!isTerminal(job.state)) pollTimer = setTimeout(poll, 1000);
+    } catch (e) {
+      cancelMsg.textContent = `Could not cancel: ${e.message}`;
+      cancelBtn.disabled = false;
+    }
+  });
+
+  return () => {
+    stopped = true;
+    stopLive();
+    chart?.destroy();
+    for (const p of plots) p.destroy();
+  };
+}

@@ -1,0 +1,406 @@
+// New job: a target (dropped or chosen SVG/CSV file, or a preset), its preview at physical scale
+// with size and warnings, the fluid/nozzle/training settings in human units, and submission.
+// API errors are shown at the field they name.
+
+import { ApiError, createJob, getPresets, previewTarget } from '../api.js';
+import { h, nextId } from '../dom.js';
+import { drawPattern, runs } from '../svgview.js';
+import { UNITS, toSI, fromSI, length } from '../units.js';
+import { ADVANCED, CHOICES, CONFIGURATIONS, DEFAULT_DOF, DOFS, INTEGER_FIELDS, SECTIONS, setPath } from '../settings.js';
+
+/** One labelled control with its help and its error slot, keyed by spec field. */
+function fieldRow(field, label, control, help) {
+  const errId = `err-${field}`;
+  const helpId = help ? `help-${field}` : null;
+  control.setAttribute('aria-describedby', [helpId, errId].filter(Boolean).join(' '));
+  control.dataset.field = field;
+  return h('div', { class: 'field', 'data-field-row': field },
+    h('label', { for: control.id }, label),
+    control,
+    help ? h('p', { class: 'help', id: helpId }, help) : null,
+    h('p', { class: 'field-error', id: errId, 'data-error-for': field, role: 'alert', hidden: true }));
+}
+
+function numberInput(field, unit, defaultSi, { min, max, step }) {
+  const id = `f-${field.replace(/\./g, '-')}`;
+  const input = h('input', {
+    type: 'number', id, name: field, inputmode: 'decimal', min, max, step,
+    value: defaultSi === null ? '' : fromSI(defaultSi, unit),
+    placeholder: defaultSi === null ? 'server default' : null,
+  });
+  input.dataset.unit = unit;
+  const wrap = h('span', { class: 'with-unit' }, input, UNITS[unit].label ? h('span', { class: 'unit', 'aria-hidden': 'true' }, UNITS[unit].label) : null);
+  return { input, wrap };
+}
+
+/** "inner_radius_m" -> "Inner radius". */
+function optionLabel(name) {
+  const words = name.replace(/_(m|rad|s)$/, '').replaceAll('_', ' ');
+  return words.charAt(0).toUpperCase() + words.slice(1);
+}
+
+export async function renderNewJob(main) {
+  document.title = 'New job — ropetrick';
+  const form = h('form', { class: 'new-job', novalidate: true });
+  const formError = h('div', { class: 'form-error', role: 'alert', hidden: true });
+
+  // --- target -----------------------------------------------------------------------------
+  const sourceFile = h('input', { type: 'radio', name: 'source', id: 'source-file', value: 'file', checked: true });
+  const sourcePreset = h('input', { type: 'radio', name: 'source', id: 'source-preset', value: 'preset' });
+  // The native input stays in the page (keyboard, screen readers, tests) but is drawn by its label.
+  const fileInput = h('input', { type: 'file', id: 'target-file', name: 'target', class: 'visually-hidden', accept: '.svg,.csv,image/svg+xml,text/csv' });
+  const fileName = h('span', { class: 'file-name', 'aria-live': 'polite' }, 'No file chosen');
+  const drop = h('div', { class: 'dropzone' },
+    h('p', {}, h('strong', {}, 'Drop an SVG or CSV file here'), ' or ', h('label', { for: 'target-file', class: 'button secondary' }, 'choose a file')),
+    fileInput, fileName,
+    h('p', { class: 'help', id: 'help-target' }, 'SVG in its physical units (mm, or px at 96 dpi); CSV as x,y rows in metres.'));
+  const fileErr = h('p', { class: 'field-error', id: 'err-target', 'data-error-for': 'target', role: 'alert', hidden: true });
+  fileInput.setAttribute('aria-describedby', 'help-target err-target');
+  fileInput.dataset.field = 'target';
+  const fileBlock = h('div', { class: 'field target-file', 'data-field-row': 'target' },
+    h('span', { class: 'label', id: 'target-file-label' }, 'Target file'), drop, fileErr);
+
+  const presetSelect = h('select', { id: 'preset', name: 'preset' });
+  const presetHelp = h('p', { class: 'help', id: 'help-preset' });
+  const presetOptions = h('div', { class: 'preset-options' });
+  const presetErr = h('p', { class: 'field-error', id: 'err-target.preset', 'data-error-for': 'target.preset', role: 'alert', hidden: true });
+  presetSelect.setAttribute('aria-describedby', 'help-preset err-target.preset');
+  presetSelect.dataset.field = 'target.preset';
+  const presetBlock = h('div', { class: 'field', hidden: true, 'data-field-row': 'target.preset' },
+    h('label', { for: 'preset' }, 'Preset'), presetSelect, presetHelp, presetOptions, presetErr);
+
+  const fit = numberInput('fit.width_m', 'mm', null, { min: 0, step: 'any' });
+  fit.input.placeholder = 'as drawn';
+  const fitRow = fieldRow('fit.width_m', 'Fit to width', fit.wrap, 'Scale the target to this width; empty keeps its own size.');
+  fitRow.querySelector('label').setAttribute('for', fit.input.id);
+  fit.input.setAttribute('aria-describedby', fit.wrap.getAttribute('aria-describedby'));
+  fit.input.dataset.field = 'fit.width_m';
+
+  const targetSection = h('fieldset', { class: 'section' },
+    h('legend', {}, 'Target'),
+    h('div', { class: 'segmented', role: 'radiogroup', 'aria-label': 'Target source' },
+      h('span', {}, sourceFile, h('label', { for: 'source-file' }, 'File')),
+      h('span', {}, sourcePreset, h('label', { for: 'source-preset' }, 'Preset'))),
+    fileBlock, presetBlock, fitRow);
+
+  // --- preview ------------------------------------------------------------------------------
+  const previewBox = h('div', { class: 'preview-box', 'aria-live': 'polite' }, h('p', { class: 'muted' }, 'Choose a file or a preset to see it at its real size.'));
+  const previewInfo = h('dl', { class: 'facts', hidden: true });
+  const previewWarn = h('ul', { class: 'warnings', hidden: true, 'aria-label': 'Warnings' });
+  const scaleNote = h('p', { class: 'help scale-note', hidden: true });
+  const preview = h('section', { class: 'preview panel', 'aria-labelledby': 'preview-title' },
+    h('h2', { id: 'preview-title' }, 'Preview'), previewBox, scaleNote, previewInfo, previewWarn);
+
+  // --- settings -----------------------------------------------------------------------------
+  const configSelect = h('select', { id: 'configuration', name: 'configuration' },
+    Object.entries(CONFIGURATIONS).map(([k, c]) => h('option', { value: k }, `${c.label}`)));
+  const settingInputs = new Map();
+  const settingSections = SECTIONS.map((sec) => {
+    const rows = sec.fields.map(([field, label, unit, def, limits, help]) => {
+      const { input, wrap } = numberInput(field, unit, def, limits);
+      settingInputs.set(field, input);
+      const r = fieldRow(field, label, wrap, help);
+      r.querySelector('label').setAttribute('for', input.id);
+      input.setAttribute('aria-describedby', wrap.getAttribute('aria-describedby'));
+      input.dataset.field = field;
+      wrap.removeAttribute('aria-describedby');
+      delete wrap.dataset.field;
+      return r;
+    });
+    const extra = [];
+    if (sec.id === 'fluid') {
+      extra.push(fieldRow('configuration', 'Configuration', configSelect, 'Picks the fluid and nozzle below.'));
+    }
+    if (sec.id === 'nozzle') {
+      const boxes = DOFS.map(([v, label]) => {
+        const id = `dof-${v}`;
+        return h('span', { class: 'check' }, h('input', { type: 'checkbox', id, name: 'dof', value: v, checked: DEFAULT_DOF.includes(v) }), h('label', { for: id }, `${v} — ${label}`));
+      });
+      extra.push(h('fieldset', { class: 'field dof', 'data-field-row': 'nozzle.dof' },
+        h('legend', {}, 'Controlled axes'), h('div', { class: 'checks' }, boxes),
+        h('p', { class: 'field-error', id: 'err-nozzle.dof', 'data-error-for': 'nozzle.dof', role: 'alert', hidden: true })));
+    }
+    if (sec.id === 'training') {
+      for (const [field, label, options, def] of CHOICES) {
+        const sel = h('select', { id: `f-${field.replace(/\./g, '-')}`, name: field }, options.map(([v, l]) => h('option', { value: v, selected: v === def }, l)));
+        settingInputs.set(field, sel);
+        rows.push(fieldRow(field, label, sel, ''));
+      }
+      const adv = ADVANCED.map(([field, label, unit, def, limits, help]) => {
+        const { input, wrap } = numberInput(field, unit, def, limits);
+        settingInputs.set(field, input);
+        const r = fieldRow(field, label, wrap, help);
+        r.querySelector('label').setAttribute('for', input.id);
+        input.setAttribute('aria-describedby', wrap.getAttribute('aria-describedby'));
+        input.dataset.field = field;
+        wrap.removeAttribute('aria-describedby');
+        delete wrap.dataset.field;
+        return r;
+      });
+      extra.push(h('details', { class: 'advanced' }, h('summary', {}, 'Advanced training settings'), h('div', { class: 'grid' }, adv)));
+    }
+    const head = sec.id === 'fluid' ? extra.splice(0, 1) : [];
+    return h('fieldset', { class: 'section' }, h('legend', {}, sec.title), head, h('div', { class: 'grid' }, rows), extra);
+  });
+
+  configSelect.addEventListener('change', () => {
+    const c = CONFIGURATIONS[configSelect.value];
+    for (const [field, si] of Object.entries(c.values)) {
+      const input = settingInputs.get(field);
+      if (input) input.value = fromSI(si, input.dataset.unit);
+    }
+  });
+
+  const submit = h('button', { type: 'submit', class: 'primary', id: 'submit-job' }, 'Start job');
+  const submitStatus = h('span', { class: 'muted', 'aria-live': 'polite' });
+  form.append(formError, targetSection, ...settingSections, h('div', { class: 'actions' }, submit, submitStatus));
+
+  main.append(h('div', { class: 'page-head' }, h('h1', {}, 'New job')),
+    h('div', { class: 'new-layout' }, form, preview));
+
+  // --- behaviour ----------------------------------------------------------------------------
+  let file = null;
+  let presets = [];
+  let previewCtl = null;
+  let previewTimer = null;
+
+  const clearErrors = () => {
+    formError.hidden = true;
+    formError.replaceChildren();
+    for (const el of form.querySelectorAll('[data-error-for]')) { el.hidden = true; el.textContent = ''; }
+    for (const el of form.querySelectorAll('[aria-invalid]')) el.removeAttribute('aria-invalid');
+  };
+
+  /** Show one message at the field it names (or the closest parent field shown), else at the top. */
+  const showFieldError = (field, message) => {
+    let f = field;
+    const aboutTarget = f === 'target' || f.startsWith('target.') || f === 'file' || f === 'svg';
+    if (aboutTarget && !form.querySelector(`[data-error-for="${CSS.escape(f)}"]:not([hidden] *)`)) {
+      // The target's own error slot is the file field or the preset field, whichever is shown.
+      f = source() === 'preset' ? 'target.preset' : 'target';
+    }
+    while (f && !form.querySelector(`[data-error-for="${CSS.escape(f)}"]`)) f = f.includes('.') ? f.slice(0, f.lastIndexOf('.')) : '';
+    const slot = f ? form.querySelector(`[data-error-for="${CSS.escape(f)}"]`) : null;
+    if (!slot) {
+      formError.hidden = false;
+      formError.append(h('p', {}, field ? `${field}: ${message}` : message));
+      return null;
+    }
+    slot.hidden = false;
+    slot.textContent = slot.textContent ? `${slot.textContent} ${message}` : message;
+    const control = form.querySelector(`[data-field="${CSS.escape(f)}"]`);
+    if (control) control.setAttribute('aria-invalid', 'true');
+    return control;
+  };
+
+  /** Route an API error to its fields; returns the first control to focus. */
+  const showApiError = (err, { fileSent }) => {
+    if (!(err instanceof ApiError)) {
+      formError.hidden = false;
+      formError.append(h('p', {}, `Request failed: ${err.message ?? err}`));
+      return null;
+    }
+    let fields = err.fieldErrors();
+    if (fields.length === 0 && fileSent) {
+      // A refused upload that names no field is about the file itself.
+      fields = [{ field: 'target', reason: err.message }];
+    }
+    if (fields.length === 0) {
+      formError.hidden = false;
+      formError.append(h('p', {}, err.problem.title && err.problem.detail ? `${err.problem.title}: ${err.problem.detail}` : err.message));
+      return null;
+    }
+    let first = null;
+    for (const { field, reason } of fields) {
+      const c = showFieldError(field, reason || err.message);
+      first ??= c;
+    }
+    return first;
+  };
+
+  const source = () => (sourcePreset.checked ? 'preset' : 'file');
+
+  const presetTarget = () => {
+    const p = presets.find((x) => x.name === presetSelect.value);
+    const target = { preset: presetSelect.value };
+    if (p) {
+      for (const o of p.options) {
+        const input = presetOptions.querySelector(`[name="preset-opt-${CSS.escape(o.name)}"]`);
+        if (!input) continue;
+        if (input.type === 'checkbox') target[o.name] = input.checked;
+        else if (input.type === 'number') {
+          if (input.value !== '') target[o.name] = input.dataset.unit ? toSI(Number(input.value), input.dataset.unit) : Number(input.value);
+        }
+        else if (input.value !== '') target[o.name] = input.value;
+      }
+    }
+    return target;
+  };
+
+  const fitValue = () => (fit.input.value === '' ? null : { width_m: toSI(Number(fit.input.value), 'mm') });
+
+  const drawPreview = (t) => {
+    previewBox.replaceChildren(drawPattern([{ points: t.points, bridge: t.bridge, className: 'target', startMarker: true }], { label: `Target preview, ${Math.round(t.width_m * 1e3)} by ${Math.round(t.height_m * 1e3)} mm` }));
+    previewInfo.hidden = false;
+    previewInfo.replaceChildren(
+      h('dt', {}, 'Size'), h('dd', { 'data-testid': 'preview-size' }, `${(t.width_m * 1e3).toFixed(1)} × ${(t.height_m * 1e3).toFixed(1)} mm`),
+      h('dt', {}, 'Length'), h('dd', {}, length(t.length_m)),
+      h('dt', {}, 'Points'), h('dd', {}, String(t.points.length)),
+      h('dt', {}, 'Bridges'), h('dd', {}, String(runs(t.points, t.bridge).filter((r) => r.bridge).length)));
+    previewWarn.hidden = t.warnings.length === 0;
+    previewWarn.replaceChildren(...t.warnings.map((w) => h('li', {}, w)));
+    requestAnimationFrame(() => {
+      const svg = previewBox.querySelector('svg');
+      if (!svg) return;
+      const shown = svg.getBoundingClientRect().width;
+      const physical = svg.width.baseVal.value; // px for the mm attribute
+      scaleNote.hidden = false;
+      scaleNote.textContent = physical > 0 && shown < physical * 0.99
+        ? `Shown at ${Math.round((shown / physical) * 100)} % of real size to fit the screen.`
+        : 'Shown at real size (1 mm = 1 mm on a 96 dpi screen). Dashed segments are bridges between strokes.';
+    });
+  };
+
+  const runPreview = async () => {
+    previewCtl?.abort();
+    previewCtl = new AbortController();
+    for (const f of ['target', 'target.preset', 'fit.width_m']) {
+      const slot = form.querySelector(`[data-error-for="${CSS.escape(f)}"]`);
+      if (slot) { slot.hidden = true; slot.textContent = ''; }
+      form.querySelector(`[data-field="${CSS.escape(f)}"]`)?.removeAttribute('aria-invalid');
+    }
+    const useFile = source() === 'file';
+    if (useFile && !file) return;
+    previewBox.classList.add('busy');
+    try {
+      const t = useFile
+        ? await previewTarget({ file, fit: fitValue(), signal: previewCtl.signal })
+        : await previewTarget({ target: presetTarget(), fit: fitValue(), signal: previewCtl.signal });
+      drawPreview(t);
+    } catch (e) {
+      if (e.name === 'AbortError') return;
+      previewBox.replaceChildren(h('p', { class: 'muted' }, 'No preview: see the message at the target.'));
+      previewInfo.hidden = true;
+      previewWarn.hidden = true;
+      scaleNote.hidden = true;
+      showApiError(e, { fileSent: useFile });
+    } finally {
+      previewBox.classList.remove('busy');
+    }
+  };
+  const schedulePreview = () => { clearTimeout(previewTimer); previewTimer = setTimeout(runPreview, 250); };
+
+  const setFile = (f) => {
+    file = f;
+    fileName.textContent = f ? `${f.name} (${f.size < 1024 ? `${f.size} B` : `${Math.round(f.size / 1024)} kB`})` : 'No file chosen';
+    if (f) { sourceFile.checked = true; syncSource(); }
+    runPreview();
+  };
+  fileInput.addEventListener('change', () => setFile(fileInput.files[0] ?? null));
+  drop.addEventListener('dragover', (e) => { e.preventDefault(); drop.classList.add('over'); });
+  drop.addEventListener('dragleave', () => drop.classList.remove('over'));
+  drop.addEventListener('drop', (e) => {
+    e.preventDefault();
+    drop.classList.remove('over');
+    const f = e.dataTransfer?.files?.[0];
+    if (f) setFile(f);
+  });
+
+  const syncSource = () => {
+    const preset = source() === 'preset';
+    fileBlock.hidden = preset;
+    presetBlock.hidden = !preset;
+    previewBox.replaceChildren(h('p', { class: 'muted' }, preset ? 'Loading preview…' : 'Choose a file to see it at its real size.'));
+    previewInfo.hidden = true; previewWarn.hidden = true; scaleNote.hidden = true;
+    if (preset || file) runPreview();
+  };
+  sourceFile.addEventListener('change', syncSource);
+  sourcePreset.addEventListener('change', syncSource);
+  fit.input.addEventListener('input', schedulePreview);
+
+  const renderPresetOptions = () => {
+    const p = presets.find((x) => x.name === presetSelect.value);
+    presetHelp.textContent = p?.description ?? '';
+    presetOptions.replaceChildren(...(p?.options ?? []).map((o) => {
+      const id = nextId('preset-opt');
+      let input;
+      if (typeof o.default === 'boolean') input = h('input', { type: 'checkbox', id, name: `preset-opt-${o.name}`, checked: o.default });
+      else if (typeof o.default === 'number' && o.name.endsWith('_m')) {
+        // Lengths are metres in the spec and millimetres on screen.
+        input = h('input', { type: 'number', id, name: `preset-opt-${o.name}`, value: fromSI(o.default, 'mm'), step: 'any' });
+        input.dataset.unit = 'mm';
+      } else if (typeof o.default === 'number') input = h('input', { type: 'number', id, name: `preset-opt-${o.name}`, value: o.default, step: 'any' });
+      else input = h('input', { type: 'text', id, name: `preset-opt-${o.name}`, value: o.default ?? '' });
+      input.dataset.field = `target.${o.name}`;
+      input.addEventListener('input', schedulePreview);
+      const errId = `err-target.${o.name}`;
+      input.setAttribute('aria-describedby', errId);
+      return h('div', { class: 'field', 'data-field-row': `target.${o.name}` },
+        h('label', { for: id }, optionLabel(o.name)),
+        input.dataset.unit ? h('span', { class: 'with-unit' }, input, h('span', { class: 'unit', 'aria-hidden': 'true' }, 'mm')) : input,
+        o.description ? h('p', { class: 'help' }, o.description.replace(/, m$/, '')) : null,
+        h('p', { class: 'field-error', id: errId, 'data-error-for': `target.${o.name}`, role: 'alert', hidden: true }));
+    }));
+  };
+  presetSelect.addEventListener('change', () => { renderPresetOptions(); runPreview(); });
+
+  try {
+    presets = await getPresets();
+    presetSelect.replaceChildren(...presets.map((p) => h('option', { value: p.name }, p.name)));
+    renderPresetOptions();
+  } catch (e) {
+    presetSelect.replaceChildren(h('option', { value: '' }, 'presets unavailable'));
+    presetHelp.textContent = `Could not load presets: ${e.message}`;
+  }
+
+  const buildSpec = () => {
+    const spec = { spec_version: 1, configuration: configSelect.value };
+    const problems = [];
+    for (const [field, input] of settingInputs) {
+      if (input.tagName === 'SELECT') { setPath(spec, field, input.value); continue; }
+      if (input.value === '') {
+        if (!input.placeholder) problems.push([field, 'Enter a number.']);
+        continue;
+      }
+      const v = Number(input.value);
+      if (!Number.isFinite(v)) { problems.push([field, 'Enter a number.']); continue; }
+      setPath(spec, field, INTEGER_FIELDS.has(field) ? Math.round(v) : toSI(v, input.dataset.unit));
+    }
+    spec.nozzle.dof = [...form.querySelectorAll('input[name="dof"]:checked')].map((c) => c.value);
+    spec.training.algorithm = 'vracer';
+    const f = fitValue();
+    if (f) spec.fit = f;
+    if (source() === 'preset') spec.target = presetTarget();
+    else if (!file) problems.push(['target', 'Choose or drop an SVG or CSV file, or pick a preset.']);
+    return { spec, problems };
+  };
+
+  form.addEventListener('submit', async (e) => {
+    e.preventDefault();
+    clearErrors();
+    const { spec, problems } = buildSpec();
+    if (problems.length) {
+      let first = null;
+      for (const [field, msg] of problems) first ??= showFieldError(field, msg);
+      first?.focus();
+      return;
+    }
+    submit.disabled = true;
+    submitStatus.textContent = 'Submitting…';
+    const useFile = source() === 'file';
+    try {
+      const job = await createJob({ file: useFile ? file : null, spec });
+      submitStatus.textContent = `Job ${job.id} queued.`;
+      location.hash = `#/jobs/${encodeURIComponent(job.id)}`;
+    } catch (err) {
+      submitStatus.textContent = '';
+      const first = showApiError(err, { fileSent: useFile });
+      (first ?? formError).focus?.();
+      if (!first) formError.setAttribute('tabindex', '-1');
+    } finally {
+      submit.disabled = false;
+    }
+  });
+
+  return () => { previewCtl?.abort(); clearTimeout(previewTimer); };
+}
