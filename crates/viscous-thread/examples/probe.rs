@@ -1,0 +1,26 @@
+//! Development probe: run a still nozzle and print the coil measurement.
+use viscous_thread::{NozzlePose, SimParams, Simulation, analysis};
+
+fn main() {
+    let args: Vec<String> = std::env::args().collect();
+    let h: f64 = args.get(1).map(|s| s.parse().unwrap()).unwrap_or(0.05);
+    let dur: f64 = args.get(2).map(|s| s.parse().unwrap()).unwrap_or(10.0);
+    let cfg = args.get(3).cloned().unwrap_or("ribe-2006".into());
+    let mut p = SimParams::named(&cfg).unwrap();
+    if let Some(v) = args.get(4) { p.fluid.viscosity_pa_s = v.parse().unwrap(); }
+    let mut sim = Simulation::new(p, NozzlePose::at_height(h)).unwrap();
+    let t0 = std::time::Instant::now();
+    let mut k = 0;
+    while sim.time_s() < dur {
+        if let Err(e) = sim.advance([0.0; 5], 0.1) { println!("error {e}"); break; }
+        k += 1;
+        if k % 10 == 0 {
+            let s = sim.stats();
+            let m = analysis::measure_coil(&sim.deposited(), sim.time_s() - 1.0);
+            println!("t={:.1} n={} dt={:.2e} rej={} dep={} {:?}", sim.time_s(), s.active_nodes, s.last_dt_s, s.rejected_steps, sim.deposited_len(),
+              m.map(|m| (m.frequency_hz, m.radius_m*1e3, m.thread_radius_m*1e3, m.laying_speed_m_s*100.0, m.residual_rel, m.omega_rad_s*m.radius_m*std::f64::consts::PI*m.thread_radius_m.powi(2)/p.nozzle.flow_rate_m3_s)));
+        }
+    }
+    let s = sim.stats();
+    println!("wall {:.2}s steps {} mean nodes {:.1} rtf {:.1} volerr {:.1e}", t0.elapsed().as_secs_f64(), s.steps, s.mean_active_nodes, sim.time_s()/t0.elapsed().as_secs_f64(), s.volume_error_rel);
+}

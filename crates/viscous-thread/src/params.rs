@@ -1,0 +1,302 @@
+//! Physical and numerical parameters of a simulation: the fluid, the nozzle, gravity, the plate
+//! (belt) velocity and the numerics, with the two named configurations (`ribe-2006`, the
+//! default, and `seed-5pas`) and range validation that names the offending field.
+
+use crate::SimError;
+
+/// The fluid. Newtonian, incompressible.
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+pub struct Fluid {
+    /// Dynamic viscosity μ in Pa·s. Default 97 (Ribe 2006 reference silicone oil, ν = 1000 cm²/s).
+    /// Sets the stretching (3μA), bending (3μI) and twisting (μJ) resistance: a higher value
+    /// gives slower, larger-scale coiling.
+    pub viscosity_pa_s: f64,
+    /// Density ρ in kg/m³. Default 970. Sets weight and inertia.
+    pub density_kg_m3: f64,
+    /// Surface tension γ in N/m. Default 0.0215. Adds a contractile axial force πγa per edge
+    /// (only when `SimParams::surface_tension` is true).
+    pub surface_tension_n_m: f64,
+}
+
+/// The nozzle the fluid leaves from.
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+pub struct NozzleParams {
+    /// Inner radius a0 of the nozzle in m. Default 0.34e-3 (d = 0.68 mm, Ribe 2006).
+    pub radius_m: f64,
+    /// Volumetric flow rate Q in m³/s. Default 2.15e-9 (Ribe 2006). The extrusion speed is
+    /// U0 = Q/(π a0²).
+    pub flow_rate_m3_s: f64,
+}
+
+/// Numerical settings. Every field has a default; `None` means "chosen automatically".
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "serde", serde(default, deny_unknown_fields))]
+pub struct Numerics {
+    /// Fixed time step in s. Default `None`: automatic, from the deformation rate of the thread
+    /// (which contains the coil's angular rate): dt = `deformation_per_step` / max(|Δv|/ℓ),
+    /// capped by `dt_max_s`. A fixed step is still halved when a step is rejected.
+    pub dt_s: Option<f64>,
+    /// Largest automatic time step in s. Default 5e-3 (physics.md §4.2: 1e-3 to 5e-3 s works
+    /// for the default fluid).
+    pub dt_max_s: f64,
+    /// Smallest time step in s. Default 1e-7. A step that is rejected at this size ends the run
+    /// with `SimError::NoConvergence`.
+    pub dt_min_s: f64,
+    /// Largest relative deformation of any edge per step (dimensionless). Default 0.05: about
+    /// 125 steps per turn of the fastest-turning edge. Steps deforming an edge by more than ten
+    /// times this are rejected and retried at half the step.
+    pub deformation_per_step: f64,
+    /// Largest edge length in m away from the plate. Default `None` = 2·a0. Longer free edges
+    /// are split.
+    pub max_edge_m: Option<f64>,
+    /// Length in m of the edges emitted at the nozzle. Default `None` = 1.5·a0.
+    pub emit_edge_m: Option<f64>,
+    /// Near the plate (below `refine_height_m`), free edges longer than this many times their
+    /// own radius are split. Default 0.7 (≈ coil radius / 7 for the default fluid at 5 cm).
+    pub near_edge_radii: f64,
+    /// No edge is split below this length in m. Default `None` = 0.1·a0.
+    pub min_edge_m: Option<f64>,
+    /// Height in m below which the near-plate edge length applies (linear blend to `max_edge_m`
+    /// over the next `refine_height_m`). Default `None` = max(5 mm, 0.3·nozzle height).
+    pub refine_height_m: Option<f64>,
+    /// Stuck vertices kept in the solve as the clamped lower end (K). Default 3. Older stuck
+    /// vertices leave the solve and join the deposited curve, so the cost does not grow with
+    /// the printed length.
+    pub stuck_kept: usize,
+    /// Largest number of vertices in the solve. Default 4000. Exceeding it ends the run with
+    /// `SimError::TooManyVertices` instead of slowing down without bound.
+    pub max_vertices: usize,
+    /// Number of linearisations per step. Default 1: the linearly implicit step
+    /// (M + dt·D(xⁿ)) vⁿ⁺¹ = M vⁿ + dt·f. With 2 or more the viscous matrix is re-evaluated
+    /// at the predicted end-of-step geometry (fixed-point iterations towards backward Euler).
+    pub iterations: usize,
+    /// Lateral offset of the initial jet's lower end, in units of a0. Default 0.2. A tiny
+    /// deterministic asymmetry so that the straight jet starts to coil.
+    pub initial_offset_radii: f64,
+}
+
+impl Default for Numerics {
+    fn default() -> Self {
+        Self {
+            dt_s: None,
+            dt_max_s: 5e-3,
+            dt_min_s: 1e-7,
+            deformation_per_step: 0.05,
+            max_edge_m: None,
+            emit_edge_m: None,
+            near_edge_radii: 0.7,
+            min_edge_m: None,
+            refine_height_m: None,
+            stuck_kept: 3,
+            max_vertices: 4000,
+            iterations: 1,
+            initial_offset_radii: 0.2,
+        }
+    }
+}
+
+/// Everything that defines a simulation except the nozzle's pose and motion.
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+pub struct SimParams {
+    /// The fluid. Default: Ribe 2006 reference oil.
+    pub fluid: Fluid,
+    /// The nozzle. Default: d = 0.68 mm, Q = 2.15e-9 m³/s.
+    pub nozzle: NozzleParams,
+    /// Gravitational acceleration in m/s², acting along −z. Default 9.81.
+    pub gravity_m_s2: f64,
+    /// Whether surface tension acts. Default true.
+    pub surface_tension: bool,
+    /// Velocity of the plate (belt) in m/s, [vx, vy]. Default [0, 0] (still plate).
+    pub substrate_velocity_m_s: [f64; 2],
+    /// Numerical settings.
+    pub numerics: Numerics,
+}
+
+impl Default for SimParams {
+    fn default() -> Self {
+        Self::ribe_2006()
+    }
+}
+
+impl SimParams {
+    /// The default configuration: the Ribe, Habibi & Bonn 2006 reference experiment
+    /// (η = 97 Pa·s, ρ = 970 kg/m³, γ = 0.0215 N/m, d = 0.68 mm, Q = 2.15e-9 m³/s).
+    pub fn ribe_2006() -> Self {
+        Self {
+            fluid: Fluid {
+                viscosity_pa_s: 97.0,
+                density_kg_m3: 970.0,
+                surface_tension_n_m: 0.0215,
+            },
+            nozzle: NozzleParams {
+                radius_m: 0.34e-3,
+                flow_rate_m3_s: 2.15e-9,
+            },
+            gravity_m_s2: 9.81,
+            surface_tension: true,
+            substrate_velocity_m_s: [0.0, 0.0],
+            numerics: Numerics::default(),
+        }
+    }
+
+    /// The seed paper's viscosity: η = 5 Pa·s, a0 = 0.5 mm, Q = 1e-8 m³/s (physics.md §4).
+    /// The hard case: thin, fast coils at the plate.
+    pub fn seed_5pas() -> Self {
+        let mut p = Self::ribe_2006();
+        p.fluid.viscosity_pa_s = 5.0;
+        p.nozzle.radius_m = 0.5e-3;
+        p.nozzle.flow_rate_m3_s = 1e-8;
+        p
+    }
+
+    /// A named configuration: `"ribe-2006"` or `"seed-5pas"`.
+    pub fn named(name: &str) -> Option<Self> {
+        match name {
+            "ribe-2006" => Some(Self::ribe_2006()),
+            "seed-5pas" => Some(Self::seed_5pas()),
+            _ => None,
+        }
+    }
+
+    /// Extrusion speed U0 = Q/(π a0²) in m/s.
+    pub fn extrusion_speed_m_s(&self) -> f64 {
+        self.nozzle.flow_rate_m3_s / (std::f64::consts::PI * self.nozzle.radius_m.powi(2))
+    }
+
+    /// Length of an emitted edge in m.
+    pub fn emit_edge_m(&self) -> f64 {
+        self.numerics
+            .emit_edge_m
+            .unwrap_or(1.5 * self.nozzle.radius_m)
+    }
+
+    /// Largest edge length away from the plate in m.
+    pub fn max_edge_m(&self) -> f64 {
+        self.numerics.max_edge_m.unwrap_or(2.0 * self.nozzle.radius_m)
+    }
+
+    /// Shortest edge that may still be split, in m.
+    pub fn min_edge_m(&self) -> f64 {
+        self.numerics.min_edge_m.unwrap_or(0.1 * self.nozzle.radius_m)
+    }
+
+    /// Check every field's range; the error names the field.
+    pub fn validate(&self) -> Result<(), SimError> {
+        fn positive(field: &str, v: f64) -> Result<(), SimError> {
+            if v.is_finite() && v > 0.0 {
+                Ok(())
+            } else {
+                Err(SimError::invalid(field, format!("must be finite and > 0, got {v}")))
+            }
+        }
+        fn non_negative(field: &str, v: f64) -> Result<(), SimError> {
+            if v.is_finite() && v >= 0.0 {
+                Ok(())
+            } else {
+                Err(SimError::invalid(field, format!("must be finite and >= 0, got {v}")))
+            }
+        }
+        positive("fluid.viscosity_pa_s", self.fluid.viscosity_pa_s)?;
+        positive("fluid.density_kg_m3", self.fluid.density_kg_m3)?;
+        non_negative("fluid.surface_tension_n_m", self.fluid.surface_tension_n_m)?;
+        positive("nozzle.radius_m", self.nozzle.radius_m)?;
+        if self.nozzle.radius_m > 0.05 {
+            return Err(SimError::invalid(
+                "nozzle.radius_m",
+                format!("must be <= 0.05 m (a thin thread), got {}", self.nozzle.radius_m),
+            ));
+        }
+        positive("nozzle.flow_rate_m3_s", self.nozzle.flow_rate_m3_s)?;
+        non_negative("gravity_m_s2", self.gravity_m_s2)?;
+        for (i, v) in self.substrate_velocity_m_s.iter().enumerate() {
+            if !v.is_finite() || v.abs() > 10.0 {
+                return Err(SimError::invalid(
+                    &format!("substrate_velocity_m_s[{i}]"),
+                    format!("must be finite with |v| <= 10 m/s, got {v}"),
+                ));
+            }
+        }
+        let n = &self.numerics;
+        if let Some(dt) = n.dt_s {
+            positive("numerics.dt_s", dt)?;
+            if dt < n.dt_min_s {
+                return Err(SimError::invalid(
+                    "numerics.dt_s",
+                    format!("must be >= numerics.dt_min_s = {}, got {dt}", n.dt_min_s),
+                ));
+            }
+        }
+        positive("numerics.dt_max_s", n.dt_max_s)?;
+        positive("numerics.dt_min_s", n.dt_min_s)?;
+        if n.dt_min_s > n.dt_max_s {
+            return Err(SimError::invalid(
+                "numerics.dt_min_s",
+                format!("must be <= numerics.dt_max_s = {}, got {}", n.dt_max_s, n.dt_min_s),
+            ));
+        }
+        positive("numerics.deformation_per_step", n.deformation_per_step)?;
+        if n.deformation_per_step > 0.5 {
+            return Err(SimError::invalid(
+                "numerics.deformation_per_step",
+                format!("must be <= 0.5, got {}", n.deformation_per_step),
+            ));
+        }
+        if let Some(v) = n.max_edge_m {
+            positive("numerics.max_edge_m", v)?;
+        }
+        if let Some(v) = n.emit_edge_m {
+            positive("numerics.emit_edge_m", v)?;
+        }
+        if let Some(v) = n.min_edge_m {
+            positive("numerics.min_edge_m", v)?;
+        }
+        if let Some(v) = n.refine_height_m {
+            non_negative("numerics.refine_height_m", v)?;
+        }
+        positive("numerics.near_edge_radii", n.near_edge_radii)?;
+        if self.min_edge_m() * 2.5 > self.max_edge_m() {
+            return Err(SimError::invalid(
+                "numerics.min_edge_m",
+                format!(
+                    "must be <= numerics.max_edge_m / 2.5 = {}, got {}",
+                    self.max_edge_m() / 2.5,
+                    self.min_edge_m()
+                ),
+            ));
+        }
+        if self.emit_edge_m() > self.max_edge_m() {
+            return Err(SimError::invalid(
+                "numerics.emit_edge_m",
+                format!(
+                    "must be <= numerics.max_edge_m = {}, got {}",
+                    self.max_edge_m(),
+                    self.emit_edge_m()
+                ),
+            ));
+        }
+        if n.stuck_kept < 2 {
+            return Err(SimError::invalid(
+                "numerics.stuck_kept",
+                format!("must be >= 2, got {}", n.stuck_kept),
+            ));
+        }
+        if n.max_vertices < 8 {
+            return Err(SimError::invalid(
+                "numerics.max_vertices",
+                format!("must be >= 8, got {}", n.max_vertices),
+            ));
+        }
+        if n.iterations == 0 || n.iterations > 10 {
+            return Err(SimError::invalid(
+                "numerics.iterations",
+                format!("must be in 1..=10, got {}", n.iterations),
+            ));
+        }
+        non_negative("numerics.initial_offset_radii", n.initial_offset_radii)?;
+        Ok(())
+    }
+}

@@ -1,0 +1,1131 @@
+//! The simulation: thread state (a `VecDeque` of vertices from the plate up to the nozzle),
+//! one time step, emission at the nozzle, sticking and removal at the plate, adaptive
+//! remeshing, automatic time step with halving, snapshot (`Clone`) and the queries.
+//!
+//! # Model (Discrete Viscous Threads, centreline + spin form)
+//! Unknowns per vertex: velocity v_i; per edge: spin s_e (angular velocity about its tangent).
+//! The angular velocity of edge e is ω_e = t_e × (v_{e+1} − v_e)/ℓ_e + s_e t_e. Viscous
+//! dissipation (Rayleigh function, all rates objective: a rigid motion has equal ω_e and zero
+//! stretching, hence no force):
+//! - stretching (Trouton): ½ (3μA_e/ℓ_e) (t_e·(v_{e+1} − v_e))²;
+//! - bending: ½ (3μI_i/l_i) |P⊥ (ω_i − ω_{i−1})|², twisting ½ (μJ_i/l_i) (t̄_i·(ω_i − ω_{i−1}))²
+//!   at each interior vertex (l_i Voronoi length, t̄_i mean tangent, radius the mean of the two
+//!   edges').
+//!
+//! Every edge keeps its volume, so a_e = sqrt(V_e/(πℓ_e)). Lumped masses ρ(V_{i−1}+V_i)/2,
+//! gravity, surface tension as an axial tension πγa_e per edge (its transverse stiffness is
+//! treated implicitly, which is what keeps a compressed pile stable).
+//!
+//! # Time step: linearly implicit, chosen by measurement
+//! (M + dt·D(xⁿ) + dt²·K_γ) vⁿ⁺¹ = M vⁿ + dt·f(xⁿ), x ⁿ⁺¹ = xⁿ + dt·vⁿ⁺¹, one banded Cholesky
+//! per step. A viscous force is linear in the velocities at fixed geometry, so this is
+//! backward Euler with the geometry lagged by one step; `numerics.iterations ≥ 2` re-evaluates
+//! D at the predicted end-of-step geometry (fixed-point iterations towards full backward
+//! Euler). Measured (BENCHMARKS.md): the re-evaluated variant changed coil frequency and radius
+//! by less than the tolerances while costing twice as much per step, and the automatic step
+//! (deformation per step ≤ 5%) is well inside the linearly implicit step's stability limit
+//! (≈ 100%), so the default is 1.
+
+use std::collections::VecDeque;
+use std::f64::consts::PI;
+
+use crate::band::BandMatrix;
+use crate::jet::JetProfile;
+use crate::vec3::{self, V3, add, cross, dot, norm, scale, sub};
+use crate::{SimError, SimParams};
+
+/// Pose of the nozzle: exit point and extrusion direction d(φ, θ) = (sinθcosφ, sinθsinφ, −cosθ).
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+pub struct NozzlePose {
+    /// Exit point x in m.
+    pub x_m: f64,
+    /// Exit point y in m.
+    pub y_m: f64,
+    /// Exit point height above the plate in m.
+    pub z_m: f64,
+    /// Azimuth φ of the extrusion direction in rad.
+    pub phi_rad: f64,
+    /// Polar tilt θ of the extrusion direction from the downward vertical in rad.
+    pub theta_rad: f64,
+}
+
+impl NozzlePose {
+    /// A vertical nozzle at height `z_m` above the origin.
+    pub fn at_height(z_m: f64) -> Self {
+        Self {
+            x_m: 0.0,
+            y_m: 0.0,
+            z_m,
+            phi_rad: 0.0,
+            theta_rad: 0.0,
+        }
+    }
+
+    /// Unit extrusion direction d(φ, θ).
+    pub fn direction(&self) -> [f64; 3] {
+        let (st, ct) = self.theta_rad.sin_cos();
+        let (sp, cp) = self.phi_rad.sin_cos();
+        [st * cp, st * sp, -ct]
+    }
+
+    fn position(&self) -> V3 {
+        [self.x_m, self.y_m, self.z_m]
+    }
+
+    fn moved(&self, vel: &NozzleVelocity, dt: f64) -> Self {
+        Self {
+            x_m: self.x_m + vel[0] * dt,
+            y_m: self.y_m + vel[1] * dt,
+            z_m: self.z_m + vel[2] * dt,
+            phi_rad: self.phi_rad + vel[3] * dt,
+            theta_rad: self.theta_rad + vel[4] * dt,
+        }
+    }
+}
+
+/// Nozzle velocity: [vx, vy, vz] in m/s, [vφ, vθ] in rad/s.
+pub type NozzleVelocity = [f64; 5];
+
+/// A point of the deposited curve, in the plate's frame (the lab frame at t = 0; on a still
+/// plate simply the lab frame).
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+pub struct DepositedPoint {
+    /// x on the plate in m.
+    pub x_m: f64,
+    /// y on the plate in m.
+    pub y_m: f64,
+    /// Time the vertex stuck, in s.
+    pub t_s: f64,
+    /// Radius of the deposited thread there, in m.
+    pub radius_m: f64,
+}
+
+/// Where the thread touches the plate now (the most recently stuck vertex), lab frame.
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+pub struct ContactPoint {
+    /// x in m.
+    pub x_m: f64,
+    /// y in m.
+    pub y_m: f64,
+    /// Thread radius at the contact in m.
+    pub radius_m: f64,
+}
+
+/// Counters and conservation figures.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+pub struct SimStats {
+    /// Accepted steps.
+    pub steps: u64,
+    /// Rejected (halved and retried) steps.
+    pub rejected_steps: u64,
+    /// Mean number of vertices in the solve over the accepted steps.
+    pub mean_active_nodes: f64,
+    /// Vertices in the solve now.
+    pub active_nodes: usize,
+    /// Last accepted time step in s.
+    pub last_dt_s: f64,
+    /// Fluid volume created at the nozzle so far (including the initial thread), m³.
+    pub emitted_volume_m3: f64,
+    /// Fluid volume in the solve, m³.
+    pub thread_volume_m3: f64,
+    /// Fluid volume that left the solve with the deposited curve, m³.
+    pub deposited_volume_m3: f64,
+    /// |thread + deposited − emitted| / emitted.
+    pub volume_error_rel: f64,
+}
+
+/// One vertex and a free-form custom thread, for tests and experiments without a nozzle.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct ThreadSpec {
+    /// Vertex positions in m (at least 2).
+    pub points_m: Vec<[f64; 3]>,
+    /// Vertex velocities in m/s (empty = zero).
+    pub velocities_m_s: Vec<[f64; 3]>,
+    /// Edge radii in m (one per edge); sets each edge's volume.
+    pub radii_m: Vec<f64>,
+    /// Edge spins in rad/s (empty = zero).
+    pub spins_rad_s: Vec<f64>,
+    /// Vertices whose velocity is prescribed (kept at its initial value).
+    pub fixed_vertices: Vec<usize>,
+    /// Edges whose spin is prescribed (kept at its initial value).
+    pub fixed_spins: Vec<usize>,
+    /// Whether the plate z = 0 is present (vertices stick to it).
+    pub plate: bool,
+}
+
+/// State of one vertex of the thread.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum VertexKind {
+    /// Moves freely.
+    Free,
+    /// Inside the nozzle, at distance `s_m` along the extrusion direction from the exit
+    /// (negative: inside). Prescribed.
+    Nozzle {
+        /// Distance from the exit along d, m.
+        s_m: f64,
+    },
+    /// Stuck to the plate since `t_s`. Moves with the plate.
+    Stuck {
+        /// Time of sticking, s.
+        t_s: f64,
+    },
+    /// Prescribed constant velocity (custom threads).
+    Fixed,
+}
+
+/// A vertex as reported by [`Simulation::vertices`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct VertexState {
+    /// Position in m.
+    pub x_m: [f64; 3],
+    /// Velocity in m/s.
+    pub v_m_s: [f64; 3],
+    /// Radius of the thread at the vertex (mean of the adjacent edges), m.
+    pub radius_m: f64,
+    /// Its state.
+    pub kind: VertexKind,
+}
+
+#[derive(Debug, Clone, Copy)]
+struct Node {
+    x: V3,
+    v: V3,
+    kind: VertexKind,
+    /// Volume of the edge from this node to the next one (0 on the top node).
+    vol: f64,
+    /// Spin of that edge, rad/s.
+    spin: f64,
+    /// Whether that spin is prescribed.
+    spin_fixed: bool,
+}
+
+impl Node {
+    fn is_free(&self) -> bool {
+        matches!(self.kind, VertexKind::Free)
+    }
+    fn is_stuck(&self) -> bool {
+        matches!(self.kind, VertexKind::Stuck { .. })
+    }
+}
+
+#[derive(Debug, Clone, Copy, Default)]
+struct EdgeGeo {
+    len: f64,
+    t: V3,
+    radius: f64,
+}
+
+/// Scratch buffers reused by every step (no allocation per step). Not part of the state:
+/// cloning gives empty buffers.
+#[derive(Debug, Default)]
+struct Workspace {
+    band: BandMatrix,
+    rhs: Vec<f64>,
+    presc: Vec<Option<f64>>,
+    geo: Vec<EdgeGeo>,
+    pos: Vec<V3>,
+    sol: Vec<f64>,
+}
+
+impl Clone for Workspace {
+    fn clone(&self) -> Self {
+        Self::default()
+    }
+}
+
+/// Why a step attempt was rejected (it is then retried at half the step).
+struct Reject(String);
+
+/// The viscous-thread simulation. `Clone` is the snapshot: it copies the whole state (thread,
+/// nozzle, time, deposited curve, counters).
+#[derive(Debug, Clone)]
+pub struct Simulation {
+    params: SimParams,
+    nodes: VecDeque<Node>,
+    finalised: Vec<DepositedPoint>,
+    pose: NozzlePose,
+    t: f64,
+    dt_next: f64,
+    nozzle: bool,
+    plate: bool,
+    remesh: bool,
+    vol_emitted: f64,
+    vol_deposited: f64,
+    steps: u64,
+    rejected: u64,
+    active_sum: f64,
+    last_dt: f64,
+    ws: Workspace,
+}
+
+impl Simulation {
+    /// A thread hanging from a nozzle at `initial_pose`, started from the steady-jet profile
+    /// (physics.md §4.1) reaching the plate, with a tiny lateral offset so that it coils.
+    pub fn new(params: SimParams, initial_pose: NozzlePose) -> Result<Self, SimError> {
+        params.validate()?;
+        check_pose(&initial_pose, params.nozzle.radius_m, 0.0).map_err(|reason| {
+            SimError::InvalidParameter {
+                field: "initial_pose".into(),
+                reason,
+            }
+        })?;
+        let a0 = params.nozzle.radius_m;
+        let u0 = params.extrusion_speed_m_s();
+        let l0 = params.emit_edge_m();
+        let q = params.nozzle.flow_rate_m3_s;
+        let nu = params.fluid.viscosity_pa_s / params.fluid.density_kg_m3;
+        let h = initial_pose.z_m;
+        let p = initial_pose.position();
+        let d = initial_pose.direction();
+        let edge_vol = PI * a0 * a0 * l0;
+        let profile = JetProfile::solve(u0, nu, params.gravity_m_s2.max(1e-6), h);
+
+        let mut nodes_top_down: Vec<Node> = Vec::new();
+        // Two nozzle vertices at s = -l0 and 0.
+        for s in [-l0, 0.0] {
+            nodes_top_down.push(Node {
+                x: add(p, scale(d, s)),
+                v: scale(d, u0),
+                kind: VertexKind::Nozzle { s_m: s },
+                vol: edge_vol,
+                spin: 0.0,
+                spin_fixed: true,
+            });
+        }
+        // Free vertices at equal travel times l0/U0 below the exit (Lagrangian, equal volumes).
+        let tau = l0 / u0;
+        let mut s = 0.0;
+        let offset = params.numerics.initial_offset_radii * a0;
+        loop {
+            // Integrate ds/dτ = U(s) over one travel time (RK4, 8 substeps).
+            let sub_n = 8;
+            let dtau = tau / sub_n as f64;
+            for _ in 0..sub_n {
+                let k1 = profile.speed_at(s);
+                let k2 = profile.speed_at(s + 0.5 * dtau * k1);
+                let k3 = profile.speed_at(s + 0.5 * dtau * k2);
+                let k4 = profile.speed_at(s + dtau * k3);
+                s += dtau / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4);
+            }
+            let u = profile.speed_at(s);
+            let radius = (q / (PI * u)).sqrt();
+            let mut z = h - s;
+            let reached = z <= radius;
+            if reached {
+                z = radius;
+            }
+            let frac = 1.0 - z / h;
+            let lateral = offset * frac * frac;
+            nodes_top_down.push(Node {
+                x: [p[0] + lateral, p[1], z],
+                v: [0.0, 0.0, -u],
+                kind: VertexKind::Free,
+                vol: edge_vol,
+                spin: 0.0,
+                spin_fixed: false,
+            });
+            if reached || nodes_top_down.len() > params.numerics.max_vertices {
+                break;
+            }
+        }
+        if nodes_top_down.len() > params.numerics.max_vertices {
+            return Err(SimError::TooManyVertices {
+                t_s: 0.0,
+                count: nodes_top_down.len(),
+            });
+        }
+        let belt = params.substrate_velocity_m_s;
+        let mut nodes: VecDeque<Node> = nodes_top_down.into_iter().rev().collect();
+        // Edges now run from node i to i+1 (bottom to top): move volumes/spin flags up by one.
+        let n = nodes.len();
+        for i in 0..n {
+            nodes[i].vol = if i + 1 < n { edge_vol } else { 0.0 };
+            nodes[i].spin_fixed = i + 2 >= n; // the edge between the two nozzle vertices
+        }
+        nodes[0].kind = VertexKind::Stuck { t_s: 0.0 };
+        nodes[0].v = [belt[0], belt[1], 0.0];
+        let mut sim = Self::assemble_state(params, nodes, initial_pose, true, true);
+        sim.vol_emitted = sim.thread_volume();
+        for _ in 0..12 {
+            if !sim.remesh_pass() {
+                break;
+            }
+        }
+        Ok(sim)
+    }
+
+    /// A custom thread without nozzle (for validation and experiments): positions, radii,
+    /// prescribed vertices and spins. No emission and no remeshing; sticking only with
+    /// `spec.plate`.
+    pub fn from_thread(params: SimParams, spec: &ThreadSpec) -> Result<Self, SimError> {
+        params.validate()?;
+        let n = spec.points_m.len();
+        if n < 2 {
+            return Err(SimError::invalid("points_m", "needs at least 2 points"));
+        }
+        if spec.radii_m.len() != n - 1 {
+            return Err(SimError::invalid("radii_m", "needs one radius per edge"));
+        }
+        if !spec.velocities_m_s.is_empty() && spec.velocities_m_s.len() != n {
+            return Err(SimError::invalid("velocities_m_s", "needs one velocity per point"));
+        }
+        if !spec.spins_rad_s.is_empty() && spec.spins_rad_s.len() != n - 1 {
+            return Err(SimError::invalid("spins_rad_s", "needs one spin per edge"));
+        }
+        let mut nodes = VecDeque::with_capacity(n);
+        for i in 0..n {
+            let x = spec.points_m[i];
+            if !vec3::is_finite(x) {
+                return Err(SimError::invalid("points_m", format!("point {i} is not finite")));
+            }
+            let (vol, spin) = if i + 1 < n {
+                let r = spec.radii_m[i];
+                if !(r.is_finite() && r > 0.0) {
+                    return Err(SimError::invalid("radii_m", format!("radius {i} must be > 0")));
+                }
+                let len = norm(sub(spec.points_m[i + 1], x));
+                if !(len > 0.0) {
+                    return Err(SimError::invalid("points_m", format!("edge {i} has zero length")));
+                }
+                (PI * r * r * len, spec.spins_rad_s.get(i).copied().unwrap_or(0.0))
+            } else {
+                (0.0, 0.0)
+            };
+            nodes.push_back(Node {
+                x,
+                v: spec.velocities_m_s.get(i).copied().unwrap_or([0.0; 3]),
+                kind: if spec.fixed_vertices.contains(&i) {
+                    VertexKind::Fixed
+                } else {
+                    VertexKind::Free
+                },
+                vol,
+                spin,
+                spin_fixed: spec.fixed_spins.contains(&i),
+            });
+        }
+        let mut sim = Self::assemble_state(params, nodes, NozzlePose::at_height(1.0), false, spec.plate);
+        sim.remesh = false;
+        sim.vol_emitted = sim.thread_volume();
+        Ok(sim)
+    }
+
+    fn assemble_state(
+        params: SimParams,
+        nodes: VecDeque<Node>,
+        pose: NozzlePose,
+        nozzle: bool,
+        plate: bool,
+    ) -> Self {
+        let dt0 = params.numerics.dt_s.unwrap_or(params.numerics.dt_max_s.min(1e-3));
+        Self {
+            params,
+            nodes,
+            finalised: Vec::new(),
+            pose,
+            t: 0.0,
+            dt_next: dt0,
+            nozzle,
+            plate,
+            remesh: true,
+            vol_emitted: 0.0,
+            vol_deposited: 0.0,
+            steps: 0,
+            rejected: 0,
+            active_sum: 0.0,
+            last_dt: 0.0,
+            ws: Workspace::default(),
+        }
+    }
+
+    /// The parameters.
+    pub fn params(&self) -> &SimParams {
+        &self.params
+    }
+
+    /// Simulated time in s.
+    pub fn time_s(&self) -> f64 {
+        self.t
+    }
+
+    /// Current nozzle pose.
+    pub fn nozzle(&self) -> NozzlePose {
+        self.pose
+    }
+
+    /// Integrate for `duration_s` holding the nozzle velocity constant (many internal steps,
+    /// automatic or fixed dt, halved and retried on rejection).
+    pub fn advance(&mut self, velocity: NozzleVelocity, duration_s: f64) -> Result<(), SimError> {
+        for (i, v) in velocity.iter().enumerate() {
+            if !v.is_finite() {
+                return Err(SimError::invalid(&format!("velocity[{i}]"), "must be finite"));
+            }
+        }
+        if !(duration_s.is_finite() && duration_s >= 0.0) {
+            return Err(SimError::invalid("duration_s", format!("must be finite and >= 0, got {duration_s}")));
+        }
+        let t_end = self.t + duration_s;
+        let eps = 1e-12 * t_end.abs().max(1.0);
+        while self.t < t_end - eps {
+            let remaining = t_end - self.t;
+            let wanted = self.params.numerics.dt_s.unwrap_or(self.dt_next);
+            let pieces = (remaining / wanted).ceil().max(1.0);
+            let mut dt = remaining / pieces;
+            loop {
+                match self.try_step(&velocity, dt) {
+                    Ok(()) => break,
+                    Err(Reject(cause)) => {
+                        self.rejected += 1;
+                        let next = 0.5 * dt;
+                        if next < self.params.numerics.dt_min_s {
+                            return Err(SimError::NoConvergence {
+                                t_s: self.t,
+                                dt_s: dt,
+                                cause,
+                            });
+                        }
+                        dt = next;
+                        self.dt_next = self.dt_next.min(dt);
+                    }
+                }
+            }
+            if t_end - self.t <= eps {
+                self.t = t_end;
+            }
+            self.after_step()?;
+        }
+        Ok(())
+    }
+
+    /// Take exactly one step of `dt_s` with a still nozzle (custom threads and tests); a
+    /// rejected step is an error here, not retried.
+    pub fn step_dt(&mut self, dt_s: f64) -> Result<(), SimError> {
+        if !(dt_s.is_finite() && dt_s > 0.0) {
+            return Err(SimError::invalid("dt_s", "must be finite and > 0"));
+        }
+        self.try_step(&[0.0; 5], dt_s)
+            .map_err(|Reject(cause)| SimError::NoConvergence { t_s: self.t, dt_s, cause })?;
+        self.after_step()
+    }
+
+    fn after_step(&mut self) -> Result<(), SimError> {
+        if self.nozzle {
+            self.emit();
+        }
+        if self.plate {
+            self.stick();
+            self.remove_deposited();
+        }
+        if self.remesh {
+            self.remesh_pass();
+        }
+        if self.nodes.len() > self.params.numerics.max_vertices {
+            return Err(SimError::TooManyVertices {
+                t_s: self.t,
+                count: self.nodes.len(),
+            });
+        }
+        if self.nozzle {
+            check_pose(&self.pose, self.params.nozzle.radius_m, self.t)
+                .map_err(|reason| SimError::InvalidPose { t_s: self.t, reason })?;
+        }
+        Ok(())
+    }
+
+    /// Edge geometry from positions `ws.pos`.
+    fn compute_geometry(&mut self) {
+        let n = self.nodes.len();
+        self.ws.geo.clear();
+        for e in 0..n - 1 {
+            let d = sub(self.ws.pos[e + 1], self.ws.pos[e]);
+            let len = norm(d).max(1e-12);
+            let t = scale(d, 1.0 / len);
+            let radius = (self.nodes[e].vol / (PI * len)).sqrt();
+            self.ws.geo.push(EdgeGeo { len, t, radius });
+        }
+    }
+
+    /// Assemble and solve one linearised system for the velocities at the end of the step.
+    fn solve_velocities(&mut self, dt: f64) -> Result<(), Reject> {
+        let n = self.nodes.len();
+        let ndof = 4 * n - 1;
+        let mu = self.params.fluid.viscosity_pa_s;
+        let rho = self.params.fluid.density_kg_m3;
+        let gamma = if self.params.surface_tension {
+            self.params.fluid.surface_tension_n_m
+        } else {
+            0.0
+        };
+        let g = [0.0, 0.0, -self.params.gravity_m_s2];
+        self.compute_geometry();
+        let ws = &mut self.ws;
+        ws.band.reset(ndof);
+        ws.rhs.clear();
+        ws.rhs.resize(ndof, 0.0);
+        // Inertia and gravity.
+        for i in 0..n {
+            let v_below = if i > 0 { self.nodes[i - 1].vol } else { 0.0 };
+            let m = rho * 0.5 * (v_below + self.nodes[i].vol);
+            let node = &self.nodes[i];
+            for k in 0..3 {
+                ws.band.add_lower(4 * i + k, 4 * i + k, m);
+                ws.rhs[4 * i + k] += m * (node.v[k] + dt * g[k]);
+            }
+        }
+        // Edges: spin inertia, stretching, surface tension.
+        let mut g7 = [0.0; 7];
+        for e in 0..n - 1 {
+            let geo = ws.geo[e];
+            let a2 = geo.radius * geo.radius;
+            let spin_mass = rho * 0.5 * PI * a2 * a2 * geo.len;
+            ws.band.add_lower(4 * e + 3, 4 * e + 3, spin_mass);
+            ws.rhs[4 * e + 3] += spin_mass * self.nodes[e].spin;
+            let w = dt * 3.0 * mu * PI * a2 / geo.len;
+            g7[..3].copy_from_slice(&scale(geo.t, -1.0));
+            g7[3] = 0.0;
+            g7[4..].copy_from_slice(&geo.t);
+            ws.band.add_rank1(4 * e, &g7, w);
+            if gamma > 0.0 {
+                let tension = PI * gamma * geo.radius;
+                for k in 0..3 {
+                    ws.rhs[4 * e + k] += dt * tension * geo.t[k];
+                    ws.rhs[4 * e + 4 + k] -= dt * tension * geo.t[k];
+                }
+                let wt = dt * dt * tension / geo.len;
+                let (b1, b2) = vec3::perpendicular_basis(geo.t);
+                for b in [b1, b2] {
+                    g7[..3].copy_from_slice(&b);
+                    g7[4..].copy_from_slice(&scale(b, -1.0));
+                    ws.band.add_rank1(4 * e, &g7, wt);
+                }
+            }
+        }
+        // Bending and twisting at interior vertices.
+        let mut g11 = [0.0; 11];
+        for i in 1..n - 1 {
+            let ep = ws.geo[i - 1];
+            let en = ws.geo[i];
+            let l = 0.5 * (ep.len + en.len);
+            let a = 0.5 * (ep.radius + en.radius);
+            let inertia = PI * a.powi(4) / 4.0;
+            let w_bend = dt * 3.0 * mu * inertia / l;
+            let w_twist = dt * mu * 2.0 * inertia / l;
+            let sum = add(ep.t, en.t);
+            let sn = norm(sum);
+            let tbar = if sn > 1e-6 { scale(sum, 1.0 / sn) } else { en.t };
+            let (b1, b2) = vec3::perpendicular_basis(tbar);
+            for (b, w) in [(b1, w_bend), (b2, w_bend), (tbar, w_twist)] {
+                let c_prev = scale(cross(b, ep.t), 1.0 / ep.len);
+                let c_next = scale(cross(b, en.t), 1.0 / en.len);
+                g11[0..3].copy_from_slice(&c_prev);
+                g11[3] = -dot(b, ep.t);
+                g11[4..7].copy_from_slice(&scale(add(c_prev, c_next), -1.0));
+                g11[7] = dot(b, en.t);
+                g11[8..11].copy_from_slice(&c_next);
+                ws.band.add_rank1(4 * (i - 1), &g11, w);
+            }
+        }
+        // Prescribed DOFs: move their columns to the right-hand side, then identity rows.
+        ws.presc.clear();
+        ws.presc.resize(ndof, None);
+        for (i, node) in self.nodes.iter().enumerate() {
+            if !node.is_free() {
+                for k in 0..3 {
+                    ws.presc[4 * i + k] = Some(node.v[k]);
+                }
+            }
+            if i + 1 < n && node.spin_fixed {
+                ws.presc[4 * i + 3] = Some(node.spin);
+            }
+        }
+        for k in 0..ndof {
+            if let Some(u) = ws.presc[k] {
+                let lo = k.saturating_sub(crate::band::HALF_BANDWIDTH);
+                let hi = (k + crate::band::HALF_BANDWIDTH).min(ndof - 1);
+                for j in lo..=hi {
+                    if j != k && ws.presc[j].is_none() {
+                        ws.rhs[j] -= ws.band.get(j, k) * u;
+                    }
+                }
+            }
+        }
+        for k in 0..ndof {
+            if let Some(u) = ws.presc[k] {
+                ws.band.set_identity_row(k);
+                ws.rhs[k] = u;
+            }
+        }
+        if let Err(row) = ws.band.factor() {
+            return Err(Reject(format!("non-positive pivot at DOF {row}")));
+        }
+        ws.sol.clear();
+        ws.sol.extend_from_slice(&ws.rhs);
+        ws.band.solve_in_place(&mut ws.sol);
+        if ws.sol.iter().any(|v| !v.is_finite()) {
+            return Err(Reject("non-finite velocities".into()));
+        }
+        Ok(())
+    }
+
+    /// One step attempt; on success the state is advanced by dt.
+    fn try_step(&mut self, vel: &NozzleVelocity, dt: f64) -> Result<(), Reject> {
+        let n = self.nodes.len();
+        let u0 = self.params.extrusion_speed_m_s();
+        let new_pose = self.pose.moved(vel, dt);
+        let p_new = new_pose.position();
+        let d_new = new_pose.direction();
+        let belt = self.params.substrate_velocity_m_s;
+        // Prescribed velocities for this step.
+        for node in self.nodes.iter_mut() {
+            match node.kind {
+                VertexKind::Nozzle { s_m } => {
+                    let target = add(p_new, scale(d_new, s_m + u0 * dt));
+                    node.v = scale(sub(target, node.x), 1.0 / dt);
+                }
+                VertexKind::Stuck { .. } => node.v = [belt[0], belt[1], 0.0],
+                VertexKind::Free | VertexKind::Fixed => {}
+            }
+        }
+        self.ws.pos.clear();
+        self.ws.pos.extend(self.nodes.iter().map(|nd| nd.x));
+        let iterations = self.params.numerics.iterations;
+        for it in 0..iterations {
+            self.solve_velocities(dt)?;
+            if it + 1 < iterations {
+                for i in 0..n {
+                    let v = [self.ws.sol[4 * i], self.ws.sol[4 * i + 1], self.ws.sol[4 * i + 2]];
+                    self.ws.pos[i] = add(self.nodes[i].x, scale(v, dt));
+                }
+            }
+        }
+        // Deformation check with the new velocities (edges with a free end).
+        let mut max_rate: f64 = 0.0;
+        for e in 0..n - 1 {
+            if !(self.nodes[e].is_free() || self.nodes[e + 1].is_free()) {
+                continue;
+            }
+            let dv = [
+                self.ws.sol[4 * e + 4] - self.ws.sol[4 * e],
+                self.ws.sol[4 * e + 5] - self.ws.sol[4 * e + 1],
+                self.ws.sol[4 * e + 6] - self.ws.sol[4 * e + 2],
+            ];
+            let len = norm(sub(self.nodes[e + 1].x, self.nodes[e].x)).max(1e-12);
+            max_rate = max_rate.max(norm(dv) / len);
+        }
+        let limit = 10.0 * self.params.numerics.deformation_per_step;
+        if max_rate * dt > limit {
+            return Err(Reject(format!(
+                "an edge deforms by {:.3} of its length in one step (limit {limit})",
+                max_rate * dt
+            )));
+        }
+        // Accept.
+        for (i, node) in self.nodes.iter_mut().enumerate() {
+            let v = [self.ws.sol[4 * i], self.ws.sol[4 * i + 1], self.ws.sol[4 * i + 2]];
+            match node.kind {
+                VertexKind::Nozzle { s_m } => {
+                    let s = s_m + u0 * dt;
+                    node.x = add(p_new, scale(d_new, s));
+                    node.kind = VertexKind::Nozzle { s_m: s };
+                }
+                _ => {
+                    node.v = v;
+                    node.x = add(node.x, scale(v, dt));
+                }
+            }
+            if i + 1 < n {
+                node.spin = self.ws.sol[4 * i + 3];
+            }
+        }
+        self.pose = new_pose;
+        self.t += dt;
+        self.steps += 1;
+        self.active_sum += n as f64;
+        self.last_dt = dt;
+        let auto = if max_rate > 0.0 {
+            self.params.numerics.deformation_per_step / max_rate
+        } else {
+            f64::INFINITY
+        };
+        self.dt_next = auto.min(self.params.numerics.dt_max_s).min(2.0 * dt).max(self.params.numerics.dt_min_s);
+        Ok(())
+    }
+
+    /// Release the lower nozzle vertex once it is half an emitted edge past the exit and add a
+    /// new one at the top.
+    fn emit(&mut self) {
+        let l0 = self.params.emit_edge_m();
+        let a0 = self.params.nozzle.radius_m;
+        let n = self.nodes.len();
+        if n < 2 {
+            return;
+        }
+        let VertexKind::Nozzle { s_m: s_low } = self.nodes[n - 2].kind else {
+            return;
+        };
+        if s_low < 0.5 * l0 {
+            return;
+        }
+        self.nodes[n - 2].kind = VertexKind::Free;
+        self.nodes[n - 2].spin_fixed = false;
+        let VertexKind::Nozzle { s_m: s_top } = self.nodes[n - 1].kind else {
+            return;
+        };
+        let s_new = s_top - l0;
+        let d = self.pose.direction();
+        let vol = PI * a0 * a0 * l0;
+        let top_v = self.nodes[n - 1].v;
+        self.nodes[n - 1].vol = vol;
+        self.nodes[n - 1].spin = 0.0;
+        self.nodes[n - 1].spin_fixed = true;
+        self.nodes.push_back(Node {
+            x: add(self.pose.position(), scale(d, s_new)),
+            v: top_v,
+            kind: VertexKind::Nozzle { s_m: s_new },
+            vol: 0.0,
+            spin: 0.0,
+            spin_fixed: false,
+        });
+        self.vol_emitted += vol;
+    }
+
+    fn vertex_radius(&self, i: usize) -> f64 {
+        let n = self.nodes.len();
+        let edge_radius = |e: usize| {
+            let len = norm(sub(self.nodes[e + 1].x, self.nodes[e].x)).max(1e-12);
+            (self.nodes[e].vol / (PI * len)).sqrt()
+        };
+        match (i > 0, i + 1 < n) {
+            (true, true) => 0.5 * (edge_radius(i - 1) + edge_radius(i)),
+            (true, false) => edge_radius(i - 1),
+            (false, true) => edge_radius(i),
+            (false, false) => 0.0,
+        }
+    }
+
+    /// Any free vertex whose height reaches its radius sticks (physics.md §4.2: sticking only
+    /// the lowest one lets the thread pile up unstuck).
+    fn stick(&mut self) {
+        let belt = self.params.substrate_velocity_m_s;
+        let n = self.nodes.len();
+        for i in 0..n {
+            if !self.nodes[i].is_free() {
+                continue;
+            }
+            let a = self.vertex_radius(i);
+            if self.nodes[i].x[2] <= a {
+                let node = &mut self.nodes[i];
+                node.x[2] = a;
+                node.v = [belt[0], belt[1], 0.0];
+                node.kind = VertexKind::Stuck { t_s: self.t };
+            }
+        }
+        for i in 0..n.saturating_sub(1) {
+            if self.nodes[i].is_stuck() && self.nodes[i + 1].is_stuck() && !self.nodes[i].spin_fixed {
+                self.nodes[i].spin_fixed = true;
+                self.nodes[i].spin = 0.0;
+            }
+        }
+    }
+
+    /// Stuck vertices below the last K leave the solve and join the deposited curve.
+    fn remove_deposited(&mut self) {
+        let keep = self.params.numerics.stuck_kept;
+        let prefix = self.nodes.iter().take_while(|nd| nd.is_stuck()).count();
+        if prefix <= keep {
+            return;
+        }
+        for _ in 0..(prefix - keep) {
+            let point = self.deposited_point(0);
+            let node = self.nodes.pop_front().expect("prefix is non-empty");
+            self.vol_deposited += node.vol;
+            self.finalised.push(point);
+        }
+    }
+
+    /// Deposited point for stuck node i, in the plate frame.
+    fn deposited_point(&self, i: usize) -> DepositedPoint {
+        let node = &self.nodes[i];
+        let belt = self.params.substrate_velocity_m_s;
+        let t_s = match node.kind {
+            VertexKind::Stuck { t_s } => t_s,
+            _ => self.t,
+        };
+        let radius_m = if i + 1 < self.nodes.len() && self.nodes[i + 1].is_stuck() {
+            let len = norm(sub(self.nodes[i + 1].x, node.x)).max(1e-12);
+            (node.vol / (PI * len)).sqrt()
+        } else {
+            self.vertex_radius(i)
+        };
+        DepositedPoint {
+            x_m: node.x[0] - belt[0] * self.t,
+            y_m: node.x[1] - belt[1] * self.t,
+            t_s,
+            radius_m,
+        }
+    }
+
+    /// Longest allowed edge at height z for an edge of radius a.
+    fn max_edge_at(&self, z: f64, a: f64) -> f64 {
+        let far = self.params.max_edge_m();
+        let near = (self.params.numerics.near_edge_radii * a).max(self.params.min_edge_m()).min(far);
+        let zr = self
+            .params
+            .numerics
+            .refine_height_m
+            .unwrap_or((0.3 * self.pose.z_m).max(5e-3));
+        if z <= zr {
+            near
+        } else if z >= 2.0 * zr {
+            far
+        } else {
+            let f = (z - zr) / zr;
+            near + (far - near) * f
+        }
+    }
+
+    /// Split long free edges and merge short ones; returns whether anything changed.
+    fn remesh_pass(&mut self) -> bool {
+        let mut changed = false;
+        let min_edge = self.params.min_edge_m();
+        // Split.
+        let mut e = 0;
+        while e + 1 < self.nodes.len() {
+            let (lo, hi) = (self.nodes[e], self.nodes[e + 1]);
+            let has_free = lo.is_free() || hi.is_free();
+            if has_free {
+                let len = norm(sub(hi.x, lo.x));
+                let radius = (lo.vol / (PI * len.max(1e-12))).sqrt();
+                let zmid = 0.5 * (lo.x[2] + hi.x[2]);
+                if len > self.max_edge_at(zmid, radius) && len > 2.0 * min_edge {
+                    let half = 0.5 * lo.vol;
+                    self.nodes[e].vol = half;
+                    let mid = Node {
+                        x: scale(add(lo.x, hi.x), 0.5),
+                        v: scale(add(lo.v, hi.v), 0.5),
+                        kind: VertexKind::Free,
+                        vol: half,
+                        spin: lo.spin,
+                        spin_fixed: false,
+                    };
+                    self.nodes[e].spin_fixed = false;
+                    self.nodes.insert(e + 1, mid);
+                    changed = true;
+                    e += 2;
+                    continue;
+                }
+            }
+            e += 1;
+        }
+        // Merge: remove free vertex i when both its edges together are short.
+        let mut i = 1;
+        while i + 1 < self.nodes.len() {
+            let (lo, mid, hi) = (self.nodes[i - 1], self.nodes[i], self.nodes[i + 1]);
+            if mid.is_free() && (lo.is_free() || hi.is_free()) {
+                let l1 = norm(sub(mid.x, lo.x));
+                let l2 = norm(sub(hi.x, mid.x));
+                let vol = lo.vol + mid.vol;
+                let len = l1 + l2;
+                let radius = (vol / (PI * len.max(1e-12))).sqrt();
+                if len < 0.4 * self.max_edge_at(mid.x[2], radius) {
+                    let spin = (lo.spin * lo.vol + mid.spin * mid.vol) / vol;
+                    self.nodes[i - 1].vol = vol;
+                    self.nodes[i - 1].spin = spin;
+                    self.nodes.remove(i);
+                    changed = true;
+                    continue;
+                }
+            }
+            i += 1;
+        }
+        changed
+    }
+
+    fn thread_volume(&self) -> f64 {
+        self.nodes.iter().map(|nd| nd.vol).sum()
+    }
+
+    /// Every point laid so far, in deposition order (finalised ones, then the stuck vertices
+    /// still in the solve), in the plate's frame. Once stuck a point never changes.
+    pub fn deposited(&self) -> Vec<DepositedPoint> {
+        let mut out = self.finalised.clone();
+        self.push_pending(&mut out);
+        out
+    }
+
+    /// The deposited points from index `from` on (cheap incremental reads for a consumer that
+    /// already holds the first `from`).
+    pub fn deposited_from(&self, from: usize) -> Vec<DepositedPoint> {
+        let mut out = Vec::new();
+        if from < self.finalised.len() {
+            out.extend_from_slice(&self.finalised[from..]);
+            self.push_pending(&mut out);
+        } else {
+            let mut pending = Vec::new();
+            self.push_pending(&mut pending);
+            let skip = from - self.finalised.len();
+            out.extend(pending.into_iter().skip(skip));
+        }
+        out
+    }
+
+    fn push_pending(&self, out: &mut Vec<DepositedPoint>) {
+        for i in 0..self.nodes.len() {
+            if self.nodes[i].is_stuck() {
+                out.push(self.deposited_point(i));
+            }
+        }
+    }
+
+    /// Number of deposited points.
+    pub fn deposited_len(&self) -> usize {
+        self.finalised.len() + self.nodes.iter().filter(|nd| nd.is_stuck()).count()
+    }
+
+    /// Where the thread touches the plate now: the most recently stuck vertex (lab frame).
+    pub fn contact(&self) -> Option<ContactPoint> {
+        let mut best: Option<(f64, usize)> = None;
+        for (i, nd) in self.nodes.iter().enumerate() {
+            if let VertexKind::Stuck { t_s } = nd.kind
+                && best.is_none_or(|(tb, ib)| t_s > tb || (t_s == tb && i > ib))
+            {
+                best = Some((t_s, i));
+            }
+        }
+        best.map(|(_, i)| ContactPoint {
+            x_m: self.nodes[i].x[0],
+            y_m: self.nodes[i].x[1],
+            radius_m: self.vertex_radius(i),
+        })
+    }
+
+    /// Counters and the volume balance.
+    pub fn stats(&self) -> SimStats {
+        let thread = self.thread_volume();
+        SimStats {
+            steps: self.steps,
+            rejected_steps: self.rejected,
+            mean_active_nodes: if self.steps > 0 {
+                self.active_sum / self.steps as f64
+            } else {
+                self.nodes.len() as f64
+            },
+            active_nodes: self.nodes.len(),
+            last_dt_s: self.last_dt,
+            emitted_volume_m3: self.vol_emitted,
+            thread_volume_m3: thread,
+            deposited_volume_m3: self.vol_deposited,
+            volume_error_rel: ((thread + self.vol_deposited - self.vol_emitted) / self.vol_emitted).abs(),
+        }
+    }
+
+    /// The vertices in the solve, from the plate end up to the nozzle.
+    pub fn vertices(&self) -> Vec<VertexState> {
+        (0..self.nodes.len())
+            .map(|i| VertexState {
+                x_m: self.nodes[i].x,
+                v_m_s: self.nodes[i].v,
+                radius_m: self.vertex_radius(i),
+                kind: self.nodes[i].kind,
+            })
+            .collect()
+    }
+
+    /// Spins of the edges in rad/s (edge e joins vertex e and e+1).
+    pub fn edge_spins(&self) -> Vec<f64> {
+        let n = self.nodes.len();
+        self.nodes.iter().take(n - 1).map(|nd| nd.spin).collect()
+    }
+
+    /// Generalised viscous force −D(x)·q̇ at the current state, interleaved per vertex as
+    /// [fx, fy, fz, torque about edge tangent, …] (4n − 1 values; N and N·m).
+    pub fn viscous_forces(&self) -> Vec<f64> {
+        let mut probe = self.clone();
+        probe.params.fluid.density_kg_m3 = 0.0;
+        probe.params.surface_tension = false;
+        probe.ws.pos.extend(probe.nodes.iter().map(|nd| nd.x));
+        let n = probe.nodes.len();
+        for nd in probe.nodes.iter_mut() {
+            nd.kind = VertexKind::Free;
+            nd.spin_fixed = false;
+        }
+        // Assemble D with dt = 1 and no mass; the factorisation result is irrelevant.
+        let _ = probe.solve_velocities(1.0);
+        let mut q = vec![0.0; 4 * n - 1];
+        for (i, nd) in self.nodes.iter().enumerate() {
+            q[4 * i..4 * i + 3].copy_from_slice(&nd.v);
+            if i + 1 < n {
+                q[4 * i + 3] = nd.spin;
+            }
+        }
+        // solve_velocities factored the matrix in place; rebuild D unfactored.
+        probe.ws.band.reset(4 * n - 1);
+        probe.assemble_viscous_only();
+        let mut f = vec![0.0; 4 * n - 1];
+        probe.ws.band.mul(&q, &mut f);
+        f.iter_mut().for_each(|v| *v = -*v);
+        f
+    }
+
+    /// D(x) alone (dt = 1) into ws.band, geometry from ws.pos.
+    fn assemble_viscous_only(&mut self) {
+        let n = self.nodes.len();
+        let mu = self.params.fluid.viscosity_pa_s;
+        self.compute_geometry();
+        let ws = &mut self.ws;
+        let mut g7 = [0.0; 7];
+        for e in 0..n - 1 {
+            let geo = ws.geo[e];
+            let w = 3.0 * mu * PI * geo.radius * geo.radius / geo.len;
+            g7[..3].copy_from_slice(&scale(geo.t, -1.0));
+            g7[3] = 0.0;
+            g7[4..].copy_from_slice(&geo.t);
+            ws.band.add_rank1(4 * e, &g7, w);
+        }
+        let mut g11 = [0.0; 11];
+        for i in 1..n - 1 {
+            let ep = ws.geo[i - 1];
+            let en = ws.geo[i];
+            let l = 0.5 * (ep.len + en.len);
+            let a = 0.5 * (ep.radius + en.radius);
+            let inertia = PI * a.powi(4) / 4.0;
+            let sum = add(ep.t, en.t);
+            let sn = norm(sum);
+            let tbar = if sn > 1e-6 { scale(sum, 1.0 / sn) } else { en.t };
+            let (b1, b2) = vec3::perpendicular_basis(tbar);
+            for (b, w) in [
+                (b1, 3.0 * mu * inertia / l),
+                (b2, 3.0 * mu * inertia / l),
+                (tbar, 2.0 * mu * inertia / l),
+            ] {
+                let c_prev = scale(cross(b, ep.t), 1.0 / ep.len);
+                let c_next = scale(cross(b, en.t), 1.0 / en.len);
+                g11[0..3].copy_from_slice(&c_prev);
+                g11[3] = -dot(b, ep.t);
+                g11[4..7].copy_from_slice(&scale(add(c_prev, c_next), -1.0));
+                g11[7] = dot(b, en.t);
+                g11[8..11].copy_from_slice(&c_next);
+                ws.band.add_rank1(4 * (i - 1), &g11, w);
+            }
+        }
+    }
+}
+
+/// Allowed nozzle poses: above the plate by more than two nozzle radii, tilt below 80°.
+fn check_pose(pose: &NozzlePose, a0: f64, _t: f64) -> Result<(), String> {
+    let vals = [pose.x_m, pose.y_m, pose.z_m, pose.phi_rad, pose.theta_rad];
+    if vals.iter().any(|v| !v.is_finite()) {
+        return Err("non-finite pose".into());
+    }
+    if pose.z_m <= 2.0 * a0 {
+        return Err(format!("z_m = {} must be above 2 nozzle radii ({} m)", pose.z_m, 2.0 * a0));
+    }
+    if pose.theta_rad.abs() >= 80f64.to_radians() {
+        return Err(format!("|theta_rad| = {} must be below 80°", pose.theta_rad.abs()));
+    }
+    Ok(())
+}
