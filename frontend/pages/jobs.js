@@ -72,14 +72,23 @@ function updateRow(tr, job) {
 }
 
 export async function renderJobs(main, params) {
-  const state = STATES.includes(params.state) ? params.state : 'all';
+  let state = STATES.includes(params.state) ? params.state : 'all';
   document.title = 'Jobs — ropetrick';
   const filter = h('fieldset', { class: 'state-filter' },
     h('legend', {}, 'Show'),
     STATES.map((s) => {
       const id = `filter-${s}`;
       const input = h('input', { type: 'radio', name: 'state', id, value: s, checked: s === state });
-      input.addEventListener('change', () => { location.hash = s === 'all' ? '#/jobs' : `#/jobs?state=${s}`; });
+      // Filter in place (no route change), so that focus stays in the group for arrow keys.
+      input.addEventListener('change', () => {
+        state = s;
+        history.replaceState(null, '', s === 'all' ? '#/jobs' : `#/jobs?state=${s}`);
+        older = [];
+        nextCursor = null;
+        draw();
+        clearTimeout(timer);
+        refresh();
+      });
       return h('span', { class: 'chip' }, input, h('label', { for: id }, s));
     }));
   const tbody = h('tbody');
@@ -126,15 +135,19 @@ export async function renderJobs(main, params) {
     more.hidden = !nextCursor;
   };
 
+  // Each refresh has a number; an answer that a newer refresh (a filter change) overtook is dropped.
+  let generation = 0;
   const refresh = async () => {
+    const mine = ++generation;
     try {
       const page = await listJobs({ state: state === 'all' ? undefined : state, signal: controller.signal });
+      if (mine !== generation) return;
       firstPage = page.items;
       if (older.length === 0) nextCursor = page.next;
       draw();
       status.textContent = `Updated ${new Date().toLocaleTimeString()} · refreshes every ${REFRESH_MS / 1000} s`;
     } catch (e) {
-      if (e.name === 'AbortError') return;
+      if (e.name === 'AbortError' || mine !== generation) return;
       status.textContent = `Could not load jobs: ${e instanceof ApiError ? e.message : e}`;
     }
     if (!stopped) timer = setTimeout(refresh, REFRESH_MS);

@@ -153,10 +153,11 @@ export async function renderNewJob(main) {
 
   const submit = h('button', { type: 'submit', class: 'primary', id: 'submit-job' }, 'Start job');
   const submitStatus = h('span', { class: 'muted', 'aria-live': 'polite' });
-  form.append(formError, targetSection, ...settingSections, h('div', { class: 'actions' }, submit, submitStatus));
+  // The preview follows the target in the document (so it sits under it at phone width); on a
+  // wide screen the grid puts it in its own column beside the settings.
+  form.append(formError, targetSection, preview, ...settingSections, h('div', { class: 'actions' }, submit, submitStatus));
 
-  main.append(h('div', { class: 'page-head' }, h('h1', {}, 'New job')),
-    h('div', { class: 'new-layout' }, form, preview));
+  main.append(h('div', { class: 'page-head' }, h('h1', {}, 'New job')), form);
 
   // --- behaviour ----------------------------------------------------------------------------
   let file = null;

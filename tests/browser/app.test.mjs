@@ -1,0 +1,353 @@
+// Browser tests of the ropetrick app against the real `ropetrick serve` (started by run.sh, which
+// passes BASE_URL): Debian's Chromium driven by playwright-core, node's own test runner.
+//
+// What they check: a malformed SVG is refused at the file field with the API's message and
+// queues nothing; an SVG uploaded through the page trains to succeeded with the reward curve and
+// the overlay drawn, and its G-code downloads and parses; Cancel works from the page; no page
+// logs a console error; every page is photographed at desktop and phone width.
+
+import { test, before, after } from 'node:test';
+import assert from 'node:assert/strict';
+import fs from 'node:fs';
+import path from 'node:path';
+import { chromium } from 'playwright-core';
+import { parseGcode, checkGcode, bedFromComments } from './gcode-check.mjs';
+
+const BASE_URL = process.env.BASE_URL;
+const SHOTS = process.env.BROWSER_SHOTS_DIR ?? path.resolve('target-browser-shots');
+const CHROMIUM = process.env.CHROMIUM ?? '/usr/bin/chromium';
+const DESKTOP = { width: 1280, height: 800 };
+const PHONE = { width: 390, height: 844 };
+// Training a tiny job on 2 cores: the stabilisation, 2 episodes, the evaluation and baselines.
+const JOB_TIMEOUT_MS = 180_000;
+
+if (!BASE_URL) throw new Error('BASE_URL is not set: run tests/browser/run.sh');
+
+// A 12 mm stroke with a kink: small, so that its episodes are short.
+const GOOD_SVG = `<?xml version="1.0"?>
+<svg xmlns="http://www.w3.org/2000/svg" width="14mm" height="6mm" viewBox="0 0 14 6">
+  <path d="M 1 3 L 7 4 L 13 3" fill="none" stroke="black"/>
+</svg>`;
+const BAD_SVG = '<svg xmlns="http://www.w3.org/2000/svg" width="10mm"><path d="M 0 0 L 5 5"';
+
+let browser;
+fs.mkdirSync(SHOTS, { recursive: true });
+
+before(async () => {
+  browser = await chromium.launch({
+    executablePath: CHROMIUM,
+    args: ['--headless', '--no-sandbox', '--disable-gpu', '--disable-background-networking',
+      '--disable-component-update', '--disable-sync', '--no-first-run'],
+  });
+});
+
+after(async () => {
+  await browser?.close();
+});
+
+/**
+ * A page that records console errors and uncaught exceptions. `allowFailedLoad(pred)` accepts
+ * Chromium's "Failed to load resource" message for responses the test provoked on purpose
+ * (pred gets the response); any other error fails the test in `assertClean`.
+ */
+async function openPage(viewport = DESKTOP) {
+  const context = await browser.newContext({ viewport, acceptDownloads: true });
+  const page = await context.newPage();
+  const errors = [];
+  const provoked = [];
+  const foreign = [];
+  page.on('request', (r) => {
+    const u = new URL(r.url());
+    if (!['data:', 'blob:'].includes(u.protocol) && u.origin !== new URL(BASE_URL).origin) foreign.push(r.url());
+  });
+  let allow = () => false;
+  page.on('response', (r) => {
+    if (r.status() >= 400 && allow(r)) provoked.push(r.url());
+  });
+  page.on('console', (msg) => {
+    if (msg.type() !== 'error') return;
+    const url = msg.location()?.url ?? '';
+    if (/^Failed to load resource/.test(msg.text()) && provoked.includes(url)) return;
+    errors.push(`console error: ${msg.text()} (${url})`);
+  });
+  page.on('pageerror', (e) => errors.push(`uncaught: ${e.stack ?? e}`));
+  return {
+    page,
+    errors,
+    allowFailedLoad(pred) { allow = pred; },
+    assertClean() {
+      assert.deepEqual(errors, [], 'the page logged errors');
+      assert.deepEqual(foreign, [], 'the page fetched from somewhere other than the ropetrick server');
+    },
+    close: () => context.close(),
+  };
+}
+
+async function shot(page, name) {
+  await page.screenshot({ path: path.join(SHOTS, `${name}.png`), fullPage: true });
+}
+
+async function api(pathname, init) {
+  const r = await fetch(new URL(pathname, BASE_URL), init);
+  const body = (r.headers.get('content-type') ?? '').includes('json') ? await r.json() : await r.text();
+  return { status: r.status, body, headers: r.headers };
+}
+
+/** Every job the API lists, following the cursor. */
+async function allJobs() {
+  const jobs = [];
+  let after = null;
+  for (let i = 0; i < 100; i++) {
+    const q = new URLSearchParams({ limit: '100' });
+    if (after) q.set('after', after);
+    const { status, body } = await api(`api/jobs?${q}`);
+    assert.equal(status, 200);
+    const items = Array.isArray(body) ? body : body.items;
+    jobs.push(...items);
+    let next = Array.isArray(body) ? null : body.next;
+    if (!next) break;
+    after = next.includes('after=') ? new URL(next, BASE_URL).searchParams.get('after') : next;
+  }
+  return jobs;
+}
+
+async function waitForState(page, states, timeout) {
+  await page.waitForFunction((s) => {
+    const b = document.querySelector('h1 .badge');
+    return b && s.includes(b.dataset.state);
+  }, states, { timeout, polling: 250 });
+  return page.$eval('h1 .badge', (b) => b.dataset.state);
+}
+
+test('the G-code checker itself: finds a missing G21, a G1 without Y and a move off the bed', () => {
+  const good = checkGcode(parseGcode('G21 ; mm\nG90\nG0 X1 Y1\nG1 X2.5 Y3 F600\nG1 X10 Y10'), { defaultBedMm: [20, 20] });
+  assert.deepEqual(good.problems, []);
+  assert.equal(good.moves, 2);
+  const bad = checkGcode(parseGcode('G90\nG1 X2\nG1 X30 Y1'), { defaultBedMm: [20, 20] });
+  assert.equal(bad.problems.length, 3, bad.problems.join('; '));
+  assert.deepEqual(bedFromComments(parseGcode('; bed: 220 x 230 mm\nG21')), [220, 230]);
+});
+
+test('every page loads without console errors or foreign requests, at desktop and phone width', async () => {
+  for (const [label, viewport] of [['desktop', DESKTOP], ['phone', PHONE]]) {
+    const p = await openPage(viewport);
+    await p.page.goto(BASE_URL);
+    await p.page.waitForSelector('h1');
+    assert.equal(await p.page.textContent('h1'), 'Jobs');
+    await p.page.goto(`${BASE_URL}#/new`);
+    await p.page.waitForSelector('#preset option[value]', { state: 'attached' });
+    // Every control of the form has a label (or an accessible name).
+    const unlabelled = await p.page.$$eval('form input:not([type=hidden]), form select', (els) => els
+      .filter((el) => !(el.labels?.length || el.getAttribute('aria-label') || el.getAttribute('aria-labelledby')))
+      .map((el) => el.id || el.name));
+    assert.deepEqual(unlabelled, [], 'controls without a label');
+    // A preset shows its preview at physical scale, with its size in mm.
+    await p.page.check('#source-preset');
+    await p.page.waitForSelector('.preview-box svg.pattern');
+    const widthAttr = await p.page.$eval('.preview-box svg.pattern', (s) => s.getAttribute('width'));
+    assert.match(widthAttr, /mm$/, 'the preview is sized in mm');
+    assert.match(await p.page.textContent('[data-testid=preview-size]'), /^\d+(\.\d)? × \d+(\.\d)? mm$/);
+    await shot(p.page, `${label}-new-job-preset`);
+    await p.page.goto(`${BASE_URL}#/nowhere`);
+    await p.page.waitForSelector('h1');
+    assert.equal(await p.page.textContent('h1'), 'Not found');
+    p.assertClean();
+    await p.close();
+  }
+});
+
+test('keyboard: the main navigation and the state filter work without a mouse', async () => {
+  const p = await openPage(DESKTOP);
+  await p.page.goto(BASE_URL);
+  await p.page.waitForSelector('h1');
+  // Tab past the skip link and the brand to "New job", press Enter.
+  await p.page.keyboard.press('Tab');
+  assert.equal(await p.page.evaluate(() => document.activeElement.textContent.trim()), 'Skip to content');
+  let guard = 0;
+  while (guard++ < 10 && (await p.page.evaluate(() => document.activeElement.textContent.trim())) !== 'New job') {
+    await p.page.keyboard.press('Tab');
+  }
+  await p.page.keyboard.press('Enter');
+  await p.page.waitForFunction(() => location.hash === '#/new');
+  await p.page.waitForSelector('#target-file');
+  // The file chooser is reachable by Tab (the native input, drawn by its label).
+  await p.page.focus('#source-file');
+  await p.page.keyboard.press('Tab');
+  assert.equal(await p.page.evaluate(() => document.activeElement.id), 'target-file');
+  // State filter: arrow keys move the selection, the list follows, focus stays in the group.
+  await p.page.goto(BASE_URL);
+  await p.page.waitForSelector('#filter-all');
+  await p.page.focus('#filter-all');
+  await p.page.keyboard.press('ArrowRight');
+  await p.page.waitForFunction(() => location.hash === '#/jobs?state=queued');
+  assert.equal(await p.page.evaluate(() => document.activeElement.id), 'filter-queued');
+  await p.page.keyboard.press('ArrowRight');
+  await p.page.waitForFunction(() => location.hash === '#/jobs?state=running');
+  assert.equal(await p.page.evaluate(() => document.activeElement.id), 'filter-running');
+  p.assertClean();
+  await p.close();
+});
+
+test('a malformed SVG shows the API\'s message at the file field and queues nothing', async () => {
+  const before = (await allJobs()).length;
+  for (const [label, viewport] of [['desktop', DESKTOP], ['phone', PHONE]]) {
+    const p = await openPage(viewport);
+    // The preview and the submission of the bad file answer 4xx on purpose.
+    p.allowFailedLoad((r) => /api\/(targets\/preview|jobs)$/.test(new URL(r.url()).pathname));
+    await p.page.goto(`${BASE_URL}#/new`);
+    await p.page.waitForSelector('#target-file');
+    await p.page.setInputFiles('#target-file', { name: 'broken.svg', mimeType: 'image/svg+xml', buffer: Buffer.from(BAD_SVG) });
+    await p.page.waitForSelector('[data-error-for="target"]:not([hidden])');
+    const [resp] = await Promise.all([
+      p.page.waitForResponse((r) => r.url().endsWith('/api/jobs') && r.request().method() === 'POST'),
+      p.page.click('#submit-job'),
+    ]);
+    assert.ok(resp.status() >= 400 && resp.status() < 500, `expected a 4xx, got ${resp.status()}`);
+    assert.match(resp.headers()['content-type'] ?? '', /application\/problem\+json/);
+    const problem = await resp.json();
+    const reasons = (problem.errors ?? []).map((e) => e.reason).filter(Boolean);
+    const expected = reasons.length ? reasons : [problem.detail];
+    await p.page.waitForFunction(() => document.querySelector('[data-error-for="target"]')?.textContent.length > 0);
+    const shown = await p.page.textContent('[data-error-for="target"]');
+    for (const reason of expected) assert.ok(shown.includes(reason), `"${shown}" does not include the API's "${reason}"`);
+    assert.equal(await p.page.getAttribute('#target-file', 'aria-invalid'), 'true');
+    await shot(p.page, `${label}-new-job-malformed-svg`);
+    p.assertClean();
+    await p.close();
+  }
+  assert.equal((await allJobs()).length, before, 'a refused upload queued a job');
+});
+
+let succeededJobId = null;
+
+test('an SVG uploaded through the page trains to succeeded; curve, overlay and G-code', { timeout: JOB_TIMEOUT_MS + 60_000 }, async () => {
+  const p = await openPage(DESKTOP);
+  await p.page.goto(`${BASE_URL}#/new`);
+  await p.page.waitForSelector('#target-file');
+  await p.page.setInputFiles('#target-file', { name: 'kink.svg', mimeType: 'image/svg+xml', buffer: Buffer.from(GOOD_SVG) });
+  await p.page.waitForSelector('.preview-box svg.pattern');
+  assert.match(await p.page.textContent('[data-testid=preview-size]'), /^12\.0 × 1\.0 mm$/);
+  await shot(p.page, 'desktop-new-job-svg');
+  // A small budget: two episodes.
+  await p.page.fill('#f-training-episodes', '2');
+  await p.page.click('#submit-job');
+  await p.page.waitForFunction(() => /^#\/jobs\/[^/]+$/.test(location.hash));
+  const id = decodeURIComponent((await p.page.evaluate(() => location.hash)).split('/')[2]);
+  const { body: job } = await api(`api/jobs/${encodeURIComponent(id)}`);
+  assert.equal(job.spec.training.episodes, 2, 'the form sent the budget typed in');
+  assert.ok(job.spec.target.svg?.includes('<svg'), 'the uploaded SVG became the target');
+  await shot(p.page, 'desktop-job-started');
+
+  const state = await waitForState(p.page, ['succeeded', 'failed', 'cancelled'], JOB_TIMEOUT_MS);
+  if (state !== 'succeeded') {
+    const err = await p.page.textContent('.form-error');
+    assert.fail(`job ${id} ended ${state}: ${err}`);
+  }
+  succeededJobId = id;
+
+  // Reward curve: uPlot drew a canvas with at least one episode in it.
+  await p.page.waitForSelector('#reward-chart canvas');
+  const episodesPlotted = await p.page.$$eval('#reward-chart .u-over', (els) => els.length);
+  assert.equal(episodesPlotted, 1);
+  const inked = await p.page.$eval('#reward-chart canvas', (c) => {
+    const d = c.getContext('2d').getImageData(0, 0, c.width, c.height).data;
+    let n = 0;
+    for (let i = 3; i < d.length; i += 4) if (d[i] > 0) n++;
+    return n;
+  });
+  assert.ok(inked > 200, `the reward chart is blank (${inked} inked pixels)`);
+  assert.equal(await p.page.$eval('#job-progress', (e) => e.value === e.max), true, 'progress is full');
+
+  // Overlay: target, deposited thread and nozzle path, each switchable.
+  await p.page.waitForSelector('#overlay svg [data-layer="deposited"] polyline');
+  const layerPoints = await p.page.$$eval('#overlay svg [data-layer]', (gs) => Object.fromEntries(gs.map((g) => [g.dataset.layer,
+    [...g.querySelectorAll('polyline')].reduce((n, pl) => n + pl.points.numberOfItems, 0)])));
+  assert.ok(layerPoints.target >= 2, 'target drawn');
+  assert.ok(layerPoints.deposited >= 10, `deposited thread drawn (${layerPoints.deposited} points)`);
+  assert.ok(layerPoints.nozzle >= 2, 'nozzle path drawn');
+  await p.page.uncheck('#layer-nozzle');
+  assert.equal(await p.page.$eval('#overlay svg [data-layer="nozzle"]', (g) => g.hasAttribute('hidden')), true);
+  await p.page.check('#layer-nozzle');
+  const rollouts = await p.page.$$eval('#rollout-select option', (os) => os.map((o) => o.value));
+  assert.ok(rollouts.includes('policy') && rollouts.length >= 2, `policy and baselines offered: ${rollouts}`);
+  // Metrics table: the policy and each baseline, one column each.
+  const heads = await p.page.$$eval('#metrics-table thead th', (ths) => ths.map((t) => t.textContent));
+  assert.deepEqual(heads.slice(1), rollouts);
+  await shot(p.page, 'desktop-job-succeeded');
+
+  // G-code download through the page's link.
+  const [download] = await Promise.all([p.page.waitForEvent('download'), p.page.click('[data-download="gcode"]')]);
+  const file = await download.path();
+  const text = fs.readFileSync(file, 'utf8');
+  fs.writeFileSync(path.join(SHOTS, `job-${id}.gcode`), text);
+  const report = checkGcode(parseGcode(text));
+  assert.deepEqual(report.problems, [], 'G-code problems');
+  assert.ok(report.moves >= 2, `G-code has ${report.moves} G1 moves`);
+
+  // The same page at phone width.
+  const phone = await openPage(PHONE);
+  await phone.page.goto(`${BASE_URL}#/jobs/${encodeURIComponent(id)}`);
+  await phone.page.waitForSelector('#overlay svg [data-layer="deposited"]');
+  await phone.page.waitForSelector('#metrics-table');
+  await shot(phone.page, 'phone-job-succeeded');
+  phone.assertClean();
+  await phone.close();
+
+  p.assertClean();
+  await p.close();
+});
+
+test('Cancel on the job page cancels the job', { timeout: 150_000 }, async () => {
+  // A job with a budget it will not finish before the click.
+  const created = await api('api/jobs', {
+    method: 'POST',
+    headers: { 'content-type': 'application/json' },
+    body: JSON.stringify({ target: { preset: 'line', length_m: 0.01 }, training: { episodes: 500 } }),
+  });
+  assert.equal(created.status, 201, JSON.stringify(created.body));
+  const id = String(created.body.id ?? created.body.job?.id);
+  const p = await openPage(DESKTOP);
+  await p.page.goto(`${BASE_URL}#/jobs/${encodeURIComponent(id)}`);
+  await waitForState(p.page, ['queued', 'running'], 10_000);
+  // Cancel while it runs where the worker gets to it in time; a queued job cancels as well.
+  await waitForState(p.page, ['running'], 60_000).catch(() => {});
+  await p.page.click('#cancel-job');
+  const state = await waitForState(p.page, ['cancelled', 'failed', 'succeeded'], 90_000);
+  assert.equal(state, 'cancelled');
+  assert.equal(await p.page.isHidden('#cancel-job'), true, 'no Cancel button on a cancelled job');
+  const { body } = await api(`api/jobs/${encodeURIComponent(id)}`);
+  assert.equal(body.state, 'cancelled');
+  await shot(p.page, 'desktop-job-cancelled');
+  p.assertClean();
+  await p.close();
+});
+
+test('the jobs list shows each job with thumbnail, state, progress, best reward and age, and filters by state', async () => {
+  for (const [label, viewport] of [['desktop', DESKTOP], ['phone', PHONE]]) {
+    const p = await openPage(viewport);
+    await p.page.goto(BASE_URL);
+    await p.page.waitForSelector('.jobs-table tbody tr');
+    const rows = await p.page.$$eval('.jobs-table tbody tr', (trs) => trs.map((tr) => ({
+      id: tr.dataset.jobId, state: tr.dataset.state, thumb: !!tr.querySelector('.thumb-cell'), age: tr.querySelector('time')?.textContent,
+    })));
+    const jobs = await allJobs();
+    assert.equal(rows.length, Math.min(jobs.length, 50));
+    for (const r of rows) {
+      assert.ok(r.thumb, `row ${r.id} has a thumbnail cell`);
+      assert.match(r.age ?? '', /ago$/);
+    }
+    if (succeededJobId) {
+      assert.equal(rows.find((r) => r.id === succeededJobId)?.state, 'succeeded');
+      await p.page.waitForSelector(`tr[data-job-id="${succeededJobId}"] svg.thumb polyline`);
+    }
+    // Filter by state with the radio chips.
+    await p.page.check('#filter-cancelled');
+    await p.page.waitForFunction(() => location.hash === '#/jobs?state=cancelled');
+    await p.page.waitForFunction(() => [...document.querySelectorAll('.jobs-table tbody tr')].every((tr) => tr.dataset.state === 'cancelled'));
+    await p.page.check('#filter-all');
+    await p.page.waitForSelector('.jobs-table tbody tr');
+    await shot(p.page, `${label}-jobs`);
+    p.assertClean();
+    await p.close();
+  }
+});

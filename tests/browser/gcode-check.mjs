@@ -1,0 +1,64 @@
+// A small G-code reader for the browser test: words per line, comments dropped, and the checks a
+// printer would care about first (units, positioning mode, finite coordinates, moves on the bed).
+
+/** Lines as {line, code, words: {X: 1.5, ...}, comment}; blank and comment-only lines keep their comment. */
+export function parseGcode(text) {
+  const out = [];
+  text.split(/\r?\n/).forEach((raw, i) => {
+    const semi = raw.indexOf(';');
+    const comment = semi >= 0 ? raw.slice(semi + 1).trim() : '';
+    const body = (semi >= 0 ? raw.slice(0, semi) : raw).replace(/\([^)]*\)/g, '').trim();
+    const words = {};
+    let code = null;
+    for (const m of body.matchAll(/([A-Za-z])\s*([-+]?[0-9]*\.?[0-9]+(?:[eE][-+]?[0-9]+)?|\S*)/g)) {
+      const letter = m[1].toUpperCase();
+      if ((letter === 'G' || letter === 'M') && code === null) code = `${letter}${Number(m[2])}`;
+      else words[letter] = m[2] === '' ? NaN : Number(m[2]);
+    }
+    out.push({ line: i + 1, code, words, comment, raw });
+  });
+  return out;
+}
+
+/**
+ * The bed from a header comment such as "; bed: 220 x 220 mm" or "; bed_size_mm = 220, 220";
+ * null when the file does not say.
+ */
+export function bedFromComments(lines) {
+  for (const { comment } of lines) {
+    const m = /bed[^0-9]*([0-9.]+)\s*(?:x|×|,)\s*([0-9.]+)/i.exec(comment);
+    if (m) return [Number(m[1]), Number(m[2])];
+  }
+  return null;
+}
+
+/**
+ * {problems, moves, bed}: G21 (mm) and G90 (absolute) present before the first move, every G1
+ * with finite numeric X and Y, every move within [0, bed] on X and Y (the bed from the header,
+ * else `defaultBedMm`).
+ */
+export function checkGcode(lines, { defaultBedMm = [200, 200] } = {}) {
+  const problems = [];
+  const bed = bedFromComments(lines) ?? defaultBedMm;
+  const firstMove = lines.findIndex((l) => l.code === 'G1' || l.code === 'G0');
+  const before = firstMove < 0 ? lines : lines.slice(0, firstMove);
+  if (!before.some((l) => l.code === 'G21')) problems.push('no G21 (millimetres) before the first move');
+  if (!before.some((l) => l.code === 'G90')) problems.push('no G90 (absolute positioning) before the first move');
+  let moves = 0;
+  for (const l of lines) {
+    if (l.code !== 'G1' && l.code !== 'G0') continue;
+    for (const [k, v] of Object.entries(l.words)) {
+      if (!Number.isFinite(v)) problems.push(`line ${l.line}: ${k} is not a number: ${l.raw}`);
+    }
+    if (l.code === 'G1') {
+      moves++;
+      if (!Number.isFinite(l.words.X) || !Number.isFinite(l.words.Y)) problems.push(`line ${l.line}: G1 without numeric X and Y: ${l.raw}`);
+    }
+    for (const [axis, max] of [['X', bed[0]], ['Y', bed[1]]]) {
+      const v = l.words[axis];
+      if (Number.isFinite(v) && (v < 0 || v > max)) problems.push(`line ${l.line}: ${axis}${v} is off the ${bed[0]} x ${bed[1]} mm bed`);
+    }
+    if (problems.length > 20) break;
+  }
+  return { problems, moves, bed };
+}
