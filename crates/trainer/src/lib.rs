@@ -1,1 +1,27 @@
-//! ropetrick trainer (placeholder; filled by its issue).
+//! ropetrick trainer: the printing environment over the viscous-thread simulator and the pattern
+//! metrics, and V-RACER with Remember-and-Forget Experience Replay on tch (design/rl.md).
+//!
+//! Modules: `policy` (squashed Gaussian maths), `retrace` (targets), `refer` (c_max, β, η
+//! schedules), `buffer` (episode replay memory), `norm` (state/reward normalisation), `net`
+//! (MLP/LSTM with V and mean heads), `adam` (optimizer with saveable state), `learner` (the
+//! V-RACER step), `env` (the environment trait and episode loops), `point_mass` (a cheap check
+//! task), `config` (hyperparameters and their sources).
+
+pub mod adam;
+pub mod buffer;
+pub mod config;
+pub mod env;
+pub mod error;
+pub mod learner;
+pub mod net;
+pub mod norm;
+pub mod point_mass;
+pub mod policy;
+pub mod refer;
+pub mod retrace;
+
+pub use config::{ValueLossWeighting, VracerConfig};
+pub use error::TrainError;
+pub use learner::{EpisodeEnd, Vracer};
+pub use net::{Activation, NetworkKind};
+pub use policy::KlDirection;
