@@ -84,6 +84,7 @@ export async function renderJob(main, { id }) {
   const smoothing = h('input', { type: 'range', id: 'smoothing', min: 0, max: 0.99, step: 0.01, value: 0.6 });
   const smoothingOut = h('output', { for: 'smoothing' }, '0.60');
   const rewardEmpty = h('p', { class: 'muted' }, 'No episodes yet.');
+  const rewardSummary = h('p', { class: 'visually-hidden', id: 'reward-summary' });
 
   const overlayBox = h('div', { class: 'overlay-box', id: 'overlay' }, h('p', { class: 'muted' }, 'Loading target…'));
   const layerToggles = h('div', { class: 'checks layer-toggles' });
@@ -108,7 +109,7 @@ export async function renderJob(main, { id }) {
       h('section', { class: 'panel reward', 'aria-labelledby': 'h-reward' },
         h('h2', { id: 'h-reward' }, 'Reward per episode'),
         h('div', { class: 'control-row' }, h('label', { for: 'smoothing' }, 'Smoothing'), smoothing, smoothingOut),
-        rewardEmpty, rewardBox),
+        rewardEmpty, rewardBox, rewardSummary),
       h('section', { class: 'panel pattern-panel', 'aria-labelledby': 'h-pattern' },
         h('h2', { id: 'h-pattern' }, 'Pattern'),
         h('div', { class: 'control-row' }, h('label', { for: 'rollout-select' }, 'Rollout'), rolloutSelect),
@@ -200,6 +201,11 @@ export async function renderJob(main, { id }) {
     if (list.length === 0) return;
     if (!chart) chart = rewardChart(rewardBox);
     chart.update(list, Number(smoothing.value));
+    // The canvas says nothing to a screen reader: say it in words.
+    const returns = list.map((r) => r.episode_return).filter(Number.isFinite);
+    rewardSummary.textContent = returns.length
+      ? `${list.length} episodes plotted; last return ${number(returns[returns.length - 1], 4)}, best ${number(Math.max(...returns), 4)}.`
+      : `${list.length} episodes plotted.`;
   };
   smoothing.addEventListener('input', () => {
     smoothingOut.textContent = Number(smoothing.value).toFixed(2);

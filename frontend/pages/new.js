@@ -8,15 +8,18 @@ import { drawPattern, runs } from '../svgview.js';
 import { UNITS, toSI, fromSI, length } from '../units.js';
 import { ADVANCED, CHOICES, CONFIGURATIONS, DEFAULT_DOF, DOFS, INTEGER_FIELDS, SECTIONS, setPath } from '../settings.js';
 
-/** One labelled control with its help and its error slot, keyed by spec field. */
-function fieldRow(field, label, control, help) {
+/**
+ * One labelled control with its help and its error slot, keyed by spec field. `shown` is what
+ * goes in the row (the control itself, or the control wrapped with its unit).
+ */
+function fieldRow(field, label, control, help, shown = control) {
   const errId = `err-${field}`;
   const helpId = help ? `help-${field}` : null;
   control.setAttribute('aria-describedby', [helpId, errId].filter(Boolean).join(' '));
   control.dataset.field = field;
   return h('div', { class: 'field', 'data-field-row': field },
     h('label', { for: control.id }, label),
-    control,
+    shown,
     help ? h('p', { class: 'help', id: helpId }, help) : null,
     h('p', { class: 'field-error', id: errId, 'data-error-for': field, role: 'alert', hidden: true }));
 }
@@ -31,6 +34,13 @@ function numberInput(field, unit, defaultSi, { min, max, step }) {
   input.dataset.unit = unit;
   const wrap = h('span', { class: 'with-unit' }, input, UNITS[unit].label ? h('span', { class: 'unit', 'aria-hidden': 'true' }, UNITS[unit].label) : null);
   return { input, wrap };
+}
+
+/** A number setting row from a settings.js entry; registers its input in `inputs`. */
+function numberRow([field, label, unit, def, limits, help], inputs) {
+  const { input, wrap } = numberInput(field, unit, def, limits);
+  inputs.set(field, input);
+  return fieldRow(field, label, input, help, wrap);
 }
 
 /** "inner_radius_m" -> "Inner radius". */
@@ -71,10 +81,7 @@ export async function renderNewJob(main) {
 
   const fit = numberInput('fit.width_m', 'mm', null, { min: 0, step: 'any' });
   fit.input.placeholder = 'as drawn';
-  const fitRow = fieldRow('fit.width_m', 'Fit to width', fit.wrap, 'Scale the target to this width; empty keeps its own size.');
-  fitRow.querySelector('label').setAttribute('for', fit.input.id);
-  fit.input.setAttribute('aria-describedby', fit.wrap.getAttribute('aria-describedby'));
-  fit.input.dataset.field = 'fit.width_m';
+  const fitRow = fieldRow('fit.width_m', 'Fit to width', fit.input, 'Scale the target to this width; empty keeps its own size.', fit.wrap);
 
   const targetSection = h('fieldset', { class: 'section' },
     h('legend', {}, 'Target'),
@@ -96,17 +103,7 @@ export async function renderNewJob(main) {
     Object.entries(CONFIGURATIONS).map(([k, c]) => h('option', { value: k }, `${c.label}`)));
   const settingInputs = new Map();
   const settingSections = SECTIONS.map((sec) => {
-    const rows = sec.fields.map(([field, label, unit, def, limits, help]) => {
-      const { input, wrap } = numberInput(field, unit, def, limits);
-      settingInputs.set(field, input);
-      const r = fieldRow(field, label, wrap, help);
-      r.querySelector('label').setAttribute('for', input.id);
-      input.setAttribute('aria-describedby', wrap.getAttribute('aria-describedby'));
-      input.dataset.field = field;
-      wrap.removeAttribute('aria-describedby');
-      delete wrap.dataset.field;
-      return r;
-    });
+    const rows = sec.fields.map((f) => numberRow(f, settingInputs));
     const extra = [];
     if (sec.id === 'fluid') {
       extra.push(fieldRow('configuration', 'Configuration', configSelect, 'Picks the fluid and nozzle below.'));
@@ -126,18 +123,8 @@ export async function renderNewJob(main) {
         settingInputs.set(field, sel);
         rows.push(fieldRow(field, label, sel, ''));
       }
-      const adv = ADVANCED.map(([field, label, unit, def, limits, help]) => {
-        const { input, wrap } = numberInput(field, unit, def, limits);
-        settingInputs.set(field, input);
-        const r = fieldRow(field, label, wrap, help);
-        r.querySelector('label').setAttribute('for', input.id);
-        input.setAttribute('aria-describedby', wrap.getAttribute('aria-describedby'));
-        input.dataset.field = field;
-        wrap.removeAttribute('aria-describedby');
-        delete wrap.dataset.field;
-        return r;
-      });
-      extra.push(h('details', { class: 'advanced' }, h('summary', {}, 'Advanced training settings'), h('div', { class: 'grid' }, adv)));
+      const adv = ADVANCED.map((f) => numberRow(f, settingInputs));
+      extra.push(h('details', { class: 'advanced' }, h('summary', {}, 'Advanced settings'), h('div', { class: 'grid' }, adv)));
     }
     const head = sec.id === 'fluid' ? extra.splice(0, 1) : [];
     return h('fieldset', { class: 'section' }, h('legend', {}, sec.title), head, h('div', { class: 'grid' }, rows), extra);
@@ -189,6 +176,9 @@ export async function renderNewJob(main) {
     }
     slot.hidden = false;
     slot.textContent = slot.textContent ? `${slot.textContent} ${message}` : message;
+    // An error inside the closed "Advanced" panel must be seen.
+    const details = slot.closest('details');
+    if (details) details.open = true;
     const control = form.querySelector(`[data-field="${CSS.escape(f)}"]`);
     if (control) control.setAttribute('aria-invalid', 'true');
     return control;
