@@ -7,20 +7,111 @@ fn main() {
     let dur: f64 = args.get(2).map(|s| s.parse().unwrap()).unwrap_or(10.0);
     let cfg = args.get(3).cloned().unwrap_or("ribe-2006".into());
     let mut p = SimParams::named(&cfg).unwrap();
-    if let Some(v) = args.get(4) { p.fluid.viscosity_pa_s = v.parse().unwrap(); }
+    if let Some(v) = args.get(4) {
+        p.fluid.viscosity_pa_s = v.parse().unwrap();
+    }
+    let env = |k: &str| std::env::var(k).ok().map(|v| v.parse::<f64>().unwrap());
+    if let Some(v) = env("REFINE") {
+        p.numerics.refine_height_m = Some(v);
+    }
+    if let Some(v) = env("NEAR") {
+        p.numerics.near_edge_radii = v;
+    }
+    if let Some(v) = env("MAXE") {
+        p.numerics.max_edge_m = Some(v);
+    }
+    if let Some(v) = env("EMIT") {
+        p.numerics.emit_edge_m = Some(v);
+    }
+    if let Some(v) = env("DTMAX") {
+        p.numerics.dt_max_s = v;
+    }
+    if let Some(v) = env("DEF") {
+        p.numerics.deformation_per_step = v;
+    }
+    if let Some(v) = env("ITER") {
+        p.numerics.iterations = v as usize;
+    }
+    if let Some(v) = env("DT") {
+        p.numerics.dt_s = Some(v);
+    }
+    if let Some(v) = env("GAMMA") {
+        p.fluid.surface_tension_n_m = v;
+    }
+    if let Some(v) = env("STK") {
+        p.numerics.surface_tension_implicitness = v;
+    }
+    if std::env::var("NOST").is_ok() {
+        p.surface_tension = false;
+    }
     let mut sim = Simulation::new(p, NozzlePose::at_height(h)).unwrap();
     let t0 = std::time::Instant::now();
     let mut k = 0;
     while sim.time_s() < dur {
-        if let Err(e) = sim.advance([0.0; 5], 0.1) { println!("error {e}"); break; }
+        if let Err(e) = sim.advance([0.0; 5], 0.1) {
+            println!("error {e}");
+            break;
+        }
         k += 1;
         if k % 10 == 0 {
             let s = sim.stats();
-            let m = analysis::measure_coil(&sim.deposited(), sim.time_s() - 1.0);
-            println!("t={:.1} n={} dt={:.2e} rej={} dep={} {:?}", sim.time_s(), s.active_nodes, s.last_dt_s, s.rejected_steps, sim.deposited_len(),
-              m.map(|m| (m.frequency_hz, m.radius_m*1e3, m.thread_radius_m*1e3, m.laying_speed_m_s*100.0, m.residual_rel, m.omega_rad_s*m.radius_m*std::f64::consts::PI*m.thread_radius_m.powi(2)/p.nozzle.flow_rate_m3_s)));
+            let m = analysis::measure_coil(&sim.deposited(), sim.time_s() - 3.0);
+            println!(
+                "t={:.1} n={} dt={:.2e} rej={} dep={} {:?}",
+                sim.time_s(),
+                s.active_nodes,
+                s.last_dt_s,
+                s.rejected_steps,
+                sim.deposited_len(),
+                m.map(|m| (
+                    m.frequency_hz,
+                    m.radius_m * 1e3,
+                    m.thread_radius_m * 1e3,
+                    m.laying_speed_m_s * 100.0,
+                    m.residual_rel,
+                    m.omega_rad_s * m.radius_m * std::f64::consts::PI * m.thread_radius_m.powi(2)
+                        / p.nozzle.flow_rate_m3_s
+                ))
+            );
         }
     }
+    if std::env::var("DUMP").is_ok() {
+        dump(&sim);
+    }
     let s = sim.stats();
-    println!("wall {:.2}s steps {} mean nodes {:.1} rtf {:.1} volerr {:.1e}", t0.elapsed().as_secs_f64(), s.steps, s.mean_active_nodes, sim.time_s()/t0.elapsed().as_secs_f64(), s.volume_error_rel);
+    println!(
+        "wall {:.2}s steps {} mean nodes {:.1} rtf {:.1} volerr {:.1e}",
+        t0.elapsed().as_secs_f64(),
+        s.steps,
+        s.mean_active_nodes,
+        sim.time_s() / t0.elapsed().as_secs_f64(),
+        s.volume_error_rel
+    );
+}
+
+#[allow(dead_code)]
+fn dump(sim: &Simulation) {
+    let vs = sim.vertices();
+    for (i, v) in vs
+        .iter()
+        .enumerate()
+        .skip(
+            std::env::var("SKIP")
+                .map(|v| v.parse().unwrap())
+                .unwrap_or(0),
+        )
+        .take(40)
+    {
+        println!(
+            "{i} {:?} z={:.3}mm a={:.3}mm x={:.3} y={:.3} v={:.2e},{:.2e},{:.2e}",
+            v.kind,
+            v.x_m[2] * 1e3,
+            v.radius_m * 1e3,
+            v.x_m[0] * 1e3,
+            v.x_m[1] * 1e3,
+            v.v_m_s[0],
+            v.v_m_s[1],
+            v.v_m_s[2]
+        );
+    }
 }

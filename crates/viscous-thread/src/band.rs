@@ -7,12 +7,16 @@
 pub(crate) const HALF_BANDWIDTH: usize = 10;
 const W: usize = HALF_BANDWIDTH + 1;
 
-/// Lower band of a symmetric matrix, row-major: `a[i * W + (i - j)]` holds A(i, j), j ≤ i.
+/// Lower band of a symmetric matrix, row-major with the diagonal last in each row:
+/// `a[i * W + (j + 10 − i)]` holds A(i, j) for i − 10 ≤ j ≤ i (entries with j < 0 stay zero),
+/// so the dot products of the factorisation run over contiguous, increasing slices.
 #[derive(Debug, Default)]
 pub(crate) struct BandMatrix {
     n: usize,
     a: Vec<f64>,
 }
+
+const B: usize = HALF_BANDWIDTH;
 
 impl BandMatrix {
     /// Resize to n×n and zero, reusing the allocation.
@@ -22,18 +26,23 @@ impl BandMatrix {
         self.a.resize(n * W, 0.0);
     }
 
+    #[inline]
+    fn idx(i: usize, j: usize) -> usize {
+        i * W + (j + B - i)
+    }
+
     /// Add `v` to A(i, j) (and by symmetry A(j, i)); requires j ≤ i ≤ j + 10.
     #[inline]
     pub(crate) fn add_lower(&mut self, i: usize, j: usize, v: f64) {
         debug_assert!(j <= i && i - j <= HALF_BANDWIDTH);
-        self.a[i * W + (i - j)] += v;
+        self.a[Self::idx(i, j)] += v;
     }
 
     /// A(i, j) for |i − j| ≤ 10.
     #[inline]
     pub(crate) fn get(&self, i: usize, j: usize) -> f64 {
         let (r, c) = if i >= j { (i, j) } else { (j, i) };
-        self.a[r * W + (r - c)]
+        self.a[Self::idx(r, c)]
     }
 
     /// Add w·g·gᵀ where g is a dense vector over DOFs offset..offset+g.len() (len ≤ 11).
@@ -44,9 +53,11 @@ impl BandMatrix {
                 continue;
             }
             let wgp = w * gp;
-            let row = (offset + p) * W;
-            for (q, &gq) in g[..=p].iter().enumerate() {
-                self.a[row + (p - q)] += wgp * gq;
+            // Row offset+p, columns offset..=offset+p sit at B−p ..= B of that row.
+            let start = (offset + p) * W + B - p;
+            let row = &mut self.a[start..start + p + 1];
+            for (r, &gq) in row.iter_mut().zip(&g[..=p]) {
+                *r += wgp * gq;
             }
         }
     }
@@ -54,15 +65,15 @@ impl BandMatrix {
     /// Replace row and column i by the identity row (for prescribed DOFs, after their
     /// contribution has been moved to the right-hand side).
     pub(crate) fn set_identity_row(&mut self, i: usize) {
-        let lo = i.saturating_sub(HALF_BANDWIDTH);
+        let lo = i.saturating_sub(B);
         for j in lo..i {
-            self.a[i * W + (i - j)] = 0.0;
+            self.a[Self::idx(i, j)] = 0.0;
         }
-        let hi = (i + HALF_BANDWIDTH).min(self.n - 1);
+        let hi = (i + B).min(self.n - 1);
         for r in (i + 1)..=hi {
-            self.a[r * W + (r - i)] = 0.0;
+            self.a[Self::idx(r, i)] = 0.0;
         }
-        self.a[i * W] = 1.0;
+        self.a[Self::idx(i, i)] = 1.0;
     }
 
     /// y = A·x for the (unfactored) symmetric band matrix.
@@ -72,10 +83,10 @@ impl BandMatrix {
             *v = 0.0;
         }
         for i in 0..n {
-            let lo = i.saturating_sub(HALF_BANDWIDTH);
-            y[i] += self.a[i * W] * x[i];
+            let lo = i.saturating_sub(B);
+            y[i] += self.a[Self::idx(i, i)] * x[i];
             for j in lo..i {
-                let a = self.a[i * W + (i - j)];
+                let a = self.a[Self::idx(i, j)];
                 y[i] += a * x[j];
                 y[j] += a * x[i];
             }
@@ -86,20 +97,29 @@ impl BandMatrix {
     pub(crate) fn factor(&mut self) -> Result<(), usize> {
         let n = self.n;
         for i in 0..n {
-            let lo = i.saturating_sub(HALF_BANDWIDTH);
+            let lo = i.saturating_sub(B);
             for j in lo..=i {
-                let klo = lo.max(j.saturating_sub(HALF_BANDWIDTH));
-                let mut s = self.a[i * W + (i - j)];
-                for k in klo..j {
-                    s -= self.a[i * W + (i - k)] * self.a[j * W + (j - k)];
-                }
+                // k runs over lo..j (columns shared by rows i and j within the band).
+                let len = j - lo;
+                let ri = i * W + (lo + B - i);
+                let rj = j * W + (lo + B - j);
+                let (head, tail) = self.a.split_at_mut(i * W);
+                let row_i = &tail[ri - i * W..ri - i * W + len + 1];
+                let dotp: f64 = if j == i {
+                    row_i[..len].iter().map(|v| v * v).sum()
+                } else {
+                    let row_j = &head[rj..rj + len];
+                    row_i[..len].iter().zip(row_j).map(|(a, b)| a * b).sum()
+                };
+                let s = row_i[len] - dotp;
                 if i == j {
                     if !(s > 0.0) || !s.is_finite() {
                         return Err(i);
                     }
-                    self.a[i * W] = s.sqrt();
+                    tail[ri - i * W + len] = s.sqrt();
                 } else {
-                    self.a[i * W + (i - j)] = s / self.a[j * W];
+                    let djj = head[j * W + B];
+                    tail[ri - i * W + len] = s / djj;
                 }
             }
         }
@@ -110,20 +130,20 @@ impl BandMatrix {
     pub(crate) fn solve_in_place(&self, b: &mut [f64]) {
         let n = self.n;
         for i in 0..n {
-            let lo = i.saturating_sub(HALF_BANDWIDTH);
-            let mut s = b[i];
-            for k in lo..i {
-                s -= self.a[i * W + (i - k)] * b[k];
-            }
-            b[i] = s / self.a[i * W];
+            let lo = i.saturating_sub(B);
+            let row = &self.a[i * W + (lo + B - i)..i * W + B];
+            let s: f64 = row.iter().zip(&b[lo..i]).map(|(l, x)| l * x).sum();
+            b[i] = (b[i] - s) / self.a[i * W + B];
         }
         for i in (0..n).rev() {
-            let hi = (i + HALF_BANDWIDTH).min(n - 1);
-            let mut s = b[i];
-            for k in (i + 1)..=hi {
-                s -= self.a[k * W + (k - i)] * b[k];
+            let x = b[i] / self.a[i * W + B];
+            b[i] = x;
+            // Subtract column i of L (row i of Lᵀ) from the rows above.
+            let lo = i.saturating_sub(B);
+            let row = &self.a[i * W + (lo + B - i)..i * W + B];
+            for (bk, l) in b[lo..i].iter_mut().zip(row) {
+                *bk -= l * x;
             }
-            b[i] = s / self.a[i * W];
         }
     }
 }
@@ -147,7 +167,13 @@ mod tests {
         let dense: Vec<Vec<f64>> = (0..n)
             .map(|i| {
                 (0..n)
-                    .map(|j| if i.abs_diff(j) <= HALF_BANDWIDTH { m.get(i, j) } else { 0.0 })
+                    .map(|j| {
+                        if i.abs_diff(j) <= HALF_BANDWIDTH {
+                            m.get(i, j)
+                        } else {
+                            0.0
+                        }
+                    })
                     .collect()
             })
             .collect();

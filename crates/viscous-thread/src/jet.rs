@@ -14,11 +14,18 @@ const GRID: usize = 2000;
 impl JetProfile {
     /// Solve the profile for extrusion speed `u0`, kinematic viscosity `nu`, gravity `g` and
     /// fall length `length`.
-    pub(crate) fn solve(u0: f64, nu: f64, g: f64, length: f64) -> Self {
+    /// `capillary` = πγ/(6μQ) · sqrt(Q/π) adds the surface-tension term πγ a U'/(6μQ) with
+    /// a = sqrt(Q/(πU)) (0 without surface tension).
+    pub(crate) fn solve(u0: f64, nu: f64, g: f64, length: f64, capillary: f64) -> Self {
         let ds = length / GRID as f64;
         // Returns U'(L) (large positive on blow-up, negative when U stalls).
         let shoot = |slope: f64, out: Option<&mut Vec<f64>>| -> f64 {
-            let rhs = |u: f64, p: f64| -> (f64, f64) { (p, p * p / u + (u * p - g) / (3.0 * nu)) };
+            let rhs = |u: f64, p: f64| -> (f64, f64) {
+                (
+                    p,
+                    p * p / u + (u * p - g) / (3.0 * nu) + capillary * p / u.sqrt(),
+                )
+            };
             let (mut u, mut p) = (u0, slope);
             let mut out = out;
             if let Some(o) = out.as_deref_mut() {
@@ -52,7 +59,7 @@ impl JetProfile {
             hi *= 2.0;
             grow += 1;
         }
-        for _ in 0..80 {
+        for _ in 0..60 {
             let mid = 0.5 * (lo + hi);
             if shoot(mid, None) < 0.0 {
                 lo = mid;
@@ -91,12 +98,15 @@ mod tests {
         // Ribe oil at 5 cm: physics.md §4.1 gives U_c ≈ 3.2 cm/s.
         let nu = 97.0 / 970.0;
         let u0 = 2.15e-9 / (std::f64::consts::PI * 0.34e-3f64.powi(2));
-        let p = JetProfile::solve(u0, nu, 9.81, 0.05);
+        let p = JetProfile::solve(u0, nu, 9.81, 0.05, 0.0);
         assert!((p.speed_at(0.0) - u0).abs() < 1e-12);
         let uc = p.speed_at(0.05);
         assert!((uc - 0.032).abs() < 0.004, "U_c = {uc}");
         let slope_end = (p.speed_at(0.05) - p.speed_at(0.05 - 1e-4)) / 1e-4;
         let slope_mid = (p.speed_at(0.025) - p.speed_at(0.025 - 1e-4)) / 1e-4;
-        assert!(slope_end.abs() < 0.05 * slope_mid.abs(), "{slope_end} vs {slope_mid}");
+        assert!(
+            slope_end.abs() < 0.05 * slope_mid.abs(),
+            "{slope_end} vs {slope_mid}"
+        );
     }
 }

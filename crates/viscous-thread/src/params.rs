@@ -49,7 +49,7 @@ pub struct Numerics {
     /// 125 steps per turn of the fastest-turning edge. Steps deforming an edge by more than ten
     /// times this are rejected and retried at half the step.
     pub deformation_per_step: f64,
-    /// Largest edge length in m away from the plate. Default `None` = 2·a0. Longer free edges
+    /// Largest edge length in m away from the plate. Default `None` = 3·a0. Longer free edges
     /// are split.
     pub max_edge_m: Option<f64>,
     /// Length in m of the edges emitted at the nozzle. Default `None` = 1.5·a0.
@@ -60,7 +60,8 @@ pub struct Numerics {
     /// No edge is split below this length in m. Default `None` = 0.1·a0.
     pub min_edge_m: Option<f64>,
     /// Height in m below which the near-plate edge length applies (linear blend to `max_edge_m`
-    /// over the next `refine_height_m`). Default `None` = max(5 mm, 0.3·nozzle height).
+    /// over the next `refine_height_m`). Default `None` = max(3 mm, 0.06·nozzle height): the coil's
+    /// bending boundary layer (measured: 3 mm and 6 mm give the same coil at 5 cm).
     pub refine_height_m: Option<f64>,
     /// Stuck vertices kept in the solve as the clamped lower end (K). Default 3. Older stuck
     /// vertices leave the solve and join the deposited curve, so the cost does not grow with
@@ -73,6 +74,13 @@ pub struct Numerics {
     /// (M + dt·D(xⁿ)) vⁿ⁺¹ = M vⁿ + dt·f. With 2 or more the viscous matrix is re-evaluated
     /// at the predicted end-of-step geometry (fixed-point iterations towards backward Euler).
     pub iterations: usize,
+    /// Implicitness of the surface-tension force in [0, 1]: the weight of its transverse
+    /// stiffness (T/ℓ)(I − ttᵀ) in the step matrix. Default 0 (explicit): in the coil the
+    /// capillary "string tension" πγa·κ dominates gravity, and the implicit term is an O(dt)
+    /// bias (measured: coil frequency −9% at dt = 4 ms with 1, −1% with 0), while the explicit
+    /// force is stable at the automatic step because viscous stretching dominates it
+    /// (dt·γ/(3μa) ≪ 1).
+    pub surface_tension_implicitness: f64,
     /// Lateral offset of the initial jet's lower end, in units of a0. Default 0.2. A tiny
     /// deterministic asymmetry so that the straight jet starts to coil.
     pub initial_offset_radii: f64,
@@ -93,6 +101,7 @@ impl Default for Numerics {
             stuck_kept: 3,
             max_vertices: 4000,
             iterations: 1,
+            surface_tension_implicitness: 0.0,
             initial_offset_radii: 0.2,
         }
     }
@@ -176,12 +185,16 @@ impl SimParams {
 
     /// Largest edge length away from the plate in m.
     pub fn max_edge_m(&self) -> f64 {
-        self.numerics.max_edge_m.unwrap_or(2.0 * self.nozzle.radius_m)
+        self.numerics
+            .max_edge_m
+            .unwrap_or(3.0 * self.nozzle.radius_m)
     }
 
     /// Shortest edge that may still be split, in m.
     pub fn min_edge_m(&self) -> f64 {
-        self.numerics.min_edge_m.unwrap_or(0.1 * self.nozzle.radius_m)
+        self.numerics
+            .min_edge_m
+            .unwrap_or(0.1 * self.nozzle.radius_m)
     }
 
     /// Check every field's range; the error names the field.
@@ -190,14 +203,20 @@ impl SimParams {
             if v.is_finite() && v > 0.0 {
                 Ok(())
             } else {
-                Err(SimError::invalid(field, format!("must be finite and > 0, got {v}")))
+                Err(SimError::invalid(
+                    field,
+                    format!("must be finite and > 0, got {v}"),
+                ))
             }
         }
         fn non_negative(field: &str, v: f64) -> Result<(), SimError> {
             if v.is_finite() && v >= 0.0 {
                 Ok(())
             } else {
-                Err(SimError::invalid(field, format!("must be finite and >= 0, got {v}")))
+                Err(SimError::invalid(
+                    field,
+                    format!("must be finite and >= 0, got {v}"),
+                ))
             }
         }
         positive("fluid.viscosity_pa_s", self.fluid.viscosity_pa_s)?;
@@ -207,7 +226,10 @@ impl SimParams {
         if self.nozzle.radius_m > 0.05 {
             return Err(SimError::invalid(
                 "nozzle.radius_m",
-                format!("must be <= 0.05 m (a thin thread), got {}", self.nozzle.radius_m),
+                format!(
+                    "must be <= 0.05 m (a thin thread), got {}",
+                    self.nozzle.radius_m
+                ),
             ));
         }
         positive("nozzle.flow_rate_m3_s", self.nozzle.flow_rate_m3_s)?;
@@ -235,7 +257,10 @@ impl SimParams {
         if n.dt_min_s > n.dt_max_s {
             return Err(SimError::invalid(
                 "numerics.dt_min_s",
-                format!("must be <= numerics.dt_max_s = {}, got {}", n.dt_max_s, n.dt_min_s),
+                format!(
+                    "must be <= numerics.dt_max_s = {}, got {}",
+                    n.dt_max_s, n.dt_min_s
+                ),
             ));
         }
         positive("numerics.deformation_per_step", n.deformation_per_step)?;
@@ -294,6 +319,13 @@ impl SimParams {
             return Err(SimError::invalid(
                 "numerics.iterations",
                 format!("must be in 1..=10, got {}", n.iterations),
+            ));
+        }
+        let sti = n.surface_tension_implicitness;
+        if !(sti.is_finite() && (0.0..=1.0).contains(&sti)) {
+            return Err(SimError::invalid(
+                "numerics.surface_tension_implicitness",
+                format!("must be in [0, 1], got {sti}"),
             ));
         }
         non_negative("numerics.initial_offset_radii", n.initial_offset_radii)?;

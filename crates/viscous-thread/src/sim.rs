@@ -229,6 +229,8 @@ struct Workspace {
     geo: Vec<EdgeGeo>,
     pos: Vec<V3>,
     sol: Vec<f64>,
+    /// Positions at the start of the last accepted step (same indices until the next remesh).
+    start: Vec<V3>,
 }
 
 impl Clone for Workspace {
@@ -282,7 +284,13 @@ impl Simulation {
         let p = initial_pose.position();
         let d = initial_pose.direction();
         let edge_vol = PI * a0 * a0 * l0;
-        let profile = JetProfile::solve(u0, nu, params.gravity_m_s2.max(1e-6), h);
+        let capillary = if params.surface_tension {
+            PI * params.fluid.surface_tension_n_m / (6.0 * params.fluid.viscosity_pa_s * q)
+                * (q / PI).sqrt()
+        } else {
+            0.0
+        };
+        let profile = JetProfile::solve(u0, nu, params.gravity_m_s2.max(1e-6), h, capillary);
 
         let mut nodes_top_down: Vec<Node> = Vec::new();
         // Two nozzle vertices at s = -l0 and 0.
@@ -319,9 +327,11 @@ impl Simulation {
                 z = radius;
             }
             let frac = 1.0 - z / h;
+            // Offset out of every vertical plane through the nozzle, so that the thread coils
+            // instead of folding in a plane.
             let lateral = offset * frac * frac;
             nodes_top_down.push(Node {
-                x: [p[0] + lateral, p[1], z],
+                x: [p[0] + lateral, p[1] + lateral * frac, z],
                 v: [0.0, 0.0, -u],
                 kind: VertexKind::Free,
                 vol: edge_vol,
@@ -371,7 +381,10 @@ impl Simulation {
             return Err(SimError::invalid("radii_m", "needs one radius per edge"));
         }
         if !spec.velocities_m_s.is_empty() && spec.velocities_m_s.len() != n {
-            return Err(SimError::invalid("velocities_m_s", "needs one velocity per point"));
+            return Err(SimError::invalid(
+                "velocities_m_s",
+                "needs one velocity per point",
+            ));
         }
         if !spec.spins_rad_s.is_empty() && spec.spins_rad_s.len() != n - 1 {
             return Err(SimError::invalid("spins_rad_s", "needs one spin per edge"));
@@ -380,18 +393,30 @@ impl Simulation {
         for i in 0..n {
             let x = spec.points_m[i];
             if !vec3::is_finite(x) {
-                return Err(SimError::invalid("points_m", format!("point {i} is not finite")));
+                return Err(SimError::invalid(
+                    "points_m",
+                    format!("point {i} is not finite"),
+                ));
             }
             let (vol, spin) = if i + 1 < n {
                 let r = spec.radii_m[i];
                 if !(r.is_finite() && r > 0.0) {
-                    return Err(SimError::invalid("radii_m", format!("radius {i} must be > 0")));
+                    return Err(SimError::invalid(
+                        "radii_m",
+                        format!("radius {i} must be > 0"),
+                    ));
                 }
                 let len = norm(sub(spec.points_m[i + 1], x));
                 if !(len > 0.0) {
-                    return Err(SimError::invalid("points_m", format!("edge {i} has zero length")));
+                    return Err(SimError::invalid(
+                        "points_m",
+                        format!("edge {i} has zero length"),
+                    ));
                 }
-                (PI * r * r * len, spec.spins_rad_s.get(i).copied().unwrap_or(0.0))
+                (
+                    PI * r * r * len,
+                    spec.spins_rad_s.get(i).copied().unwrap_or(0.0),
+                )
             } else {
                 (0.0, 0.0)
             };
@@ -408,7 +433,8 @@ impl Simulation {
                 spin_fixed: spec.fixed_spins.contains(&i),
             });
         }
-        let mut sim = Self::assemble_state(params, nodes, NozzlePose::at_height(1.0), false, spec.plate);
+        let mut sim =
+            Self::assemble_state(params, nodes, NozzlePose::at_height(1.0), false, spec.plate);
         sim.remesh = false;
         sim.vol_emitted = sim.thread_volume();
         Ok(sim)
@@ -421,7 +447,10 @@ impl Simulation {
         nozzle: bool,
         plate: bool,
     ) -> Self {
-        let dt0 = params.numerics.dt_s.unwrap_or(params.numerics.dt_max_s.min(1e-3));
+        let dt0 = params
+            .numerics
+            .dt_s
+            .unwrap_or(params.numerics.dt_max_s.min(1e-3));
         Self {
             params,
             nodes,
@@ -462,11 +491,17 @@ impl Simulation {
     pub fn advance(&mut self, velocity: NozzleVelocity, duration_s: f64) -> Result<(), SimError> {
         for (i, v) in velocity.iter().enumerate() {
             if !v.is_finite() {
-                return Err(SimError::invalid(&format!("velocity[{i}]"), "must be finite"));
+                return Err(SimError::invalid(
+                    &format!("velocity[{i}]"),
+                    "must be finite",
+                ));
             }
         }
         if !(duration_s.is_finite() && duration_s >= 0.0) {
-            return Err(SimError::invalid("duration_s", format!("must be finite and >= 0, got {duration_s}")));
+            return Err(SimError::invalid(
+                "duration_s",
+                format!("must be finite and >= 0, got {duration_s}"),
+            ));
         }
         let t_end = self.t + duration_s;
         let eps = 1e-12 * t_end.abs().max(1.0);
@@ -508,7 +543,11 @@ impl Simulation {
             return Err(SimError::invalid("dt_s", "must be finite and > 0"));
         }
         self.try_step(&[0.0; 5], dt_s)
-            .map_err(|Reject(cause)| SimError::NoConvergence { t_s: self.t, dt_s, cause })?;
+            .map_err(|Reject(cause)| SimError::NoConvergence {
+                t_s: self.t,
+                dt_s,
+                cause,
+            })?;
         self.after_step()
     }
 
@@ -523,6 +562,7 @@ impl Simulation {
         if self.remesh {
             self.remesh_pass();
         }
+        self.ws.start.clear();
         if self.nodes.len() > self.params.numerics.max_vertices {
             return Err(SimError::TooManyVertices {
                 t_s: self.t,
@@ -530,8 +570,12 @@ impl Simulation {
             });
         }
         if self.nozzle {
-            check_pose(&self.pose, self.params.nozzle.radius_m, self.t)
-                .map_err(|reason| SimError::InvalidPose { t_s: self.t, reason })?;
+            check_pose(&self.pose, self.params.nozzle.radius_m, self.t).map_err(|reason| {
+                SimError::InvalidPose {
+                    t_s: self.t,
+                    reason,
+                }
+            })?;
         }
         Ok(())
     }
@@ -561,6 +605,7 @@ impl Simulation {
             0.0
         };
         let g = [0.0, 0.0, -self.params.gravity_m_s2];
+        let st_implicit = self.params.numerics.surface_tension_implicitness;
         self.compute_geometry();
         let ws = &mut self.ws;
         ws.band.reset(ndof);
@@ -590,17 +635,34 @@ impl Simulation {
             g7[4..].copy_from_slice(&geo.t);
             ws.band.add_rank1(4 * e, &g7, w);
             if gamma > 0.0 {
-                let tension = PI * gamma * geo.radius;
+                // Capillary tension πγa with the radius smoothed over neighbouring edges
+                // ((1, 2, 1)/4): the edge-wise surface energy makes every edge-length pattern
+                // unstable at the rate γ/(6μa), including the grid-scale zig-zag that the
+                // real thread (stable for ka > 1) does not have; the smoothing leaves that
+                // mode no capillary driving force and keeps longer waves.
+                let a_prev = if e > 0 {
+                    ws.geo[e - 1].radius
+                } else {
+                    geo.radius
+                };
+                let a_next = if e + 2 < n {
+                    ws.geo[e + 1].radius
+                } else {
+                    geo.radius
+                };
+                let tension = PI * gamma * 0.25 * (a_prev + 2.0 * geo.radius + a_next);
                 for k in 0..3 {
                     ws.rhs[4 * e + k] += dt * tension * geo.t[k];
                     ws.rhs[4 * e + 4 + k] -= dt * tension * geo.t[k];
                 }
-                let wt = dt * dt * tension / geo.len;
-                let (b1, b2) = vec3::perpendicular_basis(geo.t);
-                for b in [b1, b2] {
-                    g7[..3].copy_from_slice(&b);
-                    g7[4..].copy_from_slice(&scale(b, -1.0));
-                    ws.band.add_rank1(4 * e, &g7, wt);
+                let wt = st_implicit * dt * dt * tension / geo.len;
+                if wt > 0.0 {
+                    let (b1, b2) = vec3::perpendicular_basis(geo.t);
+                    for b in [b1, b2] {
+                        g7[..3].copy_from_slice(&b);
+                        g7[4..].copy_from_slice(&scale(b, -1.0));
+                        ws.band.add_rank1(4 * e, &g7, wt);
+                    }
                 }
             }
         }
@@ -616,7 +678,11 @@ impl Simulation {
             let w_twist = dt * mu * 2.0 * inertia / l;
             let sum = add(ep.t, en.t);
             let sn = norm(sum);
-            let tbar = if sn > 1e-6 { scale(sum, 1.0 / sn) } else { en.t };
+            let tbar = if sn > 1e-6 {
+                scale(sum, 1.0 / sn)
+            } else {
+                en.t
+            };
             let (b1, b2) = vec3::perpendicular_basis(tbar);
             for (b, w) in [(b1, w_bend), (b2, w_bend), (tbar, w_twist)] {
                 let c_prev = scale(cross(b, ep.t), 1.0 / ep.len);
@@ -697,13 +763,18 @@ impl Simulation {
             self.solve_velocities(dt)?;
             if it + 1 < iterations {
                 for i in 0..n {
-                    let v = [self.ws.sol[4 * i], self.ws.sol[4 * i + 1], self.ws.sol[4 * i + 2]];
+                    let v = [
+                        self.ws.sol[4 * i],
+                        self.ws.sol[4 * i + 1],
+                        self.ws.sol[4 * i + 2],
+                    ];
                     self.ws.pos[i] = add(self.nodes[i].x, scale(v, dt));
                 }
             }
         }
         // Deformation check with the new velocities (edges with a free end).
         let mut max_rate: f64 = 0.0;
+        let mut worst = (0, 0.0);
         for e in 0..n - 1 {
             if !(self.nodes[e].is_free() || self.nodes[e + 1].is_free()) {
                 continue;
@@ -714,18 +785,33 @@ impl Simulation {
                 self.ws.sol[4 * e + 6] - self.ws.sol[4 * e + 2],
             ];
             let len = norm(sub(self.nodes[e + 1].x, self.nodes[e].x)).max(1e-12);
-            max_rate = max_rate.max(norm(dv) / len);
+            let rate = norm(dv) / len;
+            if rate > max_rate {
+                max_rate = rate;
+                worst = (e, len);
+            }
         }
         let limit = 10.0 * self.params.numerics.deformation_per_step;
         if max_rate * dt > limit {
             return Err(Reject(format!(
-                "an edge deforms by {:.3} of its length in one step (limit {limit})",
+                "edge {} of {} (length {:.3e} m, {:?}-{:?}) deforms by {:.3} of its length in one step (limit {limit})",
+                worst.0,
+                n - 1,
+                worst.1,
+                self.nodes[worst.0].kind,
+                self.nodes[worst.0 + 1].kind,
                 max_rate * dt
             )));
         }
         // Accept.
+        self.ws.start.clear();
+        self.ws.start.extend(self.nodes.iter().map(|nd| nd.x));
         for (i, node) in self.nodes.iter_mut().enumerate() {
-            let v = [self.ws.sol[4 * i], self.ws.sol[4 * i + 1], self.ws.sol[4 * i + 2]];
+            let v = [
+                self.ws.sol[4 * i],
+                self.ws.sol[4 * i + 1],
+                self.ws.sol[4 * i + 2],
+            ];
             match node.kind {
                 VertexKind::Nozzle { s_m } => {
                     let s = s_m + u0 * dt;
@@ -751,7 +837,10 @@ impl Simulation {
         } else {
             f64::INFINITY
         };
-        self.dt_next = auto.min(self.params.numerics.dt_max_s).min(2.0 * dt).max(self.params.numerics.dt_min_s);
+        self.dt_next = auto
+            .min(self.params.numerics.dt_max_s)
+            .min(2.0 * dt)
+            .max(self.params.numerics.dt_min_s);
         Ok(())
     }
 
@@ -817,15 +906,48 @@ impl Simulation {
                 continue;
             }
             let a = self.vertex_radius(i);
-            if self.nodes[i].x[2] <= a {
+            // A free vertex between two stuck ones lies on the plate: stick it too, or it
+            // would keep the older stuck vertices in the solve.
+            let sandwiched =
+                i > 0 && i + 1 < n && self.nodes[i - 1].is_stuck() && self.nodes[i + 1].is_stuck();
+            if self.nodes[i].x[2] <= STICK_TOLERANCE * a || sandwiched {
+                // Touch-down point: where the straight path of this step crossed the contact
+                // height, not where the step ended (removes an O(dt) error in the coil radius).
+                let start = self.ws.start.get(i).copied();
                 let node = &mut self.nodes[i];
+                if let Some(x_old) = start {
+                    let h_old = x_old[2] - STICK_TOLERANCE * a;
+                    let h_new = node.x[2] - STICK_TOLERANCE * a;
+                    if h_old > 0.0 && h_new < h_old {
+                        let f = (h_old / (h_old - h_new)).clamp(0.0, 1.0);
+                        node.x[0] = x_old[0] + f * (node.x[0] - x_old[0]);
+                        node.x[1] = x_old[1] + f * (node.x[1] - x_old[1]);
+                    }
+                }
                 node.x[2] = a;
                 node.v = [belt[0], belt[1], 0.0];
                 node.kind = VertexKind::Stuck { t_s: self.t };
             }
         }
+        // Below the K most recent stuck vertices (chain order) the thread has been laid over:
+        // a free vertex left there (hovering just above the plate) is stuck where it is, so
+        // that the solve stays bounded.
+        let keep = self.params.numerics.stuck_kept;
+        let mut seen = 0;
+        for i in (0..n).rev() {
+            if self.nodes[i].is_stuck() {
+                seen += 1;
+            } else if seen >= keep && self.nodes[i].is_free() {
+                let a = self.vertex_radius(i);
+                let node = &mut self.nodes[i];
+                node.x[2] = node.x[2].min(a);
+                node.v = [belt[0], belt[1], 0.0];
+                node.kind = VertexKind::Stuck { t_s: self.t };
+            }
+        }
         for i in 0..n.saturating_sub(1) {
-            if self.nodes[i].is_stuck() && self.nodes[i + 1].is_stuck() && !self.nodes[i].spin_fixed {
+            if self.nodes[i].is_stuck() && self.nodes[i + 1].is_stuck() && !self.nodes[i].spin_fixed
+            {
                 self.nodes[i].spin_fixed = true;
                 self.nodes[i].spin = 0.0;
             }
@@ -872,12 +994,14 @@ impl Simulation {
     /// Longest allowed edge at height z for an edge of radius a.
     fn max_edge_at(&self, z: f64, a: f64) -> f64 {
         let far = self.params.max_edge_m();
-        let near = (self.params.numerics.near_edge_radii * a).max(self.params.min_edge_m()).min(far);
+        let near = (self.params.numerics.near_edge_radii * a)
+            .max(self.params.min_edge_m())
+            .min(far);
         let zr = self
             .params
             .numerics
             .refine_height_m
-            .unwrap_or((0.3 * self.pose.z_m).max(5e-3));
+            .unwrap_or((0.06 * self.pose.z_m).max(3e-3));
         if z <= zr {
             near
         } else if z >= 2.0 * zr {
@@ -1019,7 +1143,8 @@ impl Simulation {
             emitted_volume_m3: self.vol_emitted,
             thread_volume_m3: thread,
             deposited_volume_m3: self.vol_deposited,
-            volume_error_rel: ((thread + self.vol_deposited - self.vol_emitted) / self.vol_emitted).abs(),
+            volume_error_rel: ((thread + self.vol_deposited - self.vol_emitted) / self.vol_emitted)
+                .abs(),
         }
     }
 
@@ -1095,7 +1220,11 @@ impl Simulation {
             let inertia = PI * a.powi(4) / 4.0;
             let sum = add(ep.t, en.t);
             let sn = norm(sum);
-            let tbar = if sn > 1e-6 { scale(sum, 1.0 / sn) } else { en.t };
+            let tbar = if sn > 1e-6 {
+                scale(sum, 1.0 / sn)
+            } else {
+                en.t
+            };
             let (b1, b2) = vec3::perpendicular_basis(tbar);
             for (b, w) in [
                 (b1, 3.0 * mu * inertia / l),
@@ -1115,6 +1244,10 @@ impl Simulation {
     }
 }
 
+/// A vertex sticks when its height is at most this many radii: the thread lays down on the
+/// plate asymptotically, so an exact z = a would leave lying vertices free indefinitely.
+const STICK_TOLERANCE: f64 = 1.05;
+
 /// Allowed nozzle poses: above the plate by more than two nozzle radii, tilt below 80°.
 fn check_pose(pose: &NozzlePose, a0: f64, _t: f64) -> Result<(), String> {
     let vals = [pose.x_m, pose.y_m, pose.z_m, pose.phi_rad, pose.theta_rad];
@@ -1122,10 +1255,17 @@ fn check_pose(pose: &NozzlePose, a0: f64, _t: f64) -> Result<(), String> {
         return Err("non-finite pose".into());
     }
     if pose.z_m <= 2.0 * a0 {
-        return Err(format!("z_m = {} must be above 2 nozzle radii ({} m)", pose.z_m, 2.0 * a0));
+        return Err(format!(
+            "z_m = {} must be above 2 nozzle radii ({} m)",
+            pose.z_m,
+            2.0 * a0
+        ));
     }
     if pose.theta_rad.abs() >= 80f64.to_radians() {
-        return Err(format!("|theta_rad| = {} must be below 80°", pose.theta_rad.abs()));
+        return Err(format!(
+            "|theta_rad| = {} must be below 80°",
+            pose.theta_rad.abs()
+        ));
     }
     Ok(())
 }
