@@ -38,6 +38,7 @@ fn main() {
     if let Some(v) = env("GAMMA") {
         p.fluid.surface_tension_n_m = v;
     }
+    if let Some(v) = env("BELT") { p.substrate_velocity_m_s = [v, 0.0]; }
     if let Some(v) = env("STK") {
         p.numerics.surface_tension_implicitness = v;
     }
@@ -74,6 +75,11 @@ fn main() {
                 ))
             );
         }
+    }
+    let dep = sim.deposited();
+    for w in [1.0, 3.0, 6.0] {
+        let spread = analysis::trace_spread_m(&dep, sim.time_s() - w);
+        println!("spread over last {w} s: {:?} mm", spread.map(|s| s * 1e3));
     }
     if std::env::var("DUMP").is_ok() {
         dump(&sim);
