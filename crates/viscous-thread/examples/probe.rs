@@ -38,7 +38,9 @@ fn main() {
     if let Some(v) = env("GAMMA") {
         p.fluid.surface_tension_n_m = v;
     }
-    if let Some(v) = env("BELT") { p.substrate_velocity_m_s = [v, 0.0]; }
+    if let Some(v) = env("BELT") {
+        p.substrate_velocity_m_s = [v, 0.0];
+    }
     if let Some(v) = env("STK") {
         p.numerics.surface_tension_implicitness = v;
     }

@@ -20,7 +20,9 @@ fn hanging_thread_tip_speed_is_trouton() {
     let p = quasi_static_params(mu);
     let dl = l / n as f64;
     // Two clamped vertices at z = L + dl and z = L, then n free edges down to z = 0.
-    let points: Vec<[f64; 3]> = (0..=n + 1).map(|i| [0.0, 0.0, l + dl - i as f64 * dl]).collect();
+    let points: Vec<[f64; 3]> = (0..=n + 1)
+        .map(|i| [0.0, 0.0, l + dl - i as f64 * dl])
+        .collect();
     let spec = ThreadSpec {
         radii_m: vec![a; n + 1],
         points_m: points,
@@ -36,8 +38,17 @@ fn hanging_thread_tip_speed_is_trouton() {
     let tip = sim.vertices().last().unwrap().v_m_s[2];
     let expected = p.fluid.density_kg_m3 * p.gravity_m_s2 * l * l / (6.0 * mu);
     let err = (-tip - expected).abs() / expected;
-    println!("Trouton tip speed {:.6e} m/s, expected {expected:.6e}, error {:.3}%", -tip, err * 100.0);
-    assert!(err < 0.02, "tip speed {} vs {expected} ({:.2}%)", -tip, err * 100.0);
+    println!(
+        "Trouton tip speed {:.6e} m/s, expected {expected:.6e}, error {:.3}%",
+        -tip,
+        err * 100.0
+    );
+    assert!(
+        err < 0.02,
+        "tip speed {} vs {expected} ({:.2}%)",
+        -tip,
+        err * 100.0
+    );
 }
 
 #[test]
@@ -46,7 +57,9 @@ fn viscous_cantilever_tip_velocity() {
     let (mu, l, a, n) = (1e4, 0.01, 1e-3, 100);
     let p = quasi_static_params(mu);
     let dl = l / n as f64;
-    let points: Vec<[f64; 3]> = (0..=n + 1).map(|i| [(i as f64 - 1.0) * dl, 0.0, 0.0]).collect();
+    let points: Vec<[f64; 3]> = (0..=n + 1)
+        .map(|i| [(i as f64 - 1.0) * dl, 0.0, 0.0])
+        .collect();
     let spec = ThreadSpec {
         radii_m: vec![a; n + 1],
         points_m: points,
@@ -62,8 +75,17 @@ fn viscous_cantilever_tip_velocity() {
     let tip = sim.vertices().last().unwrap().v_m_s[2];
     let expected = p.fluid.density_kg_m3 * p.gravity_m_s2 * l.powi(4) / (6.0 * mu * a * a);
     let err = (-tip - expected).abs() / expected;
-    println!("cantilever tip velocity {:.6e} m/s, expected {expected:.6e}, error {:.3}%", -tip, err * 100.0);
-    assert!(err < 0.05, "tip velocity {} vs {expected} ({:.2}%)", -tip, err * 100.0);
+    println!(
+        "cantilever tip velocity {:.6e} m/s, expected {expected:.6e}, error {:.3}%",
+        -tip,
+        err * 100.0
+    );
+    assert!(
+        err < 0.05,
+        "tip velocity {} vs {expected} ({:.2}%)",
+        -tip,
+        err * 100.0
+    );
 }
 
 #[test]
@@ -93,11 +115,22 @@ fn twist_torque_is_mu_j_omega_over_l() {
     let torque = -forces[4 * (n - 1) + 3];
     let expected = mu * PI * a.powi(4) / 2.0 * omega / l;
     let err = (torque - expected).abs() / expected;
-    println!("twist torque {torque:.6e} N·m, expected {expected:.6e}, error {:.3}%", err * 100.0);
-    assert!(err < 0.02, "torque {torque} vs {expected} ({:.2}%)", err * 100.0);
+    println!(
+        "twist torque {torque:.6e} N·m, expected {expected:.6e}, error {:.3}%",
+        err * 100.0
+    );
+    assert!(
+        err < 0.02,
+        "torque {torque} vs {expected} ({:.2}%)",
+        err * 100.0
+    );
     // The interior spins are the linear (quasi-static) profile.
     let spins = sim.edge_spins();
-    assert!((spins[n / 2] - omega * 0.5).abs() < 0.02 * omega, "{}", spins[n / 2]);
+    assert!(
+        (spins[n / 2] - omega * 0.5).abs() < 0.02 * omega,
+        "{}",
+        spins[n / 2]
+    );
 }
 
 #[test]
@@ -112,7 +145,13 @@ fn rigid_motion_produces_no_viscous_force() {
         .collect();
     let omega = [0.3, -0.7, 1.1];
     let v0 = [0.01, 0.02, -0.03];
-    let cross = |a: [f64; 3], b: [f64; 3]| [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]];
+    let cross = |a: [f64; 3], b: [f64; 3]| {
+        [
+            a[1] * b[2] - a[2] * b[1],
+            a[2] * b[0] - a[0] * b[2],
+            a[0] * b[1] - a[1] * b[0],
+        ]
+    };
     let velocities: Vec<[f64; 3]> = points
         .iter()
         .map(|&x| {
@@ -139,11 +178,17 @@ fn rigid_motion_produces_no_viscous_force() {
     // Reference: the same motion without the spin (the frame no longer co-rotates) and with
     // a shear added, which must dissipate.
     let deforming = ThreadSpec {
-        velocities_m_s: velocities.iter().zip(&points).map(|(v, x)| [v[0] + 2.0 * x[2], v[1], v[2]]).collect(),
+        velocities_m_s: velocities
+            .iter()
+            .zip(&points)
+            .map(|(v, x)| [v[0] + 2.0 * x[2], v[1], v[2]])
+            .collect(),
         spins_rad_s: vec![0.0; n - 1],
         ..rigid.clone()
     };
-    let f_def = Simulation::from_thread(p, &deforming).unwrap().viscous_forces();
+    let f_def = Simulation::from_thread(p, &deforming)
+        .unwrap()
+        .viscous_forces();
     let max = |f: &[f64]| f.iter().fold(0.0f64, |m, v| m.max(v.abs()));
     let ratio = max(&f_rigid) / max(&f_def);
     println!("rigid-motion viscous force / deforming-motion force = {ratio:.3e}");
@@ -159,12 +204,18 @@ fn volume_balance_holds_while_coiling() {
     sim.advance([0.0; 5], 4.0).unwrap();
     sim.advance([0.01, 0.0, 0.0, 0.0, 0.0], 2.0).unwrap();
     let st = sim.stats();
-    println!("volume error {:.3e}, deposited {:.3e} m³", st.volume_error_rel, st.deposited_volume_m3);
+    println!(
+        "volume error {:.3e}, deposited {:.3e} m³",
+        st.volume_error_rel, st.deposited_volume_m3
+    );
     assert!(st.volume_error_rel < 1e-6, "{}", st.volume_error_rel);
     assert!(st.deposited_volume_m3 > 0.0);
     // Emission runs at Q to within one emitted edge.
     let emitted = st.emitted_volume_m3 - initial;
     let one_edge = PI * p.nozzle.radius_m.powi(2) * p.emit_edge_m();
     let q_t = p.nozzle.flow_rate_m3_s * sim.time_s();
-    assert!((emitted - q_t).abs() <= one_edge * 1.001, "emitted {emitted:e} vs Q·t {q_t:e}");
+    assert!(
+        (emitted - q_t).abs() <= one_edge * 1.001,
+        "emitted {emitted:e} vs Q·t {q_t:e}"
+    );
 }

@@ -1,0 +1,218 @@
+//! Validation of steady coiling against published laws (physics.md §2.2–2.4, issue 2 items
+//! 6–9): mass-conservation identity, trends with height and viscosity, the viscous and
+//! gravitational regimes of the Ribe 2006 reference oil, the seed fluid, and the moving belt.
+//! The expensive runs are computed once (shared by all assertions) and in parallel threads.
+
+use std::collections::BTreeMap;
+use std::f64::consts::PI;
+use std::sync::OnceLock;
+
+use viscous_thread::analysis::{CoilMeasurement, measure_coil, trace_spread_m};
+use viscous_thread::{NozzlePose, SimParams, Simulation};
+
+/// Simulated time of a default-fluid coiling run, and the start of its measuring window.
+const DURATION_S: f64 = 20.0;
+const WINDOW_FROM_S: f64 = 12.0;
+
+/// Run a still nozzle and measure the coil.
+fn coil(params: SimParams, h: f64, duration: f64, from: f64) -> CoilMeasurement {
+    let mut sim = Simulation::new(params, NozzlePose::at_height(h)).unwrap();
+    sim.advance([0.0; 5], duration)
+        .unwrap_or_else(|e| panic!("h = {h}: {e}"));
+    measure_coil(&sim.deposited(), from).unwrap_or_else(|| panic!("h = {h}: no coil"))
+}
+
+/// Default-fluid coils keyed by height in 0.1 mm.
+fn default_coils() -> &'static BTreeMap<u32, CoilMeasurement> {
+    static RUNS: OnceLock<BTreeMap<u32, CoilMeasurement>> = OnceLock::new();
+    RUNS.get_or_init(|| {
+        let heights_mm = [4u32, 6, 15, 20, 25, 40, 50, 70];
+        std::thread::scope(|s| {
+            let handles: Vec<_> = heights_mm
+                .iter()
+                .map(|&mm| {
+                    s.spawn(move || {
+                        let m = coil(SimParams::ribe_2006(), mm as f64 * 1e-3, DURATION_S, WINDOW_FROM_S);
+                        println!(
+                            "default h = {mm} mm: f = {:.3} Hz, R = {:.3} mm, a1 = {:.4} mm, U_c = {:.3} cm/s, ΩRπa1²/Q = {:.4}, circle residual {:.3}",
+                            m.frequency_hz,
+                            m.radius_m * 1e3,
+                            m.thread_radius_m * 1e3,
+                            m.laying_speed_m_s * 100.0,
+                            identity(&m, &SimParams::ribe_2006()),
+                            m.residual_rel
+                        );
+                        (mm * 10, m)
+                    })
+                })
+                .collect();
+            handles.into_iter().map(|h| h.join().unwrap()).collect()
+        })
+    })
+}
+
+fn at(mm10: u32) -> CoilMeasurement {
+    default_coils()[&mm10]
+}
+
+/// Ω R π a1² / Q.
+fn identity(m: &CoilMeasurement, p: &SimParams) -> f64 {
+    m.omega_rad_s * m.radius_m * PI * m.thread_radius_m.powi(2) / p.nozzle.flow_rate_m3_s
+}
+
+#[test]
+fn steady_coiling_satisfies_mass_conservation_at_2_5_7_cm() {
+    let p = SimParams::ribe_2006();
+    for mm10 in [200, 500, 700] {
+        let m = at(mm10);
+        let id = identity(&m, &p);
+        assert!(
+            m.residual_rel < 0.1,
+            "h = {} mm: contact not on a circle ({})",
+            mm10 / 10,
+            m.residual_rel
+        );
+        assert!(
+            (id - 1.0).abs() < 0.05,
+            "h = {} mm: ΩRπa1²/Q = {id}",
+            mm10 / 10
+        );
+    }
+}
+
+#[test]
+fn frequency_and_radius_rise_with_height_from_2_to_7_cm() {
+    let hs = [200, 250, 400, 500, 700];
+    for w in hs.windows(2) {
+        let (lo, hi) = (at(w[0]), at(w[1]));
+        assert!(
+            hi.frequency_hz > lo.frequency_hz,
+            "f({}) = {} !> f({}) = {}",
+            w[1],
+            hi.frequency_hz,
+            w[0],
+            lo.frequency_hz
+        );
+    }
+    let (r2, r5, r7) = (at(200).radius_m, at(500).radius_m, at(700).radius_m);
+    assert!(r2 < r5 && r5 < r7, "R: {r2} {r5} {r7}");
+}
+
+#[test]
+fn frequency_falls_as_viscosity_rises() {
+    let f_at = |mu: f64| {
+        let mut p = SimParams::ribe_2006();
+        p.fluid.viscosity_pa_s = mu;
+        coil(p, 0.05, DURATION_S, WINDOW_FROM_S).frequency_hz
+    };
+    let (f_low, f_high) = std::thread::scope(|s| {
+        let a = s.spawn(|| f_at(60.0));
+        let b = s.spawn(|| f_at(160.0));
+        (a.join().unwrap(), b.join().unwrap())
+    });
+    let f_ref = at(500).frequency_hz;
+    println!("5 cm: f = {f_low:.3} / {f_ref:.3} / {f_high:.3} Hz at 60 / 97 / 160 Pa·s");
+    assert!(f_low > f_ref && f_ref > f_high, "{f_low} {f_ref} {f_high}");
+}
+
+#[test]
+fn viscous_regime_below_7_mm_and_gravitational_regime_above_1_cm() {
+    // Viscous: the frequency falls with height below 0.7 cm.
+    let (f4, f6) = (at(40).frequency_hz, at(60).frequency_hz);
+    assert!(f4 > f6, "f(4 mm) = {f4} !> f(6 mm) = {f6}");
+    // Gravitational: it rises over 1.5–5 cm ...
+    let hs = [150, 200, 250, 400, 500];
+    for w in hs.windows(2) {
+        assert!(at(w[1]).frequency_hz > at(w[0]).frequency_hz, "{:?}", w);
+    }
+    // ... with Ω (ν a1⁸ / (g Q³))^{1/4} constant within ±15%.
+    let p = SimParams::ribe_2006();
+    let nu = p.fluid.viscosity_pa_s / p.fluid.density_kg_m3;
+    let q = p.nozzle.flow_rate_m3_s;
+    let scaled: Vec<f64> = [150, 250, 400]
+        .iter()
+        .map(|&mm10| {
+            let m = at(mm10);
+            m.omega_rad_s
+                * (nu * m.thread_radius_m.powi(8) / (p.gravity_m_s2 * q.powi(3))).powf(0.25)
+        })
+        .collect();
+    let mean = scaled.iter().sum::<f64>() / scaled.len() as f64;
+    println!("gravitational scaling Ω(νa1⁸/(gQ³))^¼ at 1.5/2.5/4 cm: {scaled:.4?}, mean {mean:.4}");
+    for s in &scaled {
+        assert!((s / mean - 1.0).abs() < 0.15, "{scaled:?}");
+    }
+}
+
+#[test]
+fn belt_faster_than_laying_speed_gives_a_straight_trace() {
+    // U_c = ΩR measured on the still plate at 5 cm.
+    let still = at(500);
+    let uc = still.laying_speed_m_s;
+    let spread = |v: f64| {
+        let mut p = SimParams::ribe_2006();
+        p.substrate_velocity_m_s = [v, 0.0];
+        let mut sim = Simulation::new(p, NozzlePose::at_height(0.05)).unwrap();
+        sim.advance([0.0; 5], DURATION_S).unwrap();
+        trace_spread_m(&sim.deposited(), WINDOW_FROM_S).unwrap()
+    };
+    let (fast, slow) = std::thread::scope(|s| {
+        let a = s.spawn(|| spread(1.05 * uc));
+        let b = s.spawn(|| spread(0.5 * uc));
+        (a.join().unwrap(), b.join().unwrap())
+    });
+    println!(
+        "belt at 5 cm, U_c = {:.3} cm/s: sideways spread {:.4} mm at 1.05 U_c, {:.4} mm at 0.5 U_c (R_c = {:.3} mm)",
+        uc * 100.0,
+        fast * 1e3,
+        slow * 1e3,
+        still.radius_m * 1e3
+    );
+    assert!(
+        fast < 0.02 * still.radius_m,
+        "not straight at 1.05 U_c: spread {fast}"
+    );
+    assert!(
+        slow > 0.3 * still.radius_m,
+        "straight at 0.5 U_c: spread {slow}"
+    );
+}
+
+#[test]
+fn seed_fluid_coils_at_2_and_5_cm_for_5_s() {
+    let run = |h: f64| {
+        let p = SimParams::seed_5pas();
+        let mut sim = Simulation::new(p, NozzlePose::at_height(h)).unwrap();
+        sim.advance([0.0; 5], 5.0)
+            .unwrap_or_else(|e| panic!("seed-5pas at h = {h}: {e}"));
+        // Coils are fast here: measure over the last 0.5 s.
+        let m = measure_coil(&sim.deposited(), 4.5).expect("a coil");
+        println!(
+            "seed-5pas h = {} cm: f = {:.2} Hz, R = {:.3} mm, a1 = {:.4} mm, U_c = {:.2} cm/s, ΩRπa1²/Q = {:.3}, residual {:.3}, mean vertices {:.0}",
+            h * 100.0,
+            m.frequency_hz,
+            m.radius_m * 1e3,
+            m.thread_radius_m * 1e3,
+            m.laying_speed_m_s * 100.0,
+            identity(&m, &p),
+            m.residual_rel,
+            sim.stats().mean_active_nodes
+        );
+        m
+    };
+    let (m2, m5) = std::thread::scope(|s| {
+        let a = s.spawn(|| run(0.02));
+        let b = s.spawn(|| run(0.05));
+        (a.join().unwrap(), b.join().unwrap())
+    });
+    for m in [m2, m5] {
+        assert!(m.residual_rel < 0.25, "not a coil: {m:?}");
+        assert!(m.frequency_hz > 0.5, "not coiling: {m:?}");
+    }
+    assert!(
+        m5.frequency_hz > m2.frequency_hz,
+        "{} !> {}",
+        m5.frequency_hz,
+        m2.frequency_hz
+    );
+}
