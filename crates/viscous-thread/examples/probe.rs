@@ -58,7 +58,13 @@ fn main() {
         k += 1;
         if k % 10 == 0 {
             let s = sim.stats();
-            let m = analysis::measure_coil(&sim.deposited(), sim.time_s() - 3.0);
+            let m = analysis::measure_coil(
+                &sim.deposited(),
+                sim.time_s()
+                    - std::env::var("WIN")
+                        .map(|v| v.parse::<f64>().unwrap())
+                        .unwrap_or(3.0),
+            );
             println!(
                 "t={:.1} n={} dt={:.2e} rej={} dep={} {:?}",
                 sim.time_s(),

@@ -37,6 +37,17 @@ pub enum SimError {
         /// What is wrong.
         reason: String,
     },
+    /// The thread pinched off: an edge thinned below 2% of the nozzle radius (capillary
+    /// breakup, which the model does not follow through).
+    #[error("thread pinched off at t = {t_s} s, height {z_m} m (radius {radius_m} m)")]
+    Breakup {
+        /// Simulated time in s.
+        t_s: f64,
+        /// Height of the neck in m.
+        z_m: f64,
+        /// Radius of the neck in m.
+        radius_m: f64,
+    },
     /// The thread has more vertices than `numerics.max_vertices`.
     #[error("too many vertices ({count}) at t = {t_s} s")]
     TooManyVertices {

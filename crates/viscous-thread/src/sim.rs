@@ -261,6 +261,8 @@ pub struct Simulation {
     rejected: u64,
     active_sum: f64,
     last_dt: f64,
+    /// Radius and height of the thinnest free edge at the last step.
+    thinnest: (f64, f64),
     ws: Workspace,
 }
 
@@ -467,6 +469,7 @@ impl Simulation {
             rejected: 0,
             active_sum: 0.0,
             last_dt: 0.0,
+            thinnest: (f64::INFINITY, 0.0),
             ws: Workspace::default(),
         }
     }
@@ -563,6 +566,13 @@ impl Simulation {
             self.remesh_pass();
         }
         self.ws.start.clear();
+        if self.nozzle && self.thinnest.0 < BREAKUP_RADIUS_FRACTION * self.params.nozzle.radius_m {
+            return Err(SimError::Breakup {
+                t_s: self.t,
+                z_m: self.thinnest.1,
+                radius_m: self.thinnest.0,
+            });
+        }
         if self.nodes.len() > self.params.numerics.max_vertices {
             return Err(SimError::TooManyVertices {
                 t_s: self.t,
@@ -635,22 +645,21 @@ impl Simulation {
             g7[4..].copy_from_slice(&geo.t);
             ws.band.add_rank1(4 * e, &g7, w);
             if gamma > 0.0 {
-                // Capillary tension πγa with the radius smoothed over neighbouring edges
-                // ((1, 2, 1)/4): the edge-wise surface energy makes every edge-length pattern
-                // unstable at the rate γ/(6μa), including the grid-scale zig-zag that the
-                // real thread (stable for ka > 1) does not have; the smoothing leaves that
-                // mode no capillary driving force and keeps longer waves.
-                let a_prev = if e > 0 {
-                    ws.geo[e - 1].radius
+                // Capillary tension πγ(a + a²·a''): the first term is the long-wave slender-jet
+                // force; the second, from the axial curvature of the surface in the Laplace
+                // pressure γ(1/a − a''), makes waves with ka > 1 stable as on a real thread
+                // (Rayleigh–Plateau growth ∝ 1 − k²a²). Without it every edge-scale radius
+                // ripple (emission at the nozzle makes them) grows at γ/(6μa) into beads.
+                let curvature = if e > 0 && e + 2 < n {
+                    let (gp, gn) = (ws.geo[e - 1], ws.geo[e + 1]);
+                    let hm = 0.5 * (gp.len + geo.len);
+                    let hp = 0.5 * (geo.len + gn.len);
+                    2.0 * ((gn.radius - geo.radius) / hp - (geo.radius - gp.radius) / hm)
+                        / (hp + hm)
                 } else {
-                    geo.radius
+                    0.0
                 };
-                let a_next = if e + 2 < n {
-                    ws.geo[e + 1].radius
-                } else {
-                    geo.radius
-                };
-                let tension = PI * gamma * 0.25 * (a_prev + 2.0 * geo.radius + a_next);
+                let tension = PI * gamma * (geo.radius + geo.radius * geo.radius * curvature);
                 for k in 0..3 {
                     ws.rhs[4 * e + k] += dt * tension * geo.t[k];
                     ws.rhs[4 * e + 4 + k] -= dt * tension * geo.t[k];
@@ -791,6 +800,19 @@ impl Simulation {
                 worst = (e, len);
             }
         }
+        // Pinch-off: the thinnest edge with a free end at the start of this step.
+        let mut thinnest = (f64::INFINITY, 0.0);
+        for e in 0..n - 1 {
+            if (self.nodes[e].is_free() || self.nodes[e + 1].is_free())
+                && self.ws.geo[e].radius < thinnest.0
+            {
+                thinnest = (
+                    self.ws.geo[e].radius,
+                    0.5 * (self.nodes[e].x[2] + self.nodes[e + 1].x[2]),
+                );
+            }
+        }
+        self.thinnest = thinnest;
         let limit = 10.0 * self.params.numerics.deformation_per_step;
         if max_rate * dt > limit {
             return Err(Reject(format!(
@@ -1243,6 +1265,9 @@ impl Simulation {
         }
     }
 }
+
+/// An edge thinner than this fraction of the nozzle radius counts as pinched off.
+const BREAKUP_RADIUS_FRACTION: f64 = 0.02;
 
 /// A vertex sticks when its height is at most this many radii: the thread lays down on the
 /// plate asymptotically, so an exact z = a would leave lying vertices free indefinitely.

@@ -1,0 +1,118 @@
+//! Determinism (bit-identical deposits, snapshot = restart) and robustness under 1000 random
+//! bounded control sequences (no panic, no non-finite output, typed errors only).
+
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use viscous_thread::{NozzlePose, SimError, SimParams, Simulation};
+
+fn bits(sim: &Simulation) -> Vec<[u64; 4]> {
+    sim.deposited()
+        .iter()
+        .map(|p| {
+            [
+                p.x_m.to_bits(),
+                p.y_m.to_bits(),
+                p.t_s.to_bits(),
+                p.radius_m.to_bits(),
+            ]
+        })
+        .collect()
+}
+
+fn wavy_run(sim: &mut Simulation) {
+    for k in 0..100 {
+        let v = [0.01 * (k as f64 * 0.1).sin(), 0.005, 0.0, 0.5, 0.0];
+        sim.advance(v, 0.02).unwrap();
+    }
+}
+
+#[test]
+fn same_configuration_gives_a_bit_identical_deposit() {
+    let run = || {
+        let mut sim = Simulation::new(SimParams::ribe_2006(), NozzlePose::at_height(0.03)).unwrap();
+        wavy_run(&mut sim);
+        sim
+    };
+    let (a, b) = (run(), run());
+    assert!(a.deposited_len() > 100);
+    assert_eq!(bits(&a), bits(&b));
+}
+
+#[test]
+fn snapshot_restores_the_whole_state() {
+    let mut sim = Simulation::new(SimParams::ribe_2006(), NozzlePose::at_height(0.03)).unwrap();
+    sim.advance([0.0; 5], 1.0).unwrap();
+    let snapshot = sim.clone();
+    wavy_run(&mut sim);
+    let mut restored = snapshot.clone();
+    wavy_run(&mut restored);
+    assert_eq!(bits(&sim), bits(&restored));
+    assert_eq!(sim.stats(), restored.stats());
+    assert_eq!(snapshot.time_s(), 1.0);
+}
+
+#[test]
+fn thousand_random_control_sequences_never_panic_or_go_non_finite() {
+    // Stabilised starting states (as the trainer does), one per height.
+    let bases: Vec<Simulation> = [0.02, 0.035]
+        .iter()
+        .map(|&h| {
+            let mut s = Simulation::new(SimParams::ribe_2006(), NozzlePose::at_height(h)).unwrap();
+            s.advance([0.0; 5], 2.0).unwrap();
+            s
+        })
+        .collect();
+    let mut rng = ChaCha8Rng::seed_from_u64(20261214);
+    let (mut completed, mut failed) = (0, 0);
+    for run in 0..1000 {
+        let mut sim = bases[run % bases.len()].clone();
+        let steps = rng.random_range(20..60);
+        let mut outcome = Ok(());
+        for _ in 0..steps {
+            // Bounded actions: |v_xy| ≤ 5 cm/s, |v_z| ≤ 2 cm/s, |ω| ≤ 2 rad/s, 0.01 s each.
+            let v = [
+                rng.random_range(-0.05..0.05),
+                rng.random_range(-0.05..0.05),
+                rng.random_range(-0.02..0.02),
+                rng.random_range(-2.0..2.0),
+                rng.random_range(-2.0..2.0),
+            ];
+            // Every tenth run also drives the nozzle down into the plate: a typed error.
+            let v = if run % 10 == 9 {
+                [v[0], v[1], -0.5, v[3], v[4]]
+            } else {
+                v
+            };
+            outcome = sim.advance(v, 0.01);
+            if outcome.is_err() {
+                break;
+            }
+        }
+        let finite = sim
+            .deposited()
+            .iter()
+            .all(|p| p.x_m.is_finite() && p.y_m.is_finite() && p.radius_m.is_finite())
+            && sim
+                .vertices()
+                .iter()
+                .all(|v| v.x_m.iter().chain(&v.v_m_s).all(|c| c.is_finite()))
+            && sim
+                .contact()
+                .is_none_or(|c| c.x_m.is_finite() && c.y_m.is_finite());
+        assert!(finite, "run {run}: non-finite output");
+        match outcome {
+            Ok(()) => completed += 1,
+            Err(
+                SimError::InvalidPose { .. }
+                | SimError::NoConvergence { .. }
+                | SimError::Breakup { .. }
+                | SimError::TooManyVertices { .. }
+                | SimError::NonFinite { .. },
+            ) => failed += 1,
+            Err(e) => panic!("run {run}: unexpected error {e}"),
+        }
+    }
+    println!("random controls: {completed} completed, {failed} typed errors");
+    assert_eq!(completed + failed, 1000);
+    assert!(failed >= 100, "the nozzle crashes must end in typed errors");
+}
