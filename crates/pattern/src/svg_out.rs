@@ -1,0 +1,149 @@
+//! An SVG preview of a target (bridges dashed), optionally with the printed deposit and the
+//! nozzle path, in millimetres with Y up (the document flips it for display).
+
+use crate::Polyline;
+use std::fmt::Write;
+
+fn bounds(sets: &[&[[f64; 2]]]) -> [f64; 4] {
+    let mut b = [
+        f64::INFINITY,
+        f64::INFINITY,
+        f64::NEG_INFINITY,
+        f64::NEG_INFINITY,
+    ];
+    for s in sets {
+        for p in *s {
+            if p[0].is_finite() && p[1].is_finite() {
+                b = [
+                    b[0].min(p[0]),
+                    b[1].min(p[1]),
+                    b[2].max(p[0]),
+                    b[3].max(p[1]),
+                ];
+            }
+        }
+    }
+    b
+}
+
+fn path_d(points: &[[f64; 2]]) -> String {
+    let mut d = String::with_capacity(points.len() * 16);
+    for (i, p) in points
+        .iter()
+        .filter(|p| p[0].is_finite() && p[1].is_finite())
+        .enumerate()
+    {
+        let _ = write!(
+            d,
+            "{}{:.4},{:.4}",
+            if i == 0 { "M" } else { " L" },
+            p[0] * 1e3,
+            p[1] * 1e3
+        );
+    }
+    d
+}
+
+/// The preview as a standalone SVG document: target in black (bridges dashed grey), printed
+/// deposit in red, nozzle path in blue; sized in millimetres.
+pub fn pattern_svg(
+    target: &Polyline,
+    printed: Option<&[[f64; 2]]>,
+    nozzle: Option<&[[f64; 2]]>,
+) -> String {
+    let mut sets: Vec<&[[f64; 2]]> = vec![&target.points_m];
+    if let Some(p) = printed {
+        sets.push(p);
+    }
+    if let Some(n) = nozzle {
+        sets.push(n);
+    }
+    let b = bounds(&sets);
+    let size_mm = ((b[2] - b[0]).max(b[3] - b[1]) * 1e3).max(1.0);
+    let margin = 0.05 * size_mm;
+    let (x0, y0) = (b[0] * 1e3 - margin, b[1] * 1e3 - margin);
+    let (w, h) = (
+        (b[2] - b[0]) * 1e3 + 2.0 * margin,
+        (b[3] - b[1]) * 1e3 + 2.0 * margin,
+    );
+    let stroke = size_mm / 400.0;
+    let mut s = String::new();
+    let _ = writeln!(
+        s,
+        r#"<svg xmlns="http://www.w3.org/2000/svg" width="{w:.3}mm" height="{h:.3}mm" viewBox="{x0:.4} {:.4} {w:.4} {h:.4}">"#,
+        -(y0 + h)
+    );
+    let _ = writeln!(
+        s,
+        r#"<g transform="scale(1,-1)" fill="none" stroke-linecap="round" stroke-linejoin="round">"#
+    );
+    // Target: runs of drawn segments solid, bridges dashed.
+    let pts = &target.points_m;
+    let mut i = 0;
+    while i + 1 < pts.len() {
+        let bridge = target.bridge[i];
+        let mut j = i;
+        while j + 1 < pts.len() && target.bridge[j] == bridge {
+            j += 1;
+        }
+        let style = if bridge {
+            format!(
+                r##"stroke="#888" stroke-dasharray="{:.3} {:.3}""##,
+                4.0 * stroke,
+                3.0 * stroke
+            )
+        } else {
+            r##"stroke="#000""##.to_string()
+        };
+        let _ = writeln!(
+            s,
+            r#"<path class="target{}" {style} stroke-width="{:.4}" d="{}"/>"#,
+            if bridge { " bridge" } else { "" },
+            2.0 * stroke,
+            path_d(&pts[i..=j])
+        );
+        i = j;
+    }
+    if let Some(p) = printed
+        && p.len() >= 2
+    {
+        let _ = writeln!(
+            s,
+            r##"<path class="printed" stroke="#d62728" stroke-width="{:.4}" d="{}"/>"##,
+            1.5 * stroke,
+            path_d(p)
+        );
+    }
+    if let Some(n) = nozzle
+        && n.len() >= 2
+    {
+        let _ = writeln!(
+            s,
+            r##"<path class="nozzle" stroke="#1f77b4" stroke-width="{:.4}" d="{}"/>"##,
+            stroke,
+            path_d(n)
+        );
+    }
+    s.push_str("</g>\n</svg>\n");
+    s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn preview_parses_back_with_usvg_at_the_right_size() {
+        let t = Polyline::with_bridges(
+            vec![[0.0, 0.0], [0.05, 0.0], [0.05, 0.02]],
+            vec![false, true],
+        )
+        .unwrap();
+        let svg = pattern_svg(&t, Some(&[[0.0, 0.001], [0.05, 0.001]]), None);
+        assert!(svg.contains("bridge"));
+        let tree = usvg::Tree::from_str(&svg, &usvg::Options::default()).unwrap();
+        // 50 mm plus 5 % margins each side, in px at 96 dpi
+        let w_mm = tree.size().width() as f64 * 25.4 / 96.0;
+        assert!((w_mm - 55.0).abs() < 0.01, "{w_mm}");
+    }
+}

@@ -1,0 +1,539 @@
+//! Targets: the [`TargetSpec`] a job carries (preset, points, SVG, CSV), file loading by name
+//! and content, and normalisation (join strokes, fit to a width, move the start to the origin,
+//! resample by arc length, drop repeated points, check limits and bed size).
+
+use crate::join::{JoinOptions, Stroke, join_strokes};
+use crate::svg_in::{SvgLimits, svg_strokes};
+use crate::{PatternError, Polyline};
+use serde::{Deserialize, Serialize};
+use serde_json::{Map, Value};
+
+/// The target as a job spec carries it, told apart by its key:
+/// `{"preset": "line", ...options}` | `{"points_m": [[x, y], ...]}` | `{"svg": "<svg ...>"}` |
+/// `{"csv": "x_m,y_m\n..."}`.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+#[serde(untagged)]
+pub enum TargetSpec {
+    /// A built-in shape ([`crate::presets`]) with its options.
+    Preset {
+        /// Preset name.
+        preset: String,
+        /// Options (every other key of the object).
+        #[serde(flatten)]
+        options: Map<String, Value>,
+    },
+    /// Points in metres, drawn in order.
+    Points {
+        /// The points.
+        points_m: Vec<[f64; 2]>,
+    },
+    /// An SVG document (text).
+    Svg {
+        /// The document.
+        svg: String,
+    },
+    /// CSV text with header `x_m,y_m` or `x_mm,y_mm`.
+    Csv {
+        /// The CSV text.
+        csv: String,
+    },
+}
+
+impl<'de> Deserialize<'de> for TargetSpec {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        use serde::de::Error;
+        let mut map = Map::<String, Value>::deserialize(d)?;
+        let only = |map: &Map<String, Value>, key: &str| -> Result<(), D::Error> {
+            match map.keys().find(|k| k.as_str() != key) {
+                Some(k) => Err(D::Error::custom(format!(
+                    "target: unexpected key {k:?} beside {key:?}"
+                ))),
+                None => Ok(()),
+            }
+        };
+        if let Some(name) = map.remove("preset") {
+            let Value::String(preset) = name else {
+                return Err(D::Error::custom("target.preset: must be a string"));
+            };
+            Ok(TargetSpec::Preset {
+                preset,
+                options: map,
+            })
+        } else if map.contains_key("points_m") {
+            only(&map, "points_m")?;
+            let points_m = serde_json::from_value(map.remove("points_m").expect("present"))
+                .map_err(|e| D::Error::custom(format!("target.points_m: {e}")))?;
+            Ok(TargetSpec::Points { points_m })
+        } else if map.contains_key("svg") {
+            only(&map, "svg")?;
+            match map.remove("svg") {
+                Some(Value::String(svg)) => Ok(TargetSpec::Svg { svg }),
+                _ => Err(D::Error::custom(
+                    "target.svg: must be a string holding the SVG document",
+                )),
+            }
+        } else if map.contains_key("csv") {
+            only(&map, "csv")?;
+            match map.remove("csv") {
+                Some(Value::String(csv)) => Ok(TargetSpec::Csv { csv }),
+                _ => Err(D::Error::custom("target.csv: must be a string")),
+            }
+        } else {
+            Err(D::Error::custom(
+                "target: expected one of the keys \"preset\", \"points_m\", \"svg\", \"csv\"",
+            ))
+        }
+    }
+}
+
+/// How a target is normalised.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct Normalisation {
+    /// Scale uniformly so the bounding box is this wide (None: keep the physical size). A curve
+    /// with no width (a vertical line) is fitted by its height instead, with a warning.
+    pub fit_width_m: Option<f64>,
+    /// Resample at this arc-length spacing (None: keep the vertices).
+    pub spacing_m: Option<f64>,
+    /// Print bed size (x, y); a larger target is refused.
+    pub bed_size_m: [f64; 2],
+    /// Most vertices in the normalised target.
+    pub max_vertices: usize,
+}
+
+impl Default for Normalisation {
+    fn default() -> Self {
+        Normalisation {
+            fit_width_m: None,
+            spacing_m: None,
+            bed_size_m: [0.2, 0.2],
+            max_vertices: 200_000,
+        }
+    }
+}
+
+/// A normalised target: one continuous curve starting at the origin.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Target {
+    /// The curve (bridges flagged), starting at (0, 0).
+    pub curve: Polyline,
+    /// Bounding-box width, m.
+    pub width_m: f64,
+    /// Bounding-box height, m.
+    pub height_m: f64,
+    /// Arc length including bridges, m.
+    pub length_m: f64,
+    /// Arc length of the bridges, m.
+    pub bridge_length_m: f64,
+    /// Number of strokes joined (1 = no bridge needed).
+    pub strokes: usize,
+    /// What was ignored or changed on the way.
+    pub warnings: Vec<String>,
+}
+
+/// Load and normalise a target from its spec.
+pub fn load_target(spec: &TargetSpec, norm: &Normalisation) -> Result<Target, PatternError> {
+    let mut warnings = Vec::new();
+    let (strokes, keep_order) = match spec {
+        TargetSpec::Preset { preset, options } => {
+            crate::presets::preset_strokes(preset, options, &mut warnings)?
+        }
+        TargetSpec::Points { points_m } => (vec![points_stroke(points_m, "points_m", norm)?], true),
+        TargetSpec::Svg { svg } => {
+            let s = svg_strokes(svg.as_bytes(), &svg_limits(norm))?;
+            warnings.extend(s.warnings);
+            (s.strokes, false)
+        }
+        TargetSpec::Csv { csv } => (vec![csv_stroke(csv.as_bytes(), norm)?], true),
+    };
+    normalise(strokes, keep_order, norm, warnings)
+}
+
+/// Load and normalise a target from CSV text (header `x_m,y_m` or `x_mm,y_mm`).
+pub fn target_from_csv(csv: &[u8], norm: &Normalisation) -> Result<Target, PatternError> {
+    normalise(vec![csv_stroke(csv, norm)?], true, norm, Vec::new())
+}
+
+/// Load and normalise a target file: `.svg`, `.csv` or `.json` (points JSON or a target spec)
+/// by extension, else by sniffing the content.
+pub fn target_from_file_bytes(
+    bytes: &[u8],
+    file_name: &str,
+    norm: &Normalisation,
+) -> Result<Target, PatternError> {
+    let lower = file_name.to_ascii_lowercase();
+    let head = String::from_utf8_lossy(&bytes[..bytes.len().min(512)]);
+    let trimmed = head.trim_start_matches('\u{feff}').trim_start();
+    let kind = if lower.ends_with(".svg") {
+        "svg"
+    } else if lower.ends_with(".csv") {
+        "csv"
+    } else if lower.ends_with(".json") {
+        "json"
+    } else if trimmed.starts_with('<') {
+        "svg"
+    } else if trimmed.starts_with('{') {
+        "json"
+    } else if trimmed.starts_with("x_m") || trimmed.starts_with("x_mm") {
+        "csv"
+    } else {
+        return Err(PatternError::UnknownFormat(file_name.to_string()));
+    };
+    match kind {
+        "svg" => {
+            let s = svg_strokes(bytes, &svg_limits(norm))?;
+            normalise(s.strokes, false, norm, s.warnings)
+        }
+        "csv" => target_from_csv(bytes, norm),
+        _ => {
+            let spec: TargetSpec = serde_json::from_slice(bytes)
+                .map_err(|e| PatternError::invalid(file_name, format!("not a target JSON: {e}")))?;
+            load_target(&spec, norm)
+        }
+    }
+}
+
+fn svg_limits(norm: &Normalisation) -> SvgLimits {
+    SvgLimits {
+        // flattening may exceed the final limit before resampling thins it; allow headroom
+        max_vertices: norm.max_vertices.saturating_mul(5).max(10_000),
+        ..SvgLimits::default()
+    }
+}
+
+fn points_stroke(
+    points: &[[f64; 2]],
+    field: &str,
+    norm: &Normalisation,
+) -> Result<Stroke, PatternError> {
+    if let Some(i) = points
+        .iter()
+        .position(|p| !p[0].is_finite() || !p[1].is_finite())
+    {
+        return Err(PatternError::NonFinite {
+            field: format!("{field}[{i}]"),
+        });
+    }
+    if points.len() > norm.max_vertices {
+        return Err(PatternError::TooManyVertices {
+            field: field.into(),
+            count: points.len(),
+            limit: norm.max_vertices,
+        });
+    }
+    if points.len() < 2 {
+        return Err(PatternError::TooFewPoints {
+            field: field.into(),
+            count: points.len(),
+        });
+    }
+    Ok(Stroke {
+        points_m: points.to_vec(),
+        closed: false,
+    })
+}
+
+fn csv_stroke(csv: &[u8], norm: &Normalisation) -> Result<Stroke, PatternError> {
+    let mut reader = csv::ReaderBuilder::new()
+        .trim(csv::Trim::All)
+        .comment(Some(b'#'))
+        .from_reader(csv);
+    let headers = reader
+        .headers()
+        .map_err(|e| PatternError::invalid("csv", format!("cannot read the header: {e}")))?
+        .clone();
+    let find = |name: &str| {
+        headers
+            .iter()
+            .position(|h| h.trim_start_matches('\u{feff}') == name)
+    };
+    let (ix, iy, scale) = match (find("x_m"), find("y_m"), find("x_mm"), find("y_mm")) {
+        (Some(x), Some(y), _, _) => (x, y, 1.0),
+        (_, _, Some(x), Some(y)) => (x, y, 1e-3),
+        _ => {
+            return Err(PatternError::invalid(
+                "csv",
+                format!(
+                    "header must name columns x_m,y_m or x_mm,y_mm (got {:?})",
+                    headers.iter().collect::<Vec<_>>()
+                ),
+            ));
+        }
+    };
+    let mut points = Vec::new();
+    for (row, rec) in reader.records().enumerate() {
+        let line = row + 2;
+        let rec =
+            rec.map_err(|e| PatternError::invalid(format!("csv line {line}"), e.to_string()))?;
+        let get = |i: usize, name: &str| -> Result<f64, PatternError> {
+            let s = rec.get(i).unwrap_or("");
+            let v: f64 = s.parse().map_err(|_| {
+                PatternError::invalid(
+                    format!("csv line {line} {name}"),
+                    format!("not a number: {s:?}"),
+                )
+            })?;
+            if !v.is_finite() {
+                return Err(PatternError::NonFinite {
+                    field: format!("csv line {line} {name}"),
+                });
+            }
+            Ok(v * scale)
+        };
+        points.push([get(ix, "x")?, get(iy, "y")?]);
+        if points.len() > norm.max_vertices {
+            return Err(PatternError::TooManyVertices {
+                field: "csv".into(),
+                count: points.len(),
+                limit: norm.max_vertices,
+            });
+        }
+    }
+    points_stroke(&points, "csv", norm)
+}
+
+fn check_norm(norm: &Normalisation) -> Result<(), PatternError> {
+    if let Some(w) = norm.fit_width_m
+        && (!w.is_finite() || w <= 0.0)
+    {
+        return Err(PatternError::invalid(
+            "fit.width_m",
+            format!("must be positive and finite (got {w})"),
+        ));
+    }
+    if let Some(s) = norm.spacing_m
+        && (!s.is_finite() || s <= 0.0)
+    {
+        return Err(PatternError::invalid(
+            "spacing_m",
+            format!("must be positive and finite (got {s})"),
+        ));
+    }
+    if norm.bed_size_m.iter().any(|b| !b.is_finite() || *b <= 0.0) {
+        return Err(PatternError::invalid(
+            "bed_size_m",
+            "must be positive and finite",
+        ));
+    }
+    if norm.max_vertices < 2 {
+        return Err(PatternError::invalid("max_vertices", "must be at least 2"));
+    }
+    Ok(())
+}
+
+fn normalise(
+    strokes: Vec<Stroke>,
+    keep_order: bool,
+    norm: &Normalisation,
+    mut warnings: Vec<String>,
+) -> Result<Target, PatternError> {
+    check_norm(norm)?;
+    let count = strokes.iter().filter(|s| s.points_m.len() >= 2).count();
+    let joined = join_strokes(
+        strokes,
+        &JoinOptions {
+            reorder: !keep_order,
+            ..JoinOptions::default()
+        },
+    )?;
+    let raw_len = joined.length_m();
+    if raw_len <= 0.0 {
+        return Err(PatternError::ZeroLength {
+            field: "target".into(),
+        });
+    }
+    let mut curve = joined;
+    // Fit
+    if let Some(w) = norm.fit_width_m {
+        let b = curve.bounds_m();
+        let (width, height) = (b[2] - b[0], b[3] - b[1]);
+        let factor = if width > 1e-9 * height.max(width) {
+            w / width
+        } else {
+            warnings
+                .push("the target has no width; fitted its height to fit.width_m instead".into());
+            w / height
+        };
+        if !factor.is_finite() {
+            return Err(PatternError::NonFinite {
+                field: "fit scale".into(),
+            });
+        }
+        curve = curve.scaled(factor);
+    }
+    // Start at the origin.
+    let p0 = curve.points_m[0];
+    curve = curve.translated([-p0[0], -p0[1]]);
+    // Resample.
+    if let Some(spacing) = norm.spacing_m {
+        let n = (curve.length_m() / spacing).ceil();
+        if n + 1.0 > norm.max_vertices as f64 {
+            return Err(PatternError::TooManyVertices {
+                field: "spacing_m".into(),
+                count: if n.is_finite() {
+                    n as usize + 1
+                } else {
+                    usize::MAX
+                },
+                limit: norm.max_vertices,
+            });
+        }
+        curve = curve.resampled(spacing);
+    }
+    let tol = curve.length_m() * 1e-12;
+    let before = curve.len();
+    curve = curve.deduplicated(tol);
+    if curve.len() < before && norm.spacing_m.is_none() {
+        warnings.push(format!(
+            "{} repeated point(s) dropped",
+            before - curve.len()
+        ));
+    }
+    if curve.len() < 2 {
+        return Err(PatternError::TooFewPoints {
+            field: "target".into(),
+            count: curve.len(),
+        });
+    }
+    if curve.length_m() <= 0.0 {
+        return Err(PatternError::ZeroLength {
+            field: "target".into(),
+        });
+    }
+    if curve.len() > norm.max_vertices {
+        return Err(PatternError::TooManyVertices {
+            field: "target".into(),
+            count: curve.len(),
+            limit: norm.max_vertices,
+        });
+    }
+    let b = curve.bounds_m();
+    let (width_m, height_m) = (b[2] - b[0], b[3] - b[1]);
+    if width_m > norm.bed_size_m[0] * (1.0 + 1e-9) || height_m > norm.bed_size_m[1] * (1.0 + 1e-9) {
+        return Err(PatternError::LargerThanBed {
+            width_m,
+            height_m,
+            bed_x_m: norm.bed_size_m[0],
+            bed_y_m: norm.bed_size_m[1],
+        });
+    }
+    if count > 1 {
+        warnings.push(format!("{count} strokes joined into one with bridges"));
+    }
+    Ok(Target {
+        width_m,
+        height_m,
+        length_m: curve.length_m(),
+        bridge_length_m: curve.bridge_length_m(),
+        strokes: count,
+        warnings,
+        curve,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn spec_is_told_apart_by_key() {
+        let p: TargetSpec =
+            serde_json::from_str(r#"{"preset":"sine","wavelength_m":0.01}"#).unwrap();
+        assert!(
+            matches!(p, TargetSpec::Preset { ref preset, ref options } if preset == "sine" && options.len() == 1)
+        );
+        let q: TargetSpec = serde_json::from_str(r#"{"points_m":[[0,0],[1,1]]}"#).unwrap();
+        assert!(matches!(q, TargetSpec::Points { .. }));
+        let e = serde_json::from_str::<TargetSpec>(r#"{"points_m":[[0,0]],"x":1}"#).unwrap_err();
+        assert!(e.to_string().contains("\"x\""));
+        // round trip keeps the shape
+        let j = serde_json::to_value(&p).unwrap();
+        assert_eq!(j["preset"], "sine");
+        assert_eq!(j["wavelength_m"], 0.01);
+    }
+
+    #[test]
+    fn csv_in_mm_is_read_in_metres() {
+        let t =
+            target_from_csv(b"x_mm,y_mm\n0,0\n10,0\n10,5\n", &Normalisation::default()).unwrap();
+        assert!((t.length_m - 0.015).abs() < 1e-12);
+        assert!((t.width_m - 0.010).abs() < 1e-12);
+        let e = target_from_csv(b"x,y\n0,0\n", &Normalisation::default()).unwrap_err();
+        assert!(e.to_string().contains("header"));
+        let e = target_from_csv(b"x_m,y_m\n0,0\n1,abc\n", &Normalisation::default()).unwrap_err();
+        assert!(e.to_string().contains("line 3"), "{e}");
+    }
+
+    #[test]
+    fn typed_refusals() {
+        let n = Normalisation::default();
+        let one = TargetSpec::Points {
+            points_m: vec![[0.0, 0.0]],
+        };
+        assert!(matches!(
+            load_target(&one, &n),
+            Err(PatternError::TooFewPoints { .. })
+        ));
+        let same = TargetSpec::Points {
+            points_m: vec![[0.01, 0.0], [0.01, 0.0]],
+        };
+        assert!(matches!(
+            load_target(&same, &n),
+            Err(PatternError::ZeroLength { .. })
+        ));
+        let big = TargetSpec::Points {
+            points_m: vec![[0.0, 0.0], [1.0, 0.0]],
+        };
+        assert!(matches!(
+            load_target(&big, &n),
+            Err(PatternError::LargerThanBed { .. })
+        ));
+        let nan = TargetSpec::Points {
+            points_m: vec![[0.0, 0.0], [f64::NAN, 0.0]],
+        };
+        assert!(matches!(
+            load_target(&nan, &n),
+            Err(PatternError::NonFinite { .. })
+        ));
+        let many = TargetSpec::Points {
+            points_m: (0..10).map(|i| [i as f64 * 1e-3, 0.0]).collect(),
+        };
+        let small = Normalisation {
+            max_vertices: 5,
+            ..n.clone()
+        };
+        assert!(matches!(
+            load_target(&many, &small),
+            Err(PatternError::TooManyVertices { .. })
+        ));
+        let bad = TargetSpec::Svg { svg: "<svg".into() };
+        assert!(matches!(
+            load_target(&bad, &n),
+            Err(PatternError::MalformedSvg(_))
+        ));
+        let empty = TargetSpec::Svg {
+            svg: r#"<svg xmlns="http://www.w3.org/2000/svg" width="10mm" height="10mm"/>"#.into(),
+        };
+        assert!(matches!(
+            load_target(&empty, &n),
+            Err(PatternError::NothingDrawable(_))
+        ));
+    }
+
+    #[test]
+    fn fit_and_resample() {
+        let spec = TargetSpec::Preset {
+            preset: "line".into(),
+            options: Map::new(),
+        };
+        let n = Normalisation {
+            fit_width_m: Some(0.05),
+            spacing_m: Some(0.001),
+            ..Normalisation::default()
+        };
+        let t = load_target(&spec, &n).unwrap();
+        assert!((t.width_m - 0.05).abs() < 1e-12);
+        assert_eq!(t.curve.len(), 51);
+        assert_eq!(t.curve.points_m[0], [0.0, 0.0]);
+    }
+}
