@@ -813,7 +813,7 @@ impl Simulation {
             }
         }
         self.thinnest = thinnest;
-        let limit = 10.0 * self.params.numerics.deformation_per_step;
+        let limit = (10.0 * self.params.numerics.deformation_per_step).min(0.5);
         if max_rate * dt > limit {
             return Err(Reject(format!(
                 "edge {} of {} (length {:.3e} m, {:?}-{:?}) deforms by {:.3} of its length in one step (limit {limit})",
