@@ -62,7 +62,7 @@ pub fn measure_coil(points: &[DepositedPoint], from_t_s: f64) -> Option<CoilMeas
     let sol = solve3(m, r)?;
     let (a, b) = (sol[0] / 2.0, sol[1] / 2.0);
     let radius = (sol[2] + a * a + b * b).max(0.0).sqrt();
-    if !(radius > 0.0) {
+    if radius.is_nan() || radius <= 0.0 {
         return None;
     }
     let (cx, cy) = (mx + a, my + b);
@@ -97,7 +97,7 @@ pub fn measure_coil(points: &[DepositedPoint], from_t_s: f64) -> Option<CoilMeas
         stt += (p.t_s - tm).powi(2);
         sta += (p.t_s - tm) * (th - am);
     }
-    if !(stt > 0.0) {
+    if stt.is_nan() || stt <= 0.0 {
         return None;
     }
     let omega = (sta / stt).abs();
@@ -122,7 +122,7 @@ fn solve3(m: [[f64; 3]; 3], r: [f64; 3]) -> Option<[f64; 3]> {
             + a[0][2] * (a[1][0] * a[2][1] - a[1][1] * a[2][0])
     };
     let d = det(m);
-    if !(d.abs() > 0.0) || !d.is_finite() {
+    if d == 0.0 || !d.is_finite() {
         return None;
     }
     let mut out = [0.0; 3];

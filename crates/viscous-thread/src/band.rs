@@ -113,7 +113,7 @@ impl BandMatrix {
                 };
                 let s = row_i[len] - dotp;
                 if i == j {
-                    if !(s > 0.0) || !s.is_finite() {
+                    if s.is_nan() || s <= 0.0 || !s.is_finite() {
                         return Err(i);
                     }
                     tail[ri - i * W + len] = s.sqrt();

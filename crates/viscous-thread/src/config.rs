@@ -174,7 +174,7 @@ impl SimConfig {
         match (&m.constant_velocity, m.control_period_s, &m.velocities) {
             (Some(v), None, None) => check_velocity("motion.constant_velocity", v)?,
             (None, Some(period), Some(list)) => {
-                if !(period.is_finite() && period >= 1e-4 && period <= 3600.0) {
+                if !(period.is_finite() && (1e-4..=3600.0).contains(&period)) {
                     return Err(SimError::invalid(
                         "motion.control_period_s",
                         format!("must be in [1e-4, 3600] s, got {period}"),

@@ -354,9 +354,9 @@ impl Simulation {
         let mut nodes: VecDeque<Node> = nodes_top_down.into_iter().rev().collect();
         // Edges now run from node i to i+1 (bottom to top): move volumes/spin flags up by one.
         let n = nodes.len();
-        for i in 0..n {
-            nodes[i].vol = if i + 1 < n { edge_vol } else { 0.0 };
-            nodes[i].spin_fixed = i + 2 >= n; // the edge between the two nozzle vertices
+        for (i, node) in nodes.iter_mut().enumerate() {
+            node.vol = if i + 1 < n { edge_vol } else { 0.0 };
+            node.spin_fixed = i + 2 >= n; // the edge between the two nozzle vertices
         }
         nodes[0].kind = VertexKind::Stuck { t_s: 0.0 };
         nodes[0].v = [belt[0], belt[1], 0.0];
@@ -409,7 +409,7 @@ impl Simulation {
                     ));
                 }
                 let len = norm(sub(spec.points_m[i + 1], x));
-                if !(len > 0.0) {
+                if len.is_nan() || len <= 0.0 {
                     return Err(SimError::invalid(
                         "points_m",
                         format!("edge {i} has zero length"),
@@ -626,9 +626,9 @@ impl Simulation {
             let v_below = if i > 0 { self.nodes[i - 1].vol } else { 0.0 };
             let m = rho * 0.5 * (v_below + self.nodes[i].vol);
             let node = &self.nodes[i];
-            for k in 0..3 {
+            for (k, gk) in g.iter().enumerate() {
                 ws.band.add_lower(4 * i + k, 4 * i + k, m);
-                ws.rhs[4 * i + k] += m * (node.v[k] + dt * g[k]);
+                ws.rhs[4 * i + k] += m * (node.v[k] + dt * gk);
             }
         }
         // Edges: spin inertia, stretching, surface tension.
