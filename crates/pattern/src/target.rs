@@ -125,7 +125,7 @@ pub struct Target {
     pub length_m: f64,
     /// Arc length of the bridges, m.
     pub bridge_length_m: f64,
-    /// Number of strokes joined (1 = no bridge needed).
+    /// Number of drawn strokes after merging touching ends (bridges + 1).
     pub strokes: usize,
     /// What was ignored or changed on the way.
     pub warnings: Vec<String>,
@@ -328,7 +328,6 @@ fn normalise(
     mut warnings: Vec<String>,
 ) -> Result<Target, PatternError> {
     check_norm(norm)?;
-    let count = strokes.iter().filter(|s| s.points_m.len() >= 2).count();
     let joined = join_strokes(
         strokes,
         &JoinOptions {
@@ -336,6 +335,8 @@ fn normalise(
             ..JoinOptions::default()
         },
     )?;
+    // strokes left after merging touching ends = bridges + 1
+    let count = joined.bridge.iter().filter(|b| **b).count() + 1;
     let raw_len = joined.length_m();
     if raw_len <= 0.0 {
         return Err(PatternError::ZeroLength {
