@@ -93,33 +93,36 @@ impl BandMatrix {
         }
     }
 
-    /// In-place Cholesky A = L·Lᵀ. Returns the index of the first non-positive pivot on failure.
+    /// In-place Cholesky A = L·Lᵀ, right-looking: each column is scaled, then the (at most
+    /// 10×10) trailing triangle is updated with independent multiply-adds (contiguous row
+    /// slices, no dependent accumulation chain). Returns the first non-positive pivot's index.
     pub(crate) fn factor(&mut self) -> Result<(), usize> {
         let n = self.n;
-        for i in 0..n {
-            let lo = i.saturating_sub(B);
-            for j in lo..=i {
-                // k runs over lo..j (columns shared by rows i and j within the band).
-                let len = j - lo;
-                let ri = i * W + (lo + B - i);
-                let rj = j * W + (lo + B - j);
-                let (head, tail) = self.a.split_at_mut(i * W);
-                let row_i = &tail[ri - i * W..ri - i * W + len + 1];
-                let dotp: f64 = if j == i {
-                    row_i[..len].iter().map(|v| v * v).sum()
-                } else {
-                    let row_j = &head[rj..rj + len];
-                    row_i[..len].iter().zip(row_j).map(|(a, b)| a * b).sum()
-                };
-                let s = row_i[len] - dotp;
-                if i == j {
-                    if s.is_nan() || s <= 0.0 || !s.is_finite() {
-                        return Err(i);
-                    }
-                    tail[ri - i * W + len] = s.sqrt();
-                } else {
-                    let djj = head[j * W + B];
-                    tail[ri - i * W + len] = s / djj;
+        let mut col = [0.0; B];
+        for k in 0..n {
+            let d = self.a[k * W + B];
+            if d.is_nan() || d <= 0.0 || !d.is_finite() {
+                return Err(k);
+            }
+            let d = d.sqrt();
+            self.a[k * W + B] = d;
+            let m = B.min(n - 1 - k);
+            let inv = 1.0 / d;
+            for (r, c) in col.iter_mut().enumerate().take(m) {
+                let i = k + 1 + r;
+                let idx = i * W + (k + B - i);
+                self.a[idx] *= inv;
+                *c = self.a[idx];
+            }
+            // a(i, j) -= L(i, k) L(j, k) for k < j <= i <= k + m.
+            for r in 0..m {
+                let i = k + 1 + r;
+                let lik = col[r];
+                // Row i, columns k+1 ..= i sit at offsets (k + 1 + B − i) ..= B.
+                let start = i * W + (k + 1 + B - i);
+                let row = &mut self.a[start..start + r + 1];
+                for (x, &ljk) in row.iter_mut().zip(&col[..=r]) {
+                    *x -= lik * ljk;
                 }
             }
         }
