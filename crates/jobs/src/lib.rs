@@ -1,1 +1,18 @@
-//! ropetrick jobs (placeholder; filled by its issue).
+//! ropetrick jobs: the versioned job spec ([`JobSpec`]) and the SQLite job queue ([`Queue`]).
+//!
+//! The server enqueues normalised specs and reads jobs, events and artifacts; workers claim
+//! jobs, heartbeat, report progress, record artifacts and finish, every write fenced by the
+//! [`Lease`] they got from [`Queue::claim`]. No tch, nalgebra or pattern here.
+
+pub mod queue;
+pub mod spec;
+
+pub use queue::{
+    Artifact, ArtifactKind, ClaimedJob, EnqueueOptions, Enqueued, EventKind, Heartbeat, JobEvent,
+    JobRecord, JobState, Lease, ListQuery, Progress, ProgressSummary, Queue, QueueError,
+    QueueOptions, artifact_dir, artifact_rel_dir,
+};
+pub use spec::{
+    Algorithm, Configuration, Dof, FitSpec, Fluid, FluidSpec, JobSpec, Network, NozzleSpec,
+    Observation, SPEC_VERSION, SpecError, TargetSpec, TrainingSpec,
+};

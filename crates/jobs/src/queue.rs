@@ -1,0 +1,1134 @@
+//! The job queue on SQLite: enqueue, claim with a lease, heartbeat, fenced worker writes
+//! (progress events, artifacts, finish), cooperative cancel, expired-lease recovery with backoff,
+//! and the read side the server uses (job records, event tail, artifact lookup, queue gauges).
+//!
+//! Every connection runs in WAL mode with a busy timeout and foreign keys on. A claim is one
+//! `UPDATE … RETURNING` statement, so two processes can never claim the same attempt; every worker
+//! write is guarded by `worker_id` and `attempts`, so a worker whose lease was taken over cannot
+//! touch the job any more (it gets [`QueueError::LeaseLost`]). State events are written by SQL
+//! triggers in the same statement as the state change (migrations/0001_jobs.sql).
+
+use std::path::{Component, Path, PathBuf};
+use std::str::FromStr;
+use std::time::Duration;
+
+use serde::{Deserialize, Serialize};
+use serde_json::{Map, Value};
+use sqlx::sqlite::{
+    SqliteConnectOptions, SqliteJournalMode, SqlitePool, SqlitePoolOptions, SqliteRow,
+    SqliteSynchronous,
+};
+use sqlx::{Row, Sqlite, Transaction};
+
+use crate::spec::{JobSpec, SpecError};
+
+/// The numbered migrations of `/migrations`, embedded at build time.
+pub static MIGRATOR: sqlx::migrate::Migrator = sqlx::migrate!("../../migrations");
+
+/// Errors of the queue.
+#[derive(Debug, thiserror::Error)]
+pub enum QueueError {
+    /// The database failed (I/O, lock timeout, corrupt file).
+    #[error("database error: {0}")]
+    Db(#[from] sqlx::Error),
+    /// Applying the migrations failed.
+    #[error("migration failed: {0}")]
+    Migrate(#[from] sqlx::migrate::MigrateError),
+    /// The spec is invalid.
+    #[error("invalid job spec: {0}")]
+    Spec(#[from] SpecError),
+    /// No job has this id.
+    #[error("job {0} not found")]
+    NotFound(i64),
+    /// The job's state forbids the action.
+    #[error("job {id} is {state}: cannot {action}")]
+    Conflict {
+        /// The job.
+        id: i64,
+        /// Its current state.
+        state: JobState,
+        /// What was refused.
+        action: &'static str,
+    },
+    /// The idempotency key was already used for a different spec.
+    #[error("idempotency key {key:?} was already used for job {existing_id} with a different spec")]
+    IdempotencyConflict {
+        /// The key.
+        key: String,
+        /// The job created with it.
+        existing_id: i64,
+    },
+    /// The worker no longer holds this attempt (lease expired and reclaimed, job cancelled or
+    /// finished): it must stop working on the job.
+    #[error("lease lost on job {job_id} attempt {attempt} (worker {worker_id})")]
+    LeaseLost {
+        /// The job.
+        job_id: i64,
+        /// The attempt the worker thought it held.
+        attempt: u32,
+        /// The worker.
+        worker_id: String,
+    },
+    /// A bad argument (artifact path outside the data dir, empty worker id, ...).
+    #[error("invalid {field}: {reason}")]
+    Invalid {
+        /// The argument.
+        field: &'static str,
+        /// Why.
+        reason: String,
+    },
+    /// A stored row could not be decoded (a bug or a hand-edited database).
+    #[error("corrupt row in job {job_id}: {reason}")]
+    Corrupt {
+        /// The job.
+        job_id: i64,
+        /// What failed.
+        reason: String,
+    },
+}
+
+/// Result alias of this module.
+pub type Result<T, E = QueueError> = std::result::Result<T, E>;
+
+/// The states of a job.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum JobState {
+    /// Waiting for a worker.
+    Queued,
+    /// Claimed by a worker holding a lease.
+    Running,
+    /// Finished with a result.
+    Succeeded,
+    /// Gave up; `error` says why.
+    Failed,
+    /// Cancelled by a user.
+    Cancelled,
+}
+
+impl JobState {
+    /// Every state, in lifecycle order.
+    pub const ALL: [JobState; 5] = [
+        JobState::Queued,
+        JobState::Running,
+        JobState::Succeeded,
+        JobState::Failed,
+        JobState::Cancelled,
+    ];
+
+    /// The name stored in the database and shown by the API.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            JobState::Queued => "queued",
+            JobState::Running => "running",
+            JobState::Succeeded => "succeeded",
+            JobState::Failed => "failed",
+            JobState::Cancelled => "cancelled",
+        }
+    }
+
+    /// True for succeeded, failed and cancelled.
+    pub fn is_terminal(self) -> bool {
+        matches!(
+            self,
+            JobState::Succeeded | JobState::Failed | JobState::Cancelled
+        )
+    }
+}
+
+impl std::fmt::Display for JobState {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.as_str())
+    }
+}
+
+impl FromStr for JobState {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        JobState::ALL
+            .into_iter()
+            .find(|st| st.as_str() == s)
+            .ok_or_else(|| {
+                format!(
+                    "unknown state {s:?}; expected queued, running, succeeded, failed or cancelled"
+                )
+            })
+    }
+}
+
+/// Tunables of the queue.
+#[derive(Debug, Clone)]
+pub struct QueueOptions {
+    /// How long a claim or heartbeat holds the job (s). Heartbeat every `lease_s / 3`.
+    pub lease_s: f64,
+    /// Default number of attempts before a job whose lease keeps expiring fails.
+    pub max_attempts: u32,
+    /// Backoff before re-running a job whose lease expired: `base · 2^(attempt−1)` seconds.
+    pub backoff_base_s: f64,
+    /// Pool size of this process.
+    pub max_connections: u32,
+    /// How long a statement waits for the write lock.
+    pub busy_timeout: Duration,
+}
+
+impl Default for QueueOptions {
+    fn default() -> Self {
+        Self {
+            lease_s: 60.0,
+            max_attempts: 3,
+            backoff_base_s: 5.0,
+            max_connections: 4,
+            busy_timeout: Duration::from_secs(10),
+        }
+    }
+}
+
+/// Options of one enqueue.
+#[derive(Debug, Clone, Default)]
+pub struct EnqueueOptions {
+    /// Higher runs first (default 0).
+    pub priority: i64,
+    /// A repeated enqueue with the same key returns the first job instead of a new one.
+    pub idempotency_key: Option<String>,
+    /// Overrides [`QueueOptions::max_attempts`].
+    pub max_attempts: Option<u32>,
+}
+
+/// What enqueue did.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Enqueued {
+    /// The job id.
+    pub id: i64,
+    /// False when an earlier job with the same idempotency key was returned.
+    pub created: bool,
+}
+
+/// What a worker holds while it runs a job; every worker write presents it (fencing).
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Lease {
+    /// The job.
+    pub job_id: i64,
+    /// The worker that claimed it.
+    pub worker_id: String,
+    /// The attempt number (1 for the first claim).
+    pub attempt: u32,
+}
+
+/// A job handed to a worker by [`Queue::claim`].
+#[derive(Debug, Clone)]
+pub struct ClaimedJob {
+    /// The job id.
+    pub id: i64,
+    /// The attempt number (1 for the first claim).
+    pub attempt: u32,
+    /// The normalised spec.
+    pub spec: JobSpec,
+    /// The worker that claimed it.
+    pub worker_id: String,
+    /// Attempts allowed in all.
+    pub max_attempts: u32,
+}
+
+impl ClaimedJob {
+    /// The fencing token for this claim.
+    pub fn lease(&self) -> Lease {
+        Lease {
+            job_id: self.id,
+            worker_id: self.worker_id.clone(),
+            attempt: self.attempt,
+        }
+    }
+}
+
+/// Answer to a heartbeat.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Heartbeat {
+    /// A user asked to cancel: stop after the current episode and call
+    /// [`Queue::finish_cancelled`].
+    pub cancel_requested: bool,
+}
+
+/// One progress report of a worker (per episode).
+#[derive(Debug, Clone)]
+pub struct Progress {
+    /// Episodes done so far.
+    pub episode: u32,
+    /// Episodes planned.
+    pub episodes: u32,
+    /// Best return so far, if any.
+    pub best_reward: Option<f64>,
+    /// Anything else to stream (e.g. the trainer's EpisodeReport); must be a JSON object or null.
+    pub payload: Value,
+}
+
+/// The progress summary kept on the job row.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ProgressSummary {
+    /// Episodes done.
+    pub episode: u32,
+    /// Episodes planned.
+    pub episodes: u32,
+    /// Best return so far.
+    pub best_reward: Option<f64>,
+}
+
+/// A job as the read side sees it.
+#[derive(Debug, Clone)]
+pub struct JobRecord {
+    /// The job id.
+    pub id: i64,
+    /// Current state.
+    pub state: JobState,
+    /// The normalised spec as stored (JSON).
+    pub spec: Value,
+    /// Priority (higher first).
+    pub priority: i64,
+    /// Attempts so far.
+    pub attempts: u32,
+    /// Attempts allowed.
+    pub max_attempts: u32,
+    /// Worker holding or last holding it.
+    pub worker_id: Option<String>,
+    /// A cancel was asked for while it ran.
+    pub cancel_requested: bool,
+    /// Latest progress, once the worker reported any.
+    pub progress: Option<ProgressSummary>,
+    /// Why it failed (or why an attempt was lost).
+    pub error: Option<String>,
+    /// The idempotency key it was created with.
+    pub idempotency_key: Option<String>,
+    /// RFC 3339 UTC.
+    pub created_at: String,
+    /// RFC 3339 UTC, first claim.
+    pub started_at: Option<String>,
+    /// RFC 3339 UTC, terminal state reached.
+    pub finished_at: Option<String>,
+}
+
+/// Kind of a job event.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum EventKind {
+    /// A state change or a new attempt: payload {state, attempt, error}.
+    State,
+    /// A progress report: payload {episode, episodes, best_reward, ...}.
+    Progress,
+}
+
+impl EventKind {
+    /// The stored name.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            EventKind::State => "state",
+            EventKind::Progress => "progress",
+        }
+    }
+}
+
+/// One row of the event stream of a job.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct JobEvent {
+    /// Increasing id (the SSE event id).
+    pub id: i64,
+    /// The job.
+    pub job_id: i64,
+    /// The attempt it belongs to.
+    pub attempt: u32,
+    /// State or progress.
+    pub kind: EventKind,
+    /// The JSON payload.
+    pub payload: Value,
+    /// RFC 3339 UTC.
+    pub created_at: String,
+}
+
+/// The files a job attempt writes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ArtifactKind {
+    /// `result.json`: metrics, deposit, nozzle path, target.
+    Result,
+    /// `reward.csv`: the reward curve.
+    RewardCsv,
+    /// `path.gcode`.
+    Gcode,
+    /// `pattern.svg`.
+    PatternSvg,
+    /// `checkpoint/` (a directory) or a checkpoint file.
+    Checkpoint,
+}
+
+impl ArtifactKind {
+    /// Every kind.
+    pub const ALL: [ArtifactKind; 5] = [
+        ArtifactKind::Result,
+        ArtifactKind::RewardCsv,
+        ArtifactKind::Gcode,
+        ArtifactKind::PatternSvg,
+        ArtifactKind::Checkpoint,
+    ];
+
+    /// The stored name.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            ArtifactKind::Result => "result",
+            ArtifactKind::RewardCsv => "reward_csv",
+            ArtifactKind::Gcode => "gcode",
+            ArtifactKind::PatternSvg => "pattern_svg",
+            ArtifactKind::Checkpoint => "checkpoint",
+        }
+    }
+
+    /// The conventional file name inside the attempt directory.
+    pub fn file_name(self) -> &'static str {
+        match self {
+            ArtifactKind::Result => "result.json",
+            ArtifactKind::RewardCsv => "reward.csv",
+            ArtifactKind::Gcode => "path.gcode",
+            ArtifactKind::PatternSvg => "pattern.svg",
+            ArtifactKind::Checkpoint => "checkpoint",
+        }
+    }
+}
+
+impl FromStr for ArtifactKind {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        ArtifactKind::ALL
+            .into_iter()
+            .find(|k| k.as_str() == s)
+            .ok_or_else(|| format!("unknown artifact kind {s:?}"))
+    }
+}
+
+/// A recorded artifact.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Artifact {
+    /// Row id (later rows are newer).
+    pub id: i64,
+    /// The job.
+    pub job_id: i64,
+    /// The attempt that wrote it.
+    pub attempt: u32,
+    /// What it is.
+    pub kind: ArtifactKind,
+    /// Path relative to the data directory.
+    pub path: String,
+    /// RFC 3339 UTC.
+    pub created_at: String,
+}
+
+/// Filter and page of [`Queue::list`] (newest first).
+#[derive(Debug, Clone, Default)]
+pub struct ListQuery {
+    /// Only jobs in this state.
+    pub state: Option<JobState>,
+    /// Only jobs with a smaller id (the cursor: the last id of the previous page).
+    pub before_id: Option<i64>,
+    /// Page size (clamped to 1..=500).
+    pub limit: u32,
+}
+
+/// `<data_dir>/artifacts/<job>/<attempt>/`: where a job attempt writes its files.
+pub fn artifact_dir(data_dir: &Path, job_id: i64, attempt: u32) -> PathBuf {
+    data_dir.join(artifact_rel_dir(job_id, attempt))
+}
+
+/// `artifacts/<job>/<attempt>`: the attempt directory relative to the data directory.
+pub fn artifact_rel_dir(job_id: i64, attempt: u32) -> PathBuf {
+    PathBuf::from("artifacts")
+        .join(job_id.to_string())
+        .join(attempt.to_string())
+}
+
+/// The job columns every read selects, with times as RFC 3339 UTC (a macro so that the SQL
+/// stays a literal: sqlx refuses dynamic strings).
+macro_rules! job_columns {
+    () => {
+        "id, state, spec, priority, attempts, max_attempts, worker_id, cancel_requested, \
+         progress_episode, progress_episodes, best_reward, error, idempotency_key, \
+         strftime('%Y-%m-%dT%H:%M:%fZ', created_at, 'unixepoch') AS created_at_s, \
+         strftime('%Y-%m-%dT%H:%M:%fZ', started_at, 'unixepoch') AS started_at_s, \
+         strftime('%Y-%m-%dT%H:%M:%fZ', finished_at, 'unixepoch') AS finished_at_s"
+    };
+}
+
+macro_rules! artifact_columns {
+    () => {
+        "id, job_id, attempt, kind, path, strftime('%Y-%m-%dT%H:%M:%fZ', created_at, 'unixepoch') AS at"
+    };
+}
+
+/// The SQLite job queue; cheap to clone (a connection pool).
+#[derive(Debug, Clone)]
+pub struct Queue {
+    pool: SqlitePool,
+    opts: QueueOptions,
+}
+
+impl Queue {
+    /// Opens (creating if needed) the database file at `path` with default options and applies
+    /// the migrations.
+    pub async fn open(path: impl AsRef<Path>) -> Result<Self> {
+        Self::open_with(path, QueueOptions::default()).await
+    }
+
+    /// Opens with explicit options.
+    pub async fn open_with(path: impl AsRef<Path>, opts: QueueOptions) -> Result<Self> {
+        if !(opts.lease_s.is_finite() && opts.lease_s > 0.0) {
+            return Err(QueueError::Invalid {
+                field: "lease_s",
+                reason: "must be a positive number of seconds".into(),
+            });
+        }
+        if opts.max_attempts == 0 {
+            return Err(QueueError::Invalid {
+                field: "max_attempts",
+                reason: "must be at least 1".into(),
+            });
+        }
+        let connect = SqliteConnectOptions::new()
+            .filename(path.as_ref())
+            .create_if_missing(true)
+            .journal_mode(SqliteJournalMode::Wal)
+            .synchronous(SqliteSynchronous::Normal)
+            .busy_timeout(opts.busy_timeout)
+            .foreign_keys(true);
+        let pool = SqlitePoolOptions::new()
+            .max_connections(opts.max_connections.max(1))
+            .connect_with(connect)
+            .await?;
+        MIGRATOR.run(&pool).await?;
+        Ok(Self { pool, opts })
+    }
+
+    /// The options in force.
+    pub fn options(&self) -> &QueueOptions {
+        &self.opts
+    }
+
+    /// Closes the pool (waits for connections to return).
+    pub async fn close(&self) {
+        self.pool.close().await;
+    }
+
+    /// Checks that the database answers and the migrations are applied (for `/readyz`).
+    pub async fn ping(&self) -> Result<()> {
+        let applied: i64 =
+            sqlx::query_scalar("SELECT COUNT(*) FROM _sqlx_migrations WHERE success = 1")
+                .fetch_one(&self.pool)
+                .await?;
+        let expected = MIGRATOR.iter().count() as i64;
+        if applied < expected {
+            return Err(QueueError::Invalid {
+                field: "migrations",
+                reason: format!("{applied} of {expected} applied"),
+            });
+        }
+        Ok(())
+    }
+
+    async fn begin_immediate(&self) -> Result<Transaction<'static, Sqlite>> {
+        // BEGIN IMMEDIATE takes the write lock up front, so busy_timeout applies instead of a
+        // SQLITE_BUSY on the read-to-write upgrade.
+        Ok(self.pool.begin_with("BEGIN IMMEDIATE").await?)
+    }
+
+    /// Normalises and stores a job as `queued`. With an idempotency key already used for the
+    /// same spec, returns that job (`created: false`); for a different spec, an error.
+    pub async fn enqueue(&self, spec: JobSpec, opts: EnqueueOptions) -> Result<Enqueued> {
+        let spec = spec.normalised()?;
+        let spec_json = serde_json::to_string(&spec).map_err(|e| QueueError::Invalid {
+            field: "spec",
+            reason: e.to_string(),
+        })?;
+        if let Some(key) = &opts.idempotency_key
+            && (key.is_empty() || key.len() > 255)
+        {
+            return Err(QueueError::Invalid {
+                field: "idempotency_key",
+                reason: "must be 1 to 255 characters".into(),
+            });
+        }
+        let max_attempts = opts.max_attempts.unwrap_or(self.opts.max_attempts);
+        if max_attempts == 0 {
+            return Err(QueueError::Invalid {
+                field: "max_attempts",
+                reason: "must be at least 1".into(),
+            });
+        }
+        let mut tx = self.begin_immediate().await?;
+        let inserted: Option<i64> = sqlx::query_scalar(
+            "INSERT INTO jobs (spec, spec_version, priority, max_attempts, idempotency_key) \
+             VALUES (?1, ?2, ?3, ?4, ?5) \
+             ON CONFLICT (idempotency_key) DO NOTHING RETURNING id",
+        )
+        .bind(&spec_json)
+        .bind(i64::from(spec.spec_version))
+        .bind(opts.priority)
+        .bind(i64::from(max_attempts))
+        .bind(&opts.idempotency_key)
+        .fetch_optional(&mut *tx)
+        .await?;
+        let result = match inserted {
+            Some(id) => Enqueued { id, created: true },
+            None => {
+                let key = opts.idempotency_key.clone().unwrap_or_default();
+                let (id, stored): (i64, String) =
+                    sqlx::query_as("SELECT id, spec FROM jobs WHERE idempotency_key = ?1")
+                        .bind(&key)
+                        .fetch_one(&mut *tx)
+                        .await?;
+                let same =
+                    serde_json::from_str::<Value>(&stored).ok() == serde_json::to_value(&spec).ok();
+                if !same {
+                    return Err(QueueError::IdempotencyConflict {
+                        key,
+                        existing_id: id,
+                    });
+                }
+                Enqueued { id, created: false }
+            }
+        };
+        tx.commit().await?;
+        Ok(result)
+    }
+
+    /// Takes the next runnable job (highest priority, then oldest), marks it running for
+    /// `worker_id` with a fresh lease, and returns it. Expired leases are recovered first.
+    pub async fn claim(&self, worker_id: &str) -> Result<Option<ClaimedJob>> {
+        if worker_id.is_empty() {
+            return Err(QueueError::Invalid {
+                field: "worker_id",
+                reason: "must not be empty".into(),
+            });
+        }
+        self.reap_expired().await?;
+        let row = sqlx::query(
+            "UPDATE jobs SET state = 'running', worker_id = ?1, attempts = attempts + 1, \
+                    lease_until = unixepoch('subsec') + ?2, heartbeat_at = unixepoch('subsec'), \
+                    started_at = COALESCE(started_at, unixepoch('subsec')) \
+             WHERE id = (SELECT id FROM jobs \
+                         WHERE state = 'queued' AND run_at <= unixepoch('subsec') \
+                         ORDER BY priority DESC, run_at, id LIMIT 1) \
+             RETURNING id, attempts, spec, max_attempts",
+        )
+        .bind(worker_id)
+        .bind(self.opts.lease_s)
+        .fetch_optional(&self.pool)
+        .await?;
+        let Some(row) = row else { return Ok(None) };
+        let id: i64 = row.try_get("id")?;
+        let attempt: i64 = row.try_get("attempts")?;
+        let spec_json: String = row.try_get("spec")?;
+        let max_attempts: i64 = row.try_get("max_attempts")?;
+        let spec = JobSpec::from_json(&spec_json).map_err(|e| QueueError::Corrupt {
+            job_id: id,
+            reason: format!("stored spec does not parse: {e}"),
+        })?;
+        Ok(Some(ClaimedJob {
+            id,
+            attempt: attempt as u32,
+            spec,
+            worker_id: worker_id.to_string(),
+            max_attempts: max_attempts as u32,
+        }))
+    }
+
+    fn lease_lost(lease: &Lease) -> QueueError {
+        QueueError::LeaseLost {
+            job_id: lease.job_id,
+            attempt: lease.attempt,
+            worker_id: lease.worker_id.clone(),
+        }
+    }
+
+    /// Renews the lease. Tells whether a cancel was requested; `LeaseLost` means stop at once.
+    pub async fn heartbeat(&self, lease: &Lease) -> Result<Heartbeat> {
+        let flag: Option<i64> = sqlx::query_scalar(
+            "UPDATE jobs SET lease_until = unixepoch('subsec') + ?4, heartbeat_at = unixepoch('subsec') \
+             WHERE id = ?1 AND worker_id = ?2 AND attempts = ?3 AND state = 'running' \
+             RETURNING cancel_requested",
+        )
+        .bind(lease.job_id)
+        .bind(&lease.worker_id)
+        .bind(i64::from(lease.attempt))
+        .bind(self.opts.lease_s)
+        .fetch_optional(&self.pool)
+        .await?;
+        match flag {
+            Some(f) => Ok(Heartbeat {
+                cancel_requested: f != 0,
+            }),
+            None => Err(Self::lease_lost(lease)),
+        }
+    }
+
+    /// Records one progress report (an event row plus the job's summary) and renews the lease.
+    /// Returns the event id and whether a cancel was requested.
+    pub async fn progress(&self, lease: &Lease, progress: &Progress) -> Result<(i64, Heartbeat)> {
+        if let Some(b) = progress.best_reward
+            && !b.is_finite()
+        {
+            return Err(QueueError::Invalid {
+                field: "best_reward",
+                reason: "must be finite".into(),
+            });
+        }
+        let mut payload = match &progress.payload {
+            Value::Object(m) => m.clone(),
+            Value::Null => Map::new(),
+            _ => {
+                return Err(QueueError::Invalid {
+                    field: "payload",
+                    reason: "must be a JSON object or null".into(),
+                });
+            }
+        };
+        payload.insert("episode".into(), progress.episode.into());
+        payload.insert("episodes".into(), progress.episodes.into());
+        payload.insert(
+            "best_reward".into(),
+            progress.best_reward.map_or(Value::Null, Value::from),
+        );
+        let payload = Value::Object(payload).to_string();
+
+        let mut tx = self.begin_immediate().await?;
+        let flag: Option<i64> = sqlx::query_scalar(
+            "UPDATE jobs SET progress_episode = ?4, progress_episodes = ?5, best_reward = ?6, \
+                    lease_until = unixepoch('subsec') + ?7, heartbeat_at = unixepoch('subsec') \
+             WHERE id = ?1 AND worker_id = ?2 AND attempts = ?3 AND state = 'running' \
+             RETURNING cancel_requested",
+        )
+        .bind(lease.job_id)
+        .bind(&lease.worker_id)
+        .bind(i64::from(lease.attempt))
+        .bind(i64::from(progress.episode))
+        .bind(i64::from(progress.episodes))
+        .bind(progress.best_reward)
+        .bind(self.opts.lease_s)
+        .fetch_optional(&mut *tx)
+        .await?;
+        let Some(flag) = flag else {
+            return Err(Self::lease_lost(lease));
+        };
+        let event_id: i64 = sqlx::query_scalar(
+            "INSERT INTO job_events (job_id, attempt, kind, payload) \
+             VALUES (?1, ?2, 'progress', ?3) RETURNING id",
+        )
+        .bind(lease.job_id)
+        .bind(i64::from(lease.attempt))
+        .bind(payload)
+        .fetch_one(&mut *tx)
+        .await?;
+        tx.commit().await?;
+        Ok((
+            event_id,
+            Heartbeat {
+                cancel_requested: flag != 0,
+            },
+        ))
+    }
+
+    /// Records a file the attempt wrote (write the file first: the row is the commit point).
+    /// `rel_path` is relative to the data directory, normally under
+    /// [`artifact_rel_dir`]`(job, attempt)`. Recording the same kind again replaces the row.
+    pub async fn add_artifact(
+        &self,
+        lease: &Lease,
+        kind: ArtifactKind,
+        rel_path: impl AsRef<Path>,
+    ) -> Result<()> {
+        let rel_path = rel_path.as_ref();
+        if rel_path.as_os_str().is_empty()
+            || rel_path
+                .components()
+                .any(|c| !matches!(c, Component::Normal(_)))
+        {
+            return Err(QueueError::Invalid {
+                field: "rel_path",
+                reason: format!(
+                    "{} must be a relative path without `..`",
+                    rel_path.display()
+                ),
+            });
+        }
+        let path = rel_path.to_str().ok_or_else(|| QueueError::Invalid {
+            field: "rel_path",
+            reason: "must be valid UTF-8".into(),
+        })?;
+        let mut tx = self.begin_immediate().await?;
+        let held: Option<i64> = sqlx::query_scalar(
+            "SELECT id FROM jobs WHERE id = ?1 AND worker_id = ?2 AND attempts = ?3 AND state = 'running'",
+        )
+        .bind(lease.job_id)
+        .bind(&lease.worker_id)
+        .bind(i64::from(lease.attempt))
+        .fetch_optional(&mut *tx)
+        .await?;
+        if held.is_none() {
+            return Err(Self::lease_lost(lease));
+        }
+        // Replace rather than update, so the newest row always has the highest id.
+        sqlx::query("DELETE FROM artifacts WHERE job_id = ?1 AND attempt = ?2 AND kind = ?3")
+            .bind(lease.job_id)
+            .bind(i64::from(lease.attempt))
+            .bind(kind.as_str())
+            .execute(&mut *tx)
+            .await?;
+        sqlx::query("INSERT INTO artifacts (job_id, attempt, kind, path) VALUES (?1, ?2, ?3, ?4)")
+            .bind(lease.job_id)
+            .bind(i64::from(lease.attempt))
+            .bind(kind.as_str())
+            .bind(path)
+            .execute(&mut *tx)
+            .await?;
+        tx.commit().await?;
+        Ok(())
+    }
+
+    async fn finish(&self, lease: &Lease, state: JobState, error: Option<&str>) -> Result<()> {
+        let done = sqlx::query(
+            "UPDATE jobs SET state = ?4, error = ?5, finished_at = unixepoch('subsec'), lease_until = NULL \
+             WHERE id = ?1 AND worker_id = ?2 AND attempts = ?3 AND state = 'running'",
+        )
+        .bind(lease.job_id)
+        .bind(&lease.worker_id)
+        .bind(i64::from(lease.attempt))
+        .bind(state.as_str())
+        .bind(error)
+        .execute(&self.pool)
+        .await?;
+        if done.rows_affected() == 0 {
+            return Err(Self::lease_lost(lease));
+        }
+        Ok(())
+    }
+
+    /// Marks the job succeeded (record its artifacts first).
+    pub async fn finish_succeeded(&self, lease: &Lease) -> Result<()> {
+        self.finish(lease, JobState::Succeeded, None).await
+    }
+
+    /// Marks the job failed with a reason a user can act on. Terminal: not retried.
+    pub async fn finish_failed(&self, lease: &Lease, reason: &str) -> Result<()> {
+        self.finish(lease, JobState::Failed, Some(reason)).await
+    }
+
+    /// Marks the job cancelled (after the worker saw `cancel_requested`).
+    pub async fn finish_cancelled(&self, lease: &Lease) -> Result<()> {
+        self.finish(lease, JobState::Cancelled, Some("cancelled by request"))
+            .await
+    }
+
+    /// Gives the job back (worker shutting down): queued again at once, and the attempt does
+    /// not count, so the next claim gets the same attempt number and resumes from its
+    /// checkpoint. A job with a pending cancel becomes cancelled instead.
+    pub async fn release(&self, lease: &Lease) -> Result<()> {
+        let done = sqlx::query(
+            "UPDATE jobs SET \
+                 state = CASE WHEN cancel_requested THEN 'cancelled' ELSE 'queued' END, \
+                 finished_at = CASE WHEN cancel_requested THEN unixepoch('subsec') END, \
+                 error = CASE WHEN cancel_requested THEN 'cancelled by request' ELSE error END, \
+                 attempts = attempts - 1, worker_id = NULL, lease_until = NULL, run_at = unixepoch('subsec') \
+             WHERE id = ?1 AND worker_id = ?2 AND attempts = ?3 AND state = 'running'",
+        )
+        .bind(lease.job_id)
+        .bind(&lease.worker_id)
+        .bind(i64::from(lease.attempt))
+        .execute(&self.pool)
+        .await?;
+        if done.rows_affected() == 0 {
+            return Err(Self::lease_lost(lease));
+        }
+        Ok(())
+    }
+
+    /// Asks to cancel a job: a queued job is cancelled at once; a running one gets its flag set
+    /// (the worker stops between episodes). Returns the state after the call; a finished job
+    /// answers `Conflict`.
+    pub async fn cancel(&self, id: i64) -> Result<JobState> {
+        let mut tx = self.begin_immediate().await?;
+        let state: Option<String> = sqlx::query_scalar("SELECT state FROM jobs WHERE id = ?1")
+            .bind(id)
+            .fetch_optional(&mut *tx)
+            .await?;
+        let state = parse_state(id, state.ok_or(QueueError::NotFound(id))?)?;
+        let new_state = match state {
+            JobState::Queued => {
+                sqlx::query(
+                    "UPDATE jobs SET state = 'cancelled', cancel_requested = 1, \
+                         error = 'cancelled by request', finished_at = unixepoch('subsec') \
+                     WHERE id = ?1",
+                )
+                .bind(id)
+                .execute(&mut *tx)
+                .await?;
+                JobState::Cancelled
+            }
+            JobState::Running => {
+                sqlx::query("UPDATE jobs SET cancel_requested = 1 WHERE id = ?1")
+                    .bind(id)
+                    .execute(&mut *tx)
+                    .await?;
+                JobState::Running
+            }
+            terminal => {
+                return Err(QueueError::Conflict {
+                    id,
+                    state: terminal,
+                    action: "cancel a finished job",
+                });
+            }
+        };
+        tx.commit().await?;
+        Ok(new_state)
+    }
+
+    /// Whether a cancel was requested for the job (the worker reads this between episodes).
+    pub async fn cancel_requested(&self, id: i64) -> Result<bool> {
+        let flag: Option<i64> =
+            sqlx::query_scalar("SELECT cancel_requested FROM jobs WHERE id = ?1")
+                .bind(id)
+                .fetch_optional(&self.pool)
+                .await?;
+        flag.map(|f| f != 0).ok_or(QueueError::NotFound(id))
+    }
+
+    /// Recovers running jobs whose lease expired: with attempts left they go back to `queued`
+    /// after a backoff; out of attempts they fail with the reason; with a pending cancel they
+    /// become cancelled. Returns how many jobs were touched. Safe to run from any process.
+    pub async fn reap_expired(&self) -> Result<u64> {
+        let mut tx = self.begin_immediate().await?;
+        let cancelled = sqlx::query(
+            "UPDATE jobs SET state = 'cancelled', error = 'cancelled by request (worker lost)', \
+                 finished_at = unixepoch('subsec'), lease_until = NULL \
+             WHERE state = 'running' AND lease_until < unixepoch('subsec') AND cancel_requested = 1",
+        )
+        .execute(&mut *tx)
+        .await?
+        .rows_affected();
+        let failed = sqlx::query(
+            "UPDATE jobs SET state = 'failed', finished_at = unixepoch('subsec'), lease_until = NULL, \
+                 error = 'gave up after ' || attempts || ' attempts: the lease of worker ' || \
+                         COALESCE(worker_id, '?') || ' expired (the worker stopped or crashed)' \
+             WHERE state = 'running' AND lease_until < unixepoch('subsec') AND attempts >= max_attempts",
+        )
+        .execute(&mut *tx)
+        .await?
+        .rows_affected();
+        let requeued = sqlx::query(
+            "UPDATE jobs SET state = 'queued', lease_until = NULL, \
+                 run_at = unixepoch('subsec') + ?1 * (1 << MIN(MAX(attempts - 1, 0), 20)), \
+                 error = 'attempt ' || attempts || ' lost: the lease of worker ' || \
+                         COALESCE(worker_id, '?') || ' expired' \
+             WHERE state = 'running' AND lease_until < unixepoch('subsec') AND attempts < max_attempts",
+        )
+        .bind(self.opts.backoff_base_s)
+        .execute(&mut *tx)
+        .await?
+        .rows_affected();
+        tx.commit().await?;
+        let n = cancelled + failed + requeued;
+        if n > 0 {
+            tracing::info!(
+                cancelled,
+                failed,
+                requeued,
+                "recovered jobs with expired leases"
+            );
+        }
+        Ok(n)
+    }
+
+    /// One job, or `None`.
+    pub async fn get(&self, id: i64) -> Result<Option<JobRecord>> {
+        let row = sqlx::query(concat!(
+            "SELECT ",
+            job_columns!(),
+            " FROM jobs WHERE id = ?1"
+        ))
+        .bind(id)
+        .fetch_optional(&self.pool)
+        .await?;
+        row.map(|r| job_from_row(&r)).transpose()
+    }
+
+    /// A page of jobs, newest first. Pass the last id of a page as `before_id` for the next.
+    pub async fn list(&self, q: &ListQuery) -> Result<Vec<JobRecord>> {
+        let limit = i64::from(q.limit.clamp(1, 500));
+        let rows = sqlx::query(concat!(
+            "SELECT ",
+            job_columns!(),
+            " FROM jobs WHERE (?1 IS NULL OR state = ?1) AND (?2 IS NULL OR id < ?2) \
+             ORDER BY id DESC LIMIT ?3"
+        ))
+        .bind(q.state.map(JobState::as_str))
+        .bind(q.before_id)
+        .bind(limit)
+        .fetch_all(&self.pool)
+        .await?;
+        rows.iter().map(job_from_row).collect()
+    }
+
+    /// Events of a job with id > `after_id`, oldest first, at most `limit` (clamped to 1..=1000).
+    pub async fn events_after(
+        &self,
+        job_id: i64,
+        after_id: i64,
+        limit: u32,
+    ) -> Result<Vec<JobEvent>> {
+        let rows = sqlx::query(
+            "SELECT id, job_id, attempt, kind, payload, \
+                    strftime('%Y-%m-%dT%H:%M:%fZ', created_at, 'unixepoch') AS at \
+             FROM job_events WHERE job_id = ?1 AND id > ?2 ORDER BY id LIMIT ?3",
+        )
+        .bind(job_id)
+        .bind(after_id)
+        .bind(i64::from(limit.clamp(1, 1000)))
+        .fetch_all(&self.pool)
+        .await?;
+        rows.iter()
+            .map(|r| {
+                let kind: String = r.try_get("kind")?;
+                let payload: String = r.try_get("payload")?;
+                let kind = match kind.as_str() {
+                    "state" => EventKind::State,
+                    "progress" => EventKind::Progress,
+                    other => {
+                        return Err(QueueError::Corrupt {
+                            job_id,
+                            reason: format!("event kind {other:?}"),
+                        });
+                    }
+                };
+                Ok(JobEvent {
+                    id: r.try_get("id")?,
+                    job_id: r.try_get("job_id")?,
+                    attempt: r.try_get::<i64, _>("attempt")? as u32,
+                    kind,
+                    payload: serde_json::from_str(&payload).map_err(|e| QueueError::Corrupt {
+                        job_id,
+                        reason: format!("event payload: {e}"),
+                    })?,
+                    created_at: r.try_get("at")?,
+                })
+            })
+            .collect()
+    }
+
+    /// Every artifact of a job, oldest first.
+    pub async fn artifacts(&self, job_id: i64) -> Result<Vec<Artifact>> {
+        let rows = sqlx::query(concat!(
+            "SELECT ",
+            artifact_columns!(),
+            " FROM artifacts WHERE job_id = ?1 ORDER BY id"
+        ))
+        .bind(job_id)
+        .fetch_all(&self.pool)
+        .await?;
+        rows.iter().map(|r| artifact_from_row(job_id, r)).collect()
+    }
+
+    /// The newest artifact of a kind for a job (any attempt), e.g. the latest checkpoint to
+    /// resume from, or the G-code of the successful attempt.
+    pub async fn latest_artifact(
+        &self,
+        job_id: i64,
+        kind: ArtifactKind,
+    ) -> Result<Option<Artifact>> {
+        let row = sqlx::query(concat!(
+            "SELECT ",
+            artifact_columns!(),
+            " FROM artifacts WHERE job_id = ?1 AND kind = ?2 ORDER BY id DESC LIMIT 1"
+        ))
+        .bind(job_id)
+        .bind(kind.as_str())
+        .fetch_optional(&self.pool)
+        .await?;
+        row.map(|r| artifact_from_row(job_id, &r)).transpose()
+    }
+
+    /// The newest checkpoint of a job, to resume a reclaimed job from.
+    pub async fn latest_checkpoint(&self, job_id: i64) -> Result<Option<Artifact>> {
+        self.latest_artifact(job_id, ArtifactKind::Checkpoint).await
+    }
+
+    /// Number of jobs in each state (every state listed, zeros included).
+    pub async fn counts_by_state(&self) -> Result<Vec<(JobState, i64)>> {
+        let rows: Vec<(String, i64)> =
+            sqlx::query_as("SELECT state, COUNT(*) FROM jobs GROUP BY state")
+                .fetch_all(&self.pool)
+                .await?;
+        Ok(JobState::ALL
+            .into_iter()
+            .map(|st| {
+                let n = rows
+                    .iter()
+                    .find(|(s, _)| s == st.as_str())
+                    .map_or(0, |(_, n)| *n);
+                (st, n)
+            })
+            .collect())
+    }
+
+    /// Age in seconds of the oldest queued job, if any.
+    pub async fn oldest_queued_age_s(&self) -> Result<Option<f64>> {
+        let age: Option<f64> = sqlx::query_scalar(
+            "SELECT unixepoch('subsec') - MIN(created_at) FROM jobs WHERE state = 'queued'",
+        )
+        .fetch_one(&self.pool)
+        .await?;
+        Ok(age)
+    }
+}
+
+fn parse_state(job_id: i64, s: String) -> Result<JobState> {
+    s.parse()
+        .map_err(|reason| QueueError::Corrupt { job_id, reason })
+}
+
+fn job_from_row(r: &SqliteRow) -> Result<JobRecord> {
+    let id: i64 = r.try_get("id")?;
+    let spec: String = r.try_get("spec")?;
+    let episode: Option<i64> = r.try_get("progress_episode")?;
+    let episodes: Option<i64> = r.try_get("progress_episodes")?;
+    let best_reward: Option<f64> = r.try_get("best_reward")?;
+    Ok(JobRecord {
+        id,
+        state: parse_state(id, r.try_get("state")?)?,
+        spec: serde_json::from_str(&spec).map_err(|e| QueueError::Corrupt {
+            job_id: id,
+            reason: format!("spec: {e}"),
+        })?,
+        priority: r.try_get("priority")?,
+        attempts: r.try_get::<i64, _>("attempts")? as u32,
+        max_attempts: r.try_get::<i64, _>("max_attempts")? as u32,
+        worker_id: r.try_get("worker_id")?,
+        cancel_requested: r.try_get::<i64, _>("cancel_requested")? != 0,
+        progress: episode.map(|e| ProgressSummary {
+            episode: e as u32,
+            episodes: episodes.unwrap_or(0) as u32,
+            best_reward,
+        }),
+        error: r.try_get("error")?,
+        idempotency_key: r.try_get("idempotency_key")?,
+        created_at: r.try_get("created_at_s")?,
+        started_at: r.try_get("started_at_s")?,
+        finished_at: r.try_get("finished_at_s")?,
+    })
+}
+
+fn artifact_from_row(job_id: i64, r: &SqliteRow) -> Result<Artifact> {
+    let kind: String = r.try_get("kind")?;
+    Ok(Artifact {
+        id: r.try_get("id")?,
+        job_id: r.try_get("job_id")?,
+        attempt: r.try_get::<i64, _>("attempt")? as u32,
+        kind: kind
+            .parse()
+            .map_err(|reason| QueueError::Corrupt { job_id, reason })?,
+        path: r.try_get("path")?,
+        created_at: r.try_get("at")?,
+    })
+}
