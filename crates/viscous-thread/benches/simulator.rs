@@ -154,17 +154,18 @@ fn main() {
     println!(
         "\n### Linearly implicit (1 linearisation) vs 2 linearisations per step (ribe-2006, h = 5 cm, 20 s)\n"
     );
-    println!("| iterations | dt_max (ms) | f (Hz) | R (mm) | U_c (cm/s) | CPU µs/step | RTF CPU |");
-    println!("|---|---|---|---|---|---|---|");
-    for (iterations, dt_max) in [(1, 5e-3), (2, 5e-3), (1, 1e-3)] {
+    println!("| iterations | dt_max (ms) | deformation/step | f (Hz) | R (mm) | U_c (cm/s) | CPU µs/step | RTF CPU |");
+    println!("|---|---|---|---|---|---|---|---|");
+    for (iterations, dt_max, deformation) in [(1, 1e-2, 0.1), (2, 1e-2, 0.1), (1, 2e-3, 0.05)] {
         let mut p = SimParams::ribe_2006();
         p.numerics.iterations = iterations;
         p.numerics.dt_max_s = dt_max;
+        p.numerics.deformation_per_step = deformation;
         let mut s = Simulation::new(p, NozzlePose::at_height(0.05)).unwrap();
         let m = measure(&mut s, 20.0).unwrap();
         let c = measure_coil(&s.deposited(), 12.0).unwrap();
         println!(
-            "| {iterations} | {:.0} | {:.3} | {:.3} | {:.3} | {:.0} | {:.1} |",
+            "| {iterations} | {:.0} | {deformation} | {:.3} | {:.3} | {:.3} | {:.0} | {:.1} |",
             dt_max * 1e3,
             c.frequency_hz,
             c.radius_m * 1e3,
