@@ -154,7 +154,9 @@ fn main() {
     println!(
         "\n### Linearly implicit (1 linearisation) vs 2 linearisations per step (ribe-2006, h = 5 cm, 20 s)\n"
     );
-    println!("| iterations | dt_max (ms) | deformation/step | f (Hz) | R (mm) | U_c (cm/s) | CPU µs/step | RTF CPU |");
+    println!(
+        "| iterations | dt_max (ms) | deformation/step | f (Hz) | R (mm) | U_c (cm/s) | CPU µs/step | RTF CPU |"
+    );
     println!("|---|---|---|---|---|---|---|---|");
     for (iterations, dt_max, deformation) in [(1, 1e-2, 0.1), (2, 1e-2, 0.1), (1, 2e-3, 0.05)] {
         let mut p = SimParams::ribe_2006();

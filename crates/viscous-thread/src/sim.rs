@@ -21,10 +21,12 @@
 //! per step. A viscous force is linear in the velocities at fixed geometry, so this is
 //! backward Euler with the geometry lagged by one step; `numerics.iterations ≥ 2` re-evaluates
 //! D at the predicted end-of-step geometry (fixed-point iterations towards full backward
-//! Euler). Measured (BENCHMARKS.md): the re-evaluated variant changed coil frequency and radius
-//! by less than the tolerances while costing twice as much per step, and the automatic step
-//! (deformation per step ≤ 5%) is well inside the linearly implicit step's stability limit
-//! (≈ 100%), so the default is 1.
+//! Euler). Measured at 5 cm with the default fluid (BENCHMARKS.md): a second linearisation
+//! doubles the cost per step and moves frequency, radius and U_c *away* from a small-step
+//! reference (−9%, −11%, −18% against +2%, +2%, +4% for the linearly implicit step), because at
+//! these Reynolds numbers the motion is quasi-static and the extra linearisation only adds
+//! numerical damping. The step's real limit is the deformation per step (it blew up above
+//! ≈ 1 per step), which the automatic dt keeps at 0.1, so the default is 1 linearisation.
 
 use std::collections::VecDeque;
 use std::f64::consts::PI;
