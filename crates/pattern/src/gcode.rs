@@ -78,7 +78,9 @@ pub enum Dispense {
 }
 
 /// A printer: flavour, bed, limits, dispensing and snippets. Default: Marlin, 3 axes,
-/// 220 × 220 × 100 mm bed, trajectory origin at the bed centre, E-axis syringe of 4.6 mm bore.
+/// 220 × 220 × 100 mm bed, trajectory origin at the bed centre, E-axis syringe of 4.6 mm bore,
+/// segments merged within 0.005 mm (half the 0.01 mm the replay test allows, leaving room for
+/// the 4-decimal rounding).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct MachineProfile {
@@ -129,7 +131,7 @@ impl Default for MachineProfile {
             begin: vec!["G28 ; home".into()],
             end: Vec::new(),
             five_axis: false,
-            merge_tolerance_m: 1e-5,
+            merge_tolerance_m: 5e-6,
         }
     }
 }
@@ -590,7 +592,7 @@ pub fn write_gcode(
             let e_amt = e * profile.dwell_after_on_s;
             let f = e_amt / profile.dwell_after_on_s * 60.0;
             if e_amt > 0.0 {
-                let _ = writeln!(g, "G1 E{e_amt:.5} F{} ; prime for the dwell", fmt_mm(f));
+                let _ = writeln!(g, "G1 E{e_amt:.6} F{} ; prime for the dwell", fmt_mm(f));
             } else {
                 let _ = writeln!(g, "G4 P{:.0}", profile.dwell_after_on_s * 1e3);
             }
@@ -611,7 +613,7 @@ pub fn write_gcode(
             // nozzle still: dispense in place for dt
             match e_per_s {
                 Some(e) if e > 0.0 => {
-                    let _ = writeln!(g, "G1 E{:.5} F{}", e * dt, fmt_mm(e * 60.0));
+                    let _ = writeln!(g, "G1 E{:.6} F{}", e * dt, fmt_mm(e * 60.0));
                 }
                 _ => {
                     let _ = writeln!(g, "G4 P{:.0}", dt * 1e3);
@@ -629,7 +631,7 @@ pub fn write_gcode(
             });
         }
         let e_word = match e_per_s {
-            Some(e) => format!(" E{:.5}", e * dt),
+            Some(e) => format!(" E{:.6}", e * dt),
             None => String::new(),
         };
         let _ = writeln!(
