@@ -120,11 +120,13 @@ async function waitForState(page, states, timeout) {
 }
 
 test('the G-code checker itself: finds a missing G21, a G1 without Y and a move off the bed', () => {
-  const good = checkGcode(parseGcode('G21 ; mm\nG90\nG0 X1 Y1\nG1 X2.5 Y3 F600\nG1 X10 Y10'), { defaultBedMm: [20, 20] });
+  const good = checkGcode(parseGcode('; bbox_mm: MINX=1 MAXX=10 MINY=1 MAXY=10 MINZ=0 MAXZ=5\nG21 ; mm\nG90\nG0 Z5\nG0 X1 Y1\nG1 E0.01 F6 ; prime\nG1 X2.5 Y3 Z5 F600\nG1 X10 Y10 Z5'), { defaultBedMm: [20, 20, 10] });
   assert.deepEqual(good.problems, []);
   assert.equal(good.moves, 2);
-  const bad = checkGcode(parseGcode('G90\nG1 X2\nG1 X30 Y1'), { defaultBedMm: [20, 20] });
-  assert.equal(bad.problems.length, 3, bad.problems.join('; '));
+  assert.equal(good.extrudeOnly, 1);
+  const bad = checkGcode(parseGcode('G90\nG1 X2\nG1 X30 Y1\nG1 X1 Y1 Z-1'), { defaultBedMm: [20, 20, 10] });
+  assert.equal(bad.problems.length, 4, bad.problems.join('; '));
+  assert.equal(checkGcode(parseGcode('; bbox_mm: MINX=0 MAXX=5 MINY=0 MAXY=5\nG21\nG90\nG1 X6 Y1')).problems.length, 1);
   assert.deepEqual(bedFromComments(parseGcode('; bed: 220 x 230 mm\nG21')), [220, 230]);
 });
 

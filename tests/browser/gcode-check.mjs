@@ -26,39 +26,51 @@ export function parseGcode(text) {
  */
 export function bedFromComments(lines) {
   for (const { comment } of lines) {
-    const m = /bed[^0-9]*([0-9.]+)\s*(?:x|×|,)\s*([0-9.]+)/i.exec(comment);
-    if (m) return [Number(m[1]), Number(m[2])];
+    const m = /^bed[^0-9]*([0-9.]+)\s*(?:x|×|,)\s*([0-9.]+)(?:\s*(?:x|×|,)\s*([0-9.]+))?/i.exec(comment);
+    if (m) return m[3] ? [Number(m[1]), Number(m[2]), Number(m[3])] : [Number(m[1]), Number(m[2])];
   }
   return null;
 }
 
 /**
- * {problems, moves, bed}: G21 (mm) and G90 (absolute) present before the first move, every G1
- * with finite numeric X and Y, every move within [0, bed] on X and Y (the bed from the header,
- * else `defaultBedMm`).
+ * {problems, moves, extrudeOnly, bed}: G21 (mm) and G90 (absolute) before the first move; every
+ * G1 that moves carries finite numeric X and Y (a G1 with only E/F words dispenses in place and is
+ * counted apart); every position within [0, bed] on X, Y and Z (the bed from a header comment,
+ * else `defaultBedMm`, which is pattern::gcode's default profile: 220 x 220 x 100 mm); and the
+ * header's "bbox_mm:" comment, when present, holds every X/Y move.
  */
-export function checkGcode(lines, { defaultBedMm = [200, 200] } = {}) {
+export function checkGcode(lines, { defaultBedMm = [220, 220, 100] } = {}) {
   const problems = [];
   const bed = bedFromComments(lines) ?? defaultBedMm;
   const firstMove = lines.findIndex((l) => l.code === 'G1' || l.code === 'G0');
   const before = firstMove < 0 ? lines : lines.slice(0, firstMove);
   if (!before.some((l) => l.code === 'G21')) problems.push('no G21 (millimetres) before the first move');
   if (!before.some((l) => l.code === 'G90')) problems.push('no G90 (absolute positioning) before the first move');
+  const bboxLine = lines.find((l) => /^bbox_mm:/i.test(l.comment));
+  const bbox = bboxLine ? Object.fromEntries([...bboxLine.comment.matchAll(/(MIN|MAX)([XYZ])=([-0-9.e]+)/gi)].map((m) => [`${m[1].toUpperCase()}${m[2].toUpperCase()}`, Number(m[3])])) : null;
   let moves = 0;
+  let extrudeOnly = 0;
   for (const l of lines) {
     if (l.code !== 'G1' && l.code !== 'G0') continue;
     for (const [k, v] of Object.entries(l.words)) {
       if (!Number.isFinite(v)) problems.push(`line ${l.line}: ${k} is not a number: ${l.raw}`);
     }
+    const w = l.words;
     if (l.code === 'G1') {
-      moves++;
-      if (!Number.isFinite(l.words.X) || !Number.isFinite(l.words.Y)) problems.push(`line ${l.line}: G1 without numeric X and Y: ${l.raw}`);
+      const moving = ['X', 'Y', 'Z', 'A', 'B'].some((k) => k in w);
+      if (!moving && 'E' in w) extrudeOnly++;
+      else {
+        moves++;
+        if (!Number.isFinite(w.X) || !Number.isFinite(w.Y)) problems.push(`line ${l.line}: G1 without numeric X and Y: ${l.raw}`);
+      }
     }
-    for (const [axis, max] of [['X', bed[0]], ['Y', bed[1]]]) {
-      const v = l.words[axis];
-      if (Number.isFinite(v) && (v < 0 || v > max)) problems.push(`line ${l.line}: ${axis}${v} is off the ${bed[0]} x ${bed[1]} mm bed`);
-    }
+    ['X', 'Y', 'Z'].forEach((axis, i) => {
+      const v = w[axis];
+      if (bed[i] !== undefined && Number.isFinite(v) && (v < 0 || v > bed[i])) problems.push(`line ${l.line}: ${axis}${v} is off the ${bed.join(' x ')} mm bed`);
+      if (bbox && axis !== 'Z' && Number.isFinite(v) && l.code === 'G1'
+        && (v < bbox[`MIN${axis}`] - 0.01 || v > bbox[`MAX${axis}`] + 0.01)) problems.push(`line ${l.line}: ${axis}${v} is outside the header's bbox`);
+    });
     if (problems.length > 20) break;
   }
-  return { problems, moves, bed };
+  return { problems, moves, extrudeOnly, bed };
 }
