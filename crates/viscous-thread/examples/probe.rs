@@ -38,6 +38,9 @@ fn main() {
     if let Some(v) = env("GAMMA") {
         p.fluid.surface_tension_n_m = v;
     }
+    if let Some(v) = env("TURN") {
+        p.numerics.max_turn_rad = v;
+    }
     if let Some(v) = env("BELT") {
         p.substrate_velocity_m_s = [v, 0.0];
     }
@@ -114,7 +117,11 @@ fn dump(sim: &Simulation) {
                 .map(|v| v.parse().unwrap())
                 .unwrap_or(0),
         )
-        .take(40)
+        .take(if std::env::var("ALL").is_ok() {
+            usize::MAX
+        } else {
+            40
+        })
     {
         println!(
             "{i} {:?} z={:.3}mm a={:.3}mm x={:.3} y={:.3} v={:.2e},{:.2e},{:.2e}",

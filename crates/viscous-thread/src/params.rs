@@ -59,6 +59,10 @@ pub struct Numerics {
     /// Near the plate (below `refine_height_m`), free edges longer than this many times their
     /// own radius are split. Default 0.7 (≈ coil radius / 7 for the default fluid at 5 cm).
     pub near_edge_radii: f64,
+    /// Near the plate, edges may be as long as this turning angle (rad) times the local radius
+    /// of curvature of the thread when that exceeds `near_edge_radii` × radius: wide coils and
+    /// straight stretches are not over-resolved. Default 0.15 (≈ 40 edges per coil turn).
+    pub max_turn_rad: f64,
     /// No edge is split below this length in m. Default `None` = 0.1·a0.
     pub min_edge_m: Option<f64>,
     /// Height in m below which the near-plate edge length applies (linear blend to `max_edge_m`
@@ -98,6 +102,7 @@ impl Default for Numerics {
             max_edge_m: None,
             emit_edge_m: None,
             near_edge_radii: 0.7,
+            max_turn_rad: 0.15,
             min_edge_m: None,
             refine_height_m: None,
             stuck_kept: 3,
@@ -285,6 +290,7 @@ impl SimParams {
             non_negative("numerics.refine_height_m", v)?;
         }
         positive("numerics.near_edge_radii", n.near_edge_radii)?;
+        non_negative("numerics.max_turn_rad", n.max_turn_rad)?;
         if self.min_edge_m() * 2.5 > self.max_edge_m() {
             return Err(SimError::invalid(
                 "numerics.min_edge_m",

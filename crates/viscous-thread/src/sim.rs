@@ -1015,10 +1015,13 @@ impl Simulation {
         }
     }
 
-    /// Longest allowed edge at height z for an edge of radius a.
-    fn max_edge_at(&self, z: f64, a: f64) -> f64 {
+    /// Longest allowed edge at height z for an edge of radius a whose thread has the local
+    /// radius of curvature `bend_radius` (infinite when straight).
+    fn max_edge_at(&self, z: f64, a: f64, bend_radius: f64) -> f64 {
         let far = self.params.max_edge_m();
+        let by_turn = self.params.numerics.max_turn_rad * bend_radius;
         let near = (self.params.numerics.near_edge_radii * a)
+            .max(by_turn)
             .max(self.params.min_edge_m())
             .min(far);
         let zr = self
@@ -1036,6 +1039,26 @@ impl Simulation {
         }
     }
 
+    /// Local radius of curvature at vertex i: Voronoi length over turning angle.
+    fn bend_radius_at(&self, i: usize) -> f64 {
+        if i == 0 || i + 1 >= self.nodes.len() {
+            return f64::INFINITY;
+        }
+        let e0 = sub(self.nodes[i].x, self.nodes[i - 1].x);
+        let e1 = sub(self.nodes[i + 1].x, self.nodes[i].x);
+        let (l0, l1) = (norm(e0), norm(e1));
+        if l0 <= 0.0 || l1 <= 0.0 {
+            return 0.0;
+        }
+        let cos = (dot(e0, e1) / (l0 * l1)).clamp(-1.0, 1.0);
+        let angle = cos.acos();
+        if angle <= 0.0 {
+            f64::INFINITY
+        } else {
+            0.5 * (l0 + l1) / angle
+        }
+    }
+
     /// Split long free edges and merge short ones; returns whether anything changed.
     fn remesh_pass(&mut self) -> bool {
         let mut changed = false;
@@ -1049,7 +1072,8 @@ impl Simulation {
                 let len = norm(sub(hi.x, lo.x));
                 let radius = (lo.vol / (PI * len.max(1e-12))).sqrt();
                 let zmid = 0.5 * (lo.x[2] + hi.x[2]);
-                if len > self.max_edge_at(zmid, radius) && len > 2.0 * min_edge {
+                let bend = self.bend_radius_at(e).min(self.bend_radius_at(e + 1));
+                if len > self.max_edge_at(zmid, radius, bend) && len > 2.0 * min_edge {
                     let half = 0.5 * lo.vol;
                     self.nodes[e].vol = half;
                     let mid = Node {
@@ -1079,7 +1103,7 @@ impl Simulation {
                 let vol = lo.vol + mid.vol;
                 let len = l1 + l2;
                 let radius = (vol / (PI * len.max(1e-12))).sqrt();
-                if len < 0.4 * self.max_edge_at(mid.x[2], radius) {
+                if len < 0.4 * self.max_edge_at(mid.x[2], radius, self.bend_radius_at(i)) {
                     let spin = (lo.spin * lo.vol + mid.spin * mid.vol) / vol;
                     self.nodes[i - 1].vol = vol;
                     self.nodes[i - 1].spin = spin;
