@@ -179,7 +179,8 @@ pub struct MetricOptions {
     /// Welch segment length for the coherence, samples (scipy's `nperseg`).
     pub coherence_segment: usize,
     /// Arc-length step of the curvature samples (None: the common length / 1023, i.e. 1024
-    /// samples). Fréchet and Hausdorff use curves resampled at the same step.
+    /// samples, or the coarser curve's mean vertex spacing if larger). Fréchet and Hausdorff
+    /// use curves resampled at the same step.
     pub curvature_step_m: Option<f64>,
     /// σ of the Gaussian smoothing of κ, in steps.
     pub curvature_smoothing_steps: f64,
@@ -257,8 +258,9 @@ pub struct Metrics {
     /// Elastic alignment of κ_T and κ_P.
     pub srvf: Srvf,
     /// The paper's ε = [∫ |1 − κ/κ0|^p dS]^{1/p} on the aligned curvatures (units m^{1/p}).
-    /// κ0 ≈ 0 makes it undefined; κ0 is replaced by sign(κ0)·max(|κ0|, floor) with
-    /// floor = max(curvature_floor_rel · RMS(κ0), 1 / common length).
+    /// κ0 ≈ 0 makes it undefined, so it is computed as [∫ (|κ0 − κ| / max(|κ0|, floor))^p dS]^{1/p}
+    /// with floor = max(curvature_floor_rel · RMS(κ0), 1 / common length): equal to the paper's
+    /// where |κ0| ≥ floor, finite everywhere, and 0 for a perfect print.
     pub curvature_error: f64,
     /// ‖κ − κ0‖_p / ‖κ0‖_p on the aligned curvatures (the denominator floored like ε's κ0).
     pub curvature_error_rel: f64,
@@ -371,7 +373,12 @@ pub fn evaluate(
     let walked = walked.max(f64::MIN_POSITIVE);
 
     // Curvature samples.
-    let step = opts.curvature_step_m.unwrap_or(common / 1023.0);
+    // Default step: 1024 samples over the common length, but never finer than the coarser
+    // curve's mean vertex spacing (a step below it sees the polyline's corners, not its shape).
+    let mean_spacing = (lt / (target.len() - 1) as f64).max(lp / (printed.len() - 1) as f64);
+    let step = opts
+        .curvature_step_m
+        .unwrap_or((common / 1023.0).max(mean_spacing).min(common / 63.0));
     let n = ((common / step + 1e-9).floor() as usize + 1).min(2_000_000);
     if n < 4 {
         return Err(PatternError::invalid(
@@ -411,17 +418,12 @@ pub fn evaluate(
     let p = opts.p;
     let rms_k0 = (kt_s.iter().map(|k| k * k).sum::<f64>() / m as f64).sqrt();
     let floor = (opts.curvature_floor_rel * rms_k0).max(1.0 / common);
-    let reg = |k0: f64| {
-        if k0 >= 0.0 {
-            k0.max(floor)
-        } else {
-            k0.min(-floor)
-        }
-    };
+    // 1 − κ/κ0 = (κ0 − κ)/κ0, with |κ0| floored in the denominator only, so that a print
+    // identical to its target scores 0 also where κ0 = 0.
     let ratio_term: Vec<f64> = kt_s
         .iter()
         .zip(&al.aligned)
-        .map(|(&k0, &k)| (1.0 - k / reg(k0)).abs().powf(p))
+        .map(|(&k0, &k)| ((k0 - k).abs() / k0.abs().max(floor)).powf(p))
         .collect();
     let curvature_error = trapezoid(&ratio_term, ds).powf(1.0 / p);
     let diff_p: Vec<f64> = kt_s
