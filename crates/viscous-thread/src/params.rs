@@ -46,8 +46,8 @@ pub struct Numerics {
     /// with `SimError::NoConvergence`.
     pub dt_min_s: f64,
     /// Largest relative deformation of any edge per step (dimensionless). Default 0.1: about
-    /// 60 steps per turn of the fastest-turning edge (measured: frequency, radius and U_c
-    /// within 2% of the values at 0.05 with dt ≤ 5 ms). Steps deforming an edge by more than
+    /// 60 steps per turn of the fastest-turning edge (measured at 5 cm: frequency, radius and
+    /// U_c within 2%, 2% and 4% of a reference at 0.05 with dt ≤ 2 ms). Steps deforming an edge by more than
     /// min(10 × this, 0.5) are rejected and retried at half the step.
     pub deformation_per_step: f64,
     /// Largest edge length in m away from the plate. Default `None` = 4·a0. Longer free edges
