@@ -92,6 +92,26 @@ fn main() {
         let spread = analysis::trace_spread_m(&dep, sim.time_s() - w);
         println!("spread over last {w} s: {:?} mm", spread.map(|s| s * 1e3));
     }
+    if std::env::var("EDGES").is_ok() {
+        let vs = sim.vertices();
+        let vols = sim.edge_volumes();
+        for e in 0..vols.len() {
+            let d: f64 = (0..3)
+                .map(|k| (vs[e + 1].x_m[k] - vs[e].x_m[k]).powi(2))
+                .sum::<f64>()
+                .sqrt();
+            if vs[e].x_m[2] > 0.06 {
+                println!(
+                    "edge {e} z={:.2}mm len={:.3}mm vol={:.3e} a={:.4}mm vz={:.4}",
+                    vs[e].x_m[2] * 1e3,
+                    d * 1e3,
+                    vols[e],
+                    (vols[e] / (std::f64::consts::PI * d)).sqrt() * 1e3,
+                    vs[e].v_m_s[2]
+                );
+            }
+        }
+    }
     if std::env::var("DUMP").is_ok() {
         dump(&sim);
     }

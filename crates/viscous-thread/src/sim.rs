@@ -296,26 +296,32 @@ impl Simulation {
         };
         let profile = JetProfile::solve(u0, nu, params.gravity_m_s2.max(1e-6), h, capillary);
 
+        // Top-down list; each node carries the volume of the edge *above* it (so that after
+        // reversal node i holds the edge from i to i+1).
         let mut nodes_top_down: Vec<Node> = Vec::new();
         // Two nozzle vertices at s = -l0 and 0.
-        for s in [-l0, 0.0] {
+        for (s, vol) in [(-l0, 0.0), (0.0, edge_vol)] {
             nodes_top_down.push(Node {
                 x: add(p, scale(d, s)),
                 v: scale(d, u0),
                 kind: VertexKind::Nozzle { s_m: s },
-                vol: edge_vol,
+                vol,
                 spin: 0.0,
                 spin_fixed: true,
             });
         }
-        // Free vertices at equal travel times l0/U0 below the exit (Lagrangian, equal volumes).
+        // Free vertices at travel times below the exit (Lagrangian: an edge's volume is Q times
+        // its travel time), at most l0/U0 apart and short enough (half the longest edge) that
+        // the jet's speed profile is sampled, not interpolated by later splits.
         let tau = l0 / u0;
+        let half_max = 0.5 * params.max_edge_m();
         let mut s = 0.0;
         let offset = params.numerics.initial_offset_radii * a0;
         loop {
-            // Integrate ds/dτ = U(s) over one travel time (RK4, 8 substeps).
+            let dtau_edge = tau.min(half_max / profile.speed_at(s));
+            // Integrate ds/dτ = U(s) over the edge's travel time (RK4, 8 substeps).
             let sub_n = 8;
-            let dtau = tau / sub_n as f64;
+            let dtau = dtau_edge / sub_n as f64;
             for _ in 0..sub_n {
                 let k1 = profile.speed_at(s);
                 let k2 = profile.speed_at(s + 0.5 * dtau * k1);
@@ -338,7 +344,7 @@ impl Simulation {
                 x: [p[0] + lateral, p[1] + lateral * frac, z],
                 v: [0.0, 0.0, -u],
                 kind: VertexKind::Free,
-                vol: edge_vol,
+                vol: q * dtau_edge,
                 spin: 0.0,
                 spin_fixed: false,
             });
@@ -354,11 +360,10 @@ impl Simulation {
         }
         let belt = params.substrate_velocity_m_s;
         let mut nodes: VecDeque<Node> = nodes_top_down.into_iter().rev().collect();
-        // Edges now run from node i to i+1 (bottom to top): move volumes/spin flags up by one.
         let n = nodes.len();
         for (i, node) in nodes.iter_mut().enumerate() {
-            node.vol = if i + 1 < n { edge_vol } else { 0.0 };
-            node.spin_fixed = i + 2 >= n; // the edge between the two nozzle vertices
+            // Only the edge between the two nozzle vertices has a prescribed spin.
+            node.spin_fixed = i + 2 == n;
         }
         nodes[0].kind = VertexKind::Stuck { t_s: 0.0 };
         nodes[0].v = [belt[0], belt[1], 0.0];
@@ -1206,6 +1211,12 @@ impl Simulation {
                 kind: self.nodes[i].kind,
             })
             .collect()
+    }
+
+    /// Fluid volumes of the edges in m³ (edge e joins vertex e and e+1).
+    pub fn edge_volumes(&self) -> Vec<f64> {
+        let n = self.nodes.len();
+        self.nodes.iter().take(n - 1).map(|nd| nd.vol).collect()
     }
 
     /// Spins of the edges in rad/s (edge e joins vertex e and e+1).

@@ -212,14 +212,19 @@ fn seed_fluid_coils_at_2_cm_for_5_s() {
     );
 }
 
-/// Issue 2 asks that the seed fluid coils at 5 cm and runs 5 s there. KNOWN FAILING (model
-/// physics, not numerics): with surface tension on, the 1D thread beads by the capillary
-/// instability in the slow upper jet (growth γ/(6μa) ≈ 2–7 s⁻¹ for a = 0.1–0.3 mm, against a
-/// stretching rate of ≈ 1 s⁻¹ there); the beads arrive at the plate in bursts, so no steady
-/// coil forms (windowed fits of 50 ms give 3–100 Hz), and a neck pinches off at t ≈ 1.4 s,
-/// independent of dt (5e-5 to 1e-3 s) and of the mesh. Half the surface tension pinches later
-/// (after 5 s); without surface tension it runs but lays an irregular pile. The simulator
-/// reports the pinch as `SimError::Breakup`. Run with `cargo test -- --ignored` to see it.
+/// Issue 2 asks that the seed fluid coils at 5 cm and runs 5 s there. KNOWN FAILING; the
+/// evidence says the bound meets a physical instability of this fluid/nozzle, not a wrong
+/// step. The jet is drawn from U0 = 1.27 cm/s to 30–36 cm/s at the plate (draw ratio 25–28 at
+/// 5 cm, 56 at 10 cm), above the draw-resonance threshold of a Newtonian viscous filament
+/// (≈ 20), and a thinner section of a viscous thread under a common tension stretches faster
+/// (Trouton: ε̇ ∝ 1/a²), so every radius ripple is amplified by about the draw ratio; surface
+/// tension (Π3 = 0.43 here, ten times Ribe's experiment) adds capillary thinning at
+/// γ/(6μa) ≈ 2–7 s⁻¹. Observed: radius ripples grow along the jet, the beads reach the plate in
+/// bursts (no steady coil: 50 ms windows fit 3–100 Hz) and a neck pinches off after 0.5–1.9 s.
+/// The time depends on the mesh (finer emission edges delay it), not on dt (5e-5 to 1e-3 s
+/// give the same time), i.e. the discretisation only seeds the ripples. At 2 cm (draw ratio
+/// ≈ 1.1) and with the default fluid (draw ratio ≤ 3 up to 5 cm) the same code is steady. The
+/// simulator reports the pinch as `SimError::Breakup`. Run with `cargo test -- --ignored`.
 #[test]
 #[ignore = "capillary beading and pinch-off at t ≈ 1.4 s: see the doc comment"]
 fn seed_fluid_coils_at_5_cm_for_5_s() {
