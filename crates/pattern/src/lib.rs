@@ -30,5 +30,6 @@ pub use error::PatternError;
 pub use polyline::{Cursor, Polyline};
 pub use presets::{PresetInfo, PresetOption, presets};
 pub use target::{
-    Normalisation, Target, TargetSpec, load_target, target_from_csv, target_from_file_bytes,
+    Normalisation, Target, TargetSpec, curve_from_file_bytes, load_target, target_from_csv,
+    target_from_file_bytes,
 };

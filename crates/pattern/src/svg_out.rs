@@ -51,14 +51,33 @@ pub fn pattern_svg(
     printed: Option<&[[f64; 2]]>,
     nozzle: Option<&[[f64; 2]]>,
 ) -> String {
-    let mut sets: Vec<&[[f64; 2]]> = vec![&target.points_m];
+    render(Some(target), printed, nozzle)
+}
+
+/// The same preview without a target: a deposit (red) and optionally the nozzle path (blue).
+pub fn deposit_svg(printed: &[[f64; 2]], nozzle: Option<&[[f64; 2]]>) -> String {
+    render(None, Some(printed), nozzle)
+}
+
+fn render(
+    target: Option<&Polyline>,
+    printed: Option<&[[f64; 2]]>,
+    nozzle: Option<&[[f64; 2]]>,
+) -> String {
+    let mut sets: Vec<&[[f64; 2]]> = Vec::new();
+    if let Some(t) = target {
+        sets.push(&t.points_m);
+    }
     if let Some(p) = printed {
         sets.push(p);
     }
     if let Some(n) = nozzle {
         sets.push(n);
     }
-    let b = bounds(&sets);
+    let mut b = bounds(&sets);
+    if !b.iter().all(|v| v.is_finite()) {
+        b = [0.0, 0.0, 0.0, 0.0];
+    }
     let size_mm = ((b[2] - b[0]).max(b[3] - b[1]) * 1e3).max(1.0);
     let margin = 0.05 * size_mm;
     let (x0, y0) = (b[0] * 1e3 - margin, b[1] * 1e3 - margin);
@@ -78,12 +97,17 @@ pub fn pattern_svg(
         r#"<g transform="scale(1,-1)" fill="none" stroke-linecap="round" stroke-linejoin="round">"#
     );
     // Target: runs of drawn segments solid, bridges dashed.
-    let pts = &target.points_m;
+    let no_points = Vec::new();
+    let no_bridges = Vec::new();
+    let (pts, bridges) = match target {
+        Some(t) => (&t.points_m, &t.bridge),
+        None => (&no_points, &no_bridges),
+    };
     let mut i = 0;
     while i + 1 < pts.len() {
-        let bridge = target.bridge[i];
+        let bridge = bridges[i];
         let mut j = i;
-        while j + 1 < pts.len() && target.bridge[j] == bridge {
+        while j + 1 < pts.len() && bridges[j] == bridge {
             j += 1;
         }
         let style = if bridge {
@@ -145,5 +169,13 @@ mod tests {
         // 50 mm plus 5 % margins each side, in px at 96 dpi
         let w_mm = tree.size().width() as f64 * 25.4 / 96.0;
         assert!((w_mm - 55.0).abs() < 0.01, "{w_mm}");
+        let d = deposit_svg(
+            &[[0.0, 0.0], [0.01, 0.0]],
+            Some(&[[0.0, 0.0], [0.01, 0.001]]),
+        );
+        assert!(d.contains("printed") && d.contains("nozzle") && !d.contains("target"));
+        assert!(usvg::Tree::from_str(&d, &usvg::Options::default()).is_ok());
+        // an empty deposit still gives a valid document
+        assert!(usvg::Tree::from_str(&deposit_svg(&[], None), &usvg::Options::default()).is_ok());
     }
 }

@@ -99,6 +99,10 @@ pub struct Normalisation {
     pub bed_size_m: [f64; 2],
     /// Most vertices in the normalised target.
     pub max_vertices: usize,
+    /// Move the curve so that it starts at (0, 0) (default true). False keeps the coordinates
+    /// the input gives (after any fit, which scales about the origin), e.g. to compare a
+    /// printed curve with a target in a common frame.
+    pub translate_to_origin: bool,
 }
 
 impl Default for Normalisation {
@@ -108,14 +112,16 @@ impl Default for Normalisation {
             spacing_m: None,
             bed_size_m: [0.2, 0.2],
             max_vertices: 200_000,
+            translate_to_origin: true,
         }
     }
 }
 
-/// A normalised target: one continuous curve starting at the origin.
+/// A normalised target: one continuous curve (starting at the origin unless
+/// [`Normalisation::translate_to_origin`] is off).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Target {
-    /// The curve (bridges flagged), starting at (0, 0).
+    /// The curve (bridges flagged).
     pub curve: Polyline,
     /// Bounding-box width, m.
     pub width_m: f64,
@@ -191,6 +197,62 @@ pub fn target_from_file_bytes(
             load_target(&spec, norm)
         }
     }
+}
+
+/// A curve from a file in the coordinates the file gives (no fit, no translation, no
+/// resampling; repeated points dropped), e.g. a printed curve for the metrics. Accepts what
+/// [`target_from_file_bytes`] accepts, and also JSON holding `"curve"` (a [`Target`]) or
+/// `"deposited"` (a `ropetrick simulate` result or a trainer rollout: objects with `x_m`, `y_m`
+/// or rows `[x, y, ...]`).
+pub fn curve_from_file_bytes(bytes: &[u8], file_name: &str) -> Result<Polyline, PatternError> {
+    let norm = Normalisation {
+        translate_to_origin: false,
+        bed_size_m: [f64::MAX, f64::MAX],
+        max_vertices: 10_000_000,
+        ..Normalisation::default()
+    };
+    let lower = file_name.to_ascii_lowercase();
+    let head = String::from_utf8_lossy(&bytes[..bytes.len().min(512)]);
+    let is_json = lower.ends_with(".json")
+        || (!lower.ends_with(".svg")
+            && !lower.ends_with(".csv")
+            && head.trim_start().starts_with('{'));
+    if is_json {
+        let v: Value = serde_json::from_slice(bytes)
+            .map_err(|e| PatternError::invalid(file_name, format!("not JSON: {e}")))?;
+        if let Some(curve) = v.get("curve") {
+            return serde_json::from_value(curve.clone())
+                .map_err(|e| PatternError::invalid(format!("{file_name}: curve"), e.to_string()));
+        }
+        if let Some(dep) = v.get("deposited").and_then(Value::as_array) {
+            let mut pts = Vec::with_capacity(dep.len());
+            for (i, d) in dep.iter().enumerate() {
+                let xy = match d {
+                    Value::Object(o) => (
+                        o.get("x_m").and_then(Value::as_f64),
+                        o.get("y_m").and_then(Value::as_f64),
+                    ),
+                    Value::Array(a) => (
+                        a.first().and_then(Value::as_f64),
+                        a.get(1).and_then(Value::as_f64),
+                    ),
+                    _ => (None, None),
+                };
+                match xy {
+                    (Some(x), Some(y)) => pts.push([x, y]),
+                    _ => {
+                        return Err(PatternError::invalid(
+                            format!("{file_name}: deposited[{i}]"),
+                            "needs x_m and y_m (or a row [x, y, ...])",
+                        ));
+                    }
+                }
+            }
+            let line = Polyline::new(pts)?;
+            return Ok(line.deduplicated(0.0));
+        }
+    }
+    Ok(target_from_file_bytes(bytes, file_name, &norm)?.curve)
 }
 
 fn svg_limits(norm: &Normalisation) -> SvgLimits {
@@ -362,9 +424,10 @@ fn normalise(
         }
         curve = curve.scaled(factor);
     }
-    // Start at the origin.
-    let p0 = curve.points_m[0];
-    curve = curve.translated([-p0[0], -p0[1]]);
+    if norm.translate_to_origin {
+        let p0 = curve.points_m[0];
+        curve = curve.translated([-p0[0], -p0[1]]);
+    }
     // Resample.
     if let Some(spacing) = norm.spacing_m {
         let n = (curve.length_m() / spacing).ceil();
@@ -536,5 +599,32 @@ mod tests {
         assert!((t.width_m - 0.05).abs() < 1e-12);
         assert_eq!(t.curve.len(), 51);
         assert_eq!(t.curve.points_m[0], [0.0, 0.0]);
+    }
+
+    #[test]
+    fn curve_from_file_keeps_coordinates() {
+        let c = curve_from_file_bytes(b"x_mm,y_mm\n5,5\n15,5\n", "p.csv").unwrap();
+        assert_eq!(c.points_m[0], [0.005, 0.005]);
+        let sim = br#"{"deposited":[{"x_m":0.01,"y_m":0.0,"t_s":0,"radius_m":1e-4},{"x_m":0.02,"y_m":0.0,"t_s":0.1,"radius_m":1e-4}],"nozzle":[]}"#;
+        let c = curve_from_file_bytes(sim, "result.json").unwrap();
+        assert_eq!(c.points_m, vec![[0.01, 0.0], [0.02, 0.0]]);
+        let t = Target {
+            curve: Polyline::new(vec![[1.0, 1.0], [2.0, 1.0]]).unwrap(),
+            width_m: 1.0,
+            height_m: 0.0,
+            length_m: 1.0,
+            bridge_length_m: 0.0,
+            strokes: 1,
+            warnings: vec![],
+        };
+        let c =
+            curve_from_file_bytes(serde_json::to_string(&t).unwrap().as_bytes(), "t.json").unwrap();
+        assert_eq!(c.points_m[0], [1.0, 1.0]);
+        let n = Normalisation {
+            translate_to_origin: false,
+            ..Normalisation::default()
+        };
+        let t = target_from_csv(b"x_m,y_m\n0.01,0.02\n0.03,0.02\n", &n).unwrap();
+        assert_eq!(t.curve.points_m[0], [0.01, 0.02]);
     }
 }
