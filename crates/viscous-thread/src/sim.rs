@@ -12,9 +12,19 @@
 //!   at each interior vertex (l_i Voronoi length, t̄_i mean tangent, radius the mean of the two
 //!   edges').
 //!
+//! No material or reference frames are stored: viscous stresses depend on rates only, and the
+//! rates above need only positions, velocities and spins. The two edges inside the nozzle have
+//! their spin prescribed to 0, the spin of a frame parallel-transported with the extrusion
+//! direction (its angular velocity d × ḋ has no component along d), so a change of tilt
+//! imposes no twist.
+//!
 //! Every edge keeps its volume, so a_e = sqrt(V_e/(πℓ_e)). Lumped masses ρ(V_{i−1}+V_i)/2,
-//! gravity, surface tension as an axial tension πγa_e per edge (its transverse stiffness is
-//! treated implicitly, which is what keeps a compressed pile stable).
+//! gravity, and surface tension as an axial tension πγ(a + a²a'') per edge (the a²a'' term
+//! keeps radius ripples shorter than the radius stable, as on a real thread), explicit by
+//! default (`numerics.surface_tension_implicitness` adds its transverse stiffness dt²·K_γ).
+//! Vertices stick to the plate when z ≤ 1.05·a (at the interpolated touch-down point); every
+//! free vertex already laid over by K newer stuck ones sticks too, and stuck vertices below the
+//! last K leave the solve for the deposited curve.
 //!
 //! # Time step: linearly implicit, chosen by measurement
 //! (M + dt·D(xⁿ) + dt²·K_γ) vⁿ⁺¹ = M vⁿ + dt·f(xⁿ), x ⁿ⁺¹ = xⁿ + dt·vⁿ⁺¹, one banded Cholesky
