@@ -4,6 +4,8 @@
 //! jobs, heartbeat, report progress, record artifacts and finish, every write fenced by the
 //! [`Lease`] they got from [`Queue::claim`]. No tch, nalgebra or pattern here.
 
+#[cfg(feature = "openapi")]
+pub mod openapi;
 pub mod queue;
 pub mod spec;
 

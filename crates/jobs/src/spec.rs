@@ -39,12 +39,14 @@ impl SpecError {
 
 /// A training job as submitted and stored (`spec_version` 1).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
 #[serde(deny_unknown_fields)]
 pub struct JobSpec {
     /// Always 1 for this format.
     #[serde(default = "default_spec_version")]
     pub spec_version: u32,
     /// The curve to print.
+    #[cfg_attr(feature = "openapi", schema(schema_with = crate::openapi::target_schema))]
     pub target: TargetSpec,
     /// How the target is scaled before training.
     #[serde(default)]
@@ -63,6 +65,7 @@ pub struct JobSpec {
     pub training: TrainingSpec,
     /// G-code machine profile, passed as is to `pattern::gcode` (`{}` = its defaults).
     #[serde(default)]
+    #[cfg_attr(feature = "openapi", schema(value_type = Object))]
     pub machine: Map<String, Value>,
 }
 
@@ -90,6 +93,11 @@ pub enum TargetSpec {
         /// The SVG text.
         svg: String,
     },
+    /// `{"csv": "x_m,y_m\n..."}`: CSV text with header `x_m,y_m` or `x_mm,y_mm`.
+    Csv {
+        /// The CSV text.
+        csv: String,
+    },
 }
 
 impl TargetSpec {
@@ -99,6 +107,7 @@ impl TargetSpec {
             TargetSpec::Preset { .. } => "preset",
             TargetSpec::Points { .. } => "points_m",
             TargetSpec::Svg { .. } => "svg",
+            TargetSpec::Csv { .. } => "csv",
         }
     }
 
@@ -136,16 +145,17 @@ impl TargetSpec {
                     ));
                 }
             }
-            TargetSpec::Svg { svg } => {
-                if svg.trim().is_empty() {
-                    return Err(SpecError::new("target.svg", "must not be empty"));
+            TargetSpec::Svg { svg: text } | TargetSpec::Csv { csv: text } => {
+                let field = format!("target.{}", self.kind());
+                if text.trim().is_empty() {
+                    return Err(SpecError::new(field, "must not be empty"));
                 }
-                if svg.len() > MAX_SVG_BYTES {
+                if text.len() > MAX_SVG_BYTES {
                     return Err(SpecError::new(
-                        "target.svg",
+                        field,
                         format!(
                             "is {} bytes, more than the limit of {MAX_SVG_BYTES}",
-                            svg.len()
+                            text.len()
                         ),
                     ));
                 }
@@ -174,6 +184,9 @@ impl Serialize for TargetSpec {
             TargetSpec::Svg { svg } => {
                 map.insert("svg".into(), Value::String(svg.clone()));
             }
+            TargetSpec::Csv { csv } => {
+                map.insert("csv".into(), Value::String(csv.clone()));
+            }
         }
         map.serialize(serializer)
     }
@@ -182,13 +195,13 @@ impl Serialize for TargetSpec {
 impl<'de> Deserialize<'de> for TargetSpec {
     fn deserialize<D: Deserializer<'de>>(deserializer: D) -> Result<Self, D::Error> {
         let mut map = Map::<String, Value>::deserialize(deserializer)?;
-        let kinds: Vec<&str> = ["preset", "points_m", "svg"]
+        let kinds: Vec<&str> = ["preset", "points_m", "svg", "csv"]
             .into_iter()
             .filter(|k| map.contains_key(*k))
             .collect();
         if kinds.len() != 1 {
             return Err(D::Error::custom(format!(
-                "a target needs exactly one of the keys `preset`, `points_m`, `svg`; found {}",
+                "a target needs exactly one of the keys `preset`, `points_m`, `svg`, `csv`; found {}",
                 if kinds.is_empty() {
                     "none".to_string()
                 } else {
@@ -224,17 +237,21 @@ impl<'de> Deserialize<'de> for TargetSpec {
                     })?;
                 Ok(TargetSpec::Points { points_m })
             }
-            _ => {
-                let svg = match map.remove("svg") {
+            key => {
+                let text = match map.remove(key) {
                     Some(Value::String(s)) => s,
-                    _ => return Err(D::Error::custom("`svg` must be a string")),
+                    _ => return Err(D::Error::custom(format!("`{key}` must be a string"))),
                 };
                 if let Some(extra) = map.keys().next() {
                     return Err(D::Error::custom(format!(
-                        "unknown field `{extra}` next to `svg`"
+                        "unknown field `{extra}` next to `{key}`"
                     )));
                 }
-                Ok(TargetSpec::Svg { svg })
+                Ok(if key == "svg" {
+                    TargetSpec::Svg { svg: text }
+                } else {
+                    TargetSpec::Csv { csv: text }
+                })
             }
         }
     }
@@ -252,6 +269,7 @@ fn path_suffix(path: &serde_path_to_error::Path) -> String {
 
 /// Scaling of the target before training.
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
 #[serde(deny_unknown_fields)]
 pub struct FitSpec {
     /// Scale the target uniformly to this width; `null` keeps its own size.
@@ -261,6 +279,7 @@ pub struct FitSpec {
 
 /// Named parameter sets (physics.md §4): they pick the fluid and nozzle defaults.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
 pub enum Configuration {
     /// The Ribe 2006 reference silicone oil (η = 97 Pa s, d = 0.68 mm, Q = 2.15e-9 m³/s).
     #[default]
@@ -307,6 +326,7 @@ impl Configuration {
 
 /// Concrete fluid properties.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
 pub struct Fluid {
     /// Dynamic viscosity.
     pub viscosity_pa_s: f64,
@@ -318,6 +338,7 @@ pub struct Fluid {
 
 /// Fluid properties as submitted; `null` fields take the configuration's value.
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
 #[serde(deny_unknown_fields)]
 pub struct FluidSpec {
     /// Dynamic viscosity (Pa s).
@@ -333,6 +354,7 @@ pub struct FluidSpec {
 
 /// A controllable degree of freedom of the nozzle.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
 #[serde(rename_all = "lowercase")]
 pub enum Dof {
     /// Velocity along x.
@@ -349,6 +371,7 @@ pub enum Dof {
 
 /// Nozzle geometry, flow and motion bounds.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
 #[serde(deny_unknown_fields)]
 pub struct NozzleSpec {
     /// Nozzle radius (m); `null` = the configuration's.
@@ -420,6 +443,7 @@ impl Default for NozzleSpec {
 
 /// The learning algorithm (only V-RACER with ReF-ER for now).
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
 #[serde(rename_all = "lowercase")]
 pub enum Algorithm {
     /// V-RACER with Remember-and-Forget Experience Replay (rl.md).
@@ -429,6 +453,7 @@ pub enum Algorithm {
 
 /// Policy/value network architecture.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
 #[serde(rename_all = "lowercase")]
 pub enum Network {
     /// Feed-forward network.
@@ -440,6 +465,7 @@ pub enum Network {
 
 /// What the policy observes.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
 #[serde(rename_all = "lowercase")]
 pub enum Observation {
     /// The seed paper's observation.
@@ -452,6 +478,7 @@ pub enum Observation {
 /// Learner settings; the hyperparameter defaults follow rl.md §2 (smarties VRACER.json) except
 /// the replay sizes, which are scaled to jobs of a few hundred episodes.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
 #[serde(deny_unknown_fields)]
 pub struct TrainingSpec {
     /// Learning algorithm.
