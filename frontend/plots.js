@@ -46,7 +46,7 @@ export function rewardChart(container, { height = 260 } = {}) {
     cursor: { drag: { x: true, y: false } },
     axes: [
       { label: 'episode', stroke: '#444' },
-      { label: 'return', stroke: '#444', size: 64 },
+      { label: 'return (mm²)', stroke: '#444', size: 64 },
     ],
     series: [
       { label: 'episode' },
@@ -61,8 +61,10 @@ export function rewardChart(container, { height = 260 } = {}) {
     plot,
     update(reports, smoothing) {
       const xs = reports.map((r) => r.episode);
-      const raw = reports.map((r) => r.episode_return ?? r.return ?? r.reward ?? null);
-      const ev = reports.map((r) => (r.eval_return ?? null));
+      // Returns are in m² (−∫|Δx| dS); mm² reads better.
+      const mm2 = (v) => (v === null || v === undefined || !Number.isFinite(v) ? null : v * 1e6);
+      const raw = reports.map((r) => mm2(r.episode_return ?? r.return ?? r.reward));
+      const ev = reports.map((r) => mm2(r.eval_return));
       plot.setData([xs, raw, ema(raw, smoothing), ev]);
     },
     destroy() { stop(); plot.destroy(); },

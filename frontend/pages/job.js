@@ -12,7 +12,7 @@ const POLL_MS = 5000;
 
 /** How each known metric is shown: [key, label, format, better]. Unknown scalars follow as they are. */
 const METRIC_ROWS = [
-  ['reward', 'Reward (−∫|Δx| dS)', (v) => number(v, 4), 'high'],
+  ['reward', 'Reward −∫|Δx| dS', (v) => `${number(v * 1e6, 4)} mm²`, 'high'],
   ['mean_deviation_m', 'Mean deviation', length, 'low'],
   ['rms_deviation_m', 'RMS deviation', length, 'low'],
   ['frechet_m', 'Fréchet distance', length, 'low'],
@@ -22,7 +22,12 @@ const METRIC_ROWS = [
   ['printed_length_m', 'Printed length', length, null],
   ['print_time_s', 'Print time', (v) => `${number(v, 3)} s`, null],
   ['v_star', 'Printing speed v*', (v) => number(v, 3), null],
+  ['srvf.amplitude_distance', 'SRVF amplitude distance', (v) => number(v, 3), 'low'],
+  ['srvf.phase_distance', 'SRVF phase distance', (v) => `${number(v, 3)} rad`, 'low'],
 ];
+
+/** metrics['srvf.phase_distance'] reads metrics.srvf.phase_distance. */
+const metricValue = (m, key) => key.split('.').reduce((o, k) => (o && typeof o === 'object' ? o[k] : undefined), m);
 
 /** Numeric arrays of an object, by key: {frequency_per_m: [...], coherence: [...]}. */
 function numericArrays(obj) {
@@ -146,7 +151,7 @@ export async function renderJob(main, { id }) {
       ['Created', timestamp(job.created_at)],
       ['Started', timestamp(job.started_at)],
       ['Finished', timestamp(job.finished_at)],
-      ['Best reward', number(job.progress.best_reward, 4)],
+      ['Best reward', job.progress.best_reward === null ? '—' : `${number(job.progress.best_reward * 1e6, 4)} mm²`],
     ];
     if (job.worker_id || job.worker) rows.push(['Worker', String(job.worker_id ?? job.worker)]);
     meta.replaceChildren(...rows.flatMap(([k, v]) => [h('dt', {}, k), h('dd', { 'data-meta': k.toLowerCase() }, v)]));
@@ -204,7 +209,7 @@ export async function renderJob(main, { id }) {
     // The canvas says nothing to a screen reader: say it in words.
     const returns = list.map((r) => r.episode_return).filter(Number.isFinite);
     rewardSummary.textContent = returns.length
-      ? `${list.length} episodes plotted; last return ${number(returns[returns.length - 1], 4)}, best ${number(Math.max(...returns), 4)}.`
+      ? `${list.length} episodes plotted; last return ${number(returns[returns.length - 1] * 1e6, 4)} mm², best ${number(Math.max(...returns) * 1e6, 4)} mm².`
       : `${list.length} episodes plotted.`;
   };
   smoothing.addEventListener('input', () => {
@@ -276,8 +281,8 @@ export async function renderJob(main, { id }) {
     const extra = [...new Set(rollouts.flatMap((r) => Object.entries(metricsOf(r)).filter(([k, v]) => typeof v === 'number' && !known.has(k)).map(([k]) => k)))];
     const rows = [...METRIC_ROWS, ...extra.map((k) => [k, k.replaceAll('_', ' '), (v) => (k.endsWith('_m') ? length(v) : number(v, 4)), null])];
     const headCells = rollouts.map((r) => h('th', { scope: 'col', class: 'num' }, r.name));
-    const body = rows.filter(([k]) => rollouts.some((r) => typeof metricsOf(r)[k] === 'number')).map(([k, label, fmt, better]) => {
-      const vals = rollouts.map((r) => metricsOf(r)[k]);
+    const body = rows.filter(([k]) => rollouts.some((r) => typeof metricValue(metricsOf(r), k) === 'number')).map(([k, label, fmt, better]) => {
+      const vals = rollouts.map((r) => metricValue(metricsOf(r), k));
       const finite = vals.filter((v) => Number.isFinite(v));
       const best = better === 'high' ? Math.max(...finite) : better === 'low' ? Math.min(...finite) : null;
       return h('tr', {}, h('th', { scope: 'row' }, label),

@@ -64,7 +64,9 @@ function updateRow(tr, job) {
     tr.dataset.state = job.state;
     tr.querySelector('.col-state').replaceChildren(badge(job.state));
     tr.querySelector('.col-progress').replaceChildren(progressCell(job));
-    tr.querySelector('.col-reward').textContent = number(job.progress.best_reward, 4);
+    // Rewards are m² (−∫|Δx| dS), shown in mm².
+    const best = job.progress.best_reward;
+    tr.querySelector('.col-reward').textContent = best === null || best === undefined ? '—' : number(best * 1e6, 4);
   }
   const time = tr.querySelector('time');
   const text = age(job.created_at);
@@ -99,7 +101,7 @@ export async function renderJobs(main, params) {
       h('th', { scope: 'col' }, 'Job'),
       h('th', { scope: 'col' }, 'State'),
       h('th', { scope: 'col' }, 'Progress'),
-      h('th', { scope: 'col', class: 'num' }, 'Best reward'),
+      h('th', { scope: 'col', class: 'num' }, 'Best reward (mm²)'),
       h('th', { scope: 'col' }, 'Age'))),
     tbody);
   const status = h('p', { id: 'jobs-status', class: 'muted small' }, 'Loading…');
