@@ -213,6 +213,8 @@ struct Node {
     spin: f64,
     /// Whether that spin is prescribed.
     spin_fixed: bool,
+    /// Thread radius at the vertex when it stuck (the deposited radius), m.
+    stick_radius: f64,
 }
 
 impl Node {
@@ -318,6 +320,7 @@ impl Simulation {
                 vol,
                 spin: 0.0,
                 spin_fixed: true,
+                stick_radius: 0.0,
             });
         }
         // Free vertices at travel times below the exit (Lagrangian: an edge's volume is Q times
@@ -357,6 +360,7 @@ impl Simulation {
                 vol: q * dtau_edge,
                 spin: 0.0,
                 spin_fixed: false,
+                stick_radius: 0.0,
             });
             if reached || nodes_top_down.len() > params.numerics.max_vertices {
                 break;
@@ -376,6 +380,8 @@ impl Simulation {
             node.spin_fixed = i + 2 == n;
         }
         nodes[0].kind = VertexKind::Stuck { t_s: 0.0 };
+        nodes[0].stick_radius =
+            (nodes[0].vol / (PI * norm(sub(nodes[1].x, nodes[0].x)).max(1e-12))).sqrt();
         nodes[0].v = [belt[0], belt[1], 0.0];
         let mut sim = Self::assemble_state(params, nodes, initial_pose, true, true);
         sim.vol_emitted = sim.thread_volume();
@@ -450,6 +456,7 @@ impl Simulation {
                 vol,
                 spin,
                 spin_fixed: spec.fixed_spins.contains(&i),
+                stick_radius: 0.0,
             });
         }
         let mut sim =
@@ -917,6 +924,7 @@ impl Simulation {
             vol: 0.0,
             spin: 0.0,
             spin_fixed: false,
+            stick_radius: 0.0,
         });
         self.vol_emitted += vol;
     }
@@ -966,6 +974,7 @@ impl Simulation {
                 node.x[2] = a;
                 node.v = [belt[0], belt[1], 0.0];
                 node.kind = VertexKind::Stuck { t_s: self.t };
+                node.stick_radius = a;
             }
         }
         // Below the K most recent stuck vertices (chain order) the thread has been laid over:
@@ -982,6 +991,7 @@ impl Simulation {
                 node.x[2] = node.x[2].min(a);
                 node.v = [belt[0], belt[1], 0.0];
                 node.kind = VertexKind::Stuck { t_s: self.t };
+                node.stick_radius = a;
             }
         }
         for i in 0..n.saturating_sub(1) {
@@ -1016,12 +1026,8 @@ impl Simulation {
             VertexKind::Stuck { t_s } => t_s,
             _ => self.t,
         };
-        let radius_m = if i + 1 < self.nodes.len() && self.nodes[i + 1].is_stuck() {
-            let len = norm(sub(self.nodes[i + 1].x, node.x)).max(1e-12);
-            (node.vol / (PI * len)).sqrt()
-        } else {
-            self.vertex_radius(i)
-        };
+        // Frozen at sticking, so that a point never changes once deposited.
+        let radius_m = node.stick_radius;
         DepositedPoint {
             x_m: node.x[0] - belt[0] * self.t,
             y_m: node.x[1] - belt[1] * self.t,
@@ -1098,6 +1104,7 @@ impl Simulation {
                         vol: half,
                         spin: lo.spin,
                         spin_fixed: false,
+                        stick_radius: 0.0,
                     };
                     self.nodes[e].spin_fixed = false;
                     self.nodes.insert(e + 1, mid);
@@ -1136,8 +1143,9 @@ impl Simulation {
         self.nodes.iter().map(|nd| nd.vol).sum()
     }
 
-    /// Every point laid so far, in deposition order (finalised ones, then the stuck vertices
-    /// still in the solve), in the plate's frame. Once stuck a point never changes.
+    /// Every point laid so far, in deposition (chain) order: the finalised ones, then the
+    /// settled stuck vertices still in the solve, in the plate's frame. Each read extends the
+    /// previous one; a reported point never changes.
     pub fn deposited(&self) -> Vec<DepositedPoint> {
         let mut out = self.finalised.clone();
         self.push_pending(&mut out);
@@ -1160,17 +1168,23 @@ impl Simulation {
         out
     }
 
+    /// The stuck vertices still in the solve that belong to the settled deposit: the run of
+    /// stuck vertices from the plate end up to the first free one. A vertex that touched down
+    /// beyond a still-free one is reported once that one has stuck too, so that every read
+    /// extends the previous one unchanged.
     fn push_pending(&self, out: &mut Vec<DepositedPoint>) {
-        for i in 0..self.nodes.len() {
-            if self.nodes[i].is_stuck() {
-                out.push(self.deposited_point(i));
-            }
+        for i in 0..self.settled_pending() {
+            out.push(self.deposited_point(i));
         }
+    }
+
+    fn settled_pending(&self) -> usize {
+        self.nodes.iter().take_while(|nd| nd.is_stuck()).count()
     }
 
     /// Number of deposited points.
     pub fn deposited_len(&self) -> usize {
-        self.finalised.len() + self.nodes.iter().filter(|nd| nd.is_stuck()).count()
+        self.finalised.len() + self.settled_pending()
     }
 
     /// Where the thread touches the plate now: the most recently stuck vertex (lab frame).

@@ -116,3 +116,28 @@ fn thousand_random_control_sequences_never_panic_or_go_non_finite() {
     assert_eq!(completed + failed, 1000);
     assert!(failed >= 100, "the nozzle crashes must end in typed errors");
 }
+
+#[test]
+fn deposited_curve_only_grows_and_never_moves() {
+    // On a still plate each read of the deposit extends the previous one unchanged.
+    let mut sim = Simulation::new(SimParams::ribe_2006(), NozzlePose::at_height(0.04)).unwrap();
+    let mut previous = bits(&sim);
+    let mut changed = 0;
+    for k in 0..300 {
+        let v = [
+            0.008 * (k as f64 * 0.05).cos(),
+            0.008 * (k as f64 * 0.05).sin(),
+            0.0,
+            0.0,
+            0.0,
+        ];
+        sim.advance(v, 0.01).unwrap();
+        let now = bits(&sim);
+        assert!(now.len() >= previous.len());
+        if now[..previous.len()] != previous[..] {
+            changed += 1;
+        }
+        previous = now;
+    }
+    assert_eq!(changed, 0, "{changed} reads rewrote earlier points");
+}
