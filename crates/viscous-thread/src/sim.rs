@@ -275,6 +275,8 @@ pub struct Simulation {
     rejected: u64,
     active_sum: f64,
     last_dt: f64,
+    /// Arc length of the finalised part of the deposited curve, m.
+    finalised_length: f64,
     /// Radius and height of the thinnest free edge at the last step.
     thinnest: (f64, f64),
     ws: Workspace,
@@ -493,6 +495,7 @@ impl Simulation {
             rejected: 0,
             active_sum: 0.0,
             last_dt: 0.0,
+            finalised_length: 0.0,
             thinnest: (f64::INFINITY, 0.0),
             ws: Workspace::default(),
         }
@@ -1014,6 +1017,9 @@ impl Simulation {
             let point = self.deposited_point(0);
             let node = self.nodes.pop_front().expect("prefix is non-empty");
             self.vol_deposited += node.vol;
+            if let Some(last) = self.finalised.last() {
+                self.finalised_length += (point.x_m - last.x_m).hypot(point.y_m - last.y_m);
+            }
             self.finalised.push(point);
         }
     }
@@ -1180,6 +1186,20 @@ impl Simulation {
 
     fn settled_pending(&self) -> usize {
         self.nodes.iter().take_while(|nd| nd.is_stuck()).count()
+    }
+
+    /// Arc length of the deposited curve (plate frame) in m: the printed length S. O(K).
+    pub fn printed_length_m(&self) -> f64 {
+        let mut length = self.finalised_length;
+        let mut prev = self.finalised.last().map(|p| (p.x_m, p.y_m));
+        for i in 0..self.settled_pending() {
+            let p = self.deposited_point(i);
+            if let Some((x, y)) = prev {
+                length += (p.x_m - x).hypot(p.y_m - y);
+            }
+            prev = Some((p.x_m, p.y_m));
+        }
+        length
     }
 
     /// Number of deposited points.

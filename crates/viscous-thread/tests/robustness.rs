@@ -140,4 +140,16 @@ fn deposited_curve_only_grows_and_never_moves() {
         previous = now;
     }
     assert_eq!(changed, 0, "{changed} reads rewrote earlier points");
+    // The running printed length equals the polyline's arc length.
+    let d = sim.deposited();
+    let arc: f64 = d
+        .windows(2)
+        .map(|w| (w[1].x_m - w[0].x_m).hypot(w[1].y_m - w[0].y_m))
+        .sum();
+    assert!(
+        (sim.printed_length_m() - arc).abs() < 1e-12 * arc.max(1.0),
+        "{} vs {arc}",
+        sim.printed_length_m()
+    );
+    assert!(arc > 0.0);
 }
