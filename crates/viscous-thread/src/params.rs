@@ -78,7 +78,9 @@ pub struct Numerics {
     pub max_vertices: usize,
     /// Number of linearisations per step. Default 1: the linearly implicit step
     /// (M + dt·D(xⁿ)) vⁿ⁺¹ = M vⁿ + dt·f. With 2 or more the viscous matrix is re-evaluated
-    /// at the predicted end-of-step geometry (fixed-point iterations towards backward Euler).
+    /// at the predicted end-of-step geometry (Picard iterations towards backward Euler). Kept
+    /// for measurement only: at the automatic step 2 iterations are less accurate than 1 and
+    /// 4 or more do not converge (the thread pinches off within seconds).
     pub iterations: usize,
     /// Implicitness of the surface-tension force in [0, 1]: the weight of its transverse
     /// stiffness (T/ℓ)(I − ttᵀ) in the step matrix. Default 0 (explicit): in the coil the

@@ -30,13 +30,17 @@
 //! (M + dt·D(xⁿ) + dt²·K_γ) vⁿ⁺¹ = M vⁿ + dt·f(xⁿ), x ⁿ⁺¹ = xⁿ + dt·vⁿ⁺¹, one banded Cholesky
 //! per step. A viscous force is linear in the velocities at fixed geometry, so this is
 //! backward Euler with the geometry lagged by one step; `numerics.iterations ≥ 2` re-evaluates
-//! D at the predicted end-of-step geometry (fixed-point iterations towards full backward
-//! Euler). Measured at 5 cm with the default fluid (BENCHMARKS.md): a second linearisation
-//! doubles the cost per step and moves frequency, radius and U_c *away* from a small-step
-//! reference (−9%, −11%, −18% against +2%, +2%, +4% for the linearly implicit step), because at
-//! these Reynolds numbers the motion is quasi-static and the extra linearisation only adds
-//! numerical damping. The step's real limit is the deformation per step (it blew up above
-//! ≈ 1 per step), which the automatic dt keeps at 0.1, so the default is 1 linearisation.
+//! D at the predicted end-of-step geometry (Picard iterations towards backward Euler).
+//! Measured at 5 cm with the default fluid (BENCHMARKS.md): a second linearisation doubles
+//! the cost per step and moves frequency, radius and U_c *away* from a small-step reference
+//! (−8%, −11%, −19% against +2%, +2%, +4% for the linearly implicit step); 3 iterations give
+//! yet another answer and 4 or more diverge (the thread pinches off), i.e. the fixed point does
+//! not converge at this step. Backward Euler would need Newton with the geometric Jacobian of
+//! D(x)·v; it was not built, because the linearly implicit step is already within 4% of the
+//! small-step reference at a fifth of its cost and is stable up to ≈ 1 relative deformation
+//! per step (the automatic dt keeps it at 0.1). At these Reynolds numbers the motion is
+//! quasi-static, so the step is effectively an explicit update of the geometry with an exact
+//! Stokes-like velocity solve, and its accuracy is set by the deformation per step.
 
 use std::collections::VecDeque;
 use std::f64::consts::PI;
