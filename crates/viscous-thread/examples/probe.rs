@@ -1,4 +1,10 @@
-//! Development probe: run a still nozzle and print the coil measurement.
+//! Development probe: run a still nozzle and print the coil measurement every second.
+//!
+//! `cargo run --release -p viscous-thread --example probe -- H_M DURATION_S [CONFIG [VISCOSITY]]`
+//! prints `t, vertices, dt, rejected steps, deposited points, (f Hz, R mm, a1 mm, U_c cm/s,
+//! circle residual, ΩRπa1²/Q)` over the last WIN s (default 3). Numerics overrides by
+//! environment: REFINE, NEAR, MAXE, EMIT, DTMAX, DEF, ITER, DT, TURN, STK, GAMMA, BELT, NOST
+//! (surface tension off); DUMP/ALL/SKIP print vertices, EDGES prints the upper edges.
 use viscous_thread::{NozzlePose, SimParams, Simulation, analysis};
 
 fn main() {
