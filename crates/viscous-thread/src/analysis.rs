@@ -159,6 +159,8 @@ pub fn trace_spread_m(points: &[DepositedPoint], from_t_s: f64) -> Option<f64> {
     // Smallest eigenvalue of the covariance = mean squared distance from the best line.
     let tr = sxx + syy;
     let det = sxx * syy - sxy * sxy;
-    let lmin = 0.5 * (tr - (tr * tr - 4.0 * det).max(0.0).sqrt());
+    // lmin = det / lmax avoids the cancellation of tr − sqrt(tr² − 4 det) for a thin cloud.
+    let lmax = 0.5 * (tr + (tr * tr - 4.0 * det).max(0.0).sqrt());
+    let lmin = if lmax > 0.0 { det / lmax } else { 0.0 };
     Some((lmin.max(0.0) / nf).sqrt())
 }

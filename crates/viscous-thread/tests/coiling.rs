@@ -156,21 +156,27 @@ fn belt_faster_than_laying_speed_gives_a_straight_trace() {
         sim.advance([0.0; 5], DURATION_S).unwrap();
         trace_spread_m(&sim.deposited(), WINDOW_FROM_S).unwrap()
     };
-    let (fast, slow) = std::thread::scope(|s| {
+    let (fast, faster, slow) = std::thread::scope(|s| {
         let a = s.spawn(|| spread(1.05 * uc));
-        let b = s.spawn(|| spread(0.5 * uc));
-        (a.join().unwrap(), b.join().unwrap())
+        let b = s.spawn(|| spread(2.0 * uc));
+        let c = s.spawn(|| spread(0.5 * uc));
+        (a.join().unwrap(), b.join().unwrap(), c.join().unwrap())
     });
     println!(
-        "belt at 5 cm, U_c = {:.3} cm/s: sideways spread {:.4} mm at 1.05 U_c, {:.4} mm at 0.5 U_c (R_c = {:.3} mm)",
+        "belt at 5 cm, U_c = {:.3} cm/s: sideways spread {:.3e} mm at 1.05 U_c, {:.3e} mm at 2 U_c, {:.4} mm at 0.5 U_c (R_c = {:.3} mm)",
         uc * 100.0,
         fast * 1e3,
+        faster * 1e3,
         slow * 1e3,
         still.radius_m * 1e3
     );
     assert!(
         fast < 0.02 * still.radius_m,
         "not straight at 1.05 U_c: spread {fast}"
+    );
+    assert!(
+        faster < 0.02 * still.radius_m,
+        "not straight at 2 U_c: spread {faster}"
     );
     assert!(
         slow > 0.3 * still.radius_m,
