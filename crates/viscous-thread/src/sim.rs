@@ -260,6 +260,9 @@ impl Clone for Workspace {
 /// Why a step attempt was rejected (it is then retried at half the step).
 struct Reject(String);
 
+/// Prefix of a rejection cause that is reported as `SimError::NonFinite`.
+const NON_FINITE: &str = "non-finite";
+
 /// The viscous-thread simulation. `Clone` is the snapshot: it copies the whole state (thread,
 /// nozzle, time, deposited curve, counters).
 #[derive(Debug, Clone)]
@@ -551,10 +554,17 @@ impl Simulation {
                         self.rejected += 1;
                         let next = 0.5 * dt;
                         if next < self.params.numerics.dt_min_s {
-                            return Err(SimError::NoConvergence {
-                                t_s: self.t,
-                                dt_s: dt,
-                                cause,
+                            return Err(if cause.starts_with(NON_FINITE) {
+                                SimError::NonFinite {
+                                    t_s: self.t,
+                                    what: cause,
+                                }
+                            } else {
+                                SimError::NoConvergence {
+                                    t_s: self.t,
+                                    dt_s: dt,
+                                    cause,
+                                }
                             });
                         }
                         dt = next;
@@ -772,7 +782,7 @@ impl Simulation {
         ws.sol.extend_from_slice(&ws.rhs);
         ws.band.solve_in_place(&mut ws.sol);
         if ws.sol.iter().any(|v| !v.is_finite()) {
-            return Err(Reject("non-finite velocities".into()));
+            return Err(Reject(format!("{NON_FINITE} velocities")));
         }
         Ok(())
     }
