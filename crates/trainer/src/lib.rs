@@ -5,9 +5,12 @@
 //! schedules), `buffer` (episode replay memory), `norm` (state/reward normalisation), `net`
 //! (MLP/LSTM with V and mean heads), `adam` (optimizer with saveable state), `learner` (the
 //! V-RACER step), `env` (the environment trait and episode loops), `point_mass` (a cheap check
-//! task), `config` (hyperparameters and their sources).
+//! task), `config` (hyperparameters and their sources), `printing` (the printing environment and
+//! its stabilisation), `baselines` (follow, follow-lagged), `trainer` (the job's training run,
+//! checkpoints, the outcome).
 
 pub mod adam;
+pub mod baselines;
 pub mod buffer;
 pub mod config;
 pub mod env;
@@ -17,11 +20,15 @@ pub mod net;
 pub mod norm;
 pub mod point_mass;
 pub mod policy;
+pub mod printing;
 pub mod refer;
 pub mod retrace;
+pub mod trainer;
 
 pub use config::{ValueLossWeighting, VracerConfig};
 pub use error::TrainError;
 pub use learner::{EpisodeEnd, Vracer};
 pub use net::{Activation, NetworkKind};
 pub use policy::KlDirection;
+pub use printing::{Dof, EnvConfig, LeadIn, Observation, PrintingEnv};
+pub use trainer::{EpisodeReport, Rollout, TrainConfig, TrainOutcome, Trainer};

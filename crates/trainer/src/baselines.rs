@@ -1,0 +1,99 @@
+//! The two controllers every result is compared with.
+//!
+//! - `follow`: the printer without control. The nozzle moves along the target's shape (from where
+//!   it stands at the snapshot) at a constant speed, 0.5 cm/s by default (the seed's uncontrolled
+//!   translation, its Fig. 1).
+//! - `follow-lagged`: the controller a careful engineer would write. The nozzle runs the same
+//!   path shifted ahead by the steady nozzle-to-contact lag measured in the lead-in, at the lead-in
+//!   speed v0 (≥ the measured laying speed, so the thread does not coil), capped by the speed bound.
+//!
+//! Both only use the job's x/y degrees of freedom, within their bounds, and stop like an episode
+//! (printed length reaches the target's, or the step limit). Past the target's end the path goes
+//! on along the final tangent.
+
+use crate::printing::{Dof, PrintingEnv};
+use pattern::Polyline;
+use serde::{Deserialize, Serialize};
+
+/// Which baseline.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Baseline {
+    /// Trace the target at a constant speed.
+    Follow,
+    /// Trace it shifted ahead by the steady lag, at the lead-in speed.
+    FollowLagged,
+}
+
+impl Baseline {
+    /// The name used in results.
+    pub fn name(self) -> &'static str {
+        match self {
+            Baseline::Follow => "follow",
+            Baseline::FollowLagged => "follow-lagged",
+        }
+    }
+}
+
+/// target(s), extended past its end along the final tangent.
+fn extended_point(target: &Polyline, s: f64) -> [f64; 2] {
+    let length = target.length_m();
+    if s <= length {
+        return target.point_at_m(s.max(0.0));
+    }
+    let end = target.point_at_m(length);
+    let tangent = target.tangent_at_m(length);
+    [
+        end[0] + (s - length) * tangent[0],
+        end[1] + (s - length) * tangent[1],
+    ]
+}
+
+/// Speed and arc-length offset of a baseline in `env`.
+pub fn plan(env: &PrintingEnv, baseline: Baseline, follow_speed_m_s: f64) -> (f64, f64) {
+    let cap = env.config().max_speed_m_s;
+    match baseline {
+        Baseline::Follow => (follow_speed_m_s.min(cap), 0.0),
+        Baseline::FollowLagged => {
+            let lead = env.lead_in();
+            (
+                lead.lead_in_speed_m_s.min(cap),
+                lead.lag_m[0].hypot(lead.lag_m[1]),
+            )
+        }
+    }
+}
+
+/// Run one baseline episode from the snapshot (recording on); returns its return.
+pub fn run(env: &mut PrintingEnv, baseline: Baseline, follow_speed_m_s: f64) -> f64 {
+    let (speed, offset) = plan(env, baseline, follow_speed_m_s);
+    let target = env.target().clone();
+    let start = env.start_pose();
+    let anchor = extended_point(&target, offset);
+    let dt = env.config().control_period_s;
+    let cap = env.config().max_speed_m_s;
+    let has = |d: Dof| env.config().dof.contains(&d);
+    let (use_x, use_y) = (has(Dof::Vx), has(Dof::Vy));
+    env.set_recording(true);
+    crate::env::Environment::reset(env).expect("reset from the snapshot cannot fail");
+    let mut total = 0.0;
+    let mut k = 0usize;
+    loop {
+        k += 1;
+        let p = extended_point(&target, offset + speed * dt * k as f64);
+        let goal = [start.x_m + p[0] - anchor[0], start.y_m + p[1] - anchor[1]];
+        let now = env.simulation().nozzle();
+        let mut v = [0.0; 5];
+        if use_x {
+            v[0] = ((goal[0] - now.x_m) / dt).clamp(-cap, cap);
+        }
+        if use_y {
+            v[1] = ((goal[1] - now.y_m) / dt).clamp(-cap, cap);
+        }
+        let step = env.step_velocity(v);
+        total += step.reward;
+        if step.end.is_some() {
+            return total;
+        }
+    }
+}

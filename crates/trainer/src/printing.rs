@@ -1,0 +1,646 @@
+//! The printing environment (seed paper §3–4): the nozzle's velocities on the job's degrees of
+//! freedom are the actions, the viscous-thread simulator lays the thread, and the reward is minus
+//! the deviation between target and print integrated over the arc length printed in the step.
+//!
+//! Stabilisation (once per job, [`LeadIn`]): unless v0 is given, the nozzle first holds still
+//! until the thread has coiled for 3 s and the laying speed U_c is measured as the rate of
+//! deposited arc length over the last second; then it moves at v0 = 1.2·U_c (the straight trace
+//! needs V ≥ 1.05 U_c, physics.md §2) along +x until the trace is straight: every point laid in
+//! the last second lies further along +x than the one before and their RMS distance from their
+//! least-squares line is below half the deposited thread radius. That state is the snapshot each
+//! episode restarts from. The target is rotated so it leaves tangent to +x and moved to start at
+//! the contact point of the snapshot; the printed curve starts there too, so S = 0 for both.
+
+use crate::TrainError;
+use crate::env::{Environment, Step};
+use crate::learner::EpisodeEnd;
+use pattern::Polyline;
+use serde::{Deserialize, Serialize};
+use viscous_thread::{NozzlePose, NozzleVelocity, SimParams, Simulation};
+
+/// A nozzle degree of freedom the policy controls.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Dof {
+    /// Velocity along x, m/s.
+    Vx,
+    /// Velocity along y, m/s.
+    Vy,
+    /// Vertical velocity, m/s.
+    Vz,
+    /// Azimuth rate of the extrusion direction, rad/s.
+    Vphi,
+    /// Tilt rate of the extrusion direction, rad/s.
+    Vtheta,
+}
+
+impl Dof {
+    /// Index in [`NozzleVelocity`].
+    pub fn index(self) -> usize {
+        match self {
+            Dof::Vx => 0,
+            Dof::Vy => 1,
+            Dof::Vz => 2,
+            Dof::Vphi => 3,
+            Dof::Vtheta => 4,
+        }
+    }
+
+    fn is_linear(self) -> bool {
+        matches!(self, Dof::Vx | Dof::Vy | Dof::Vz)
+    }
+}
+
+/// What the policy observes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Observation {
+    /// The paper's state: printed arc length S, the nozzle pose on the active DOFs, the last
+    /// action (dimension 1 + 2·DOFs: 3 to 11).
+    Paper,
+    /// Beyond the paper: the paper's state plus the next `lookahead_points` target points ahead
+    /// of S relative to the contact point, the contact point (relative to the start), and the
+    /// nozzle-to-contact lag.
+    Rich,
+}
+
+/// The printing environment's configuration.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct EnvConfig {
+    /// Fluid, nozzle and numerics of the simulator.
+    pub sim: SimParams,
+    /// The target curve (any placement: it is moved to the contact point of the lead-in).
+    pub target: Polyline,
+    /// Initial nozzle height, m.
+    pub height_m: f64,
+    /// Lowest valid height, m.
+    pub min_height_m: f64,
+    /// Highest valid height, m.
+    pub max_height_m: f64,
+    /// Controlled degrees of freedom (non-empty, no repeats).
+    pub dof: Vec<Dof>,
+    /// Bound on each linear velocity component, m/s.
+    pub max_speed_m_s: f64,
+    /// Bound on each angular rate, rad/s.
+    pub max_angular_speed_rad_s: f64,
+    /// Control (actuation) period, s. The paper: 0.01.
+    pub control_period_s: f64,
+    /// Lead-in speed v0, m/s; `None` = 1.2 × the measured laying speed.
+    pub lead_in_speed_m_s: Option<f64>,
+    /// Observation kind.
+    pub observation: Observation,
+    /// Step limit per episode (truncation).
+    pub max_steps: usize,
+    /// Reward on an invalid height (≤ 0); `None` = −L² (L the target length), far below any
+    /// deviation integral a print of that length can reach while it stays within L of the target.
+    #[serde(default)]
+    pub invalid_height_reward: Option<f64>,
+    /// Target points in the rich observation.
+    #[serde(default = "default_lookahead_points")]
+    pub lookahead_points: usize,
+    /// Their spacing along the target, m.
+    #[serde(default = "default_lookahead_spacing")]
+    pub lookahead_spacing_m: f64,
+    /// Longest lead-in (and still phase) before giving up, s.
+    #[serde(default = "default_max_lead_in")]
+    pub max_lead_in_s: f64,
+}
+
+fn default_lookahead_points() -> usize {
+    4
+}
+fn default_lookahead_spacing() -> f64 {
+    2e-3
+}
+fn default_max_lead_in() -> f64 {
+    20.0
+}
+
+impl EnvConfig {
+    /// The paper's straight-line set-up (Fig. 2A): default fluid, h = 7 cm, vx and vy bounded by
+    /// `max_speed_m_s`, a line of `length_m`.
+    pub fn straight_line(length_m: f64, max_speed_m_s: f64) -> Result<Self, TrainError> {
+        let target =
+            Polyline::new(vec![[0.0, 0.0], [length_m, 0.0]]).map_err(|e| TrainError::Pattern {
+                during: "target".into(),
+                message: e.to_string(),
+            })?;
+        Ok(EnvConfig {
+            sim: SimParams::ribe_2006(),
+            target,
+            height_m: 0.07,
+            min_height_m: 0.02,
+            max_height_m: 0.10,
+            dof: vec![Dof::Vx, Dof::Vy],
+            max_speed_m_s,
+            max_angular_speed_rad_s: 1.0,
+            control_period_s: 0.01,
+            lead_in_speed_m_s: None,
+            observation: Observation::Paper,
+            max_steps: 2000,
+            invalid_height_reward: None,
+            lookahead_points: default_lookahead_points(),
+            lookahead_spacing_m: default_lookahead_spacing(),
+            max_lead_in_s: default_max_lead_in(),
+        })
+    }
+
+    /// Check every range; the error names the field (prefixed `env.`).
+    pub fn validate(&self) -> Result<(), TrainError> {
+        self.sim
+            .validate()
+            .map_err(|e| TrainError::config("env.sim", e.to_string()))?;
+        let pos = |field: &str, v: f64| -> Result<(), TrainError> {
+            if v.is_finite() && v > 0.0 {
+                Ok(())
+            } else {
+                Err(TrainError::config(
+                    field,
+                    format!("must be finite and > 0, got {v}"),
+                ))
+            }
+        };
+        pos("env.height_m", self.height_m)?;
+        pos("env.min_height_m", self.min_height_m)?;
+        pos("env.max_height_m", self.max_height_m)?;
+        if !(self.min_height_m <= self.height_m && self.height_m <= self.max_height_m) {
+            return Err(TrainError::config(
+                "env.height_m",
+                format!(
+                    "must lie in [min_height_m, max_height_m] = [{}, {}]",
+                    self.min_height_m, self.max_height_m
+                ),
+            ));
+        }
+        pos("env.max_speed_m_s", self.max_speed_m_s)?;
+        pos("env.max_angular_speed_rad_s", self.max_angular_speed_rad_s)?;
+        pos("env.control_period_s", self.control_period_s)?;
+        if let Some(v0) = self.lead_in_speed_m_s {
+            pos("env.lead_in_speed_m_s", v0)?;
+        }
+        pos("env.max_lead_in_s", self.max_lead_in_s)?;
+        pos("env.lookahead_spacing_m", self.lookahead_spacing_m)?;
+        if self.dof.is_empty() {
+            return Err(TrainError::config(
+                "env.dof",
+                "needs at least one degree of freedom",
+            ));
+        }
+        for (i, d) in self.dof.iter().enumerate() {
+            if self.dof[..i].contains(d) {
+                return Err(TrainError::config(
+                    "env.dof",
+                    format!("{d:?} appears twice"),
+                ));
+            }
+        }
+        if self.max_steps == 0 {
+            return Err(TrainError::config("env.max_steps", "must be >= 1"));
+        }
+        if !(self.target.length_m() > 0.0) {
+            return Err(TrainError::config("env.target", "target has zero length"));
+        }
+        if let Some(r) = self.invalid_height_reward
+            && !(r.is_finite() && r <= 0.0)
+        {
+            return Err(TrainError::config(
+                "env.invalid_height_reward",
+                "must be finite and <= 0",
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// The measured stabilisation.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct LeadIn {
+    /// Laying speed measured with the nozzle held still (or v0 when v0 was given), m/s.
+    pub laying_speed_m_s: f64,
+    /// Lead-in speed v0, m/s.
+    pub lead_in_speed_m_s: f64,
+    /// Nozzle minus contact point at the snapshot (the steady lag), m.
+    pub lag_m: [f64; 2],
+    /// Simulated time at the snapshot, s.
+    pub snapshot_time_s: f64,
+    /// Whether the straightness criterion was met (false: the lead-in hit `max_lead_in_s`).
+    pub straight: bool,
+    /// RMS spread of the last second of trace at the snapshot, m.
+    pub spread_m: f64,
+}
+
+fn sim_err(during: &str) -> impl Fn(viscous_thread::SimError) -> TrainError + '_ {
+    move |e| TrainError::Simulation {
+        during: during.to_string(),
+        message: e.to_string(),
+    }
+}
+
+fn arc_length(points: &[[f64; 2]]) -> f64 {
+    points
+        .windows(2)
+        .map(|w| (w[1][0] - w[0][0]).hypot(w[1][1] - w[0][1]))
+        .sum()
+}
+
+/// Run the stabilisation: returns the snapshot and its measurements.
+pub fn stabilise(cfg: &EnvConfig) -> Result<(Simulation, LeadIn), TrainError> {
+    let pose = NozzlePose::at_height(cfg.height_m);
+    let mut sim = Simulation::new(cfg.sim, pose).map_err(sim_err("stabilisation"))?;
+    let period = cfg.control_period_s.max(0.01);
+    let measured_laying = match cfg.lead_in_speed_m_s {
+        Some(_) => None,
+        None => {
+            // Hold still until the thread has touched the plate for 3 s, then measure.
+            let mut contact_since: Option<f64> = None;
+            loop {
+                sim.advance([0.0; 5], period)
+                    .map_err(sim_err("stabilisation (still phase)"))?;
+                if contact_since.is_none() && sim.deposited_len() > 0 {
+                    contact_since = Some(sim.time_s());
+                }
+                if let Some(t0) = contact_since
+                    && sim.time_s() - t0 >= 3.0
+                {
+                    break;
+                }
+                if sim.time_s() > cfg.max_lead_in_s {
+                    return Err(TrainError::Simulation {
+                        during: "stabilisation (still phase)".into(),
+                        message: format!(
+                            "thread did not coil for 3 s within {} s",
+                            cfg.max_lead_in_s
+                        ),
+                    });
+                }
+            }
+            let t_now = sim.time_s();
+            let pts: Vec<[f64; 2]> = sim
+                .deposited()
+                .iter()
+                .filter(|p| p.t_s >= t_now - 1.0)
+                .map(|p| [p.x_m, p.y_m])
+                .collect();
+            let rate = arc_length(&pts) / 1.0;
+            if !(rate > 0.0) {
+                return Err(TrainError::Simulation {
+                    during: "stabilisation (still phase)".into(),
+                    message: "no deposition in the last second".into(),
+                });
+            }
+            Some(rate)
+        }
+    };
+    let v0 = cfg
+        .lead_in_speed_m_s
+        .unwrap_or_else(|| 1.2 * measured_laying.unwrap_or(0.0));
+    let laying = measured_laying.unwrap_or(v0);
+    let start = sim.time_s();
+    let window = 1.0;
+    let (straight, spread) = loop {
+        sim.advance([v0, 0.0, 0.0, 0.0, 0.0], period)
+            .map_err(sim_err("stabilisation (lead-in)"))?;
+        let t = sim.time_s();
+        if t - start >= window + 0.5 {
+            let recent: Vec<_> = sim
+                .deposited()
+                .into_iter()
+                .filter(|p| p.t_s >= t - window)
+                .collect();
+            let advancing = recent.windows(2).all(|w| w[1].x_m > w[0].x_m);
+            let spread = viscous_thread::analysis::trace_spread_m(&recent, t - window)
+                .unwrap_or(f64::INFINITY);
+            let radius =
+                recent.iter().map(|p| p.radius_m).sum::<f64>() / recent.len().max(1) as f64;
+            if recent.len() >= 3 && advancing && spread < 0.5 * radius {
+                break (true, spread);
+            }
+            if t - start > cfg.max_lead_in_s {
+                break (false, spread);
+            }
+        }
+    };
+    let contact = sim.contact().ok_or_else(|| TrainError::Simulation {
+        during: "stabilisation".into(),
+        message: "no contact point after the lead-in".into(),
+    })?;
+    let nozzle = sim.nozzle();
+    let lead = LeadIn {
+        laying_speed_m_s: laying,
+        lead_in_speed_m_s: v0,
+        lag_m: [nozzle.x_m - contact.x_m, nozzle.y_m - contact.y_m],
+        snapshot_time_s: sim.time_s(),
+        straight,
+        spread_m: spread,
+    };
+    Ok((sim, lead))
+}
+
+/// The target rotated to leave tangent to +x and moved to start at `start`.
+pub fn place_target(target: &Polyline, start: [f64; 2]) -> Polyline {
+    let tangent = target.tangent_at_m(0.0);
+    let angle = tangent[1].atan2(tangent[0]);
+    let origin = target.point_at_m(0.0);
+    target
+        .translated([-origin[0], -origin[1]])
+        .rotated(-angle)
+        .translated(start)
+}
+
+/// A recorded run (for the result).
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Recording {
+    /// [t, x, y, z, φ, θ] of the nozzle after each control period (first row: the snapshot).
+    pub nozzle: Vec<[f64; 6]>,
+}
+
+/// The printing environment: restarts from the snapshot every episode.
+pub struct PrintingEnv {
+    cfg: EnvConfig,
+    snapshot: Simulation,
+    lead_in: LeadIn,
+    target: Polyline,
+    target_length_m: f64,
+    start_pose: NozzlePose,
+    snapshot_deposited: usize,
+    // per episode
+    sim: Simulation,
+    printed: Vec<[f64; 2]>,
+    printed_length_m: f64,
+    seen_deposited: usize,
+    last_action: Vec<f64>,
+    steps: usize,
+    sim_failure: Option<String>,
+    recording: Option<Recording>,
+}
+
+impl PrintingEnv {
+    /// Validate, stabilise and place the target.
+    pub fn new(cfg: EnvConfig) -> Result<Self, TrainError> {
+        cfg.validate()?;
+        let (snapshot, lead_in) = stabilise(&cfg)?;
+        let contact = snapshot.contact().expect("checked in stabilise");
+        let target = place_target(&cfg.target, [contact.x_m, contact.y_m]);
+        let target_length_m = target.length_m();
+        let start_pose = snapshot.nozzle();
+        let snapshot_deposited = snapshot.deposited_len();
+        let sim = snapshot.clone();
+        let n_dof = cfg.dof.len();
+        let mut env = PrintingEnv {
+            cfg,
+            snapshot,
+            lead_in,
+            target,
+            target_length_m,
+            start_pose,
+            snapshot_deposited,
+            sim,
+            printed: Vec::new(),
+            printed_length_m: 0.0,
+            seen_deposited: 0,
+            last_action: vec![0.0; n_dof],
+            steps: 0,
+            sim_failure: None,
+            recording: None,
+        };
+        env.restart();
+        Ok(env)
+    }
+
+    fn restart(&mut self) {
+        self.sim = self.snapshot.clone();
+        let contact = self.sim.contact().expect("snapshot has a contact");
+        self.printed = vec![[contact.x_m, contact.y_m]];
+        self.seen_deposited = self.snapshot_deposited;
+        self.printed_length_m = 0.0;
+        self.last_action = vec![0.0; self.cfg.dof.len()];
+        self.steps = 0;
+        self.sim_failure = None;
+        if let Some(rec) = &mut self.recording {
+            *rec = Recording::default();
+            rec.nozzle
+                .push(pose_row(self.sim.time_s(), self.sim.nozzle()));
+        }
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &EnvConfig {
+        &self.cfg
+    }
+
+    /// The measured stabilisation.
+    pub fn lead_in(&self) -> &LeadIn {
+        &self.lead_in
+    }
+
+    /// The target as placed.
+    pub fn target(&self) -> &Polyline {
+        &self.target
+    }
+
+    /// The nozzle pose at the snapshot.
+    pub fn start_pose(&self) -> NozzlePose {
+        self.start_pose
+    }
+
+    /// Printed arc length so far in this episode, m.
+    pub fn printed_length_m(&self) -> f64 {
+        self.printed_length_m
+    }
+
+    /// The printed curve so far (from the snapshot's contact point).
+    pub fn printed(&self) -> &[[f64; 2]] {
+        &self.printed
+    }
+
+    /// Deposited points of this episode, [x, y, t, radius].
+    pub fn deposited_since_snapshot(&self) -> Vec<[f64; 4]> {
+        self.sim
+            .deposited_from(self.snapshot_deposited.saturating_sub(1))
+            .iter()
+            .map(|p| [p.x_m, p.y_m, p.t_s, p.radius_m])
+            .collect()
+    }
+
+    /// Simulated time since the snapshot, s.
+    pub fn episode_time_s(&self) -> f64 {
+        self.sim.time_s() - self.lead_in.snapshot_time_s
+    }
+
+    /// The simulator's message if the episode ended on a simulation failure.
+    pub fn sim_failure(&self) -> Option<&str> {
+        self.sim_failure.as_deref()
+    }
+
+    /// Start recording the nozzle path (cleared at every reset).
+    pub fn set_recording(&mut self, on: bool) {
+        self.recording = on.then(Recording::default);
+    }
+
+    /// The recording of the current episode.
+    pub fn recording(&self) -> Option<&Recording> {
+        self.recording.as_ref()
+    }
+
+    /// The simulator now.
+    pub fn simulation(&self) -> &Simulation {
+        &self.sim
+    }
+
+    fn invalid_height_reward(&self) -> f64 {
+        self.cfg
+            .invalid_height_reward
+            .unwrap_or(-self.target_length_m * self.target_length_m)
+    }
+
+    /// Bounds of each controlled DOF.
+    pub fn bounds(&self) -> Vec<(f64, f64)> {
+        self.cfg
+            .dof
+            .iter()
+            .map(|d| {
+                let b = if d.is_linear() {
+                    self.cfg.max_speed_m_s
+                } else {
+                    self.cfg.max_angular_speed_rad_s
+                };
+                (-b, b)
+            })
+            .collect()
+    }
+
+    fn observation(&self) -> Vec<f64> {
+        let pose = self.sim.nozzle();
+        let mut obs = vec![self.printed_length_m];
+        for d in &self.cfg.dof {
+            obs.push(match d {
+                Dof::Vx => pose.x_m - self.start_pose.x_m,
+                Dof::Vy => pose.y_m - self.start_pose.y_m,
+                Dof::Vz => pose.z_m,
+                Dof::Vphi => pose.phi_rad,
+                Dof::Vtheta => pose.theta_rad,
+            });
+        }
+        obs.extend_from_slice(&self.last_action);
+        if self.cfg.observation == Observation::Rich {
+            let contact = *self.printed.last().expect("printed has its start");
+            let contact = match self.sim.contact() {
+                Some(c) => [c.x_m, c.y_m],
+                None => contact,
+            };
+            for k in 1..=self.cfg.lookahead_points {
+                let p = self
+                    .target
+                    .point_at_m(self.printed_length_m + k as f64 * self.cfg.lookahead_spacing_m);
+                obs.push(p[0] - contact[0]);
+                obs.push(p[1] - contact[1]);
+            }
+            obs.push(contact[0] - self.start_pose.x_m);
+            obs.push(contact[1] - self.start_pose.y_m);
+            obs.push(pose.x_m - contact[0]);
+            obs.push(pose.y_m - contact[1]);
+        }
+        obs
+    }
+
+    /// Observation dimension.
+    pub fn observation_dim(&self) -> usize {
+        let base = 1 + 2 * self.cfg.dof.len();
+        match self.cfg.observation {
+            Observation::Paper => base,
+            Observation::Rich => base + 2 * self.cfg.lookahead_points + 4,
+        }
+    }
+
+    /// Apply a full nozzle velocity for one control period (used by the baselines and by
+    /// [`Environment::step`]).
+    pub fn step_velocity(&mut self, velocity: NozzleVelocity) -> Step {
+        self.steps += 1;
+        let advanced = self.sim.advance(velocity, self.cfg.control_period_s);
+        if let Some(rec) = &mut self.recording {
+            rec.nozzle
+                .push(pose_row(self.sim.time_s(), self.sim.nozzle()));
+        }
+        if let Err(e) = advanced {
+            self.sim_failure = Some(e.to_string());
+            return Step {
+                obs: self.observation(),
+                reward: self.invalid_height_reward(),
+                end: Some(EpisodeEnd::Terminal),
+            };
+        }
+        let before = self.printed_length_m;
+        let new_points = self.sim.deposited_from(self.seen_deposited);
+        self.seen_deposited += new_points.len();
+        for p in new_points {
+            let last = *self.printed.last().expect("start point");
+            self.printed_length_m += (p.x_m - last[0]).hypot(p.y_m - last[1]);
+            self.printed.push([p.x_m, p.y_m]);
+        }
+        let z = self.sim.nozzle().z_m;
+        if !(self.cfg.min_height_m..=self.cfg.max_height_m).contains(&z) {
+            return Step {
+                obs: self.observation(),
+                reward: self.invalid_height_reward(),
+                end: Some(EpisodeEnd::Terminal),
+            };
+        }
+        let s1 = self.printed_length_m.min(self.target_length_m);
+        let reward = if s1 > before && self.printed.len() >= 2 {
+            let printed = Polyline::new(self.printed.clone()).expect("finite deposited points");
+            -pattern::metrics::deviation_integral(&self.target, &printed, before, s1)
+        } else {
+            0.0
+        };
+        let done =
+            self.printed_length_m >= self.target_length_m || self.steps >= self.cfg.max_steps;
+        Step {
+            obs: self.observation(),
+            reward,
+            end: done.then_some(EpisodeEnd::Truncated),
+        }
+    }
+}
+
+fn pose_row(t: f64, p: NozzlePose) -> [f64; 6] {
+    [t, p.x_m, p.y_m, p.z_m, p.phi_rad, p.theta_rad]
+}
+
+impl Environment for PrintingEnv {
+    fn obs_dim(&self) -> usize {
+        self.observation_dim()
+    }
+
+    fn action_bounds(&self) -> Vec<(f64, f64)> {
+        self.bounds()
+    }
+
+    fn reset(&mut self) -> Result<Vec<f64>, TrainError> {
+        self.restart();
+        Ok(self.observation())
+    }
+
+    fn step(&mut self, action: &[f64]) -> Result<Step, TrainError> {
+        if action.len() != self.cfg.dof.len() {
+            return Err(TrainError::config(
+                "env.action",
+                format!(
+                    "{} values for {} degrees of freedom",
+                    action.len(),
+                    self.cfg.dof.len()
+                ),
+            ));
+        }
+        let bounds = self.bounds();
+        let mut velocity = [0.0; 5];
+        for ((d, a), (lo, hi)) in self.cfg.dof.iter().zip(action).zip(&bounds) {
+            velocity[d.index()] = a.clamp(*lo, *hi);
+        }
+        self.last_action = action
+            .iter()
+            .zip(&bounds)
+            .map(|(a, (lo, hi))| a.clamp(*lo, *hi))
+            .collect();
+        Ok(self.step_velocity(velocity))
+    }
+}
