@@ -230,7 +230,12 @@ fn seed_fluid_coils_at_2_cm_for_5_s() {
 /// The time depends on the mesh (finer emission edges delay it), not on dt (5e-5 to 1e-3 s
 /// give the same time), i.e. the discretisation only seeds the ripples. At 2 cm (draw ratio
 /// ≈ 1.1) and with the default fluid (draw ratio ≤ 3 up to 5 cm) the same code is steady. The
-/// simulator reports the pinch as `SimError::Breakup`. Run with `cargo test -- --ignored`.
+/// simulator reports the pinch as `SimError::Breakup`. Independent support: the intact length
+/// of a falling high-viscosity jet before capillary breakup scales as l_b ∼ (g Q² η⁴/γ⁴)^{1/3}
+/// (Javadi, Eggers, Bonn, Habibi & Ribe, PRL 110, 144501 (2013), abstract; prefactor not read):
+/// 3.1 cm for seed-5pas (so 2 cm coils, 5 cm breaks) against 27 cm for the default fluid, which
+/// runs steadily at every height tested. On a belt at 0.2–0.4 m/s (no coil at all) the seed jet
+/// pinches at the same ≈ 0.7 s, so the coil is not the cause. Run with `cargo test -- --ignored`.
 #[test]
 #[ignore = "capillary beading and pinch-off at t ≈ 1.4 s: see the doc comment"]
 fn seed_fluid_coils_at_5_cm_for_5_s() {
