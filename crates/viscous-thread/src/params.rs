@@ -73,6 +73,11 @@ pub struct Numerics {
     /// vertices leave the solve and join the deposited curve, so the cost does not grow with
     /// the printed length.
     pub stuck_kept: usize,
+    /// Step budget: at most this many steps per simulated second in one `advance` (plus 16).
+    /// Default 2e5 (a mean step of 5 µs). Exceeding it ends the run with
+    /// `SimError::NoConvergence`, so a thread whose automatic step collapses cannot hang the
+    /// caller.
+    pub max_steps_per_s: f64,
     /// Largest number of vertices in the solve. Default 4000. Exceeding it ends the run with
     /// `SimError::TooManyVertices` instead of slowing down without bound.
     pub max_vertices: usize,
@@ -108,6 +113,7 @@ impl Default for Numerics {
             min_edge_m: None,
             refine_height_m: None,
             stuck_kept: 3,
+            max_steps_per_s: 2e5,
             max_vertices: 4000,
             iterations: 1,
             surface_tension_implicitness: 0.0,
@@ -319,6 +325,7 @@ impl SimParams {
                 format!("must be >= 2, got {}", n.stuck_kept),
             ));
         }
+        positive("numerics.max_steps_per_s", n.max_steps_per_s)?;
         if n.max_vertices < 8 {
             return Err(SimError::invalid(
                 "numerics.max_vertices",

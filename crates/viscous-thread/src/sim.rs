@@ -542,7 +542,16 @@ impl Simulation {
         }
         let t_end = self.t + duration_s;
         let eps = 1e-12 * t_end.abs().max(1.0);
+        let budget = (self.params.numerics.max_steps_per_s * duration_s).ceil() as u64 + 16;
+        let steps_at_start = self.steps + self.rejected;
         while self.t < t_end - eps {
+            if self.steps + self.rejected - steps_at_start > budget {
+                return Err(SimError::NoConvergence {
+                    t_s: self.t,
+                    dt_s: self.last_dt,
+                    cause: format!("step budget of {budget} steps for {duration_s} s exhausted"),
+                });
+            }
             let remaining = t_end - self.t;
             let wanted = self.params.numerics.dt_s.unwrap_or(self.dt_next);
             let pieces = (remaining / wanted).ceil().max(1.0);

@@ -153,3 +153,23 @@ fn deposited_curve_only_grows_and_never_moves() {
     );
     assert!(arc > 0.0);
 }
+
+#[test]
+fn exhausted_step_budget_is_a_typed_error_not_a_hang() {
+    let mut p = SimParams::ribe_2006();
+    p.numerics.max_steps_per_s = 10.0;
+    let mut sim = Simulation::new(p, NozzlePose::at_height(0.03)).unwrap();
+    match sim.advance([0.0; 5], 5.0) {
+        Err(SimError::NoConvergence { cause, .. }) => assert!(cause.contains("budget"), "{cause}"),
+        other => panic!("expected a budget error, got {other:?}"),
+    }
+    // Bad input is refused with the field named.
+    match sim.advance([f64::NAN, 0.0, 0.0, 0.0, 0.0], 0.1) {
+        Err(SimError::InvalidParameter { field, .. }) => assert_eq!(field, "velocity[0]"),
+        other => panic!("{other:?}"),
+    }
+    match Simulation::new(SimParams::ribe_2006(), NozzlePose::at_height(-1.0)) {
+        Err(SimError::InvalidParameter { field, .. }) => assert_eq!(field, "initial_pose"),
+        other => panic!("{:?}", other.map(|_| ())),
+    }
+}
