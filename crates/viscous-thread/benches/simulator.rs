@@ -90,6 +90,47 @@ fn main() {
         }
     }
 
+    println!(
+        "\n### Trainer-like use: 0.01 s control periods, moving nozzle (after a 5 s still warm-up)\n"
+    );
+    println!(
+        "| case | steps per sim-s | wall µs per control period | real-time factor (wall) | real-time factor (CPU) |"
+    );
+    println!("|---|---|---|---|---|");
+    for (name, h) in [
+        ("ribe-2006, h = 2 cm", 0.02),
+        ("ribe-2006, h = 5 cm", 0.05),
+        ("ribe-2006, h = 7 cm", 0.07),
+    ] {
+        let mut sim = Simulation::new(SimParams::ribe_2006(), NozzlePose::at_height(h)).unwrap();
+        sim.advance([0.0; 5], 5.0).unwrap();
+        let steps0 = sim.stats().steps;
+        let (w, c) = (Instant::now(), cpu_s());
+        for k in 0..1000 {
+            let t = k as f64 * 0.01;
+            sim.advance(
+                [
+                    0.02 * (1.3 * t).cos(),
+                    0.02 * (0.7 * t).sin(),
+                    0.0,
+                    0.0,
+                    0.0,
+                ],
+                0.01,
+            )
+            .unwrap();
+        }
+        let (wall, cpu) = (w.elapsed().as_secs_f64(), cpu_s() - c);
+        let steps = sim.stats().steps - steps0;
+        println!(
+            "| {name} | {:.0} | {:.0} | {:.1} | {:.1} |",
+            steps as f64 / 10.0,
+            wall / 1000.0 * 1e6,
+            10.0 / wall,
+            10.0 / cpu
+        );
+    }
+
     println!("\n### Cost per simulated second against printed length (ribe-2006, h = 5 cm)\n");
     println!("| interval | deposited points at end | CPU s per sim-s | wall s per sim-s |");
     println!("|---|---|---|---|");

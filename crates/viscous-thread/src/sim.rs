@@ -554,7 +554,10 @@ impl Simulation {
             }
             let remaining = t_end - self.t;
             let wanted = self.params.numerics.dt_s.unwrap_or(self.dt_next);
-            let pieces = (remaining / wanted).ceil().max(1.0);
+            // Equal pieces up to the end of this advance; up to 25% over the wanted step when
+            // that saves a step (a 0.01 s control period with a 9.5 ms automatic step is one
+            // step, not two).
+            let pieces = (remaining / wanted - 0.25).ceil().max(1.0);
             let mut dt = remaining / pieces;
             loop {
                 match self.try_step(&velocity, dt) {
