@@ -130,7 +130,7 @@ export async function previewTarget({ file, target, fit, signal }) {
   if (file) {
     const form = new FormData();
     form.append('target', file, file.name);
-    if (fit) form.append('spec', new Blob([JSON.stringify({ fit })], { type: 'application/json' }), 'spec.json');
+    if (fit?.width_m) form.append('fit_width_m', String(fit.width_m));
     body = await request('POST', 'api/targets/preview', { form, signal });
   } else {
     const json = { target };

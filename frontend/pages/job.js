@@ -183,7 +183,7 @@ export async function renderJob(main, { id }) {
 
   const renderProgress = () => {
     const episodes = job.progress.episodes ?? job.spec?.training?.episodes ?? 0;
-    const lastEpisode = Math.max(job.progress.episode ?? 0, ...[...reports.keys()].map((e) => e + 1));
+    const lastEpisode = Math.max(job.progress.episode ?? 0, ...reports.keys());
     const done = job.state === 'succeeded' ? episodes : Math.min(lastEpisode, episodes || lastEpisode);
     progressBar.max = Math.max(1, episodes);
     progressBar.value = done;
@@ -217,10 +217,13 @@ export async function renderJob(main, { id }) {
     renderReward();
   });
 
-  const addReport = (r) => {
+  // Episodes are numbered from 1 on the x axis. A progress event's `episode` is the count of
+  // episodes done (1-based); the result's reward_curve keeps the trainer's 0-based index.
+  const addReport = (r, { zeroBased = false } = {}) => {
     if (!r || typeof r !== 'object') return;
-    const episode = r.episode ?? r.episodes_done;
-    if (!Number.isFinite(episode)) return;
+    const raw = r.episode ?? r.episodes_done;
+    if (!Number.isFinite(raw)) return;
+    const episode = zeroBased ? raw + 1 : raw;
     reports.set(episode, { ...r, episode });
   };
 
@@ -252,8 +255,11 @@ export async function renderJob(main, { id }) {
       });
       return h('span', { class: `check legend-${l.className}` }, box, h('label', { for: cid }, h('span', { class: 'swatch', 'aria-hidden': 'true' }), l.title));
     }));
+    const kept = ro?.name === 'policy' && result && 'best_episode' in result
+      ? (result.best_episode === null ? ' The kept policy is the untrained one (no evaluation beat it).' : ` The kept policy was evaluated after episode ${result.best_episode + 1}.`)
+      : '';
     overlayNote.textContent = ro
-      ? `${ro.name}: ${toXY(ro.deposited ?? []).length} deposited points${ro.print_time_s ? `, printed in ${number(ro.print_time_s, 3)} s` : ''}.`
+      ? `${ro.name}: ${toXY(ro.deposited ?? []).length} deposited points${ro.print_time_s ? `, printed in ${number(ro.print_time_s, 3)} s` : ''}.${kept}`
       : 'The deposited thread and the nozzle path appear with the result.';
   };
   rolloutSelect.addEventListener('change', renderOverlay);
@@ -338,7 +344,11 @@ export async function renderJob(main, { id }) {
       metricsBox.replaceChildren(h('p', { class: 'muted' }, `Could not load the result: ${e.message}`));
       return;
     }
-    for (const r of result.reward_curve ?? []) addReport(r);
+    if (Array.isArray(result.reward_curve) && result.reward_curve.length) {
+      // The result's curve is complete: it replaces what the stream delivered.
+      reports.clear();
+      for (const r of result.reward_curve) addReport(r, { zeroBased: true });
+    }
     renderReward();
     renderProgress();
     const rollouts = rolloutsOf(result);
@@ -380,7 +390,8 @@ export async function renderJob(main, { id }) {
   closeEvents = followEvents(job.id, {
     onEvent: (type, data) => {
       if (type === 'progress' || type === 'episode' || type === 'metric' || type === 'message') {
-        const r = data?.report ?? data;
+        // The server wraps each event: {id, job_id, attempt, kind, created_at, payload}.
+        const r = data?.payload ?? data?.report ?? data;
         addReport(r);
         if (r?.best_return !== undefined || r?.best_reward !== undefined) job.progress.best_reward = r.best_reward ?? r.best_return;
         if (Number.isFinite(r?.episodes)) job.progress.episodes = r.episodes;
@@ -391,7 +402,8 @@ export async function renderJob(main, { id }) {
         renderReward();
         renderProgress();
       } else if (type === 'state' || type === 'done') {
-        if (data && typeof data === 'object' && data.state) job.state = data.state;
+        const st = data?.payload?.state ?? data?.state;
+        if (typeof st === 'string') job.state = st;
         refreshJob();
       }
     },
