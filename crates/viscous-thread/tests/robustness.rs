@@ -20,7 +20,7 @@ fn bits(sim: &Simulation) -> Vec<[u64; 4]> {
 }
 
 fn wavy_run(sim: &mut Simulation) {
-    for k in 0..100 {
+    for k in 0..200 {
         let v = [0.01 * (k as f64 * 0.1).sin(), 0.005, 0.0, 0.5, 0.0];
         sim.advance(v, 0.02).unwrap();
     }
