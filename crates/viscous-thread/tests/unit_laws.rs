@@ -219,3 +219,39 @@ fn volume_balance_holds_while_coiling() {
         "emitted {emitted:e} vs Q·t {q_t:e}"
     );
 }
+
+#[test]
+fn free_thread_shortens_at_the_capillary_rate() {
+    // No gravity, uniform radius, free ends: the capillary tension πγa compresses the thread
+    // at ε̇ = −γ / (3 μ a) (physics.md §2.1; end caps ignored).
+    let (mu, gamma, a, l, n) = (5.0, 0.0215, 5e-4, 2e-3, 40);
+    let mut p = SimParams::ribe_2006();
+    p.fluid.viscosity_pa_s = mu;
+    p.fluid.surface_tension_n_m = gamma;
+    p.gravity_m_s2 = 0.0;
+    let dl = l / n as f64;
+    let spec = ThreadSpec {
+        points_m: (0..=n).map(|i| [i as f64 * dl, 0.0, 0.05]).collect(),
+        radii_m: vec![a; n],
+        ..Default::default()
+    };
+    let mut sim = Simulation::from_thread(p, &spec).unwrap();
+    // Inertial relaxation ρ L² / (3μ) ≈ 2.6e-4 s: three implicit steps of 8 relaxation times
+    // reach the quasi-static rate (strain ≈ 2%; compared with the current radius below).
+    for _ in 0..3 {
+        sim.step_dt(2e-3).unwrap();
+    }
+    let vs = sim.vertices();
+    let (first, last) = (vs[0], vs[n]);
+    let length = last.x_m[0] - first.x_m[0];
+    let rate = (last.v_m_s[0] - first.v_m_s[0]) / length;
+    let a_now = vs[n / 2].radius_m;
+    assert!(a_now > a, "the thread thickens as it shortens");
+    let expected = -gamma / (3.0 * mu * a_now);
+    let err = (rate - expected).abs() / expected.abs();
+    println!(
+        "capillary shortening rate {rate:.4} 1/s, expected {expected:.4}, error {:.3}%",
+        err * 100.0
+    );
+    assert!(err < 0.02, "rate {rate} vs {expected}");
+}
