@@ -648,7 +648,10 @@ impl Vracer {
             mean_kl: kl_new.iter().sum::<f64>() / nb as f64,
             loss: loss_value,
         };
-        if self.grad_steps % self.cfg.refresh_every_steps as u64 == 0 {
+        if self
+            .grad_steps
+            .is_multiple_of(self.cfg.refresh_every_steps as u64)
+        {
             self.refresh(lr, c_max);
         }
         Ok(())

@@ -101,8 +101,8 @@ impl Environment for PointMass {
     }
 
     fn step(&mut self, action: &[f64]) -> Result<Step, TrainError> {
-        for i in 0..2 {
-            self.position[i] += action[i].clamp(-self.max_speed, self.max_speed) * self.dt_s;
+        for (p, a) in self.position.iter_mut().zip(action) {
+            *p += a.clamp(-self.max_speed, self.max_speed) * self.dt_s;
         }
         self.steps += 1;
         let [x, y] = self.position;

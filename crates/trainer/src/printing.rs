@@ -197,7 +197,7 @@ impl EnvConfig {
         if self.max_steps == 0 {
             return Err(TrainError::config("env.max_steps", "must be >= 1"));
         }
-        if !(self.target.length_m() > 0.0) {
+        if self.target.length_m().is_nan() || self.target.length_m() <= 0.0 {
             return Err(TrainError::config("env.target", "target has zero length"));
         }
         if let Some(r) = self.invalid_height_reward
@@ -282,7 +282,7 @@ pub fn stabilise(cfg: &EnvConfig) -> Result<(Simulation, LeadIn), TrainError> {
                 .map(|p| [p.x_m, p.y_m])
                 .collect();
             let rate = arc_length(&pts) / 1.0;
-            if !(rate > 0.0) {
+            if rate.is_nan() || rate <= 0.0 {
                 return Err(TrainError::Simulation {
                     during: "stabilisation (still phase)".into(),
                     message: "no deposition in the last second".into(),

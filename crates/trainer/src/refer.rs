@@ -63,7 +63,7 @@ mod tests {
         let rate = 1e-2;
         // too many far-policy samples: β decreases
         let b = update_beta(0.5, 0.2, 0.1, rate);
-        assert!(b < 0.5 && b >= 0.0);
+        assert!((0.0..0.5).contains(&b));
         // few far-policy samples: β increases
         let b = update_beta(0.5, 0.05, 0.1, rate);
         assert!(b > 0.5 && b <= 1.0);

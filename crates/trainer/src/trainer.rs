@@ -219,7 +219,7 @@ impl Trainer {
         let printed_length_m = self.env.printed_length_m();
         let episode = self.episodes_done;
         self.episodes_done += 1;
-        let due = self.cfg.eval_every > 0 && self.episodes_done % self.cfg.eval_every == 0;
+        let due = self.cfg.eval_every > 0 && self.episodes_done.is_multiple_of(self.cfg.eval_every);
         let (eval_return, eval_dev) = if due {
             let (ret, dev) = self.evaluate()?;
             if ret > self.best_return {
