@@ -1,1 +1,555 @@
-//! End-to-end test helpers (placeholder).
+//! End-to-end test helpers: the real `ropetrick` binary (built once by cargo), a real server
+//! with real worker processes on a real SQLite file in a temporary directory, and real HTTP.
+//! Every process a test starts is stopped when its handle drops, so a failing test leaves
+//! nothing running.
+
+use std::net::{SocketAddr, TcpListener};
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Output, Stdio};
+use std::sync::{Mutex, MutexGuard, OnceLock};
+use std::time::{Duration, Instant};
+
+use anyhow::{Context, Result, anyhow, bail};
+use nix::sys::signal::{Signal, kill};
+use nix::unistd::Pid;
+use serde_json::{Value, json};
+
+/// The `ropetrick` executable, built by cargo once per test binary (`ROPETRICK_BIN` overrides).
+pub fn ropetrick_bin() -> &'static Path {
+    static BIN: OnceLock<PathBuf> = OnceLock::new();
+    BIN.get_or_init(|| {
+        if let Some(path) = std::env::var_os("ROPETRICK_BIN") {
+            return PathBuf::from(path);
+        }
+        let manifest = Path::new(env!("CARGO_MANIFEST_DIR")).join("../cli/Cargo.toml");
+        let run = escargot::CargoBuild::new()
+            .manifest_path(manifest)
+            .package("ropetrick")
+            .bin("ropetrick")
+            .run()
+            .expect("building the ropetrick binary");
+        run.path().to_path_buf()
+    })
+}
+
+/// The scenarios share 2 cores: run one at a time even when the harness runs tests in parallel.
+pub fn serial() -> MutexGuard<'static, ()> {
+    static LOCK: Mutex<()> = Mutex::new(());
+    LOCK.lock().unwrap_or_else(|poisoned| poisoned.into_inner())
+}
+
+/// Runs `ropetrick ARGS` to completion and returns its output.
+pub fn ropetrick(args: &[&str]) -> Output {
+    Command::new(ropetrick_bin())
+        .args(args)
+        .stdin(Stdio::null())
+        .output()
+        .expect("running ropetrick")
+}
+
+/// A port on 127.0.0.1 that was free a moment ago.
+pub fn free_port() -> u16 {
+    TcpListener::bind("127.0.0.1:0")
+        .and_then(|l| l.local_addr())
+        .map(|a| a.port())
+        .expect("a free port")
+}
+
+/// Worker settings that keep the scenarios short: a 3 s lease (a killed worker's job is
+/// reclaimed within seconds), a checkpoint every second, quick polling, one torch thread.
+pub const FAST_WORKER_ARGS: [&str; 5] = [
+    "--lease-s=3",
+    "--retry-backoff-s=0.5",
+    "--checkpoint-every-s=1",
+    "--poll-ms=100",
+    "--torch-threads=1",
+];
+
+/// A child process that is SIGTERMed (then SIGKILLed) when dropped.
+pub struct Process {
+    child: Option<Child>,
+    /// What it is, for messages.
+    pub name: String,
+}
+
+impl Process {
+    /// Starts `ropetrick ARGS`, logs to `log` (stdout and stderr).
+    pub fn start(name: &str, args: &[String], log: &Path) -> Result<Self> {
+        let file = std::fs::OpenOptions::new()
+            .create(true)
+            .append(true)
+            .open(log)
+            .with_context(|| format!("opening {}", log.display()))?;
+        let child = Command::new(ropetrick_bin())
+            .args(args)
+            .stdin(Stdio::null())
+            .stdout(file.try_clone()?)
+            .stderr(file)
+            .spawn()
+            .with_context(|| format!("starting {name}"))?;
+        Ok(Self {
+            child: Some(child),
+            name: name.to_string(),
+        })
+    }
+
+    /// Its process id.
+    pub fn pid(&self) -> i32 {
+        self.child.as_ref().map(|c| c.id() as i32).unwrap_or(0)
+    }
+
+    /// SIGKILL and reap: the process gets no chance to clean up.
+    pub fn kill9(&mut self) {
+        if let Some(mut child) = self.child.take() {
+            let _ = child.kill();
+            let _ = child.wait();
+        }
+    }
+
+    /// SIGTERM, then wait up to `grace` for it to exit (SIGKILL after that). Its exit success.
+    pub fn terminate(&mut self, grace: Duration) -> bool {
+        let Some(mut child) = self.child.take() else {
+            return false;
+        };
+        let _ = kill(Pid::from_raw(child.id() as i32), Signal::SIGTERM);
+        let deadline = Instant::now() + grace;
+        while Instant::now() < deadline {
+            if let Ok(Some(status)) = child.try_wait() {
+                return status.success();
+            }
+            std::thread::sleep(Duration::from_millis(50));
+        }
+        let _ = child.kill();
+        let _ = child.wait();
+        false
+    }
+
+    /// Whether it is still running.
+    pub fn is_running(&mut self) -> bool {
+        match self.child.as_mut() {
+            Some(child) => matches!(child.try_wait(), Ok(None)),
+            None => false,
+        }
+    }
+}
+
+impl Drop for Process {
+    fn drop(&mut self) {
+        self.terminate(Duration::from_secs(20));
+    }
+}
+
+/// A data directory with a `ropetrick serve` on it, and an HTTP client.
+pub struct Service {
+    /// The temporary data directory (database, artifacts, logs).
+    pub dir: tempfile::TempDir,
+    /// Where the server listens.
+    pub addr: SocketAddr,
+    /// The `ropetrick serve` process.
+    pub server: Option<Process>,
+    /// A blocking HTTP client.
+    pub http: reqwest::blocking::Client,
+}
+
+impl Service {
+    /// A fresh data directory and a `ropetrick serve --workers N` on a free port.
+    pub fn start(workers: usize) -> Result<Self> {
+        let dir = tempfile::tempdir()?;
+        let addr: SocketAddr = format!("127.0.0.1:{}", free_port()).parse()?;
+        let http = reqwest::blocking::Client::builder()
+            .timeout(Duration::from_secs(30))
+            .build()?;
+        let mut service = Self {
+            dir,
+            addr,
+            server: None,
+            http,
+        };
+        service.start_server(workers)?;
+        Ok(service)
+    }
+
+    /// The data directory.
+    pub fn data_dir(&self) -> &Path {
+        self.dir.path()
+    }
+
+    /// The log file every process of this service writes to.
+    pub fn log_path(&self) -> PathBuf {
+        self.dir.path().join("test.log")
+    }
+
+    /// The last lines of the log, for assertion messages.
+    pub fn log_tail(&self) -> String {
+        let text = std::fs::read_to_string(self.log_path()).unwrap_or_default();
+        let lines: Vec<&str> = text.lines().collect();
+        lines[lines.len().saturating_sub(60)..].join("\n")
+    }
+
+    /// (Re)starts `ropetrick serve` on the same address and data directory; waits for /readyz.
+    pub fn start_server(&mut self, workers: usize) -> Result<()> {
+        let mut args = vec![
+            "serve".to_string(),
+            format!("--bind={}", self.addr),
+            format!("--data-dir={}", self.data_dir().display()),
+            format!("--workers={workers}"),
+        ];
+        args.extend(FAST_WORKER_ARGS.iter().map(|s| s.to_string()));
+        self.server = Some(Process::start("ropetrick serve", &args, &self.log_path())?);
+        self.wait_ready(Duration::from_secs(60))
+    }
+
+    /// Starts a separate `ropetrick worker` on this data directory.
+    pub fn start_worker(&self, name: &str) -> Result<Process> {
+        let mut args = vec![
+            "worker".to_string(),
+            format!("--data-dir={}", self.data_dir().display()),
+            format!("--worker-id={name}"),
+        ];
+        args.extend(FAST_WORKER_ARGS.iter().map(|s| s.to_string()));
+        Process::start(name, &args, &self.log_path())
+    }
+
+    fn wait_ready(&mut self, timeout: Duration) -> Result<()> {
+        let deadline = Instant::now() + timeout;
+        while Instant::now() < deadline {
+            if let Ok(response) = self.http.get(self.url("/readyz")).send()
+                && response.status().is_success()
+            {
+                return Ok(());
+            }
+            if let Some(server) = self.server.as_mut()
+                && !server.is_running()
+            {
+                bail!("the server exited at start:\n{}", self.log_tail());
+            }
+            std::thread::sleep(Duration::from_millis(100));
+        }
+        bail!("the server was not ready in {timeout:?}:\n{}", self.log_tail())
+    }
+
+    /// `http://ADDR{path}`.
+    pub fn url(&self, path: &str) -> String {
+        format!("http://{}{path}", self.addr)
+    }
+
+    /// `POST /api/jobs` with a JSON spec; the new job's id.
+    pub fn create_job(&self, spec: &Value) -> Result<String> {
+        let response = self.http.post(self.url("/api/jobs")).json(spec).send()?;
+        job_id_from_created(response)
+    }
+
+    /// `POST /api/jobs` as multipart: a `target` file part (SVG) and a `spec` JSON part.
+    pub fn create_job_multipart(&self, svg: &str, spec: &Value) -> Result<String> {
+        let form = reqwest::blocking::multipart::Form::new()
+            .part(
+                "target",
+                reqwest::blocking::multipart::Part::text(svg.to_string())
+                    .file_name("target.svg")
+                    .mime_str("image/svg+xml")?,
+            )
+            .part(
+                "spec",
+                reqwest::blocking::multipart::Part::text(spec.to_string())
+                    .mime_str("application/json")?,
+            );
+        let response = self
+            .http
+            .post(self.url("/api/jobs"))
+            .multipart(form)
+            .send()?;
+        job_id_from_created(response)
+    }
+
+    /// `GET /api/jobs/{id}` as JSON.
+    pub fn job(&self, id: &str) -> Result<Value> {
+        self.get_json(&format!("/api/jobs/{id}"))
+    }
+
+    /// `GET path` as JSON, failing on a non-2xx status.
+    pub fn get_json(&self, path: &str) -> Result<Value> {
+        let response = self.http.get(self.url(path)).send()?;
+        let status = response.status();
+        let text = response.text()?;
+        if !status.is_success() {
+            bail!("GET {path}: {status}: {text}");
+        }
+        serde_json::from_str(&text).with_context(|| format!("GET {path}: not JSON: {text}"))
+    }
+
+    /// `POST /api/jobs/{id}/cancel`.
+    pub fn cancel(&self, id: &str) -> Result<()> {
+        let response = self
+            .http
+            .post(self.url(&format!("/api/jobs/{id}/cancel")))
+            .send()?;
+        if !response.status().is_success() {
+            bail!("cancel {id}: {}: {}", response.status(), response.text()?);
+        }
+        Ok(())
+    }
+
+    /// Polls the job until `done(job)` holds; the job at that moment.
+    pub fn wait_for(
+        &self,
+        id: &str,
+        timeout: Duration,
+        what: &str,
+        done: impl Fn(&Value) -> bool,
+    ) -> Result<Value> {
+        let deadline = Instant::now() + timeout;
+        let mut last = Value::Null;
+        while Instant::now() < deadline {
+            if let Ok(job) = self.job(id) {
+                if done(&job) {
+                    return Ok(job);
+                }
+                last = job;
+            }
+            std::thread::sleep(Duration::from_millis(200));
+        }
+        Err(anyhow!(
+            "job {id}: not {what} after {timeout:?}; last seen: {last}\nlog:\n{}",
+            self.log_tail()
+        ))
+    }
+
+    /// Waits for a terminal state (succeeded, failed, cancelled); the job then.
+    pub fn wait_terminal(&self, id: &str, timeout: Duration) -> Result<Value> {
+        self.wait_for(id, timeout, "finished", |job| is_terminal(state(job)))
+    }
+
+    /// Every event of a job (progress and state), oldest first, read from the SSE stream up
+    /// to the end of what is stored (the stream stays open on a live job, so this reads with
+    /// a short idle timeout).
+    pub fn events(&self, id: &str) -> Result<Vec<(String, Value)>> {
+        let client = reqwest::blocking::Client::builder()
+            .timeout(Duration::from_secs(3))
+            .build()?;
+        let response = client
+            .get(self.url(&format!("/api/jobs/{id}/events")))
+            .header("Accept", "text/event-stream")
+            .send()?;
+        // On a finished job the server closes the stream after the last event; on a live one
+        // the client timeout ends the read, and what arrived so far is what we parse.
+        let mut body = String::new();
+        let mut reader = response;
+        let _ = std::io::Read::read_to_string(&mut reader, &mut body);
+        Ok(parse_sse(&body))
+    }
+}
+
+/// The id of a job from a `201 Created` response.
+fn job_id_from_created(response: reqwest::blocking::Response) -> Result<String> {
+    let status = response.status();
+    let text = response.text()?;
+    if status.as_u16() != 201 {
+        bail!("POST /api/jobs: expected 201, got {status}: {text}");
+    }
+    let job: Value = serde_json::from_str(&text)?;
+    job_id(&job).ok_or_else(|| anyhow!("POST /api/jobs: no id in {text}"))
+}
+
+/// A job's id as a string (the API may give a number or a string).
+pub fn job_id(job: &Value) -> Option<String> {
+    match &job["id"] {
+        Value::String(s) => Some(s.clone()),
+        Value::Number(n) => Some(n.to_string()),
+        _ => None,
+    }
+}
+
+/// A job's state.
+pub fn state(job: &Value) -> &str {
+    job["state"].as_str().unwrap_or("")
+}
+
+/// succeeded, failed or cancelled.
+pub fn is_terminal(state: &str) -> bool {
+    matches!(state, "succeeded" | "failed" | "cancelled")
+}
+
+/// `event:`/`data:` pairs of an SSE body.
+pub fn parse_sse(body: &str) -> Vec<(String, Value)> {
+    let mut events = Vec::new();
+    for block in body.split("\n\n") {
+        let mut name = String::from("message");
+        let mut data = String::new();
+        for line in block.lines() {
+            if let Some(rest) = line.strip_prefix("event:") {
+                name = rest.trim().to_string();
+            } else if let Some(rest) = line.strip_prefix("data:") {
+                if !data.is_empty() {
+                    data.push('\n');
+                }
+                data.push_str(rest.strip_prefix(' ').unwrap_or(rest));
+            }
+        }
+        if !data.is_empty() {
+            let value = serde_json::from_str(&data).unwrap_or(Value::String(data));
+            events.push((name, value));
+        }
+    }
+    events
+}
+
+/// A job spec that trains for real but briefly: a 1 cm line, `episodes` episodes, small
+/// replay and batch so that learning starts within the budget.
+pub fn short_spec(episodes: u32, seed: u64) -> Value {
+    json!({
+        "target": {"points_m": [[0.0, 0.0], [0.01, 0.0]]},
+        "nozzle": {"height_m": 0.02, "min_height_m": 0.005, "max_height_m": 0.04},
+        "training": {
+            "episodes": episodes,
+            "seed": seed,
+            "batch_size": 16,
+            "replay_start_size": 32,
+            "replay_size": 4096,
+            "hidden_layers": [32, 32],
+            "eval_every": 0
+        }
+    })
+}
+
+/// A small SVG: a 1 cm wave, in millimetres.
+pub const SMALL_SVG: &str = r#"<svg xmlns="http://www.w3.org/2000/svg" width="12mm" height="6mm" viewBox="0 0 12 6">
+  <path d="M 1 3 C 3 0, 5 0, 6 3 S 9 6, 11 3" fill="none" stroke="black"/>
+</svg>"#;
+
+/// The database file of a data directory (the same path the server and workers open).
+pub fn db_path(data_dir: &Path) -> PathBuf {
+    data_dir.join("ropetrick.db")
+}
+
+/// Every stored event of job `id`, oldest first, read straight from the SQLite file: the
+/// ground truth the queue checks compare against.
+pub fn stored_events(data_dir: &Path, id: i64) -> Result<Vec<jobs::JobEvent>> {
+    let runtime = tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()?;
+    runtime.block_on(async {
+        let queue = jobs::Queue::open(db_path(data_dir)).await?;
+        let mut all = Vec::new();
+        let mut after = 0;
+        loop {
+            let page = queue.events_after(id, after, 1000).await?;
+            let Some(last) = page.last() else { break };
+            after = last.id;
+            all.extend(page);
+        }
+        queue.close().await;
+        Ok(all)
+    })
+}
+
+/// Every stored job, read straight from the SQLite file.
+pub fn stored_jobs(data_dir: &Path) -> Result<Vec<jobs::JobRecord>> {
+    let runtime = tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()?;
+    runtime.block_on(async {
+        let queue = jobs::Queue::open(db_path(data_dir)).await?;
+        let mut all = Vec::new();
+        let mut before_id = None;
+        loop {
+            let page = queue
+                .list(&jobs::ListQuery {
+                    state: None,
+                    before_id,
+                    limit: 500,
+                })
+                .await?;
+            let Some(last) = page.last() else { break };
+            before_id = Some(last.id);
+            all.extend(page);
+        }
+        queue.close().await;
+        Ok(all)
+    })
+}
+
+/// The `(attempt, episode)` of each progress event, oldest first.
+pub fn progress_episodes(events: &[jobs::JobEvent]) -> Vec<(u32, u64)> {
+    events
+        .iter()
+        .filter(|e| e.kind == jobs::EventKind::Progress)
+        .filter_map(|e| e.payload["episode"].as_u64().map(|ep| (e.attempt, ep)))
+        .collect()
+}
+
+/// The states named by the state events, oldest first.
+pub fn state_changes(events: &[jobs::JobEvent]) -> Vec<String> {
+    events
+        .iter()
+        .filter(|e| e.kind == jobs::EventKind::State)
+        .filter_map(|e| e.payload["state"].as_str().map(str::to_string))
+        .collect()
+}
+
+/// Process ids whose parent is `pid` (from /proc).
+pub fn child_pids(pid: i32) -> Vec<i32> {
+    let Ok(entries) = std::fs::read_dir("/proc") else {
+        return Vec::new();
+    };
+    entries
+        .filter_map(|e| e.ok())
+        .filter_map(|e| e.file_name().to_str()?.parse::<i32>().ok())
+        .filter(|child| {
+            // /proc/<pid>/stat: "pid (comm) state ppid ..."; comm may hold spaces, so split
+            // after the last ')'.
+            std::fs::read_to_string(format!("/proc/{child}/stat"))
+                .ok()
+                .and_then(|stat| {
+                    let rest = &stat[stat.rfind(')')? + 1..];
+                    rest.split_whitespace().nth(1)?.parse::<i32>().ok()
+                })
+                == Some(pid)
+        })
+        .collect()
+}
+
+/// One G0/G1 move of a G-code program: its number and the literal X, Y, Z (mm) it names.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct GcodeMove {
+    /// 0 or 1.
+    pub g: u32,
+    /// X target, mm.
+    pub x_mm: Option<f64>,
+    /// Y target, mm.
+    pub y_mm: Option<f64>,
+    /// Z target, mm.
+    pub z_mm: Option<f64>,
+}
+
+/// Parses G-code strictly (the gcode crate, any diagnostic is an error) and returns its G0/G1
+/// moves in order.
+pub fn gcode_moves(text: &str) -> Result<Vec<GcodeMove>> {
+    let program = gcode::parse(text).map_err(|d| anyhow!("G-code does not parse: {d:?}"))?;
+    let mut moves = Vec::new();
+    for block in &program.blocks {
+        for code in &block.codes {
+            let gcode::Code::General(general) = code else {
+                continue;
+            };
+            let g = general.number.major();
+            if g > 1 || general.number.minor().is_some() {
+                continue;
+            }
+            let value = |letter: char| {
+                general.args.iter().find_map(|a| match (&a.value, a.letter) {
+                    (gcode::Value::Literal(v), l) if l.eq_ignore_ascii_case(&letter) => {
+                        Some(*v as f64)
+                    }
+                    _ => None,
+                })
+            };
+            moves.push(GcodeMove {
+                g,
+                x_mm: value('X'),
+                y_mm: value('Y'),
+                z_mm: value('Z'),
+            });
+        }
+    }
+    Ok(moves)
+}

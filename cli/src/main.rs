@@ -1,2 +1,70 @@
-//! The `ropetrick` command (placeholder).
-fn main() {}
+//! `ropetrick`: the one user-facing command. Each subcommand lives in its own module; this file
+//! parses the command line, sets up logging, runs the subcommand and turns any error into a
+//! message on stderr and a non-zero exit status (never a panic).
+
+mod io;
+mod metrics_cmd;
+mod serve;
+mod simulate;
+mod target_cmd;
+mod train;
+mod worker_cmd;
+
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand};
+
+/// Learn to print a target curve with a coiling viscous thread.
+#[derive(Debug, Parser)]
+#[command(name = "ropetrick", version, about, long_about = None)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+enum Command {
+    /// HTTP API + frontend, and N supervised worker processes.
+    Serve(serve::ServeArgs),
+    /// One worker process against the data directory's database.
+    Worker(worker_cmd::WorkerArgs),
+    /// Run the simulator for a given nozzle motion; write JSON (and optionally SVG).
+    Simulate(simulate::SimulateArgs),
+    /// Train one job spec offline, writing the same artifacts a job writes.
+    Train(train::TrainArgs),
+    /// Compare a printed curve with a target; write the metrics JSON.
+    Metrics(metrics_cmd::MetricsArgs),
+    /// Read a target (SVG, points, preset); write it normalised with its size and warnings.
+    Target(target_cmd::TargetArgs),
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    init_logging();
+    let outcome = match cli.command {
+        Command::Serve(args) => serve::run(args),
+        Command::Worker(args) => worker_cmd::run(args),
+        Command::Simulate(args) => simulate::run(args),
+        Command::Train(args) => train::run(args),
+        Command::Metrics(args) => metrics_cmd::run(args),
+        Command::Target(args) => target_cmd::run(args),
+    };
+    match outcome {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(error) => {
+            // `{:#}` prints the whole context chain on one line: "reading X: field y: reason".
+            eprintln!("ropetrick: error: {error:#}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+/// Logs go to stderr (stdout stays free for data); `RUST_LOG` overrides the default level.
+fn init_logging() {
+    use tracing_subscriber::EnvFilter;
+    let filter = EnvFilter::try_from_default_env().unwrap_or_else(|_| EnvFilter::new("info"));
+    let _ = tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_writer(std::io::stderr)
+        .try_init();
+}

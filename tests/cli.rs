@@ -1,0 +1,248 @@
+//! The offline subcommands through the real binary: `simulate`, `target` and `metrics` on good
+//! input write what the contracts say; on bad input they exit non-zero with a message that
+//! names the problem (the field, the file), and never panic.
+
+use std::path::Path;
+
+use ropetrick_e2e::ropetrick;
+use serde_json::{Value, json};
+
+fn write(dir: &Path, name: &str, text: &str) -> String {
+    let path = dir.join(name);
+    std::fs::write(&path, text).unwrap();
+    path.to_string_lossy().into_owned()
+}
+
+fn read_json(path: &Path) -> Value {
+    serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap()
+}
+
+/// Asserts a failed run: non-zero exit, no panic, stderr mentions every `needle`.
+fn assert_refused(output: &std::process::Output, needles: &[&str]) {
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert!(!output.status.success(), "expected failure, stderr: {stderr}");
+    assert!(!stderr.contains("panicked"), "panicked: {stderr}");
+    for needle in needles {
+        assert!(stderr.contains(needle), "stderr lacks {needle:?}: {stderr}");
+    }
+}
+
+#[test]
+fn simulate_writes_the_result_contract_and_svg() {
+    let dir = tempfile::tempdir().unwrap();
+    let config = write(
+        dir.path(),
+        "config.json",
+        &json!({
+            "nozzle": {"height_m": 0.02},
+            "motion": {"constant_velocity": [0.01, 0.0, 0.0, 0.0, 0.0]},
+            "duration_s": 1.0
+        })
+        .to_string(),
+    );
+    let out = dir.path().join("result.json");
+    let svg = dir.path().join("pattern.svg");
+    let output = ropetrick(&[
+        "simulate",
+        "--config",
+        &config,
+        "--out",
+        out.to_str().unwrap(),
+        "--svg",
+        svg.to_str().unwrap(),
+    ]);
+    assert!(
+        output.status.success(),
+        "{}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    let result = read_json(&out);
+    let deposited = result["deposited"].as_array().expect("deposited");
+    assert!(!deposited.is_empty(), "a 1 s run from 2 cm lays thread");
+    let times: Vec<f64> = deposited.iter().map(|p| p["t_s"].as_f64().unwrap()).collect();
+    assert!(
+        times.windows(2).all(|w| w[0] <= w[1]),
+        "deposition order"
+    );
+    for key in ["x_m", "y_m", "t_s", "radius_m"] {
+        assert!(deposited[0][key].is_number(), "deposited[0].{key}");
+    }
+    // The nozzle moves exactly as told: x = vx t.
+    let nozzle = result["nozzle"].as_array().expect("nozzle");
+    let last = nozzle.last().unwrap().as_array().unwrap();
+    let (t, x) = (last[0].as_f64().unwrap(), last[1].as_f64().unwrap());
+    assert!((x - 0.01 * t).abs() < 1e-9, "nozzle x {x} at t {t}");
+    assert!(result["contact"].is_array());
+    let stats = &result["stats"];
+    for key in [
+        "sim_time_s",
+        "wall_time_s",
+        "steps",
+        "mean_active_nodes",
+        "real_time_factor",
+        "volume_error_rel",
+    ] {
+        assert!(stats[key].is_number(), "stats.{key} in {stats}");
+    }
+    assert!((stats["sim_time_s"].as_f64().unwrap() - 1.0).abs() < 1e-6);
+    let svg_text = std::fs::read_to_string(&svg).unwrap();
+    assert!(svg_text.contains("<svg"), "an SVG document");
+}
+
+#[test]
+fn simulate_refuses_unknown_and_out_of_range_fields_by_name() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("result.json");
+    let out = out.to_str().unwrap();
+    let cases = [
+        (
+            json!({"fluid": {"viscosity": 5.0}, "motion": {"constant_velocity": [0,0,0,0,0]}, "duration_s": 0.1}),
+            "viscosity",
+        ),
+        (
+            json!({"nozzle": {"height_m": -0.01}, "motion": {"constant_velocity": [0,0,0,0,0]}, "duration_s": 0.1}),
+            "height_m",
+        ),
+        (
+            json!({"motion": {"constant_velocity": [0,0,0,0,0]}}),
+            "duration_s",
+        ),
+    ];
+    for (index, (config, field)) in cases.iter().enumerate() {
+        let path = write(dir.path(), &format!("bad{index}.json"), &config.to_string());
+        let output = ropetrick(&["simulate", "--config", &path, "--out", out]);
+        assert_refused(&output, &[field]);
+        assert!(!Path::new(out).exists(), "nothing written for a refused config");
+    }
+    let missing = ropetrick(&["simulate", "--config", "/nonexistent/c.json", "--out", out]);
+    assert_refused(&missing, &["/nonexistent/c.json"]);
+}
+
+#[test]
+fn target_normalises_a_preset_and_an_svg() {
+    let dir = tempfile::tempdir().unwrap();
+    let preset = write(dir.path(), "sine.json", r#"{"preset": "sine"}"#);
+    let svg = write(dir.path(), "wave.svg", ropetrick_e2e::SMALL_SVG);
+    for input in [preset, svg] {
+        let out = dir.path().join("target.json");
+        let preview = dir.path().join("preview.svg");
+        let output = ropetrick(&[
+            "target",
+            "--in",
+            &input,
+            "--out",
+            out.to_str().unwrap(),
+            "--svg",
+            preview.to_str().unwrap(),
+        ]);
+        assert!(
+            output.status.success(),
+            "{input}: {}",
+            String::from_utf8_lossy(&output.stderr)
+        );
+        let target = read_json(&out);
+        let points = target["curve"]["points_m"].as_array().expect("curve.points_m");
+        assert!(points.len() >= 2);
+        for key in ["width_m", "height_m", "length_m"] {
+            assert!(target[key].as_f64().unwrap() > 0.0, "{input}: {key}");
+        }
+        assert!(target["warnings"].is_array());
+        assert!(std::fs::read_to_string(&preview).unwrap().contains("<svg"));
+    }
+    // The SVG is 10 mm wide in physical units (path from x = 1 mm to x = 11 mm).
+    let target = read_json(&dir.path().join("target.json"));
+    let width = target["width_m"].as_f64().unwrap();
+    assert!((width - 0.010).abs() < 1e-4, "width {width}");
+}
+
+#[test]
+fn target_refuses_bad_files_naming_them() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("target.json");
+    let out = out.to_str().unwrap();
+    let broken = write(dir.path(), "broken.svg", "<svg xmlns=");
+    assert_refused(
+        &ropetrick(&["target", "--in", &broken, "--out", out]),
+        &["broken.svg"],
+    );
+    let one_point = write(dir.path(), "one.json", r#"{"points_m": [[0.0, 0.0]]}"#);
+    assert_refused(
+        &ropetrick(&["target", "--in", &one_point, "--out", out]),
+        &["one.json"],
+    );
+    let unknown = write(dir.path(), "unknown.json", r#"{"preset": "no-such-preset"}"#);
+    assert_refused(
+        &ropetrick(&["target", "--in", &unknown, "--out", out]),
+        &["no-such-preset"],
+    );
+    assert!(!Path::new(out).exists());
+}
+
+#[test]
+fn metrics_measure_a_known_offset() {
+    let dir = tempfile::tempdir().unwrap();
+    // A 2 cm line and the same line 1 mm higher: every deviation is exactly 1 mm.
+    let line: Vec<[f64; 2]> = (0..=200).map(|i| [i as f64 * 1e-4, 0.0]).collect();
+    let shifted: Vec<[f64; 2]> = line.iter().map(|p| [p[0], p[1] + 1e-3]).collect();
+    let target = write(dir.path(), "t.json", &json!({ "points_m": line }).to_string());
+    let printed_json = write(dir.path(), "p.json", &json!({ "points_m": shifted }).to_string());
+    let mut csv = String::from("x_m,y_m\n");
+    for p in &shifted {
+        csv.push_str(&format!("{},{}\n", p[0], p[1]));
+    }
+    let printed_csv = write(dir.path(), "p.csv", &csv);
+    for printed in [&printed_json, &printed_csv] {
+        let out = dir.path().join("metrics.json");
+        let output = ropetrick(&[
+            "metrics",
+            "--target",
+            &target,
+            "--printed",
+            printed,
+            "--out",
+            out.to_str().unwrap(),
+        ]);
+        assert!(
+            output.status.success(),
+            "{printed}: {}",
+            String::from_utf8_lossy(&output.stderr)
+        );
+        let metrics = read_json(&out);
+        let mean = metrics["mean_deviation_m"].as_f64().unwrap();
+        assert!((mean - 1e-3).abs() < 1e-6, "{printed}: mean deviation {mean}");
+        let hausdorff = metrics["hausdorff_m"].as_f64().unwrap();
+        assert!((hausdorff - 1e-3).abs() < 1e-6, "{printed}: hausdorff {hausdorff}");
+    }
+    // A curve against itself: zero deviation.
+    let out = dir.path().join("self.json");
+    let output = ropetrick(&[
+        "metrics",
+        "--target",
+        &target,
+        "--printed",
+        &target,
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(output.status.success());
+    assert!(read_json(&out)["mean_deviation_m"].as_f64().unwrap().abs() < 1e-12);
+}
+
+#[test]
+fn metrics_refuse_bad_input_naming_the_problem() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("metrics.json");
+    let out = out.to_str().unwrap();
+    let target = write(dir.path(), "t.json", r#"{"points_m": [[0, 0], [0.01, 0]]}"#);
+    let no_points = write(dir.path(), "p.json", r#"{"something": 1}"#);
+    assert_refused(
+        &ropetrick(&["metrics", "--target", &target, "--printed", &no_points, "--out", out]),
+        &["p.json", "points_m"],
+    );
+    let not_json = write(dir.path(), "q.json", "[[0, 0], [0.01");
+    assert_refused(
+        &ropetrick(&["metrics", "--target", &target, "--printed", &not_json, "--out", out]),
+        &["q.json", "JSON"],
+    );
+    assert!(!Path::new(out).exists());
+}

@@ -1,0 +1,72 @@
+//! The queue under load: `ropetrick serve --workers 4` and 200 short jobs (one real training
+//! episode each, then the real evaluation and artifacts). Every job reaches exactly one
+//! terminal state, none is lost, none is claimed twice; the work is spread over the workers.
+
+use std::collections::{BTreeMap, BTreeSet};
+use std::time::{Duration, Instant};
+
+use ropetrick_e2e::{Service, serial, short_spec, state_changes, stored_events, stored_jobs};
+
+const JOBS: usize = 200;
+const WORKERS: usize = 4;
+
+#[test]
+fn four_workers_run_200_jobs_each_exactly_once() {
+    let _serial = serial();
+    let service = Service::start(WORKERS).expect("service starts");
+    let mut ids = BTreeSet::new();
+    for i in 0..JOBS {
+        let id = service
+            .create_job(&short_spec(1, i as u64))
+            .expect("job created");
+        assert!(ids.insert(id.clone()), "id {id} handed out twice");
+    }
+
+    let deadline = Instant::now() + Duration::from_secs(420);
+    loop {
+        let jobs = stored_jobs(service.data_dir()).unwrap();
+        let finished = jobs.iter().filter(|j| j.state.is_terminal()).count();
+        if finished == JOBS {
+            break;
+        }
+        assert!(
+            Instant::now() < deadline,
+            "{finished}/{JOBS} finished in time\n{}",
+            service.log_tail()
+        );
+        std::thread::sleep(Duration::from_secs(1));
+    }
+
+    let jobs = stored_jobs(service.data_dir()).unwrap();
+    assert_eq!(jobs.len(), JOBS, "no job lost, none added");
+    let stored_ids: BTreeSet<String> = jobs.iter().map(|j| j.id.to_string()).collect();
+    assert_eq!(stored_ids, ids);
+
+    let mut jobs_per_worker: BTreeMap<String, usize> = BTreeMap::new();
+    for job in &jobs {
+        assert_eq!(
+            job.state.as_str(),
+            "succeeded",
+            "job {}: {:?}",
+            job.id,
+            job.error
+        );
+        assert_eq!(job.attempts, 1, "job {} claimed {} times", job.id, job.attempts);
+        let events = stored_events(service.data_dir(), job.id).unwrap();
+        let states = state_changes(&events);
+        let claims = states.iter().filter(|s| *s == "running").count();
+        let terminal = states
+            .iter()
+            .filter(|s| matches!(s.as_str(), "succeeded" | "failed" | "cancelled"))
+            .count();
+        assert_eq!(claims, 1, "job {}: state events {states:?}", job.id);
+        assert_eq!(terminal, 1, "job {}: state events {states:?}", job.id);
+        *jobs_per_worker
+            .entry(job.worker_id.clone().unwrap_or_default())
+            .or_default() += 1;
+    }
+    assert!(
+        jobs_per_worker.len() >= 2,
+        "the work went to several workers: {jobs_per_worker:?}"
+    );
+}

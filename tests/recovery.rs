@@ -1,0 +1,184 @@
+//! Failures during training: a worker SIGKILLed mid-training (another resumes from the
+//! checkpoint and the job succeeds), the server restarted mid-job (nothing lost), a running
+//! job cancelled (cancelled within seconds).
+
+use std::time::{Duration, Instant};
+
+use ropetrick_e2e::{
+    Service, child_pids, progress_episodes, serial, short_spec, state, state_changes,
+    stored_events, stored_jobs,
+};
+
+fn has_checkpoint(service: &Service, id: &str, attempt: u32) -> bool {
+    let dir = service
+        .data_dir()
+        .join("artifacts")
+        .join(id)
+        .join(attempt.to_string())
+        .join("checkpoint");
+    std::fs::read_dir(dir)
+        .map(|mut d| d.next().is_some())
+        .unwrap_or(false)
+}
+
+fn episode(job: &serde_json::Value) -> u64 {
+    job["progress"]["episode"].as_u64().unwrap_or(0)
+}
+
+#[test]
+fn a_killed_worker_s_job_resumes_from_its_checkpoint_elsewhere() {
+    let _serial = serial();
+    // No supervised workers: this test starts and kills its own.
+    let service = Service::start(0).expect("service starts");
+    let episodes = 24;
+    let id = service.create_job(&short_spec(episodes, 7)).unwrap();
+
+    let mut first = service.start_worker("first").unwrap();
+    service
+        .wait_for(&id, Duration::from_secs(180), "a few episodes in", |job| {
+            episode(job) >= 4
+        })
+        .unwrap();
+    let deadline = Instant::now() + Duration::from_secs(60);
+    while !has_checkpoint(&service, &id, 1) {
+        assert!(Instant::now() < deadline, "no checkpoint written\n{}", service.log_tail());
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    first.kill9();
+    let killed_at = episode(&service.job(&id).unwrap());
+    assert!(killed_at < episodes as u64, "killed mid-training");
+
+    let _second = service.start_worker("second").unwrap();
+    let job = service
+        .wait_terminal(&id, Duration::from_secs(300))
+        .unwrap();
+    assert_eq!(state(&job), "succeeded", "{job}\n{}", service.log_tail());
+
+    let events = stored_events(service.data_dir(), id.parse().unwrap()).unwrap();
+    let progress = progress_episodes(&events);
+    let first_attempt: Vec<u64> = progress.iter().filter(|p| p.0 == 1).map(|p| p.1).collect();
+    let second_attempt: Vec<u64> = progress.iter().filter(|p| p.0 == 2).map(|p| p.1).collect();
+    assert!(!first_attempt.is_empty() && !second_attempt.is_empty(), "{progress:?}");
+    let resumed_at = second_attempt[0];
+    // Resumed from a checkpoint (not from episode 1), and no later than where the first stopped.
+    assert!(
+        resumed_at > 1 && resumed_at <= first_attempt.last().unwrap() + 1,
+        "second attempt started at episode {resumed_at}; first attempt: {first_attempt:?}"
+    );
+    assert_eq!(*second_attempt.last().unwrap(), episodes as u64);
+    assert!(
+        second_attempt.windows(2).all(|w| w[1] == w[0] + 1),
+        "{second_attempt:?}"
+    );
+    let record = stored_jobs(service.data_dir())
+        .unwrap()
+        .into_iter()
+        .find(|j| j.id.to_string() == id)
+        .unwrap();
+    assert_eq!(record.attempts, 2);
+}
+
+#[test]
+fn a_server_restart_mid_job_loses_nothing() {
+    let _serial = serial();
+    let mut service = Service::start(1).expect("service starts");
+    let episodes = 16;
+    let ids: Vec<String> = (0..3)
+        .map(|i| service.create_job(&short_spec(episodes, 20 + i)).unwrap())
+        .collect();
+    service
+        .wait_for(&ids[0], Duration::from_secs(180), "a few episodes in", |job| {
+            episode(job) >= 3
+        })
+        .unwrap();
+
+    // SIGTERM: the server shuts down gracefully, the worker checkpoints and gives the job back.
+    let mut server = service.server.take().unwrap();
+    assert!(
+        server.terminate(Duration::from_secs(90)),
+        "serve exits cleanly on SIGTERM\n{}",
+        service.log_tail()
+    );
+    let stopped = stored_jobs(service.data_dir()).unwrap();
+    assert_eq!(stopped.len(), 3);
+    for job in &stopped {
+        assert_eq!(job.state.as_str(), "queued", "job {} after shutdown", job.id);
+    }
+
+    service.start_server(1).unwrap();
+    for id in &ids {
+        let job = service
+            .wait_terminal(id, Duration::from_secs(300))
+            .unwrap();
+        assert_eq!(state(&job), "succeeded", "{job}\n{}", service.log_tail());
+    }
+    // The interrupted job went on from the checkpoint taken at shutdown: every episode ran
+    // exactly once, across the restart.
+    let events = stored_events(service.data_dir(), ids[0].parse().unwrap()).unwrap();
+    let progress: Vec<u64> = progress_episodes(&events).iter().map(|p| p.1).collect();
+    assert_eq!(progress, (1..=episodes as u64).collect::<Vec<_>>());
+    assert_eq!(stored_jobs(service.data_dir()).unwrap().len(), 3);
+}
+
+#[test]
+fn cancelling_a_running_job_takes_seconds() {
+    let _serial = serial();
+    let service = Service::start(1).expect("service starts");
+    let id = service.create_job(&short_spec(100_000, 3)).unwrap();
+    service
+        .wait_for(&id, Duration::from_secs(180), "training", |job| {
+            episode(job) >= 1
+        })
+        .unwrap();
+    let asked = Instant::now();
+    service.cancel(&id).unwrap();
+    let job = service
+        .wait_terminal(&id, Duration::from_secs(30))
+        .unwrap();
+    let took = asked.elapsed();
+    assert_eq!(state(&job), "cancelled", "{job}");
+    assert!(took < Duration::from_secs(10), "cancel took {took:?}");
+
+    let events = stored_events(service.data_dir(), id.parse().unwrap()).unwrap();
+    let states = state_changes(&events);
+    assert_eq!(states.last().map(String::as_str), Some("cancelled"), "{states:?}");
+
+    // The worker is free again: the next job runs.
+    let next = service.create_job(&short_spec(1, 4)).unwrap();
+    let job = service
+        .wait_terminal(&next, Duration::from_secs(180))
+        .unwrap();
+    assert_eq!(state(&job), "succeeded", "{job}");
+}
+
+#[test]
+fn serve_restarts_a_worker_that_dies() {
+    let _serial = serial();
+    let mut service = Service::start(1).expect("service starts");
+    let server_pid = service.server.as_mut().unwrap().pid();
+    let wait_for_child = |not: Option<i32>| {
+        let deadline = Instant::now() + Duration::from_secs(30);
+        loop {
+            let children = child_pids(server_pid);
+            if let Some(&child) = children.iter().find(|&&c| Some(c) != not) {
+                return child;
+            }
+            assert!(Instant::now() < deadline, "no worker child of serve");
+            std::thread::sleep(Duration::from_millis(100));
+        }
+    };
+    let first = wait_for_child(None);
+    nix::sys::signal::kill(
+        nix::unistd::Pid::from_raw(first),
+        nix::sys::signal::Signal::SIGKILL,
+    )
+    .unwrap();
+    let second = wait_for_child(Some(first));
+    assert_ne!(first, second);
+    // The new worker works.
+    let id = service.create_job(&short_spec(1, 5)).unwrap();
+    let job = service
+        .wait_terminal(&id, Duration::from_secs(180))
+        .unwrap();
+    assert_eq!(state(&job), "succeeded", "{job}");
+}

@@ -1,0 +1,141 @@
+//! The service end to end: `ropetrick serve` with a real worker process, a job from JSON and
+//! one from a multipart SVG upload, each trained for real (a small budget) to `succeeded`;
+//! the result carries the policy's and the baselines' metrics; the G-code downloads and parses;
+//! the event stream carries one progress event per episode.
+
+use std::time::Duration;
+
+use ropetrick_e2e::{
+    SMALL_SVG, Service, gcode_moves, job_id, progress_episodes, serial, short_spec, state,
+    stored_events,
+};
+use serde_json::Value;
+
+const EPISODES: u32 = 4;
+const GCODE_TOLERANCE_MM: f64 = 0.01 + 2e-4;
+
+#[test]
+fn json_and_multipart_jobs_train_to_succeeded_with_results_and_gcode() {
+    let _serial = serial();
+    let service = Service::start(1).expect("service starts");
+
+    let json_job = service
+        .create_job(&short_spec(EPISODES, 1))
+        .expect("JSON job created");
+    let mut multipart_spec = short_spec(EPISODES, 2);
+    multipart_spec
+        .as_object_mut()
+        .unwrap()
+        .remove("target");
+    multipart_spec["fit"] = serde_json::json!({"width_m": 0.01});
+    let svg_job = service
+        .create_job_multipart(SMALL_SVG, &multipart_spec)
+        .expect("multipart job created");
+
+    for id in [&json_job, &svg_job] {
+        let job = service
+            .wait_terminal(id, Duration::from_secs(300))
+            .expect("job finishes");
+        assert_eq!(state(&job), "succeeded", "job {id}: {job}\n{}", service.log_tail());
+        assert_eq!(job_id(&job).as_deref(), Some(id.as_str()));
+        let progress = &job["progress"];
+        assert_eq!(progress["episode"].as_u64(), Some(EPISODES as u64), "{job}");
+        assert_eq!(progress["episodes"].as_u64(), Some(EPISODES as u64), "{job}");
+
+        let result = service
+            .get_json(&format!("/api/jobs/{id}/result"))
+            .expect("result");
+        check_result(&result);
+
+        let response = service
+            .http
+            .get(service.url(&format!("/api/jobs/{id}/gcode")))
+            .send()
+            .unwrap();
+        assert!(response.status().is_success());
+        let gcode = response.text().unwrap();
+        check_gcode(&gcode, &result);
+
+        let svg = service
+            .http
+            .get(service.url(&format!("/api/jobs/{id}/pattern.svg")))
+            .send()
+            .unwrap()
+            .text()
+            .unwrap();
+        assert!(svg.contains("<svg"), "pattern.svg");
+
+        // One progress event per episode, in order, all in the one attempt.
+        let events = stored_events(service.data_dir(), id.parse().unwrap()).unwrap();
+        let episodes: Vec<u64> = progress_episodes(&events).iter().map(|e| e.1).collect();
+        assert_eq!(episodes, (1..=EPISODES as u64).collect::<Vec<_>>());
+
+        // The same events reach a browser through SSE.
+        let streamed = service.events(id).unwrap();
+        let streamed_progress = streamed.iter().filter(|(name, _)| name == "progress").count();
+        assert_eq!(streamed_progress, EPISODES as usize, "SSE: {streamed:?}");
+    }
+}
+
+/// The result has the policy and both baselines, each with finite metrics, the deposit, the
+/// nozzle path and the target as used.
+fn check_result(result: &Value) {
+    let policy = &result["policy"];
+    assert_eq!(policy["name"], "policy");
+    let mut names: Vec<&str> = result["baselines"]
+        .as_array()
+        .expect("baselines")
+        .iter()
+        .map(|b| b["name"].as_str().unwrap())
+        .collect();
+    names.sort();
+    assert_eq!(names, ["follow", "follow-lagged"]);
+    let rollouts = std::iter::once(policy).chain(result["baselines"].as_array().unwrap());
+    for rollout in rollouts {
+        let metrics = &rollout["metrics"];
+        for key in ["mean_deviation_m", "frechet_m", "hausdorff_m", "rms_deviation_m", "reward"] {
+            let value = metrics[key].as_f64();
+            assert!(
+                value.is_some_and(f64::is_finite),
+                "{}: metrics.{key} = {:?}",
+                rollout["name"],
+                metrics[key]
+            );
+        }
+        assert!(!rollout["deposited"].as_array().unwrap().is_empty());
+        assert!(!rollout["nozzle"].as_array().unwrap().is_empty());
+    }
+    assert!(result["target"]["points_m"].as_array().unwrap().len() >= 2);
+    assert_eq!(result["reward_curve"].as_array().unwrap().len(), EPISODES as usize);
+}
+
+/// The G-code parses (gcode 0.7, strictly) and its G1 moves follow the policy's nozzle path:
+/// the X and Y extents of the printing moves match the path's within the default profile's
+/// merge tolerance of 0.01 mm plus the 1e-4 mm of the written decimals (the profile places the
+/// print on the bed, so extents, not absolute positions).
+fn check_gcode(text: &str, result: &Value) {
+    let moves = gcode_moves(text).expect("the G-code parses");
+    let printing: Vec<_> = moves.iter().filter(|m| m.g == 1).collect();
+    assert!(printing.len() >= 2, "G1 moves in:\n{text}");
+    let x_mm: Vec<f64> = printing.iter().filter_map(|m| m.x_mm).collect();
+    let y_mm: Vec<f64> = printing.iter().filter_map(|m| m.y_mm).collect();
+    let nozzle = result["policy"]["nozzle"].as_array().unwrap();
+    let path_x: Vec<f64> = nozzle.iter().map(|n| n[1].as_f64().unwrap() * 1e3).collect();
+    let path_y: Vec<f64> = nozzle.iter().map(|n| n[2].as_f64().unwrap() * 1e3).collect();
+    let extent = |v: &[f64]| {
+        v.iter().cloned().fold(f64::NEG_INFINITY, f64::max)
+            - v.iter().cloned().fold(f64::INFINITY, f64::min)
+    };
+    assert!(
+        (extent(&x_mm) - extent(&path_x)).abs() < GCODE_TOLERANCE_MM,
+        "x extent: G-code {}, path {}",
+        extent(&x_mm),
+        extent(&path_x)
+    );
+    assert!(
+        (extent(&y_mm) - extent(&path_y)).abs() < GCODE_TOLERANCE_MM,
+        "y extent: G-code {}, path {}",
+        extent(&y_mm),
+        extent(&path_y)
+    );
+}

@@ -1,0 +1,136 @@
+//! The files a finished training leaves in its directory: `result.json` (metrics of the policy
+//! and of each baseline, deposited pattern, nozzle path, target as used), `reward.csv` (one row
+//! per episode), `path.gcode` (the learned nozzle path for a real printer) and `pattern.svg`.
+//! The worker and `ropetrick train` both call [`write_artifacts`], so a job and an offline run
+//! leave the same files.
+
+use std::fs;
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, Result};
+use jobs::{ArtifactKind, JobSpec};
+use pattern::gcode::{GcodeMeta, MachineProfile, TrajectorySample, write_gcode};
+use trainer::TrainOutcome;
+
+/// The trainer checkpoint directory inside an artifact directory.
+pub const CHECKPOINT_DIR: &str = "checkpoint";
+
+/// What the artifacts need besides the outcome: the (normalised) spec, for the G-code machine
+/// profile, the flow rate and the settings header, and the job id when there is one.
+#[derive(Debug, Clone)]
+pub struct ArtifactContext<'a> {
+    /// The normalised job spec the outcome was trained from.
+    pub spec: &'a JobSpec,
+    /// The job id, written into the G-code header; `None` for an offline run.
+    pub job_id: Option<String>,
+}
+
+/// One file written, with the kind the queue records it under.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct WrittenArtifact {
+    /// What it is (its file name is `kind.file_name()`).
+    pub kind: ArtifactKind,
+    /// Where it was written.
+    pub path: PathBuf,
+}
+
+/// Writes result.json, reward.csv, path.gcode and pattern.svg into `dir` (created if needed).
+/// Each file is written to a temporary name and renamed, so a reader never sees half a file.
+pub fn write_artifacts(
+    outcome: &TrainOutcome,
+    context: &ArtifactContext<'_>,
+    dir: &Path,
+) -> Result<Vec<WrittenArtifact>> {
+    fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    let mut written = Vec::new();
+
+    let result = serde_json::to_vec_pretty(outcome).context("serialising the result")?;
+    written.push(write_atomic(dir, ArtifactKind::Result, &result)?);
+    written.push(write_atomic(
+        dir,
+        ArtifactKind::RewardCsv,
+        &reward_csv(outcome)?,
+    )?);
+    let gcode = gcode_for(outcome, context)?;
+    written.push(write_atomic(dir, ArtifactKind::Gcode, gcode.as_bytes())?);
+    let svg = pattern_svg(outcome);
+    written.push(write_atomic(dir, ArtifactKind::PatternSvg, svg.as_bytes())?);
+    Ok(written)
+}
+
+/// The reward curve as CSV, one row per episode, with a header naming each column (units in
+/// the names, as everywhere).
+pub fn reward_csv(outcome: &TrainOutcome) -> Result<Vec<u8>> {
+    let mut writer = csv::Writer::from_writer(Vec::new());
+    for report in &outcome.reward_curve {
+        writer
+            .serialize(report)
+            .with_context(|| format!("writing episode {} to the reward CSV", report.episode))?;
+    }
+    if outcome.reward_curve.is_empty() {
+        // serde writes the header with the first row; an empty curve still gets one.
+        writer.write_record(REWARD_CSV_HEADER)?;
+    }
+    writer.into_inner().context("finishing the reward CSV")
+}
+
+/// Column names of reward.csv (the fields of `trainer::EpisodeReport`).
+const REWARD_CSV_HEADER: [&str; 10] = [
+    "episode",
+    "episode_return",
+    "length_steps",
+    "printed_length_m",
+    "beta",
+    "far_policy_fraction",
+    "sigma",
+    "wall_time_s",
+    "eval_return",
+    "best_return",
+];
+
+/// G-code of the learned policy's nozzle path with the spec's machine profile.
+pub fn gcode_for(outcome: &TrainOutcome, context: &ArtifactContext<'_>) -> Result<String> {
+    let profile: MachineProfile =
+        serde_json::from_value(serde_json::Value::Object(context.spec.machine.clone()))
+            .context("the spec's `machine` is not a valid G-code machine profile")?;
+    let trajectory: Vec<TrajectorySample> = outcome
+        .policy
+        .nozzle
+        .iter()
+        .map(|&[t_s, x_m, y_m, z_m, phi_rad, theta_rad]| TrajectorySample {
+            t_s,
+            x_m,
+            y_m,
+            z_m,
+            phi_rad,
+            theta_rad,
+        })
+        .collect();
+    let meta = GcodeMeta {
+        job_id: context.job_id.clone(),
+        settings_json: serde_json::to_string(context.spec).context("serialising the spec")?,
+        flow_rate_m3_s: context.spec.resolved_flow_rate_m3_s(),
+    };
+    write_gcode(&trajectory, &profile, &meta).context("writing the G-code of the learned path")
+}
+
+/// Target, the policy's deposit and its nozzle path in one SVG.
+pub fn pattern_svg(outcome: &TrainOutcome) -> String {
+    let deposit: Vec<[f64; 2]> = outcome
+        .policy
+        .deposited
+        .iter()
+        .map(|p| [p[0], p[1]])
+        .collect();
+    let nozzle: Vec<[f64; 2]> = outcome.policy.nozzle.iter().map(|n| [n[1], n[2]]).collect();
+    pattern::svg_out::pattern_svg(&outcome.target, Some(&deposit), Some(&nozzle))
+}
+
+fn write_atomic(dir: &Path, kind: ArtifactKind, bytes: &[u8]) -> Result<WrittenArtifact> {
+    let name = kind.file_name();
+    let path = dir.join(name);
+    let temporary = dir.join(format!(".{name}.tmp"));
+    fs::write(&temporary, bytes).with_context(|| format!("writing {}", temporary.display()))?;
+    fs::rename(&temporary, &path).with_context(|| format!("renaming to {}", path.display()))?;
+    Ok(WrittenArtifact { kind, path })
+}

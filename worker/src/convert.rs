@@ -1,0 +1,137 @@
+//! A job spec (`jobs::JobSpec`, what users submit) into the typed parameters of the simulator
+//! and the trainer (`trainer::TrainConfig`). The spec is normalised first, so every default is
+//! explicit and every range checked; what the spec leaves to the configuration ("ribe-2006" or
+//! "seed-5pas") comes from the simulator's named parameter set.
+
+use anyhow::{Context, Result, anyhow, bail};
+use jobs::JobSpec;
+use pattern::{Normalisation, Target};
+use trainer::{Dof, EnvConfig, NetworkKind, Observation, TrainConfig, VracerConfig};
+use viscous_thread::{Fluid, NozzleParams, SimParams};
+
+/// Longest episode, in simulated seconds, as a multiple of the time the thread needs to lay the
+/// target at the slowest speed it plausibly lays at (it lays at roughly the free-fall speed,
+/// whatever the nozzle does; 2 mm/s is well below every configuration's).
+const EPISODE_TIME_MARGIN: f64 = 3.0;
+const SLOWEST_LAYING_SPEED_M_S: f64 = 0.002;
+/// Speed of the `follow` baseline when the spec leaves it open: the seed paper's uncontrolled
+/// translation of 0.5 cm/s (its Fig. 1), as issue 4 specifies.
+const DEFAULT_FOLLOW_SPEED_M_S: f64 = 0.005;
+
+/// Converts a job spec into a training configuration. Errors name the spec field.
+pub fn convert(spec: &JobSpec) -> Result<TrainConfig> {
+    let spec = spec
+        .clone()
+        .normalised()
+        .map_err(|e| anyhow!("job spec field `{}`: {}", e.field, e.reason))?;
+    let target = load_spec_target(&spec)?;
+    let sim = sim_params(&spec)?;
+    let nozzle = &spec.nozzle;
+    let training = &spec.training;
+
+    let episode_time_s =
+        EPISODE_TIME_MARGIN * target.length_m / SLOWEST_LAYING_SPEED_M_S;
+    let max_steps = (episode_time_s / nozzle.control_period_s).ceil().max(1.0) as usize;
+
+    // Start from the trainer's own set-up so every environment field this spec does not
+    // carry keeps the trainer's default; then set what the spec decides.
+    let mut env = EnvConfig::straight_line(target.length_m, nozzle.max_speed_m_s)
+        .map_err(|e| anyhow!("job spec field `target`: {e}"))?;
+    env.sim = sim;
+    env.target = target.curve;
+    env.height_m = nozzle.height_m;
+    env.min_height_m = nozzle.min_height_m;
+    env.max_height_m = nozzle.max_height_m;
+    env.dof = nozzle.dof.iter().map(|d| dof(*d)).collect();
+    env.max_speed_m_s = nozzle.max_speed_m_s;
+    env.max_angular_speed_rad_s = nozzle.max_angular_speed_rad_s;
+    env.control_period_s = nozzle.control_period_s;
+    env.lead_in_speed_m_s = None;
+    env.observation = match training.observation {
+        jobs::Observation::Paper => Observation::Paper,
+        jobs::Observation::Rich => Observation::Rich,
+    };
+    env.max_steps = max_steps;
+    let learner = VracerConfig {
+        learning_rate: training.learning_rate,
+        batch_size: training.batch_size as usize,
+        gamma: training.gamma,
+        hidden_sizes: training.hidden_layers.iter().map(|&w| w as usize).collect(),
+        buffer_max_steps: training.replay_size as usize,
+        buffer_min_steps: training.replay_start_size as usize,
+        initial_std: training.initial_std,
+        clip_imp_weight: training.ref_er_c,
+        far_policy_target: training.ref_er_d,
+        ..VracerConfig::default()
+    };
+    learner
+        .validate()
+        .map_err(|e| anyhow!("job spec field `training`: {e}"))?;
+    let config = TrainConfig {
+        env,
+        learner,
+        network: match training.network {
+            jobs::Network::Mlp => NetworkKind::Mlp,
+            jobs::Network::Lstm => NetworkKind::Lstm,
+        },
+        episodes: training.episodes as usize,
+        seed: training.seed,
+        eval_every: training.eval_every as usize,
+        torch_threads: None,
+        follow_speed_m_s: training
+            .follow_speed_m_s
+            .unwrap_or(DEFAULT_FOLLOW_SPEED_M_S),
+    };
+    config
+        .validate()
+        .map_err(|e| anyhow!("job spec: the trainer refuses it: {e}"))?;
+    Ok(config)
+}
+
+/// The spec's target, loaded and normalised by `pattern` (fit to `fit.width_m` if given).
+pub fn load_spec_target(spec: &JobSpec) -> Result<Target> {
+    // jobs and pattern agree on the target's JSON shape; going through JSON keeps the jobs
+    // crate free of a pattern dependency (architecture: jobs knows nothing of pattern).
+    let value = serde_json::to_value(&spec.target).context("serialising the spec's target")?;
+    let target_spec: pattern::TargetSpec = serde_json::from_value(value)
+        .map_err(|e| anyhow!("job spec field `target`: {e}"))?;
+    let normalisation = Normalisation {
+        fit_width_m: spec.fit.width_m,
+        ..Normalisation::default()
+    };
+    pattern::load_target(&target_spec, &normalisation)
+        .map_err(|e| anyhow!("job spec field `target`: {e}"))
+}
+
+/// Simulator parameters: the named configuration, overridden by the spec's fluid and nozzle.
+pub fn sim_params(spec: &JobSpec) -> Result<SimParams> {
+    let name = spec.configuration.name();
+    let Some(mut sim) = SimParams::named(name) else {
+        bail!("job spec field `configuration`: the simulator does not know `{name}`");
+    };
+    let fluid = spec.resolved_fluid();
+    sim.fluid = Fluid {
+        viscosity_pa_s: fluid.viscosity_pa_s,
+        density_kg_m3: fluid.density_kg_m3,
+        surface_tension_n_m: fluid.surface_tension_n_m,
+    };
+    // A surface tension of 0 in the spec means "off" (jobs documents it so).
+    sim.surface_tension = fluid.surface_tension_n_m > 0.0;
+    sim.nozzle = NozzleParams {
+        radius_m: spec.resolved_radius_m(),
+        flow_rate_m3_s: spec.resolved_flow_rate_m3_s(),
+    };
+    sim.validate()
+        .map_err(|e| anyhow!("job spec: the simulator refuses its parameters: {e}"))?;
+    Ok(sim)
+}
+
+fn dof(d: jobs::Dof) -> Dof {
+    match d {
+        jobs::Dof::Vx => Dof::Vx,
+        jobs::Dof::Vy => Dof::Vy,
+        jobs::Dof::Vz => Dof::Vz,
+        jobs::Dof::Vphi => Dof::Vphi,
+        jobs::Dof::Vtheta => Dof::Vtheta,
+    }
+}

@@ -1,0 +1,387 @@
+//! The worker loop: claim a job, convert its spec, train on a blocking thread while the async
+//! side heartbeats the lease, write a progress event per episode, checkpoint every few minutes,
+//! stop between episodes on cancel or shutdown, and resume a reclaimed job from its last
+//! checkpoint. At the end: evaluation and baselines (`Trainer::finish`), the artifacts, and the
+//! job marked succeeded; any error marks it failed with a message a user can act on.
+//!
+//! Training never runs on the async runtime: libtorch and the simulator are CPU-bound and would
+//! starve the heartbeat. The training thread reaches the queue through `Handle::block_on`.
+
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::{Duration, Instant};
+
+use anyhow::{Context, Result, anyhow};
+use jobs::{ArtifactKind, ClaimedJob, Lease, Progress, Queue, QueueError, QueueOptions};
+use tokio::runtime::Handle;
+use tokio::sync::watch;
+use tracing::{Instrument, info, warn};
+use trainer::{TrainConfig, Trainer};
+
+use crate::artifacts::{ArtifactContext, CHECKPOINT_DIR, WrittenArtifact, write_artifacts};
+use crate::convert::convert;
+
+/// How one worker process behaves.
+#[derive(Debug, Clone)]
+pub struct WorkerConfig {
+    /// The data directory shared with the server: database and artifacts.
+    pub data_dir: PathBuf,
+    /// This worker's id, written with every claim (fencing).
+    pub worker_id: String,
+    /// Lease length; the heartbeat renews it every third of it.
+    pub lease: Duration,
+    /// Pause before a job whose lease expired runs again: `base · 2^(attempt−1)`.
+    pub retry_backoff: Duration,
+    /// Wait between two claim attempts while the queue is empty.
+    pub poll_interval: Duration,
+    /// Save a checkpoint when this much time has passed since the last one.
+    pub checkpoint_every: Duration,
+    /// libtorch intra-op threads (`None` = the trainer's default).
+    pub torch_threads: Option<usize>,
+}
+
+impl WorkerConfig {
+    /// Defaults for a worker on `data_dir`: a 60 s lease, 1 s polling, a checkpoint every 3 min.
+    pub fn new(data_dir: PathBuf) -> Self {
+        Self {
+            data_dir,
+            worker_id: default_worker_id(),
+            lease: Duration::from_secs(60),
+            retry_backoff: Duration::from_secs(5),
+            poll_interval: Duration::from_secs(1),
+            checkpoint_every: Duration::from_secs(180),
+            torch_threads: None,
+        }
+    }
+}
+
+/// `worker-<pid>-<start time in ms>`: unique per process on a host, readable in logs.
+pub fn default_worker_id() -> String {
+    let started_ms = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map(|d| d.as_millis())
+        .unwrap_or(0);
+    format!("worker-{}-{started_ms}", std::process::id())
+}
+
+/// The database file in a data directory (shared by the server and every worker).
+pub fn db_path(data_dir: &Path) -> PathBuf {
+    data_dir.join("ropetrick.db")
+}
+
+/// The newest checkpoint of a job: the highest attempt at or below `attempt` whose directory
+/// holds one. Each attempt resumes from the one before and saves into its own directory, so
+/// the highest is the furthest along. (A job given back at shutdown keeps its attempt number,
+/// so its own directory counts too.)
+pub fn latest_checkpoint(data_dir: &Path, job_id: i64, attempt: u32) -> Option<PathBuf> {
+    (1..=attempt).rev().find_map(|a| {
+        let dir = jobs::artifact_dir(data_dir, job_id, a).join(CHECKPOINT_DIR);
+        let has_files = std::fs::read_dir(&dir)
+            .map(|mut entries| entries.next().is_some())
+            .unwrap_or(false);
+        has_files.then_some(dir)
+    })
+}
+
+/// Opens the queue of a data directory with this worker's lease and backoff.
+pub async fn open_queue(config: &WorkerConfig) -> Result<Queue> {
+    std::fs::create_dir_all(&config.data_dir)
+        .with_context(|| format!("creating {}", config.data_dir.display()))?;
+    let options = QueueOptions {
+        lease_s: config.lease.as_secs_f64(),
+        backoff_base_s: config.retry_backoff.as_secs_f64(),
+        ..QueueOptions::default()
+    };
+    let path = db_path(&config.data_dir);
+    Queue::open_with(&path, options)
+        .await
+        .with_context(|| format!("opening the job queue {}", path.display()))
+}
+
+/// Runs the worker until `shutdown` turns true. A job in progress at shutdown is checkpointed
+/// and given back to the queue, so another worker resumes it.
+pub async fn run_worker(config: WorkerConfig, shutdown: watch::Receiver<bool>) -> Result<()> {
+    let queue = open_queue(&config).await?;
+    info!(worker = %config.worker_id, data_dir = %config.data_dir.display(), "worker started");
+    let mut shutdown_wait = shutdown.clone();
+    while !*shutdown.borrow() {
+        let claimed = match queue.claim(&config.worker_id).await {
+            Ok(claimed) => claimed,
+            Err(error) => {
+                // A busy or briefly unavailable database is not fatal: try again shortly.
+                warn!(%error, "claim failed; retrying");
+                None
+            }
+        };
+        match claimed {
+            Some(job) => {
+                let span = tracing::info_span!("job", job = job.id, attempt = job.attempt);
+                process_job(&config, &queue, job, &shutdown)
+                    .instrument(span)
+                    .await
+            }
+            None => {
+                tokio::select! {
+                    _ = tokio::time::sleep(config.poll_interval) => {}
+                    _ = shutdown_wait.changed() => {}
+                }
+            }
+        }
+    }
+    info!(worker = %config.worker_id, "worker stopped");
+    Ok(())
+}
+
+/// Flags the async side raises for the training thread, read between episodes.
+#[derive(Debug, Default)]
+struct JobFlags {
+    cancel_requested: AtomicBool,
+    lease_lost: AtomicBool,
+}
+
+/// How a training run on the blocking thread ended.
+enum JobEnd {
+    Finished(Vec<WrittenArtifact>),
+    Cancelled,
+    ShutDown,
+    LeaseLost,
+}
+
+async fn process_job(
+    config: &WorkerConfig,
+    queue: &Queue,
+    job: ClaimedJob,
+    shutdown: &watch::Receiver<bool>,
+) {
+    let lease = job.lease();
+    info!(worker = %lease.worker_id, "claimed");
+
+    let train_config = match convert(&job.spec) {
+        Ok(mut c) => {
+            c.torch_threads = config.torch_threads;
+            c
+        }
+        Err(error) => {
+            fail(queue, &lease, &format!("{error:#}")).await;
+            return;
+        }
+    };
+
+    let flags = Arc::new(JobFlags::default());
+    let (done_tx, done_rx) = watch::channel(false);
+    let heartbeat = tokio::spawn(heartbeat_loop(
+        queue.clone(),
+        lease.clone(),
+        config.lease / 3,
+        flags.clone(),
+        done_rx,
+    ));
+
+    let context = JobContext {
+        queue: queue.clone(),
+        handle: Handle::current(),
+        data_dir: config.data_dir.clone(),
+        lease: lease.clone(),
+        spec: job.spec.clone(),
+        train_config,
+        flags: flags.clone(),
+        shutdown: shutdown.clone(),
+        checkpoint_every: config.checkpoint_every,
+    };
+    let ended = tokio::task::spawn_blocking(move || train_job(context)).await;
+    let _ = done_tx.send(true);
+    let _ = heartbeat.await;
+
+    let written = match ended {
+        Ok(Ok(JobEnd::Finished(written))) => written,
+        Ok(Ok(JobEnd::Cancelled)) => {
+            info!("cancelled");
+            report(queue.finish_cancelled(&lease).await, "mark the job cancelled");
+            return;
+        }
+        Ok(Ok(JobEnd::ShutDown)) => {
+            info!("shutting down: checkpointed, job given back");
+            report(queue.release(&lease).await, "give the job back");
+            return;
+        }
+        Ok(Ok(JobEnd::LeaseLost)) => {
+            warn!("lease lost: the job is no longer ours; dropping this attempt");
+            return;
+        }
+        Ok(Err(error)) => {
+            fail(queue, &lease, &format!("{error:#}")).await;
+            return;
+        }
+        Err(join_error) => {
+            fail(queue, &lease, &format!("internal error in the worker: {join_error}")).await;
+            return;
+        }
+    };
+    // Artifact rows first, then the state: a reader that sees `succeeded` finds every file.
+    for artifact in &written {
+        let Ok(relative) = artifact.path.strip_prefix(&config.data_dir) else {
+            fail(queue, &lease, &format!("artifact {} is outside the data directory", artifact.path.display())).await;
+            return;
+        };
+        if let Err(error) = queue.add_artifact(&lease, artifact.kind, relative).await {
+            fail(queue, &lease, &format!("recording artifact {}: {error}", artifact.path.display())).await;
+            return;
+        }
+    }
+    match queue.finish_succeeded(&lease).await {
+        Ok(()) => info!("succeeded"),
+        Err(error) => warn!(%error, "could not mark the job succeeded"),
+    }
+}
+
+async fn fail(queue: &Queue, lease: &Lease, message: &str) {
+    warn!(%message, "job failed");
+    report(queue.finish_failed(lease, message).await, "mark the job failed");
+}
+
+fn report(outcome: Result<(), QueueError>, what: &str) {
+    match outcome {
+        Ok(()) => {}
+        Err(QueueError::LeaseLost { .. }) => warn!("could not {what}: the lease was lost"),
+        Err(error) => warn!(%error, "could not {what}"),
+    }
+}
+
+async fn heartbeat_loop(
+    queue: Queue,
+    lease: Lease,
+    every: Duration,
+    flags: Arc<JobFlags>,
+    mut done: watch::Receiver<bool>,
+) {
+    loop {
+        tokio::select! {
+            _ = tokio::time::sleep(every) => {}
+            _ = done.changed() => return,
+        }
+        match queue.heartbeat(&lease).await {
+            Ok(beat) => {
+                if beat.cancel_requested {
+                    flags.cancel_requested.store(true, Ordering::SeqCst);
+                }
+            }
+            Err(QueueError::LeaseLost { .. }) => {
+                flags.lease_lost.store(true, Ordering::SeqCst);
+                return;
+            }
+            // A transient database error: the lease still has two thirds left, try again.
+            Err(error) => warn!(%error, "heartbeat failed"),
+        }
+    }
+}
+
+/// Everything the training thread needs.
+struct JobContext {
+    queue: Queue,
+    handle: Handle,
+    data_dir: PathBuf,
+    lease: Lease,
+    spec: jobs::JobSpec,
+    train_config: TrainConfig,
+    flags: Arc<JobFlags>,
+    shutdown: watch::Receiver<bool>,
+    checkpoint_every: Duration,
+}
+
+/// The training itself, on a blocking thread.
+fn train_job(context: JobContext) -> Result<JobEnd> {
+    let JobContext {
+        queue,
+        handle,
+        data_dir,
+        lease,
+        spec,
+        train_config,
+        flags,
+        shutdown,
+        checkpoint_every,
+    } = context;
+    let dir = jobs::artifact_dir(&data_dir, lease.job_id, lease.attempt);
+    let checkpoint_dir = dir.join(CHECKPOINT_DIR);
+    let episodes = train_config.episodes;
+
+    let mut trainer = match latest_checkpoint(&data_dir, lease.job_id, lease.attempt) {
+        Some(from) => match Trainer::load_checkpoint(train_config.clone(), &from) {
+            Ok(trainer) => {
+                info!(from = %from.display(), episodes_done = trainer.episodes_done(), "resumed from checkpoint");
+                trainer
+            }
+            Err(error) => {
+                warn!(%error, from = %from.display(), "checkpoint unusable; training from the start");
+                Trainer::new(train_config).context("setting up the training")?
+            }
+        },
+        None => Trainer::new(train_config).context("setting up the training")?,
+    };
+
+    let mut last_checkpoint = Instant::now();
+    while trainer.episodes_done() < episodes {
+        if flags.lease_lost.load(Ordering::SeqCst) {
+            return Ok(JobEnd::LeaseLost);
+        }
+        if flags.cancel_requested.load(Ordering::SeqCst) {
+            return Ok(JobEnd::Cancelled);
+        }
+        if *shutdown.borrow() {
+            trainer
+                .save_checkpoint(&checkpoint_dir)
+                .context("saving the checkpoint at shutdown")?;
+            return Ok(JobEnd::ShutDown);
+        }
+        let report = trainer
+            .run_episode()
+            .with_context(|| format!("training episode {}", trainer.episodes_done() + 1))?;
+        let progress = Progress {
+            episode: trainer.episodes_done() as u32,
+            episodes: episodes as u32,
+            best_reward: report.best_return.is_finite().then_some(report.best_return),
+            payload: serde_json::to_value(&report).context("serialising the episode report")?,
+        };
+        // Progress renews the lease too and answers whether a cancel is pending, so a cancel
+        // takes effect within one episode.
+        match handle.block_on(queue.progress(&lease, &progress)) {
+            Ok((_, beat)) => {
+                if beat.cancel_requested {
+                    flags.cancel_requested.store(true, Ordering::SeqCst);
+                }
+            }
+            Err(QueueError::LeaseLost { .. }) => return Ok(JobEnd::LeaseLost),
+            Err(error) => warn!(%error, "could not record progress"),
+        }
+        if last_checkpoint.elapsed() >= checkpoint_every {
+            trainer
+                .save_checkpoint(&checkpoint_dir)
+                .context("saving a checkpoint")?;
+            last_checkpoint = Instant::now();
+        }
+    }
+    if flags.cancel_requested.load(Ordering::SeqCst) {
+        return Ok(JobEnd::Cancelled);
+    }
+
+    let outcome = trainer
+        .finish()
+        .context("evaluating the learned policy and the baselines")?;
+    trainer
+        .save_checkpoint(&checkpoint_dir)
+        .context("saving the final checkpoint")?;
+    let normalised = spec
+        .normalised()
+        .map_err(|e| anyhow!("job spec field `{}`: {}", e.field, e.reason))?;
+    let context = ArtifactContext {
+        spec: &normalised,
+        job_id: Some(lease.job_id.to_string()),
+    };
+    let mut written = write_artifacts(&outcome, &context, &dir)?;
+    written.push(WrittenArtifact {
+        kind: ArtifactKind::Checkpoint,
+        path: checkpoint_dir,
+    });
+    Ok(JobEnd::Finished(written))
+}
