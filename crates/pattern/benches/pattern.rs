@@ -60,8 +60,11 @@ fn bench(c: &mut Criterion) {
         b.iter(|| evaluate(black_box(&t), black_box(&p), &opts).unwrap())
     });
     let svg = big_svg();
+    // default normalisation: join, translate, drop repeats (no resampling: the joined
+    // drawing is over 100 m long)
+    // (241 k vertices after flattening: above the default limit of 200 k, so raise it)
     let norm = Normalisation {
-        spacing_m: Some(2e-4),
+        max_vertices: 1_000_000,
         ..Normalisation::default()
     };
     c.bench_function("svg_import_1mb", |b| {

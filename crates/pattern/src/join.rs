@@ -2,10 +2,13 @@
 //! ends touch, order the rest (nearest neighbour with reversal, then 2-opt over the stroke
 //! sequence), and bridge the gaps with straight segments flagged as bridges.
 //!
-//! Hand-written: no maintained crate orders open strokes with reversal (svg2gcode's `tsp.rs` is
-//! not published as a library and is tied to its turtle types).
+//! Hand-written on top of the `rstar` R-tree (nearest-end queries): no maintained crate orders
+//! open strokes with reversal (svg2gcode's `tsp.rs` is not published as a library and is tied
+//! to its turtle types).
 
 use crate::{PatternError, Polyline};
+use rstar::primitives::GeomWithData;
+use rstar::{PointDistance, RTree};
 
 /// One stroke: a run of points drawn without lifting, and whether it is a closed loop (a closed
 /// loop may be entered at any vertex).
@@ -86,59 +89,93 @@ pub fn join_strokes(strokes: Vec<Stroke>, opts: &JoinOptions) -> Result<Polyline
     Polyline::with_bridges(points, bridge)
 }
 
-/// Greedily chain open strokes whose ends touch (within `tol`), reversing where needed.
+/// R-tree entry: a point and (stroke index, which point: [`START`], [`END`] or a vertex index
+/// of a closed loop).
+type Entry = GeomWithData<[f64; 2], (usize, u32)>;
+const START: u32 = u32::MAX - 1;
+const END: u32 = u32::MAX;
+
+fn end_entries(strokes: &[Stroke], k: usize) -> [Entry; 2] {
+    [
+        Entry::new(first(&strokes[k].points_m), (k, START)),
+        Entry::new(last(&strokes[k].points_m), (k, END)),
+    ]
+}
+
+/// Chain open strokes whose ends touch (within `tol`), reversing where needed. Nearest-end
+/// queries go through an R-tree, so this is O(k log k) in the number of strokes.
 fn merge_touching(strokes: Vec<Stroke>, tol: f64) -> Vec<Stroke> {
-    let (closed, mut open): (Vec<Stroke>, Vec<Stroke>) =
-        strokes.into_iter().partition(|s| s.closed);
-    let mut out = closed;
-    // Quadratic in the number of open strokes, bounded: beyond this many, merging is skipped
-    // (the ordering step still puts touching ends next to each other at zero bridge cost).
-    if open.len() > 4000 {
-        out.append(&mut open);
-        return out;
-    }
-    while let Some(mut cur) = open.pop() {
-        loop {
-            let tail = last(&cur.points_m);
-            let head = first(&cur.points_m);
-            let found = open.iter().enumerate().find_map(|(k, s)| {
-                if dist(tail, first(&s.points_m)) <= tol {
-                    Some((k, false, true))
-                } else if dist(tail, last(&s.points_m)) <= tol {
-                    Some((k, true, true))
-                } else if dist(head, last(&s.points_m)) <= tol {
-                    Some((k, false, false))
-                } else if dist(head, first(&s.points_m)) <= tol {
-                    Some((k, true, false))
-                } else {
-                    None
+    let (mut out, open): (Vec<Stroke>, Vec<Stroke>) = strokes.into_iter().partition(|s| s.closed);
+    let mut tree: RTree<Entry> = RTree::bulk_load(
+        (0..open.len())
+            .flat_map(|k| end_entries(&open, k))
+            .collect(),
+    );
+    let ends: Vec<[Entry; 2]> = (0..open.len()).map(|k| end_entries(&open, k)).collect();
+    let mut open: Vec<Option<Stroke>> = open.into_iter().map(Some).collect();
+    let tol2 = tol * tol;
+    for i in 0..open.len() {
+        let Some(s) = open[i].take() else { continue };
+        for e in &ends[i] {
+            tree.remove(e);
+        }
+        let mut chain = s.points_m;
+        // grow at the tail, then at the head
+        for at_tail in [true, false] {
+            loop {
+                let here = if at_tail { last(&chain) } else { first(&chain) };
+                let Some(hit) = tree.nearest_neighbor(here).cloned() else {
+                    break;
+                };
+                if hit.distance_2(&here) > tol2 {
+                    break;
                 }
-            });
-            let Some((k, reverse, at_tail)) = found else {
-                break;
-            };
-            let mut other = open.swap_remove(k).points_m;
-            if reverse {
-                other.reverse();
-            }
-            if at_tail {
-                cur.points_m.extend_from_slice(&other[1..]);
-            } else {
-                other.extend_from_slice(&cur.points_m[1..]);
-                cur.points_m = other;
+                let (j, which) = hit.data;
+                for e in &ends[j] {
+                    tree.remove(e);
+                }
+                let mut other = open[j].take().expect("indexed strokes are unused").points_m;
+                // at the tail we need `other` to start at `here`; at the head, to end there
+                if (at_tail && which == END) || (!at_tail && which == START) {
+                    other.reverse();
+                }
+                if at_tail {
+                    chain.extend_from_slice(&other[1..]);
+                } else {
+                    other.extend_from_slice(&chain[1..]);
+                    chain = other;
+                }
             }
         }
-        if dist(first(&cur.points_m), last(&cur.points_m)) <= tol {
-            cur.closed = true;
-        }
-        out.push(cur);
+        let closed = chain.len() > 2 && dist(first(&chain), last(&chain)) <= tol;
+        out.push(Stroke {
+            points_m: chain,
+            closed,
+        });
     }
     out
 }
 
+/// At most this many entry vertices per closed loop (evenly spread) go into the index.
+const LOOP_ENTRIES: usize = 16;
+
+fn entries_of(strokes: &[Stroke], k: usize) -> Vec<Entry> {
+    let s = &strokes[k];
+    if s.closed {
+        let ring = s.points_m.len() - 1;
+        let step = ring.div_ceil(LOOP_ENTRIES).max(1);
+        (0..ring)
+            .step_by(step)
+            .map(|v| Entry::new(s.points_m[v], (k, v as u32)))
+            .collect()
+    } else {
+        end_entries(strokes, k).to_vec()
+    }
+}
+
 /// Nearest neighbour from the stroke whose start is leftmost-lowest; each next stroke is the
-/// one with an end (or, for a loop, any vertex) nearest to the current end.
-fn order_nearest_neighbour(mut pool: Vec<Stroke>) -> Vec<Stroke> {
+/// one with an end (or, for a loop, one of its entry vertices) nearest to the current end.
+fn order_nearest_neighbour(pool: Vec<Stroke>) -> Vec<Stroke> {
     let start = (0..pool.len())
         .min_by(|&a, &b| {
             let pa = first(&pool[a].points_m);
@@ -146,52 +183,38 @@ fn order_nearest_neighbour(mut pool: Vec<Stroke>) -> Vec<Stroke> {
             (pa[0], pa[1]).partial_cmp(&(pb[0], pb[1])).expect("finite")
         })
         .expect("non-empty");
-    let mut out = vec![pool.swap_remove(start)];
-    while !pool.is_empty() {
-        let here = last(&out.last().expect("non-empty").points_m);
-        let mut best = (f64::INFINITY, 0usize, Entry::Forward);
-        for (k, s) in pool.iter().enumerate() {
-            let d0 = dist(here, first(&s.points_m));
-            if d0 < best.0 {
-                best = (d0, k, Entry::Forward);
-            }
-            if s.closed {
-                for (v, &p) in s.points_m.iter().enumerate() {
-                    let d = dist(here, p);
-                    if d < best.0 {
-                        best = (d, k, Entry::Rotate(v));
-                    }
-                }
-            } else {
-                let d1 = dist(here, last(&s.points_m));
-                if d1 < best.0 {
-                    best = (d1, k, Entry::Reverse);
-                }
-            }
+    let mut tree: RTree<Entry> =
+        RTree::bulk_load((0..pool.len()).flat_map(|k| entries_of(&pool, k)).collect());
+    let own: Vec<Vec<Entry>> = (0..pool.len()).map(|k| entries_of(&pool, k)).collect();
+    let mut taken: Vec<Option<Stroke>> = pool.into_iter().map(Some).collect();
+    let mut out = Vec::with_capacity(taken.len());
+    let mut next = (start, START);
+    loop {
+        let (k, which) = next;
+        for e in &own[k] {
+            tree.remove(e);
         }
-        let mut s = pool.swap_remove(best.1);
-        match best.2 {
-            Entry::Forward => {}
-            Entry::Reverse => s.points_m.reverse(),
-            Entry::Rotate(v) => {
+        let mut s = taken[k].take().expect("each stroke is taken once");
+        match which {
+            START => {}
+            END => s.points_m.reverse(),
+            v => {
                 // Closed: points[0] == points[n-1]; enter at v and come back to v.
                 let n = s.points_m.len();
                 let mut ring: Vec<[f64; 2]> = s.points_m[..n - 1].to_vec();
-                ring.rotate_left(v % (n - 1));
+                ring.rotate_left(v as usize % (n - 1));
                 ring.push(ring[0]);
                 s.points_m = ring;
             }
         }
+        let here = last(&s.points_m);
         out.push(s);
+        match tree.nearest_neighbor(here) {
+            Some(e) => next = e.data,
+            None => break,
+        }
     }
     out
-}
-
-#[derive(Clone, Copy)]
-enum Entry {
-    Forward,
-    Reverse,
-    Rotate(usize),
 }
 
 /// 2-opt on the open sequence of strokes: reversing the run i..=j (each stroke reversed too)
@@ -202,8 +225,12 @@ fn two_opt(seq: &mut [Stroke], max_passes: usize) {
     if n < 3 {
         return;
     }
-    // O(n²) per pass; large sets get fewer passes so the import stays fast.
-    let passes = if n > 1500 { 1 } else { max_passes };
+    // O(n²) per pass: beyond 1500 strokes (a drawing, not a print path) it is skipped and the
+    // nearest-neighbour order stands.
+    if n > 1500 {
+        return;
+    }
+    let passes = max_passes;
     for _ in 0..passes {
         let mut improved = false;
         for i in 1..n {
