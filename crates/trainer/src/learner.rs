@@ -717,9 +717,9 @@ impl Vracer {
         let mut named: Vec<(String, Tensor)> = Vec::new();
         for (i, name) in self.net.names().iter().enumerate() {
             named.push((format!("param.{name}"), self.net.params()[i].detach()));
-            named.push((format!("adam_m.{name}"), self.adam.m[i].shallow_clone()));
-            named.push((format!("adam_v.{name}"), self.adam.v[i].shallow_clone()));
         }
+        named.push(("adam.m".into(), self.adam.m.shallow_clone()));
+        named.push(("adam.v".into(), self.adam.v.shallow_clone()));
         let path = dir.join(TENSOR_FILE);
         Tensor::save_multi(&named, &path).map_err(|e| TrainError::checkpoint(&path, e))?;
         Ok(())
@@ -759,14 +759,15 @@ impl Vracer {
             state.cfg.adam_eps,
         );
         adam.steps = state.adam_steps;
-        adam.m = names
-            .iter()
-            .map(|n| get(format!("adam_m.{n}")))
-            .collect::<Result<_, _>>()?;
-        adam.v = names
-            .iter()
-            .map(|n| get(format!("adam_v.{n}")))
-            .collect::<Result<_, _>>()?;
+        adam.m = get("adam.m".into())?;
+        adam.v = get("adam.v".into())?;
+        let total: usize = net.params().iter().map(|p| p.numel()).sum();
+        if adam.m.numel() != total || adam.v.numel() != total {
+            return Err(TrainError::checkpoint(
+                &path,
+                "Adam moments do not match the network",
+            ));
+        }
         Ok(Vracer {
             rng: state.rng.restore()?,
             cfg: state.cfg,
