@@ -92,6 +92,7 @@ pub type Result<T, E = QueueError> = std::result::Result<T, E>;
 
 /// The states of a job.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
 #[serde(rename_all = "lowercase")]
 pub enum JobState {
     /// Waiting for a worker.
@@ -263,6 +264,7 @@ pub struct Progress {
 
 /// The progress summary kept on the job row.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
 pub struct ProgressSummary {
     /// Episodes done.
     pub episode: u32,

@@ -1,0 +1,37 @@
+//! `ropetrick-server`: the HTTP API alone, without worker processes (for API tests, fuzzing and
+//! deployments whose workers run elsewhere). `ropetrick serve` is the usual entry point.
+
+use std::net::SocketAddr;
+use std::path::PathBuf;
+
+use anyhow::Result;
+use clap::Parser;
+use tracing_subscriber::EnvFilter;
+
+/// Command line of `ropetrick-server`.
+#[derive(Debug, Parser)]
+#[command(version, about = "ropetrick HTTP API server (no workers)")]
+struct Args {
+    /// Address to listen on.
+    #[arg(long, default_value = "127.0.0.1:8080", env = "ROPETRICK_BIND")]
+    bind: SocketAddr,
+    /// Data directory (database and artifacts).
+    #[arg(long, default_value = "./ropetrick-data", env = "ROPETRICK_DATA_DIR")]
+    data_dir: PathBuf,
+    /// Largest request body in bytes.
+    #[arg(long, default_value_t = 10 * 1024 * 1024, env = "ROPETRICK_MAX_BODY_BYTES")]
+    max_body_bytes: usize,
+}
+
+#[tokio::main]
+async fn main() -> Result<()> {
+    tracing_subscriber::fmt()
+        .with_env_filter(
+            EnvFilter::try_from_default_env().unwrap_or_else(|_| "info,tower_http=info".into()),
+        )
+        .init();
+    let args = Args::parse();
+    let mut config = server::ServerConfig::new(args.bind, args.data_dir);
+    config.max_body_bytes = args.max_body_bytes;
+    server::serve(config, server::shutdown_signal()).await
+}
