@@ -309,8 +309,8 @@ pub struct TargetPreview {
 pub struct PresetOptionOut {
     /// Key in the target object.
     pub name: String,
-    /// Default value.
-    #[schema(value_type = Object)]
+    /// Default value (any JSON).
+    #[schema(value_type = serde_json::Value)]
     pub default: Value,
     /// Meaning and unit.
     pub description: String,
@@ -685,6 +685,7 @@ async fn create_job(State(state): State<AppState>, req: Request) -> Result<Respo
     params(ListParams),
     responses(
         (status = 200, description = "A page of jobs", body = JobPage, headers(("Link" = String, description = "rel=\"next\" when there is a next page"))),
+        (status = 400, description = "Malformed query string", body = Problem, content_type = "application/problem+json"),
         (status = 422, description = "Bad filter or cursor", body = Problem, content_type = "application/problem+json"),
     )
 )]
@@ -889,6 +890,7 @@ async fn next_event(mut c: EventCursor) -> Option<(Result<Event, Infallible>, Ev
     ),
     responses(
         (status = 200, description = "text/event-stream of state, progress and done events", content_type = "text/event-stream", body = String),
+        (status = 400, description = "Malformed query string", body = Problem, content_type = "application/problem+json"),
         (status = 404, description = "Unknown job", body = Problem, content_type = "application/problem+json"),
         (status = 422, description = "Bad Last-Event-ID or after", body = Problem, content_type = "application/problem+json"),
     )
