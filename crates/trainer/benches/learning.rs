@@ -107,6 +107,11 @@ fn main() {
         "lead-in: {lead:?} (stabilised in {:.2} s wall)",
         started.elapsed().as_secs_f64()
     );
+    println!(
+        "target length {:.4} m, observation dimension {}",
+        trainer.env().target().length_m(),
+        trainer.env().observation_dim()
+    );
     // follow's mean deviation, for the 5x criterion
     let mut probe = Trainer::new(TrainConfig {
         episodes: 0,
@@ -157,7 +162,12 @@ fn main() {
                 r.sigma,
                 train_start.elapsed().as_secs_f64()
             );
-            if reached.is_none() && dev * 5.0 <= follow_dev {
+            // an evaluation that ended on an invalid height (return ≤ −L²) does not count
+            let length = trainer.env().target().length_m();
+            if reached.is_none()
+                && dev * 5.0 <= follow_dev
+                && r.eval_return.unwrap() > -length * length
+            {
                 reached = Some((r.episode + 1, train_start.elapsed().as_secs_f64()));
             }
         }
@@ -196,11 +206,26 @@ fn main() {
     println!("best policy from episode {:?}", outcome.best_episode);
 }
 
+/// On-CPU time of this thread, s (`/proc/thread-self/schedstat`; libtorch with one intra-op
+/// thread computes in the calling thread), so figures survive a loaded machine.
+fn cpu_s() -> f64 {
+    std::fs::read_to_string("/proc/thread-self/schedstat")
+        .ok()
+        .and_then(|s| {
+            s.split_whitespace()
+                .next()
+                .and_then(|v| v.parse::<f64>().ok())
+        })
+        .map(|ns| ns * 1e-9)
+        .unwrap_or(f64::NAN)
+}
+
 fn throughput(cfg: TrainConfig) {
     use trainer::env::Environment;
     let mut env = trainer::PrintingEnv::new(cfg.env.clone()).unwrap();
     let bounds = env.action_bounds();
     let t = Instant::now();
+    let c = cpu_s();
     let mut steps = 0usize;
     while t.elapsed().as_secs_f64() < 5.0 {
         env.reset().unwrap();
@@ -217,14 +242,12 @@ fn throughput(cfg: TrainConfig) {
         steps as f64 / t.elapsed().as_secs_f64()
     );
     for kind in [NetworkKind::Mlp, NetworkKind::Lstm] {
-        let mut pm = trainer::point_mass::PointMass::new(1);
         let mut learner_cfg = cfg.learner.clone();
-        learner_cfg.buffer_min_steps = learner_cfg.batch_size;
+        learner_cfg.buffer_min_steps = 2 * learner_cfg.batch_size;
         let mut learner =
             trainer::Vracer::new(learner_cfg, kind, env.obs_dim(), &env.action_bounds(), 1)
                 .unwrap();
-        // fill the buffer from the printing environment with random behaviour
-        let _ = &mut pm;
+        // fill the buffer from the printing environment with the untrained policy
         while learner.buffer().stored_steps() < 2 * cfg.learner.batch_size {
             let obs = env.reset().unwrap();
             learner.begin_episode(&obs).unwrap();
@@ -240,23 +263,42 @@ fn throughput(cfg: TrainConfig) {
             }
         }
         let t = Instant::now();
+        let c = cpu_s();
         let mut n = 0;
         while t.elapsed().as_secs_f64() < 5.0 {
             learner.train_step().unwrap();
             n += 1;
         }
         let grad = n as f64 / t.elapsed().as_secs_f64();
+        let grad_cpu = n as f64 / (cpu_s() - c);
+        let batch: Vec<(usize, usize)> = (0..cfg.learner.batch_size)
+            .map(|t| (0, t % learner.buffer().episodes()[0].len()))
+            .collect();
+        let t = Instant::now();
+        let c = cpu_s();
+        let mut f = 0;
+        while t.elapsed().as_secs_f64() < 2.0 {
+            std::hint::black_box(learner.importance_weights(&batch));
+            f += 1;
+        }
+        println!(
+            "{kind:?}: forward-only minibatch {:.2} ms wall, {:.2} ms CPU",
+            1e3 * t.elapsed().as_secs_f64() / f as f64,
+            1e3 * (cpu_s() - c) / f as f64
+        );
         let history: Vec<f64> = learner.buffer().episodes()[0].states.clone();
         let t = Instant::now();
+        let c = cpu_s();
         let mut k = 0;
         while t.elapsed().as_secs_f64() < 2.0 {
             std::hint::black_box(learner.act_deterministic(&history));
             k += 1;
         }
         println!(
-            "{kind:?}: {grad:.0} gradient steps/s (batch {}), {:.0} actions/s",
+            "{kind:?}: {grad:.0} gradient steps/s wall, {grad_cpu:.0} CPU (batch {}); {:.0} actions/s wall, {:.0} CPU",
             cfg.learner.batch_size,
-            k as f64 / t.elapsed().as_secs_f64()
+            k as f64 / t.elapsed().as_secs_f64(),
+            k as f64 / (cpu_s() - c)
         );
     }
 }

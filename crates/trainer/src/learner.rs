@@ -507,6 +507,9 @@ impl Vracer {
         let qret = Tensor::from_slice(&qret);
 
         let (v, mean) = self.net.forward(&input);
+        // The mean is clamped to ±8.3178 as smarties stores it. Beyond the bound the clamp zeroes
+        // the mean's gradient in both directions (smarties zeroes only the outward part); the
+        // trunk still moves through the other samples, and the bound is 18σ₀ from 0.
         let mean = mean.clamp(-MAX_PRE_TANH, MAX_PRE_TANH);
         let sigma = self.net.sigma().unsqueeze(0).expand_as(&mean);
         // log densities without the common constant (it cancels in ρ and in the gradient)

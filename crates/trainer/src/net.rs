@@ -196,10 +196,11 @@ impl PolicyNet {
                 let units = self.shape.lstm_units as i64;
                 let mut h = Tensor::zeros([batch, units], (Kind::Float, tch::Device::Cpu));
                 let mut c = Tensor::zeros([batch, units], (Kind::Float, tch::Device::Cpu));
-                // Input projections for all steps at once.
-                let projected = x.linear(w_ih, Some(bias));
                 for k in 0..steps {
-                    let gates = projected.select(1, k) + h.linear::<Tensor>(w_hh, None);
+                    // Select the input first: `x` needs no gradient, so no backward scatters
+                    // into a full-window buffer for each step.
+                    let gates =
+                        x.select(1, k).linear(w_ih, Some(bias)) + h.linear::<Tensor>(w_hh, None);
                     let chunks = gates.chunk(4, 1);
                     let i = chunks[0].sigmoid();
                     let f = chunks[1].sigmoid();
@@ -219,5 +220,77 @@ impl PolicyNet {
         let v = out.select(1, 0);
         let mean = out.narrow(1, 1, self.shape.act_dim as i64);
         (v, mean)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn shape(kind: NetworkKind) -> NetShape {
+        NetShape {
+            kind,
+            obs_dim: 3,
+            act_dim: 2,
+            hidden_sizes: vec![8, 8],
+            lstm_units: 6,
+            activation: Activation::SoftSign,
+        }
+    }
+
+    fn values(t: &Tensor) -> Vec<f32> {
+        let n = t.numel();
+        let mut out = vec![0f32; n];
+        t.detach().copy_data(&mut out, n);
+        out
+    }
+
+    #[test]
+    fn masked_window_equals_the_short_window_from_a_zero_state() {
+        let net = PolicyNet::new(shape(NetworkKind::Lstm), 0.5, 1.0, 3);
+        let obs: Vec<f32> = (0..9).map(|k| (k as f32 * 0.37).sin()).collect();
+        // window of 5 steps whose first 2 are outside the episode (masked), garbage in them
+        let mut padded = vec![9.0f32; 6];
+        padded.extend_from_slice(&obs);
+        let long = NetInput::Windows(
+            Tensor::from_slice(&padded).reshape([1, 5, 3]),
+            Tensor::from_slice(&[0f32, 0.0, 1.0, 1.0, 1.0]).reshape([1, 5]),
+        );
+        let short = NetInput::Windows(
+            Tensor::from_slice(&obs).reshape([1, 3, 3]),
+            Tensor::from_slice(&[1f32, 1.0, 1.0]).reshape([1, 3]),
+        );
+        let (v1, m1) = net.forward(&long);
+        let (v2, m2) = net.forward(&short);
+        assert_eq!(values(&v1), values(&v2));
+        assert_eq!(values(&m1), values(&m2));
+    }
+
+    #[test]
+    fn output_layout_is_value_then_means_and_sigma_starts_at_the_initial_std() {
+        let net = PolicyNet::new(shape(NetworkKind::Mlp), 0.2f64.sqrt(), 0.1, 1);
+        let x = Tensor::from_slice(&[0.1f32, -0.2, 0.3, 1.0, 2.0, 3.0]).reshape([2, 3]);
+        let (v, mean) = net.forward(&NetInput::Flat(x.shallow_clone()));
+        assert_eq!(v.size(), vec![2]);
+        assert_eq!(mean.size(), vec![2, 2]);
+        // the head's row 0 is V, rows 1.. the means
+        let n = net.params().len();
+        let hidden = {
+            let h1 = x.linear(&net.params()[0], Some(&net.params()[1]));
+            let h1 = &h1 / (h1.abs() + 1.0);
+            let h2 = h1.linear(&net.params()[2], Some(&net.params()[3]));
+            &h2 / (h2.abs() + 1.0)
+        };
+        let out = hidden.linear(&net.params()[n - 3], Some(&net.params()[n - 2]));
+        assert_eq!(values(&out.select(1, 0)), values(&v));
+        assert_eq!(values(&out.narrow(1, 1, 2)), values(&mean));
+        for s in values(&net.sigma()) {
+            assert!((f64::from(s) - 0.2f64.sqrt()).abs() < 1e-6);
+        }
+        // same seed, same network
+        let again = PolicyNet::new(shape(NetworkKind::Mlp), 0.2f64.sqrt(), 0.1, 1);
+        for (a, b) in net.params().iter().zip(again.params()) {
+            assert_eq!(values(a), values(b));
+        }
     }
 }
