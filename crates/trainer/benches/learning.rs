@@ -238,8 +238,9 @@ fn throughput(cfg: TrainConfig) {
         }
     }
     println!(
-        "environment: {:.0} steps/s (straight line, vx = 0.8 bound)",
-        steps as f64 / t.elapsed().as_secs_f64()
+        "environment: {:.0} steps/s wall, {:.0} steps/s CPU (straight line, vx = 0.8 bound)",
+        steps as f64 / t.elapsed().as_secs_f64(),
+        steps as f64 / (cpu_s() - c)
     );
     for kind in [NetworkKind::Mlp, NetworkKind::Lstm] {
         let mut learner_cfg = cfg.learner.clone();
