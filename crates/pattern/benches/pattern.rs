@@ -7,7 +7,8 @@ use pattern::metrics::{MetricOptions, evaluate};
 use pattern::{Normalisation, Polyline, target_from_file_bytes};
 use std::hint::black_box;
 
-fn curves() -> (Polyline, Polyline) {
+/// Two 2000-sample curves: a decaying wave and a shifted, wobbly copy.
+pub fn curves() -> (Polyline, Polyline) {
     let n = 2000;
     let t: Vec<[f64; 2]> = (0..n)
         .map(|k| {
@@ -58,6 +59,20 @@ fn bench(c: &mut Criterion) {
     let opts = MetricOptions::default();
     c.bench_function("metrics_all_2000x2000", |b| {
         b.iter(|| evaluate(black_box(&t), black_box(&p), &opts).unwrap())
+    });
+    c.bench_function("point_at_m_1000_queries_on_2000_points", |b| {
+        let l = t.length_m();
+        b.iter(|| {
+            let mut acc = 0.0;
+            for k in 0..1000 {
+                acc += black_box(&t).point_at_m(l * k as f64 / 1000.0)[1];
+            }
+            acc
+        })
+    });
+    c.bench_function("deviation_integral_one_control_step", |b| {
+        // one 0.01 s step at ~2 cm/s: 0.2 mm of arc length
+        b.iter(|| pattern::metrics::deviation_integral(black_box(&t), black_box(&p), 0.04, 0.0402))
     });
     let svg = big_svg();
     // default normalisation: join, translate, drop repeats (no resampling: the joined

@@ -7,8 +7,8 @@
 //! to its turtle types).
 
 use crate::{PatternError, Polyline};
+use rstar::RTree;
 use rstar::primitives::GeomWithData;
-use rstar::{PointDistance, RTree};
 
 /// One stroke: a run of points drawn without lifting, and whether it is a closed loop (a closed
 /// loop may be entered at any vertex).
@@ -42,7 +42,9 @@ impl Default for JoinOptions {
 }
 
 fn dist(a: [f64; 2], b: [f64; 2]) -> f64 {
-    (b[0] - a[0]).hypot(b[1] - a[1])
+    // not hypot: libm's is several times slower, and metre-scale values cannot overflow
+    let (dx, dy) = (b[0] - a[0], b[1] - a[1]);
+    (dx * dx + dy * dy).sqrt()
 }
 
 fn first(s: &[[f64; 2]]) -> [f64; 2] {
@@ -106,35 +108,29 @@ fn end_entries(strokes: &[Stroke], k: usize) -> [Entry; 2] {
 /// queries go through an R-tree, so this is O(k log k) in the number of strokes.
 fn merge_touching(strokes: Vec<Stroke>, tol: f64) -> Vec<Stroke> {
     let (mut out, open): (Vec<Stroke>, Vec<Stroke>) = strokes.into_iter().partition(|s| s.closed);
-    let mut tree: RTree<Entry> = RTree::bulk_load(
+    let tree: RTree<Entry> = RTree::bulk_load(
         (0..open.len())
             .flat_map(|k| end_entries(&open, k))
             .collect(),
     );
-    let ends: Vec<[Entry; 2]> = (0..open.len()).map(|k| end_entries(&open, k)).collect();
     let mut open: Vec<Option<Stroke>> = open.into_iter().map(Some).collect();
     let tol2 = tol * tol;
     for i in 0..open.len() {
         let Some(s) = open[i].take() else { continue };
-        for e in &ends[i] {
-            tree.remove(e);
-        }
         let mut chain = s.points_m;
-        // grow at the tail, then at the head
+        // grow at the tail, then at the head; taken strokes are skipped (only ends within
+        // `tol` are visited, so the skipped ones stay few)
         for at_tail in [true, false] {
             loop {
                 let here = if at_tail { last(&chain) } else { first(&chain) };
-                let Some(hit) = tree.nearest_neighbor(here).cloned() else {
+                let Some(&(j, which)) = tree
+                    .locate_within_distance(here, tol2)
+                    .map(|e| &e.data)
+                    .find(|(j, _)| open[*j].is_some())
+                else {
                     break;
                 };
-                if hit.distance_2(&here) > tol2 {
-                    break;
-                }
-                let (j, which) = hit.data;
-                for e in &ends[j] {
-                    tree.remove(e);
-                }
-                let mut other = open[j].take().expect("indexed strokes are unused").points_m;
+                let mut other = open[j].take().expect("found unused").points_m;
                 // at the tail we need `other` to start at `here`; at the head, to end there
                 if (at_tail && which == END) || (!at_tail && which == START) {
                     other.reverse();
@@ -156,14 +152,18 @@ fn merge_touching(strokes: Vec<Stroke>, tol: f64) -> Vec<Stroke> {
     out
 }
 
-/// At most this many entry vertices per closed loop (evenly spread) go into the index.
-const LOOP_ENTRIES: usize = 16;
+/// Entry vertices per closed loop (evenly spread) put into the index: many for a few loops,
+/// few for thousands (each costs an R-tree removal; a 1 MB drawing of 10 000 loops joins in
+/// half the time with 4 than with 16).
+fn loop_entries(loops: usize) -> usize {
+    if loops <= 1000 { 32 } else { 4 }
+}
 
-fn entries_of(strokes: &[Stroke], k: usize) -> Vec<Entry> {
+fn entries_of(strokes: &[Stroke], k: usize, per_loop: usize) -> Vec<Entry> {
     let s = &strokes[k];
     if s.closed {
         let ring = s.points_m.len() - 1;
-        let step = ring.div_ceil(LOOP_ENTRIES).max(1);
+        let step = ring.div_ceil(per_loop).max(1);
         (0..ring)
             .step_by(step)
             .map(|v| Entry::new(s.points_m[v], (k, v as u32)))
@@ -183,9 +183,15 @@ fn order_nearest_neighbour(pool: Vec<Stroke>) -> Vec<Stroke> {
             (pa[0], pa[1]).partial_cmp(&(pb[0], pb[1])).expect("finite")
         })
         .expect("non-empty");
-    let mut tree: RTree<Entry> =
-        RTree::bulk_load((0..pool.len()).flat_map(|k| entries_of(&pool, k)).collect());
-    let own: Vec<Vec<Entry>> = (0..pool.len()).map(|k| entries_of(&pool, k)).collect();
+    let per_loop = loop_entries(pool.iter().filter(|s| s.closed).count());
+    let mut tree: RTree<Entry> = RTree::bulk_load(
+        (0..pool.len())
+            .flat_map(|k| entries_of(&pool, k, per_loop))
+            .collect(),
+    );
+    let own: Vec<Vec<Entry>> = (0..pool.len())
+        .map(|k| entries_of(&pool, k, per_loop))
+        .collect();
     let mut taken: Vec<Option<Stroke>> = pool.into_iter().map(Some).collect();
     let mut out = Vec::with_capacity(taken.len());
     let mut next = (start, START);

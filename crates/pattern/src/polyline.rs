@@ -41,7 +41,9 @@ impl TryFrom<RawPolyline> for Polyline {
 }
 
 fn dist(a: [f64; 2], b: [f64; 2]) -> f64 {
-    (b[0] - a[0]).hypot(b[1] - a[1])
+    // not hypot: libm's is several times slower, and metre-scale values cannot overflow
+    let (dx, dy) = (b[0] - a[0], b[1] - a[1]);
+    (dx * dx + dy * dy).sqrt()
 }
 
 fn lerp(a: [f64; 2], b: [f64; 2], t: f64) -> [f64; 2] {

@@ -6,7 +6,7 @@
 //! | `line` | straight line along +x | `length_m` 0.08 |
 //! | `sine` | the paper's decaying wave y = A·exp(−x/L)·sin(2πx/λ), 0 ≤ x ≤ length | `length_m` 0.08, `amplitude_m` 0.01, `wavelength_m` 0.02, `decay_length_m` 0.04 |
 //! | `cursive` | a word in Hershey Script Simplex, joined into one stroke | `text` "Cambridge", `width_m` 0.10 |
-//! | `peano` | Peano curve of order n on a square | `order` 2 (1..=5), `size_m` 0.05 |
+//! | `peano` | Peano curve of order n through the 3ⁿ × 3ⁿ cell centres of a square (so it spans size·(1 − 3⁻ⁿ)) | `order` 2 (1..=5), `size_m` 0.05 |
 //! | `spiral` | Archimedean spiral from the inner to the outer radius | `turns` 3, `inner_radius_m` 0.005, `outer_radius_m` 0.03 |
 //! | `zigzag` | triangle wave along +x | `length_m` 0.08, `amplitude_m` 0.01, `period_m` 0.02 |
 //! | `circle` | one full circle, counter-clockwise, from angle −90° | `radius_m` 0.02 |

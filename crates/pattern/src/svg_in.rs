@@ -87,10 +87,30 @@ pub fn svg_strokes(data: &[u8], limits: &SvgLimits) -> Result<SvgStrokes, Patter
 
     let mut paths: Vec<kurbo::BezPath> = Vec::new();
     collect_paths(tree.root(), &mut paths);
-    let bbox = paths
-        .iter()
-        .map(kurbo::Shape::bounding_box)
-        .reduce(|a, b| a.union(b));
+    // Control-point bounds: they contain the curve, cost one pass, and only set the scale of
+    // the flattening tolerance.
+    let mut bbox: Option<kurbo::Rect> = None;
+    let mut grow = |p: kurbo::Point| {
+        let r = kurbo::Rect::from_points(p, p);
+        bbox = Some(bbox.map_or(r, |b| b.union(r)));
+    };
+    for bp in &paths {
+        for el in bp.elements() {
+            match *el {
+                kurbo::PathEl::MoveTo(p) | kurbo::PathEl::LineTo(p) => grow(p),
+                kurbo::PathEl::QuadTo(a, b) => {
+                    grow(a);
+                    grow(b);
+                }
+                kurbo::PathEl::CurveTo(a, b, c) => {
+                    grow(a);
+                    grow(b);
+                    grow(c);
+                }
+                kurbo::PathEl::ClosePath => {}
+            }
+        }
+    }
     let Some(bbox) = bbox else {
         return Err(PatternError::NothingDrawable(
             "no visible path or shape in the SVG".into(),

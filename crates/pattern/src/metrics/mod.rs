@@ -117,18 +117,20 @@ pub fn deviation_integral(target: &Polyline, printed: &Polyline, s0_m: f64, s1_m
     acc
 }
 
-/// Discrete Fréchet distance between the vertex sequences (O(n·m) time, O(m) memory).
+/// Discrete Fréchet distance between the vertex sequences (O(n·m) time, O(m) memory). The
+/// recursion runs on squared distances (max/min commute with the square root).
 pub fn discrete_frechet(a: &[[f64; 2]], b: &[[f64; 2]]) -> f64 {
     if a.is_empty() || b.is_empty() {
         return 0.0;
     }
-    let d = |p: [f64; 2], q: [f64; 2]| (p[0] - q[0]).hypot(p[1] - q[1]);
+    let d2 =
+        |p: [f64; 2], q: [f64; 2]| (p[0] - q[0]) * (p[0] - q[0]) + (p[1] - q[1]) * (p[1] - q[1]);
     let m = b.len();
     let mut prev = vec![0.0_f64; m];
     let mut cur = vec![0.0_f64; m];
     for (i, &p) in a.iter().enumerate() {
         for j in 0..m {
-            let dij = d(p, b[j]);
+            let dij = d2(p, b[j]);
             cur[j] = if i == 0 && j == 0 {
                 dij
             } else if i == 0 {
@@ -141,10 +143,10 @@ pub fn discrete_frechet(a: &[[f64; 2]], b: &[[f64; 2]]) -> f64 {
         }
         std::mem::swap(&mut prev, &mut cur);
     }
-    prev[m - 1]
+    prev[m - 1].sqrt()
 }
 
-fn point_segment_distance(p: [f64; 2], a: [f64; 2], b: [f64; 2]) -> f64 {
+fn point_segment_distance2(p: [f64; 2], a: [f64; 2], b: [f64; 2]) -> f64 {
     let ab = [b[0] - a[0], b[1] - a[1]];
     let ap = [p[0] - a[0], p[1] - a[1]];
     let l2 = ab[0] * ab[0] + ab[1] * ab[1];
@@ -153,17 +155,19 @@ fn point_segment_distance(p: [f64; 2], a: [f64; 2], b: [f64; 2]) -> f64 {
     } else {
         0.0
     };
-    (ap[0] - t * ab[0]).hypot(ap[1] - t * ab[1])
+    let (dx, dy) = (ap[0] - t * ab[0], ap[1] - t * ab[1]);
+    dx * dx + dy * dy
 }
 
 fn directed_hausdorff(from: &[[f64; 2]], to: &[[f64; 2]]) -> f64 {
     from.iter()
         .map(|&p| {
             to.windows(2)
-                .map(|w| point_segment_distance(p, w[0], w[1]))
+                .map(|w| point_segment_distance2(p, w[0], w[1]))
                 .fold(f64::INFINITY, f64::min)
         })
         .fold(0.0, f64::max)
+        .sqrt()
 }
 
 /// Hausdorff distance between two polylines: the larger of the two directed distances from
