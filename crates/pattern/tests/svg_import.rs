@@ -161,3 +161,27 @@ fn billion_laughs_entities_do_not_hang() {
     // Either refused or accepted-with-nothing; the point is that it returns.
     assert!(load(svg).is_err());
 }
+
+mod fuzz {
+    use pattern::{Normalisation, curve_from_file_bytes, target_from_file_bytes};
+    use proptest::prelude::*;
+
+    proptest! {
+        #![proptest_config(ProptestConfig { cases: 200, ..ProptestConfig::default() })]
+
+        /// Arbitrary bytes under every file name give a result or a typed error, never a panic.
+        #[test]
+        fn arbitrary_input_never_panics(bytes in proptest::collection::vec(any::<u8>(), 0..400), kind in 0usize..4) {
+            let name = ["a.svg", "a.csv", "a.json", "a.bin"][kind];
+            let _ = target_from_file_bytes(&bytes, name, &Normalisation::default());
+            let _ = curve_from_file_bytes(&bytes, name);
+        }
+
+        /// Mangled but plausible SVG path data never panics either.
+        #[test]
+        fn mangled_path_data_never_panics(d in "[MLCQASZmlcqasz0-9 .,eE+-]{0,120}") {
+            let svg = format!(r#"<svg xmlns="http://www.w3.org/2000/svg" width="50mm" height="50mm"><path d="{d}" stroke="black"/></svg>"#);
+            let _ = target_from_file_bytes(svg.as_bytes(), "p.svg", &Normalisation::default());
+        }
+    }
+}
