@@ -387,3 +387,48 @@ fn refusals_name_the_problem() {
         serde_json::from_str(r#"{"flavour": "klipper", "dispense": {"mode": "none"}}"#).unwrap();
     assert_eq!(profile.flavour, Flavour::Klipper);
 }
+
+#[test]
+fn a_pause_dispenses_in_place_and_e_totals_the_flow() {
+    // still for 0.5 s in the middle: E-only moves (strict-parseable) carry the flow
+    let traj: Vec<TrajectorySample> = (0..=300)
+        .map(|k| {
+            let t = k as f64 * 0.01;
+            let moving = if t < 1.0 {
+                t
+            } else if t < 1.5 {
+                1.0
+            } else {
+                t - 0.5
+            };
+            TrajectorySample {
+                t_s: t,
+                x_m: 0.01 * moving,
+                y_m: 0.0,
+                z_m: 0.05,
+                phi_rad: 0.0,
+                theta_rad: 0.0,
+            }
+        })
+        .collect();
+    let profile = MachineProfile::default();
+    let src = write_gcode(&traj, &profile, &meta()).unwrap();
+    let r = replay(&src);
+    let Dispense::EAxis {
+        plunger_diameter_m: Some(d),
+    } = profile.dispense
+    else {
+        unreachable!()
+    };
+    let e_rate = meta().flow_rate_m3_s * 1e9 / (std::f64::consts::PI * (d * 1e3 / 2.0).powi(2));
+    let e_total: f64 = r.moves.iter().map(|m| m.e).sum();
+    let expected = e_rate * (3.0 + profile.dwell_after_on_s);
+    assert!(
+        (e_total - expected).abs() < 1e-3 * expected,
+        "E {e_total} vs {expected}"
+    );
+    assert!(
+        src.lines().any(|l| l.starts_with("G1 E")),
+        "the pause is written as E-only moves"
+    );
+}
