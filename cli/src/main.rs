@@ -68,3 +68,20 @@ fn init_logging() {
         .with_writer(std::io::stderr)
         .try_init();
 }
+
+#[cfg(test)]
+mod tests {
+    use std::path::Path;
+
+    #[test]
+    fn server_and_workers_open_the_same_database() {
+        let dir = Path::new("/some/data-dir");
+        assert_eq!(worker::run::db_path(dir), server::db_path(dir));
+    }
+
+    #[test]
+    fn the_command_line_is_well_formed() {
+        use clap::CommandFactory;
+        super::Cli::command().debug_assert();
+    }
+}

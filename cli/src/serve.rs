@@ -41,6 +41,7 @@ pub struct ServeArgs {
 
 /// Runs `ropetrick serve`.
 pub fn run(args: ServeArgs) -> Result<()> {
+    args.tuning.validate()?;
     std::fs::create_dir_all(&args.data_dir)
         .with_context(|| format!("creating the data directory {}", args.data_dir.display()))?;
     let exe = std::env::current_exe().context("finding the ropetrick executable")?;
@@ -61,7 +62,10 @@ async fn serve(args: ServeArgs, exe: PathBuf) -> Result<()> {
         let _ = on_signal.send(true);
     });
 
-    let config = server::ServerConfig::new(args.bind, args.data_dir.clone());
+    let mut config = server::ServerConfig::new(args.bind, args.data_dir.clone());
+    // The server recovers expired leases too: with the workers' lease and backoff.
+    config.queue.lease_s = args.tuning.lease_s as f64;
+    config.queue.backoff_base_s = args.tuning.retry_backoff_s;
     let mut server_stop = stop_rx.clone();
     let server = tokio::spawn(server::serve(config, async move {
         let _ = server_stop.wait_for(|stop| *stop).await;

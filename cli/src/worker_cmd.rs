@@ -32,6 +32,23 @@ pub struct WorkerTuning {
 }
 
 impl WorkerTuning {
+    /// Refuses settings no worker can run with, naming the flag.
+    pub fn validate(&self) -> Result<()> {
+        if !(0.0..=86_400.0).contains(&self.retry_backoff_s) {
+            bail!(
+                "--retry-backoff-s must be between 0 and 86400 seconds, got {}",
+                self.retry_backoff_s
+            );
+        }
+        if self.lease_s == 0 {
+            bail!("--lease-s must be at least 1 second");
+        }
+        if self.torch_threads == Some(0) {
+            bail!("--torch-threads must be at least 1");
+        }
+        Ok(())
+    }
+
     /// The same settings as command-line arguments, for a child `ropetrick worker`.
     pub fn to_args(&self) -> Vec<String> {
         let mut args = vec![
@@ -65,17 +82,14 @@ pub struct WorkerArgs {
 
 /// Runs `ropetrick worker`.
 pub fn run(args: WorkerArgs) -> Result<()> {
+    args.tuning.validate()?;
     let mut config = WorkerConfig::new(args.data_dir);
     if let Some(id) = args.worker_id {
         config.worker_id = id;
     }
-    config.lease = Duration::from_secs(args.tuning.lease_s.max(1));
+    config.lease = Duration::from_secs(args.tuning.lease_s);
     config.checkpoint_every = Duration::from_secs(args.tuning.checkpoint_every_s);
-    let backoff_s = args.tuning.retry_backoff_s;
-    if !(0.0..=86_400.0).contains(&backoff_s) {
-        bail!("--retry-backoff-s must be between 0 and 86400 seconds, got {backoff_s}");
-    }
-    config.retry_backoff = Duration::from_secs_f64(backoff_s);
+    config.retry_backoff = Duration::from_secs_f64(args.tuning.retry_backoff_s);
     config.poll_interval = Duration::from_millis(args.tuning.poll_ms.max(10));
     config.torch_threads = args.tuning.torch_threads;
     let parent_pid = args.parent_pid;
