@@ -191,6 +191,11 @@ impl Trainer {
         self.episodes_done
     }
 
+    /// Whether `episodes` episodes have been trained (`run_episode` itself never refuses more).
+    pub fn is_done(&self) -> bool {
+        self.episodes_done >= self.cfg.episodes
+    }
+
     /// The environment.
     pub fn env(&self) -> &PrintingEnv {
         &self.env
