@@ -833,6 +833,41 @@ mod tests {
     }
 
     #[test]
+    fn far_policy_samples_are_masked_out_of_the_loss() {
+        let values =
+            |l: &Vracer| -> Vec<Vec<f64>> { l.net.params().iter().map(tensor_to_vec).collect() };
+        // β = 1: only the (masked) policy and value terms act, the KL term has weight 0.
+        let mut far = collect_without_learning(NetworkKind::Mlp);
+        far.beta = 1.0;
+        for i in 0..3 {
+            // shift every behaviour mean by 5σ-ish: log ρ clamps at +7, ρ = e⁷ > c_max = 5
+            for m in far.buffer.episode_mut(i).mu_mean.iter_mut() {
+                *m += 5.0;
+            }
+        }
+        let before = values(&far);
+        far.train_step().unwrap();
+        assert_eq!(
+            values(&far),
+            before,
+            "an all-far minibatch with β = 1 must not move the network"
+        );
+        assert_eq!(
+            far.buffer.far_steps(),
+            8,
+            "the 8 sampled steps are flagged far"
+        );
+        assert_eq!(far.last_stats().batch_far_fraction, 1.0);
+
+        let mut near = collect_without_learning(NetworkKind::Mlp);
+        near.beta = 1.0;
+        let before = values(&near);
+        near.train_step().unwrap();
+        assert_ne!(values(&near), before, "near-policy samples do move it");
+        assert_eq!(near.buffer.far_steps(), 0);
+    }
+
+    #[test]
     fn gradient_steps_move_the_policy_and_count_far_samples() {
         let cfg = VracerConfig {
             batch_size: 32,
