@@ -20,7 +20,10 @@ fn read_json(path: &Path) -> Value {
 /// Asserts a failed run: non-zero exit, no panic, stderr mentions every `needle`.
 fn assert_refused(output: &std::process::Output, needles: &[&str]) {
     let stderr = String::from_utf8_lossy(&output.stderr);
-    assert!(!output.status.success(), "expected failure, stderr: {stderr}");
+    assert!(
+        !output.status.success(),
+        "expected failure, stderr: {stderr}"
+    );
     assert!(!stderr.contains("panicked"), "panicked: {stderr}");
     for needle in needles {
         assert!(stderr.contains(needle), "stderr lacks {needle:?}: {stderr}");
@@ -59,10 +62,19 @@ fn simulate_writes_the_result_contract_and_svg() {
     let result = read_json(&out);
     let deposited = result["deposited"].as_array().expect("deposited");
     assert!(!deposited.is_empty(), "a 1 s run from 2 cm lays thread");
-    let times: Vec<f64> = deposited.iter().map(|p| p["t_s"].as_f64().unwrap()).collect();
+    let times: Vec<f64> = deposited
+        .iter()
+        .map(|p| p["t_s"].as_f64().unwrap())
+        .collect();
+    // Points come in order along the thread; a vertex's touch-down time is interpolated
+    // within a step, so neighbours may swap by up to one 0.01 s sample, never more.
     assert!(
-        times.windows(2).all(|w| w[0] <= w[1]),
-        "deposition order"
+        times.iter().all(|t| (0.0..=1.0 + 1e-9).contains(t)),
+        "{times:?}"
+    );
+    assert!(
+        times.windows(2).all(|w| w[1] >= w[0] - 0.01 - 1e-9),
+        "deposition order: {times:?}"
     );
     for key in ["x_m", "y_m", "t_s", "radius_m"] {
         assert!(deposited[0][key].is_number(), "deposited[0].{key}");
@@ -112,7 +124,10 @@ fn simulate_refuses_unknown_and_out_of_range_fields_by_name() {
         let path = write(dir.path(), &format!("bad{index}.json"), &config.to_string());
         let output = ropetrick(&["simulate", "--config", &path, "--out", out]);
         assert_refused(&output, &[field]);
-        assert!(!Path::new(out).exists(), "nothing written for a refused config");
+        assert!(
+            !Path::new(out).exists(),
+            "nothing written for a refused config"
+        );
     }
     let missing = ropetrick(&["simulate", "--config", "/nonexistent/c.json", "--out", out]);
     assert_refused(&missing, &["/nonexistent/c.json"]);
@@ -141,7 +156,9 @@ fn target_normalises_a_preset_and_an_svg() {
             String::from_utf8_lossy(&output.stderr)
         );
         let target = read_json(&out);
-        let points = target["curve"]["points_m"].as_array().expect("curve.points_m");
+        let points = target["curve"]["points_m"]
+            .as_array()
+            .expect("curve.points_m");
         assert!(points.len() >= 2);
         for key in ["width_m", "height_m", "length_m"] {
             assert!(target[key].as_f64().unwrap() > 0.0, "{input}: {key}");
@@ -170,7 +187,11 @@ fn target_refuses_bad_files_naming_them() {
         &ropetrick(&["target", "--in", &one_point, "--out", out]),
         &["one.json"],
     );
-    let unknown = write(dir.path(), "unknown.json", r#"{"preset": "no-such-preset"}"#);
+    let unknown = write(
+        dir.path(),
+        "unknown.json",
+        r#"{"preset": "no-such-preset"}"#,
+    );
     assert_refused(
         &ropetrick(&["target", "--in", &unknown, "--out", out]),
         &["no-such-preset"],
@@ -184,8 +205,16 @@ fn metrics_measure_a_known_offset() {
     // A 2 cm line and the same line 1 mm higher: every deviation is exactly 1 mm.
     let line: Vec<[f64; 2]> = (0..=200).map(|i| [i as f64 * 1e-4, 0.0]).collect();
     let shifted: Vec<[f64; 2]> = line.iter().map(|p| [p[0], p[1] + 1e-3]).collect();
-    let target = write(dir.path(), "t.json", &json!({ "points_m": line }).to_string());
-    let printed_json = write(dir.path(), "p.json", &json!({ "points_m": shifted }).to_string());
+    let target = write(
+        dir.path(),
+        "t.json",
+        &json!({ "points_m": line }).to_string(),
+    );
+    let printed_json = write(
+        dir.path(),
+        "p.json",
+        &json!({ "points_m": shifted }).to_string(),
+    );
     let mut csv = String::from("x_m,y_m\n");
     for p in &shifted {
         csv.push_str(&format!("{},{}\n", p[0], p[1]));
@@ -209,9 +238,15 @@ fn metrics_measure_a_known_offset() {
         );
         let metrics = read_json(&out);
         let mean = metrics["mean_deviation_m"].as_f64().unwrap();
-        assert!((mean - 1e-3).abs() < 1e-6, "{printed}: mean deviation {mean}");
+        assert!(
+            (mean - 1e-3).abs() < 1e-6,
+            "{printed}: mean deviation {mean}"
+        );
         let hausdorff = metrics["hausdorff_m"].as_f64().unwrap();
-        assert!((hausdorff - 1e-3).abs() < 1e-6, "{printed}: hausdorff {hausdorff}");
+        assert!(
+            (hausdorff - 1e-3).abs() < 1e-6,
+            "{printed}: hausdorff {hausdorff}"
+        );
     }
     // A curve against itself: zero deviation.
     let out = dir.path().join("self.json");
@@ -236,12 +271,28 @@ fn metrics_refuse_bad_input_naming_the_problem() {
     let target = write(dir.path(), "t.json", r#"{"points_m": [[0, 0], [0.01, 0]]}"#);
     let no_points = write(dir.path(), "p.json", r#"{"something": 1}"#);
     assert_refused(
-        &ropetrick(&["metrics", "--target", &target, "--printed", &no_points, "--out", out]),
+        &ropetrick(&[
+            "metrics",
+            "--target",
+            &target,
+            "--printed",
+            &no_points,
+            "--out",
+            out,
+        ]),
         &["p.json", "points_m"],
     );
     let not_json = write(dir.path(), "q.json", "[[0, 0], [0.01");
     assert_refused(
-        &ropetrick(&["metrics", "--target", &target, "--printed", &not_json, "--out", out]),
+        &ropetrick(&[
+            "metrics",
+            "--target",
+            &target,
+            "--printed",
+            &not_json,
+            "--out",
+            out,
+        ]),
         &["q.json", "JSON"],
     );
     assert!(!Path::new(out).exists());

@@ -30,10 +30,18 @@ fn the_readme_curl_session_runs() {
         .filter_map(|e| e.ok())
         .filter(|e| e.path().extension().is_some_and(|x| x == "gcode"))
         .collect();
-    assert_eq!(gcode_files.len(), 2, "two G-code downloads; stdout:\n{stdout}");
+    assert_eq!(
+        gcode_files.len(),
+        2,
+        "two G-code downloads; stdout:\n{stdout}"
+    );
     for file in gcode_files {
         let text = std::fs::read_to_string(file.path()).unwrap();
         let moves = ropetrick_e2e::gcode_moves(&text).expect("the G-code parses");
-        assert!(moves.iter().any(|m| m.g == 1), "G1 moves in {}", file.path().display());
+        assert!(
+            moves.iter().any(|m| m.g == 1),
+            "G1 moves in {}",
+            file.path().display()
+        );
     }
 }

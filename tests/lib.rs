@@ -225,7 +225,10 @@ impl Service {
             }
             std::thread::sleep(Duration::from_millis(100));
         }
-        bail!("the server was not ready in {timeout:?}:\n{}", self.log_tail())
+        bail!(
+            "the server was not ready in {timeout:?}:\n{}",
+            self.log_tail()
+        )
     }
 
     /// `http://ADDR{path}`.
@@ -536,12 +539,15 @@ pub fn gcode_moves(text: &str) -> Result<Vec<GcodeMove>> {
                 continue;
             }
             let value = |letter: char| {
-                general.args.iter().find_map(|a| match (&a.value, a.letter) {
-                    (gcode::Value::Literal(v), l) if l.eq_ignore_ascii_case(&letter) => {
-                        Some(*v as f64)
-                    }
-                    _ => None,
-                })
+                general
+                    .args
+                    .iter()
+                    .find_map(|a| match (&a.value, a.letter) {
+                        (gcode::Value::Literal(v), l) if l.eq_ignore_ascii_case(&letter) => {
+                            Some(*v as f64)
+                        }
+                        _ => None,
+                    })
             };
             moves.push(GcodeMove {
                 g,

@@ -51,7 +51,11 @@ fn four_workers_run_200_jobs_each_exactly_once() {
             job.id,
             job.error
         );
-        assert_eq!(job.attempts, 1, "job {} claimed {} times", job.id, job.attempts);
+        assert_eq!(
+            job.attempts, 1,
+            "job {} claimed {} times",
+            job.id, job.attempts
+        );
         let events = stored_events(service.data_dir(), job.id).unwrap();
         let states = state_changes(&events);
         let claims = states.iter().filter(|s| *s == "running").count();

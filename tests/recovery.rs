@@ -41,7 +41,11 @@ fn a_killed_worker_s_job_resumes_from_its_checkpoint_elsewhere() {
         .unwrap();
     let deadline = Instant::now() + Duration::from_secs(60);
     while !has_checkpoint(&service, &id, 1) {
-        assert!(Instant::now() < deadline, "no checkpoint written\n{}", service.log_tail());
+        assert!(
+            Instant::now() < deadline,
+            "no checkpoint written\n{}",
+            service.log_tail()
+        );
         std::thread::sleep(Duration::from_millis(100));
     }
     first.kill9();
@@ -58,7 +62,10 @@ fn a_killed_worker_s_job_resumes_from_its_checkpoint_elsewhere() {
     let progress = progress_episodes(&events);
     let first_attempt: Vec<u64> = progress.iter().filter(|p| p.0 == 1).map(|p| p.1).collect();
     let second_attempt: Vec<u64> = progress.iter().filter(|p| p.0 == 2).map(|p| p.1).collect();
-    assert!(!first_attempt.is_empty() && !second_attempt.is_empty(), "{progress:?}");
+    assert!(
+        !first_attempt.is_empty() && !second_attempt.is_empty(),
+        "{progress:?}"
+    );
     let resumed_at = second_attempt[0];
     // Resumed from a checkpoint (not from episode 1), and no later than where the first stopped.
     assert!(
@@ -87,9 +94,12 @@ fn a_server_restart_mid_job_loses_nothing() {
         .map(|i| service.create_job(&short_spec(episodes, 20 + i)).unwrap())
         .collect();
     service
-        .wait_for(&ids[0], Duration::from_secs(180), "a few episodes in", |job| {
-            episode(job) >= 3
-        })
+        .wait_for(
+            &ids[0],
+            Duration::from_secs(180),
+            "a few episodes in",
+            |job| episode(job) >= 3,
+        )
         .unwrap();
 
     // SIGTERM: the server shuts down gracefully, the worker checkpoints and gives the job back.
@@ -102,14 +112,17 @@ fn a_server_restart_mid_job_loses_nothing() {
     let stopped = stored_jobs(service.data_dir()).unwrap();
     assert_eq!(stopped.len(), 3);
     for job in &stopped {
-        assert_eq!(job.state.as_str(), "queued", "job {} after shutdown", job.id);
+        assert_eq!(
+            job.state.as_str(),
+            "queued",
+            "job {} after shutdown",
+            job.id
+        );
     }
 
     service.start_server(1).unwrap();
     for id in &ids {
-        let job = service
-            .wait_terminal(id, Duration::from_secs(300))
-            .unwrap();
+        let job = service.wait_terminal(id, Duration::from_secs(300)).unwrap();
         assert_eq!(state(&job), "succeeded", "{job}\n{}", service.log_tail());
     }
     // The interrupted job went on from the checkpoint taken at shutdown: every episode ran
@@ -132,16 +145,18 @@ fn cancelling_a_running_job_takes_seconds() {
         .unwrap();
     let asked = Instant::now();
     service.cancel(&id).unwrap();
-    let job = service
-        .wait_terminal(&id, Duration::from_secs(30))
-        .unwrap();
+    let job = service.wait_terminal(&id, Duration::from_secs(30)).unwrap();
     let took = asked.elapsed();
     assert_eq!(state(&job), "cancelled", "{job}");
     assert!(took < Duration::from_secs(10), "cancel took {took:?}");
 
     let events = stored_events(service.data_dir(), id.parse().unwrap()).unwrap();
     let states = state_changes(&events);
-    assert_eq!(states.last().map(String::as_str), Some("cancelled"), "{states:?}");
+    assert_eq!(
+        states.last().map(String::as_str),
+        Some("cancelled"),
+        "{states:?}"
+    );
 
     // The worker is free again: the next job runs.
     let next = service.create_job(&short_spec(1, 4)).unwrap();

@@ -23,10 +23,7 @@ fn json_and_multipart_jobs_train_to_succeeded_with_results_and_gcode() {
         .create_job(&short_spec(EPISODES, 1))
         .expect("JSON job created");
     let mut multipart_spec = short_spec(EPISODES, 2);
-    multipart_spec
-        .as_object_mut()
-        .unwrap()
-        .remove("target");
+    multipart_spec.as_object_mut().unwrap().remove("target");
     multipart_spec["fit"] = serde_json::json!({"width_m": 0.01});
     let svg_job = service
         .create_job_multipart(SMALL_SVG, &multipart_spec)
@@ -36,11 +33,20 @@ fn json_and_multipart_jobs_train_to_succeeded_with_results_and_gcode() {
         let job = service
             .wait_terminal(id, Duration::from_secs(300))
             .expect("job finishes");
-        assert_eq!(state(&job), "succeeded", "job {id}: {job}\n{}", service.log_tail());
+        assert_eq!(
+            state(&job),
+            "succeeded",
+            "job {id}: {job}\n{}",
+            service.log_tail()
+        );
         assert_eq!(job_id(&job).as_deref(), Some(id.as_str()));
         let progress = &job["progress"];
         assert_eq!(progress["episode"].as_u64(), Some(EPISODES as u64), "{job}");
-        assert_eq!(progress["episodes"].as_u64(), Some(EPISODES as u64), "{job}");
+        assert_eq!(
+            progress["episodes"].as_u64(),
+            Some(EPISODES as u64),
+            "{job}"
+        );
 
         let result = service
             .get_json(&format!("/api/jobs/{id}/result"))
@@ -72,7 +78,10 @@ fn json_and_multipart_jobs_train_to_succeeded_with_results_and_gcode() {
 
         // The same events reach a browser through SSE.
         let streamed = service.events(id).unwrap();
-        let streamed_progress = streamed.iter().filter(|(name, _)| name == "progress").count();
+        let streamed_progress = streamed
+            .iter()
+            .filter(|(name, _)| name == "progress")
+            .count();
         assert_eq!(streamed_progress, EPISODES as usize, "SSE: {streamed:?}");
     }
 }
@@ -93,7 +102,13 @@ fn check_result(result: &Value) {
     let rollouts = std::iter::once(policy).chain(result["baselines"].as_array().unwrap());
     for rollout in rollouts {
         let metrics = &rollout["metrics"];
-        for key in ["mean_deviation_m", "frechet_m", "hausdorff_m", "rms_deviation_m", "reward"] {
+        for key in [
+            "mean_deviation_m",
+            "frechet_m",
+            "hausdorff_m",
+            "rms_deviation_m",
+            "reward",
+        ] {
             let value = metrics[key].as_f64();
             assert!(
                 value.is_some_and(f64::is_finite),
@@ -106,22 +121,32 @@ fn check_result(result: &Value) {
         assert!(!rollout["nozzle"].as_array().unwrap().is_empty());
     }
     assert!(result["target"]["points_m"].as_array().unwrap().len() >= 2);
-    assert_eq!(result["reward_curve"].as_array().unwrap().len(), EPISODES as usize);
+    assert_eq!(
+        result["reward_curve"].as_array().unwrap().len(),
+        EPISODES as usize
+    );
 }
 
-/// The G-code parses (gcode 0.7, strictly) and its G1 moves follow the policy's nozzle path:
-/// the X and Y extents of the printing moves match the path's within the default profile's
+/// The G-code parses (gcode 0.7, strictly) and its moves follow the policy's nozzle path:
+/// the X and Y extents of the moves match the path's within the default profile's
 /// merge tolerance of 0.01 mm plus the 1e-4 mm of the written decimals (the profile places the
 /// print on the bed, so extents, not absolute positions).
 fn check_gcode(text: &str, result: &Value) {
     let moves = gcode_moves(text).expect("the G-code parses");
     let printing: Vec<_> = moves.iter().filter(|m| m.g == 1).collect();
     assert!(printing.len() >= 2, "G1 moves in:\n{text}");
-    let x_mm: Vec<f64> = printing.iter().filter_map(|m| m.x_mm).collect();
-    let y_mm: Vec<f64> = printing.iter().filter_map(|m| m.y_mm).collect();
+    // The travel (G0) to the first sample and the printing moves (G1) together visit the path.
+    let x_mm: Vec<f64> = moves.iter().filter_map(|m| m.x_mm).collect();
+    let y_mm: Vec<f64> = moves.iter().filter_map(|m| m.y_mm).collect();
     let nozzle = result["policy"]["nozzle"].as_array().unwrap();
-    let path_x: Vec<f64> = nozzle.iter().map(|n| n[1].as_f64().unwrap() * 1e3).collect();
-    let path_y: Vec<f64> = nozzle.iter().map(|n| n[2].as_f64().unwrap() * 1e3).collect();
+    let path_x: Vec<f64> = nozzle
+        .iter()
+        .map(|n| n[1].as_f64().unwrap() * 1e3)
+        .collect();
+    let path_y: Vec<f64> = nozzle
+        .iter()
+        .map(|n| n[2].as_f64().unwrap() * 1e3)
+        .collect();
     let extent = |v: &[f64]| {
         v.iter().cloned().fold(f64::NEG_INFINITY, f64::max)
             - v.iter().cloned().fold(f64::INFINITY, f64::min)

@@ -51,8 +51,8 @@ pub fn run(args: MetricsArgs) -> Result<()> {
     if let Some(segment) = args.coherence_segment {
         options.coherence_segment = segment;
     }
-    let metrics = evaluate(&target, &printed, &options)
-        .map_err(|e| anyhow!("computing the metrics: {e}"))?;
+    let metrics =
+        evaluate(&target, &printed, &options).map_err(|e| anyhow!("computing the metrics: {e}"))?;
     io::write_json(&args.out, &metrics)?;
     eprintln!(
         "ropetrick: mean deviation {:.3} mm, Frechet {:.3} mm, reward {:.4e} -> {}",
@@ -76,9 +76,8 @@ fn read_target(path: &Path) -> Result<Polyline> {
     if name.ends_with(".csv") {
         return points_from_csv(&bytes).with_context(context);
     }
-    let target =
-        pattern::target_from_file_bytes(&bytes, &name, &pattern::Normalisation::default())
-            .map_err(|e| anyhow!("{}: {e}", context()))?;
+    let target = pattern::target_from_file_bytes(&bytes, &name, &pattern::Normalisation::default())
+        .map_err(|e| anyhow!("{}: {e}", context()))?;
     Ok(target.curve)
 }
 
@@ -96,14 +95,21 @@ fn read_printed(path: &Path) -> Result<Polyline> {
 /// Points from CSV with the header `x_m,y_m` or `x_mm,y_mm`, taken in place. (pattern's CSV
 /// reader normalises the curve to start at the origin, which a comparison must not do.)
 fn points_from_csv(bytes: &[u8]) -> Result<Polyline> {
-    let mut reader = csv::ReaderBuilder::new().trim(csv::Trim::All).from_reader(bytes);
+    let mut reader = csv::ReaderBuilder::new()
+        .trim(csv::Trim::All)
+        .from_reader(bytes);
     let header: Vec<String> = reader
         .headers()
         .context("reading the CSV header")?
         .iter()
         .map(str::to_string)
         .collect();
-    let scale = match header.iter().map(String::as_str).collect::<Vec<_>>().as_slice() {
+    let scale = match header
+        .iter()
+        .map(String::as_str)
+        .collect::<Vec<_>>()
+        .as_slice()
+    {
         ["x_m", "y_m", ..] => 1.0,
         ["x_mm", "y_mm", ..] => 1e-3,
         other => bail!("the CSV header must start with x_m,y_m or x_mm,y_mm, not {other:?}"),
@@ -114,10 +120,18 @@ fn points_from_csv(bytes: &[u8]) -> Result<Polyline> {
         let coordinate = |column: usize| -> Result<f64> {
             let text = record.get(column).unwrap_or("");
             let value: f64 = text.parse().with_context(|| {
-                format!("CSV row {}, {}: {text:?} is not a number", index + 2, header[column])
+                format!(
+                    "CSV row {}, {}: {text:?} is not a number",
+                    index + 2,
+                    header[column]
+                )
             })?;
             if !value.is_finite() {
-                bail!("CSV row {}, {}: not a finite number", index + 2, header[column]);
+                bail!(
+                    "CSV row {}, {}: not a finite number",
+                    index + 2,
+                    header[column]
+                );
             }
             Ok(value * scale)
         };

@@ -123,22 +123,22 @@ async fn supervise_worker(
             }
         };
         info!(worker = index, pid = child.id(), "worker started");
-        tokio::select! {
-            status = child.wait() => {
-                warn!(worker = index, ?status, "worker exited; restarting it");
-                pause = if started.elapsed() >= HEALTHY_RUN {
-                    Duration::from_secs(1)
-                } else {
-                    (pause * 2).min(MAX_RESTART_PAUSE)
-                };
-                if wait_or_stop(&mut stop, pause).await {
-                    return;
-                }
-            }
-            _ = stop.wait_for(|s| *s) => {
-                stop_worker(index, &mut child).await;
-                return;
-            }
+        let exited = tokio::select! {
+            status = child.wait() => Some(status),
+            _ = stop.wait_for(|s| *s) => None,
+        };
+        let Some(status) = exited else {
+            stop_worker(index, &mut child).await;
+            return;
+        };
+        warn!(worker = index, ?status, "worker exited; restarting it");
+        pause = if started.elapsed() >= HEALTHY_RUN {
+            Duration::from_secs(1)
+        } else {
+            (pause * 2).min(MAX_RESTART_PAUSE)
+        };
+        if wait_or_stop(&mut stop, pause).await {
+            return;
         }
     }
 }
@@ -167,10 +167,11 @@ async fn stop_worker(index: usize, child: &mut Child) {
 
 /// Sleeps `pause`; true when `stop` came first.
 async fn wait_or_stop(stop: &mut watch::Receiver<bool>, pause: Duration) -> bool {
-    tokio::select! {
-        _ = tokio::time::sleep(pause) => *stop.borrow(),
+    let stopped = tokio::select! {
+        _ = tokio::time::sleep(pause) => false,
         _ = stop.wait_for(|s| *s) => true,
-    }
+    };
+    stopped || *stop.borrow()
 }
 
 async fn wait_for_signal() {

@@ -54,7 +54,10 @@ pub fn run(args: SimulateArgs) -> Result<()> {
         // pattern's preview draws its first curve in black: here that is the deposit (there is
         // no target in a simulation), with the nozzle path in blue.
         let deposit = pattern::Polyline::new(deposit).map_err(|e| {
-            anyhow!("cannot draw {}: the deposit is not a curve: {e}", svg_path.display())
+            anyhow!(
+                "cannot draw {}: the deposit is not a curve: {e}",
+                svg_path.display()
+            )
         })?;
         let svg = pattern::svg_out::pattern_svg(&deposit, None, Some(&nozzle));
         io::write_bytes(svg_path, svg.as_bytes())?;

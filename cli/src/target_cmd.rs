@@ -47,7 +47,10 @@ pub fn run(args: TargetArgs) -> Result<()> {
     }
     io::write_json(&args.out, &target)?;
     if let Some(svg) = &args.svg {
-        io::write_bytes(svg, pattern::svg_out::pattern_svg(&target.curve, None, None).as_bytes())?;
+        io::write_bytes(
+            svg,
+            pattern::svg_out::pattern_svg(&target.curve, None, None).as_bytes(),
+        )?;
     }
     eprintln!(
         "ropetrick: target {:.1} x {:.1} mm, length {:.1} mm, {} points -> {}",

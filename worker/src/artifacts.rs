@@ -97,14 +97,16 @@ pub fn gcode_for(outcome: &TrainOutcome, context: &ArtifactContext<'_>) -> Resul
         .policy
         .nozzle
         .iter()
-        .map(|&[t_s, x_m, y_m, z_m, phi_rad, theta_rad]| TrajectorySample {
-            t_s,
-            x_m,
-            y_m,
-            z_m,
-            phi_rad,
-            theta_rad,
-        })
+        .map(
+            |&[t_s, x_m, y_m, z_m, phi_rad, theta_rad]| TrajectorySample {
+                t_s,
+                x_m,
+                y_m,
+                z_m,
+                phi_rad,
+                theta_rad,
+            },
+        )
         .collect();
     let meta = GcodeMeta {
         job_id: context.job_id.clone(),

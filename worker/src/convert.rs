@@ -29,8 +29,7 @@ pub fn convert(spec: &JobSpec) -> Result<TrainConfig> {
     let nozzle = &spec.nozzle;
     let training = &spec.training;
 
-    let episode_time_s =
-        EPISODE_TIME_MARGIN * target.length_m / SLOWEST_LAYING_SPEED_M_S;
+    let episode_time_s = EPISODE_TIME_MARGIN * target.length_m / SLOWEST_LAYING_SPEED_M_S;
     let max_steps = (episode_time_s / nozzle.control_period_s).ceil().max(1.0) as usize;
 
     // Start from the trainer's own set-up so every environment field this spec does not
@@ -93,8 +92,8 @@ pub fn load_spec_target(spec: &JobSpec) -> Result<Target> {
     // jobs and pattern agree on the target's JSON shape; going through JSON keeps the jobs
     // crate free of a pattern dependency (architecture: jobs knows nothing of pattern).
     let value = serde_json::to_value(&spec.target).context("serialising the spec's target")?;
-    let target_spec: pattern::TargetSpec = serde_json::from_value(value)
-        .map_err(|e| anyhow!("job spec field `target`: {e}"))?;
+    let target_spec: pattern::TargetSpec =
+        serde_json::from_value(value).map_err(|e| anyhow!("job spec field `target`: {e}"))?;
     let normalisation = Normalisation {
         fit_width_m: spec.fit.width_m,
         ..Normalisation::default()

@@ -197,7 +197,10 @@ async fn process_job(
         Ok(Ok(JobEnd::Finished(written))) => written,
         Ok(Ok(JobEnd::Cancelled)) => {
             info!("cancelled");
-            report(queue.finish_cancelled(&lease).await, "mark the job cancelled");
+            report(
+                queue.finish_cancelled(&lease).await,
+                "mark the job cancelled",
+            );
             return;
         }
         Ok(Ok(JobEnd::ShutDown)) => {
@@ -214,18 +217,36 @@ async fn process_job(
             return;
         }
         Err(join_error) => {
-            fail(queue, &lease, &format!("internal error in the worker: {join_error}")).await;
+            fail(
+                queue,
+                &lease,
+                &format!("internal error in the worker: {join_error}"),
+            )
+            .await;
             return;
         }
     };
     // Artifact rows first, then the state: a reader that sees `succeeded` finds every file.
     for artifact in &written {
         let Ok(relative) = artifact.path.strip_prefix(&config.data_dir) else {
-            fail(queue, &lease, &format!("artifact {} is outside the data directory", artifact.path.display())).await;
+            fail(
+                queue,
+                &lease,
+                &format!(
+                    "artifact {} is outside the data directory",
+                    artifact.path.display()
+                ),
+            )
+            .await;
             return;
         };
         if let Err(error) = queue.add_artifact(&lease, artifact.kind, relative).await {
-            fail(queue, &lease, &format!("recording artifact {}: {error}", artifact.path.display())).await;
+            fail(
+                queue,
+                &lease,
+                &format!("recording artifact {}: {error}", artifact.path.display()),
+            )
+            .await;
             return;
         }
     }
@@ -237,7 +258,10 @@ async fn process_job(
 
 async fn fail(queue: &Queue, lease: &Lease, message: &str) {
     warn!(%message, "job failed");
-    report(queue.finish_failed(lease, message).await, "mark the job failed");
+    report(
+        queue.finish_failed(lease, message).await,
+        "mark the job failed",
+    );
 }
 
 fn report(outcome: Result<(), QueueError>, what: &str) {
