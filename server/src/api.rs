@@ -283,13 +283,20 @@ pub struct PreviewForm {
     fit_width_m: Option<f64>,
 }
 
-/// A normalised target.
+/// A normalised curve (the shape of `pattern::Polyline`).
 #[derive(Debug, Serialize, Deserialize, ToSchema)]
-pub struct TargetPreview {
+pub struct PreviewCurve {
     /// The curve's vertices, metres, starting at (0, 0).
     pub points_m: Vec<[f64; 2]>,
     /// bridge[i]: segment i joins two strokes (drawn dashed).
     pub bridge: Vec<bool>,
+}
+
+/// A normalised target (the shape of `pattern::Target`).
+#[derive(Debug, Serialize, Deserialize, ToSchema)]
+pub struct TargetPreview {
+    /// The curve.
+    pub curve: PreviewCurve,
     /// Bounding-box width, m.
     pub width_m: f64,
     /// Bounding-box height, m.
@@ -1191,8 +1198,10 @@ async fn preview_target(req: Request) -> Result<Json<TargetPreview>, ApiError> {
     let probe = probe.normalised()?;
     let t = load_target(&probe.target, &probe.fit, &probe.machine)?;
     Ok(Json(TargetPreview {
-        points_m: t.curve.points_m.clone(),
-        bridge: t.curve.bridge.clone(),
+        curve: PreviewCurve {
+            points_m: t.curve.points_m.clone(),
+            bridge: t.curve.bridge.clone(),
+        },
         width_m: t.width_m,
         height_m: t.height_m,
         length_m: t.length_m,

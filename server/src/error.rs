@@ -25,6 +25,18 @@ pub struct Problem {
     /// The offending field (dotted path), when one is to blame.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub field: Option<String>,
+    /// The same as a list (one entry today), for clients that show errors per field.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub errors: Option<Vec<FieldError>>,
+}
+
+/// One field-level error of a problem.
+#[derive(Debug, Clone, Serialize, serde::Deserialize, ToSchema)]
+pub struct FieldError {
+    /// Dotted path of the field.
+    pub field: String,
+    /// Why it was refused.
+    pub reason: String,
 }
 
 /// An error a handler returns; rendered as a [`Problem`].
@@ -127,6 +139,12 @@ impl ApiError {
             status: self.status.as_u16(),
             detail: self.detail.clone(),
             field: self.field.clone(),
+            errors: self.field.as_ref().map(|f| {
+                vec![FieldError {
+                    field: f.clone(),
+                    reason: self.detail.clone(),
+                }]
+            }),
         }
     }
 }

@@ -32,7 +32,7 @@ pub use error::{ApiError, Problem};
 
 /// The database file inside a data directory (shared with the worker processes).
 pub fn db_path(data_dir: &Path) -> PathBuf {
-    data_dir.join("ropetrick.db")
+    jobs::db_path(data_dir)
 }
 
 /// Settings of the server.

@@ -12,7 +12,7 @@ pub mod spec;
 pub use queue::{
     Artifact, ArtifactKind, ClaimedJob, EnqueueOptions, Enqueued, EventKind, Heartbeat, JobEvent,
     JobRecord, JobState, Lease, ListQuery, Progress, ProgressSummary, Queue, QueueError,
-    QueueOptions, artifact_dir, artifact_rel_dir,
+    QueueOptions, artifact_dir, artifact_rel_dir, db_path,
 };
 pub use spec::{
     Algorithm, Configuration, Dof, FitSpec, Fluid, FluidSpec, JobSpec, Network, NozzleSpec,

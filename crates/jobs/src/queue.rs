@@ -431,6 +431,11 @@ pub struct ListQuery {
     pub limit: u32,
 }
 
+/// `<data_dir>/ropetrick.db`: the database file the server and the workers share.
+pub fn db_path(data_dir: &Path) -> PathBuf {
+    data_dir.join("ropetrick.db")
+}
+
 /// `<data_dir>/artifacts/<job>/<attempt>/`: where a job attempt writes its files.
 pub fn artifact_dir(data_dir: &Path, job_id: i64, attempt: u32) -> PathBuf {
     data_dir.join(artifact_rel_dir(job_id, attempt))

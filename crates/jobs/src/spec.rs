@@ -422,7 +422,8 @@ fn default_max_angular_speed_rad_s() -> f64 {
     1.0
 }
 fn default_control_period_s() -> f64 {
-    0.1
+    // The seed paper's actuation period (issue 4).
+    0.01
 }
 
 impl Default for NozzleSpec {
@@ -496,8 +497,9 @@ pub struct TrainingSpec {
     /// Observation kind.
     #[serde(default)]
     pub observation: Observation,
-    /// Nozzle speed of the "follow the target" baseline (m/s); `null` = the measured laying speed.
-    #[serde(default)]
+    /// Nozzle speed of the "follow the target" baseline (m/s); default 0.005 (the seed's
+    /// uncontrolled translation speed); `null` is read as that default.
+    #[serde(default = "default_follow_speed_m_s")]
     pub follow_speed_m_s: Option<f64>,
     /// Evaluate the deterministic policy every this many episodes (0 = only at the end).
     #[serde(default = "default_eval_every")]
@@ -533,6 +535,9 @@ pub struct TrainingSpec {
 
 fn default_episodes() -> u32 {
     100
+}
+fn default_follow_speed_m_s() -> Option<f64> {
+    Some(0.005)
 }
 fn default_eval_every() -> u32 {
     10
@@ -573,7 +578,7 @@ impl Default for TrainingSpec {
             seed: 0,
             network: Network::Mlp,
             observation: Observation::Paper,
-            follow_speed_m_s: None,
+            follow_speed_m_s: default_follow_speed_m_s(),
             eval_every: default_eval_every(),
             learning_rate: default_learning_rate(),
             batch_size: default_batch_size(),
@@ -774,6 +779,9 @@ impl JobSpec {
         )?;
         self.nozzle.dof = dof;
 
+        if self.training.follow_speed_m_s.is_none() {
+            self.training.follow_speed_m_s = default_follow_speed_m_s();
+        }
         let t = &self.training;
         check_int("training.episodes", t.episodes.into(), 1, 100_000)?;
         if let Some(v) = t.follow_speed_m_s {

@@ -86,6 +86,11 @@ async fn a_job_runs_through_its_states_and_emits_events() {
             (EventKind::State, "succeeded".into()),
         ]
     );
+    assert_eq!(
+        events[1].payload["worker_id"], "w1",
+        "a claim names its worker"
+    );
+    assert_eq!(events[1].attempt, 1);
     assert_eq!(events[2].payload["episode_return"], -0.5);
     assert_eq!(events[2].payload["episodes"], 10);
     // Resuming after an id returns only the later events.

@@ -16,6 +16,8 @@ fn minimal_spec_gets_every_default_written_out() {
     assert_eq!(spec.nozzle.radius_m, Some(0.34e-3));
     assert_eq!(spec.nozzle.flow_rate_m3_s, Some(2.15e-9));
     assert_eq!(spec.nozzle.dof, vec![Dof::Vx, Dof::Vy]);
+    assert_eq!(spec.nozzle.control_period_s, 0.01);
+    assert_eq!(spec.training.follow_speed_m_s, Some(0.005));
     // The serialised form has no missing keys: every default is explicit.
     let v = serde_json::to_value(&spec).unwrap();
     for key in ["viscosity_pa_s", "density_kg_m3", "surface_tension_n_m"] {
