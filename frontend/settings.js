@@ -65,8 +65,8 @@ export const SECTIONS = [
 
 /** Advanced training settings: empty means "the server's default". */
 export const ADVANCED = [
-  ['training.follow_speed_m_s', 'Baseline follow speed', 'cm_s', null, { min: 0, step: 'any' }, 'Speed of the follow-the-target baseline; empty = the measured laying speed.'],
-  ['nozzle.control_period_s', 'Control period', 's', 0.1, { min: 0, step: 'any' }, 'Time between two actions.'],
+  ['training.follow_speed_m_s', 'Baseline follow speed', 'cm_s', 0.005, { min: 0, step: 'any' }, 'Speed of the follow-the-target baseline.'],
+  ['nozzle.control_period_s', 'Control period', 's', 0.01, { min: 0, step: 'any' }, 'Time between two actions.'],
   ['nozzle.max_angular_speed_rad_s', 'Top tilt rate', 'rad_s', 1, { min: 0, step: 'any' }, 'Bound on φ and θ rates.'],
   ['training.eval_every', 'Evaluate every', 'none', 10, { min: 1, step: 1 }, 'Episodes between deterministic evaluations.'],
   ['training.learning_rate', 'Learning rate', 'none', 1e-4, { min: 0, step: 'any' }, ''],

@@ -52,8 +52,9 @@ export function drawPattern(layers, { physical = true, label = 'Pattern', margin
   }
   if (!Number.isFinite(x0)) { x0 = 0; y0 = 0; x1 = 0.01; y1 = 0.01; }
   let wMm = (x1 - x0) * 1e3, hMm = (y1 - y0) * 1e3;
-  const margin = Math.max(Math.max(wMm, hMm) * marginFraction, 1);
-  const barRoom = scaleBar ? Math.max(wMm, hMm) * (physical ? 0.08 : 0.04) + 2 : 0;
+  const maxDim = Math.max(wMm, hMm, 1);
+  const margin = maxDim * marginFraction;
+  const barRoom = scaleBar ? maxDim * 0.1 : 0;
   const vx = x0 * 1e3 - margin, vy = -y1 * 1e3 - margin;
   const vw = wMm + 2 * margin, vh = hMm + 2 * margin + barRoom;
   const svg = svgEl('svg', {
@@ -93,7 +94,7 @@ export function drawPattern(layers, { physical = true, label = 'Pattern', margin
     const bx = vx + margin;
     // At real size 3.5 % of the drawing is about 11 px for 80 mm; drawn to fit a wide panel it
     // would be several times that, so the label is smaller there.
-    const fontFraction = physical ? 0.035 : 0.016;
+    const fontFraction = physical ? 0.035 : 0.022;
     const text = svgEl('text', { x: fmt(bx + bar + margin * 0.4), y: fmt(by), class: 'scale-label', 'font-size': fmt(Math.max(vw, vh) * fontFraction), 'dominant-baseline': 'middle' });
     text.textContent = `${bar} mm`;
     svg.append(svgEl('g', { class: 'scale-bar' }, [

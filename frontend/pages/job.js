@@ -155,8 +155,12 @@ export async function renderJob(main, { id }) {
     ];
     if (job.worker_id || job.worker) rows.push(['Worker', String(job.worker_id ?? job.worker)]);
     meta.replaceChildren(...rows.flatMap(([k, v]) => [h('dt', {}, k), h('dd', { 'data-meta': k.toLowerCase() }, v)]));
+    // A failure's reason is an error; on other states (a cancel, a lost attempt that was
+    // retried) the same field is only a note.
     errorBox.hidden = !job.error;
-    errorBox.textContent = job.error ? `Error: ${job.error}` : '';
+    errorBox.className = job.state === 'failed' ? 'form-error' : 'note';
+    errorBox.setAttribute('role', job.state === 'failed' ? 'alert' : 'status');
+    errorBox.textContent = job.error ? (job.state === 'failed' ? `Failed: ${job.error}` : `Note: ${job.error}`) : '';
     const cancellable = !isTerminal(job.state);
     cancelBtn.disabled = !cancellable;
     cancelBtn.hidden = !cancellable;
