@@ -43,14 +43,8 @@ fn four_workers_run_200_jobs_each_exactly_once() {
     assert_eq!(stored_ids, ids);
 
     let mut jobs_per_worker: BTreeMap<String, usize> = BTreeMap::new();
+    let mut not_succeeded = Vec::new();
     for job in &jobs {
-        assert_eq!(
-            job.state.as_str(),
-            "succeeded",
-            "job {}: {:?}",
-            job.id,
-            job.error
-        );
         assert_eq!(
             job.attempts, 1,
             "job {} claimed {} times",
@@ -68,9 +62,18 @@ fn four_workers_run_200_jobs_each_exactly_once() {
         *jobs_per_worker
             .entry(job.worker_id.clone().unwrap_or_default())
             .or_default() += 1;
+        if job.state.as_str() != "succeeded" {
+            not_succeeded.push((job.id, job.state.as_str(), job.error.clone()));
+        }
     }
     assert!(
         jobs_per_worker.len() >= 2,
         "the work went to several workers: {jobs_per_worker:?}"
+    );
+    // Real work, not a stand-in: every job trained, evaluated and wrote its artifacts.
+    assert!(
+        not_succeeded.is_empty(),
+        "{} of {JOBS} jobs did not succeed: {not_succeeded:?}",
+        not_succeeded.len()
     );
 }
