@@ -242,7 +242,8 @@ test('an SVG uploaded through the page trains to succeeded; curve, overlay and G
 
   const state = await waitForState(p.page, ['succeeded', 'failed', 'cancelled'], JOB_TIMEOUT_MS);
   if (state !== 'succeeded') {
-    const err = await p.page.textContent('.form-error');
+    await shot(p.page, `desktop-job-${state}`);
+    const err = await p.page.textContent('#main .form-error, #main .note');
     assert.fail(`job ${id} ended ${state}: ${err}`);
   }
   succeededJobId = id;
