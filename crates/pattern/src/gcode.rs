@@ -605,24 +605,25 @@ pub fn write_gcode(
         }
     }
     // The path.
+    // Dispensing with the nozzle held where it is, for `dt` seconds: the thread keeps flowing.
+    let dispense_in_place = |g: &mut String, dt: f64| match e_per_s {
+        Some(e) if e > 0.0 => {
+            let _ = writeln!(g, "G1 E{:.6} F{}", e * dt, fmt_mm(e * 60.0));
+        }
+        _ => {
+            let _ = writeln!(g, "G4 P{:.0}", dt * 1e3);
+        }
+    };
     for w in keep.windows(2) {
         let (a, b) = (pts[w[0]], pts[w[1]]);
         let dt = b.t - a.t;
         let len = dist3(a.p, b.p);
         if len < 1e-6 {
-            // nozzle still: dispense in place for dt
-            match e_per_s {
-                Some(e) if e > 0.0 => {
-                    let _ = writeln!(g, "G1 E{:.6} F{}", e * dt, fmt_mm(e * 60.0));
-                }
-                _ => {
-                    let _ = writeln!(g, "G4 P{:.0}", dt * 1e3);
-                }
-            }
+            dispense_in_place(&mut g, dt);
             continue;
         }
-        let feed = len / dt * 60.0;
-        if feed > profile.max_feed_mm_min * (1.0 + 1e-9) || feed < profile.min_feed_mm_min {
+        let mut feed = len / dt * 60.0;
+        if feed > profile.max_feed_mm_min * (1.0 + 1e-9) {
             return Err(GcodeError::FeedOutOfRange {
                 index: w[1],
                 feed_mm_min: feed,
@@ -630,8 +631,17 @@ pub fn write_gcode(
                 max_mm_min: profile.max_feed_mm_min,
             });
         }
+        // A nozzle creeping slower than the machine's slowest feed (a policy that nearly holds
+        // still) is written as a dwell followed by the move at the slowest feed: the same path
+        // and the same total time, so the deposited volume stays right.
+        let mut move_dt = dt;
+        if feed < profile.min_feed_mm_min {
+            feed = profile.min_feed_mm_min;
+            move_dt = len / feed * 60.0;
+            dispense_in_place(&mut g, dt - move_dt);
+        }
         let e_word = match e_per_s {
-            Some(e) => format!(" E{:.6}", e * dt),
+            Some(e) => format!(" E{:.6}", e * move_dt),
             None => String::new(),
         };
         let _ = writeln!(

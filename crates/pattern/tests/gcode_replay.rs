@@ -432,3 +432,74 @@ fn a_pause_dispenses_in_place_and_e_totals_the_flow() {
         "the pause is written as E-only moves"
     );
 }
+
+#[test]
+fn a_nozzle_creeping_below_the_slowest_feed_is_written_as_dwell_plus_move() {
+    // 2 s at 0.3 mm/min (slower than the default profile's 1 mm/min floor): a policy that
+    // nearly holds still. The file must keep the path, the print time and the dispensed volume.
+    let creep_m_s = 0.3e-3 / 60.0;
+    let traj: Vec<TrajectorySample> = (0..=200)
+        .map(|k| {
+            let t = k as f64 * 0.01;
+            TrajectorySample {
+                t_s: t,
+                // a slight bend every sample so the collinear merge keeps each segment
+                x_m: creep_m_s * t,
+                y_m: 2e-8 * (k % 2) as f64,
+                z_m: 0.05,
+                phi_rad: 0.0,
+                theta_rad: 0.0,
+            }
+        })
+        .collect();
+    let profile = MachineProfile::default();
+    let src = write_gcode(&traj, &profile, &meta()).expect("creeping path is writable");
+    let r = replay(&src);
+    let Dispense::EAxis {
+        plunger_diameter_m: Some(d),
+    } = profile.dispense
+    else {
+        unreachable!()
+    };
+    let e_rate = meta().flow_rate_m3_s * 1e9 / (std::f64::consts::PI * (d * 1e3 / 2.0).powi(2));
+    let mut motion_s = 0.0;
+    let mut in_place_s = 0.0;
+    for m in r.moves.iter().filter(|m| !m.rapid && m.from[0].is_finite()) {
+        assert!(
+            m.feed >= profile.min_feed_mm_min * (1.0 - 1e-6),
+            "F {} under the floor",
+            m.feed
+        );
+        let len = dist(xyz(m.from), xyz(m.to));
+        if len > 0.0 {
+            motion_s += len / m.feed * 60.0;
+        } else {
+            // E-only move: its duration is E over the E feed rate
+            in_place_s += m.e / m.feed * 60.0;
+        }
+    }
+    // the final position is where the trajectory ends
+    let end = r
+        .moves
+        .iter()
+        .rev()
+        .find(|m| !m.rapid)
+        .map(|m| m.to)
+        .unwrap();
+    let want_x_mm = (traj.last().unwrap().x_m + profile.origin_m[0]) * 1e3;
+    assert!(
+        (end[0] - want_x_mm).abs() < 0.01,
+        "{} vs {want_x_mm}",
+        end[0]
+    );
+    // time: moving + dispensing in place = the trajectory's 2 s
+    let total = motion_s + in_place_s - profile.dwell_after_on_s;
+    assert!((total - 2.0).abs() < 2e-3, "print time {total} s vs 2 s");
+    // volume: E totals the flow over the whole time
+    let e_total: f64 = r.moves.iter().map(|m| m.e).sum();
+    let expected = e_rate * (2.0 + profile.dwell_after_on_s);
+    assert!(
+        (e_total - expected).abs() < 1e-3 * expected,
+        "E {e_total} vs {expected}"
+    );
+}
