@@ -67,7 +67,7 @@ pub fn default_worker_id() -> String {
 
 /// The database file in a data directory (shared by the server and every worker).
 pub fn db_path(data_dir: &Path) -> PathBuf {
-    data_dir.join("ropetrick.db")
+    jobs::db_path(data_dir)
 }
 
 /// The newest checkpoint of a job: the highest attempt at or below `attempt` whose directory
