@@ -24,6 +24,9 @@ const METRIC_ROWS = [
   ['v_star', 'Printing speed v*', (v) => number(v, 3), null],
   ['srvf.amplitude_distance', 'SRVF amplitude distance', (v) => number(v, 3), 'low'],
   ['srvf.phase_distance', 'SRVF phase distance', (v) => `${number(v, 3)} rad`, 'low'],
+  ['target_length_m', 'Target length', length, null],
+  ['common_length_m', 'Compared length', length, null],
+  ['curvature_step_m', 'Curvature sampling step', length, null],
 ];
 
 /** metrics['srvf.phase_distance'] reads metrics.srvf.phase_distance. */
