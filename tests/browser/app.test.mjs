@@ -262,7 +262,9 @@ test('an SVG uploaded through the page trains to succeeded; curve, overlay and G
   assert.equal(await p.page.$eval('#job-progress', (e) => e.value === e.max), true, 'progress is full');
 
   // Overlay: target, deposited thread and nozzle path, each switchable.
-  await p.page.waitForSelector('#overlay svg [data-layer="deposited"] polyline');
+  // 'attached', not 'visible': a perfectly straight deposit is a polyline with a zero-height
+  // bounding box, which Playwright counts as invisible; the point counts below check the drawing.
+  await p.page.waitForSelector('#overlay svg [data-layer="deposited"] polyline', { state: 'attached' });
   const layerPoints = await p.page.$$eval('#overlay svg [data-layer]', (gs) => Object.fromEntries(gs.map((g) => [g.dataset.layer,
     [...g.querySelectorAll('polyline')].reduce((n, pl) => n + pl.points.numberOfItems, 0)])));
   assert.ok(layerPoints.target >= 2, 'target drawn');
