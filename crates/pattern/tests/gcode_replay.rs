@@ -388,6 +388,17 @@ fn refusals_name_the_problem() {
     assert_eq!(profile.flavour, Flavour::Klipper);
 }
 
+/// E per second the default syringe profile must dispense for `meta()`'s flow rate.
+fn syringe_e_per_second(profile: &MachineProfile) -> f64 {
+    let Dispense::EAxis {
+        plunger_diameter_m: Some(d),
+    } = profile.dispense
+    else {
+        unreachable!("the default profile dispenses with a syringe on E")
+    };
+    meta().flow_rate_m3_s * 1e9 / (std::f64::consts::PI * (d * 1e3 / 2.0).powi(2))
+}
+
 #[test]
 fn a_pause_dispenses_in_place_and_e_totals_the_flow() {
     // still for 0.5 s in the middle: E-only moves (strict-parseable) carry the flow
@@ -414,13 +425,7 @@ fn a_pause_dispenses_in_place_and_e_totals_the_flow() {
     let profile = MachineProfile::default();
     let src = write_gcode(&traj, &profile, &meta()).unwrap();
     let r = replay(&src);
-    let Dispense::EAxis {
-        plunger_diameter_m: Some(d),
-    } = profile.dispense
-    else {
-        unreachable!()
-    };
-    let e_rate = meta().flow_rate_m3_s * 1e9 / (std::f64::consts::PI * (d * 1e3 / 2.0).powi(2));
+    let e_rate = syringe_e_per_second(&profile);
     let e_total: f64 = r.moves.iter().map(|m| m.e).sum();
     let expected = e_rate * (3.0 + profile.dwell_after_on_s);
     assert!(
@@ -455,13 +460,7 @@ fn a_nozzle_creeping_below_the_slowest_feed_is_written_as_dwell_plus_move() {
     let profile = MachineProfile::default();
     let src = write_gcode(&traj, &profile, &meta()).expect("creeping path is writable");
     let r = replay(&src);
-    let Dispense::EAxis {
-        plunger_diameter_m: Some(d),
-    } = profile.dispense
-    else {
-        unreachable!()
-    };
-    let e_rate = meta().flow_rate_m3_s * 1e9 / (std::f64::consts::PI * (d * 1e3 / 2.0).powi(2));
+    let e_rate = syringe_e_per_second(&profile);
     let mut motion_s = 0.0;
     let mut in_place_s = 0.0;
     for m in r.moves.iter().filter(|m| !m.rapid && m.from[0].is_finite()) {
