@@ -349,7 +349,7 @@ export async function renderJob(main, { id }) {
       result = await getResult(job.id);
     } catch (e) {
       metricsBox.replaceChildren(h('p', { class: 'muted' }, `Could not load the result: ${e.message}`));
-      return;
+      return false;
     }
     if (Array.isArray(result.reward_curve) && result.reward_curve.length) {
       // The result's curve is complete: it replaces what the stream delivered.
@@ -367,15 +367,25 @@ export async function renderJob(main, { id }) {
   };
 
   // --- live updates ----------------------------------------------------------------------------
+  // The result is loaded once, whichever of the stream's state event, the poll or the first
+  // render sees 'succeeded' first. (Keying this on a state change lost the result when the
+  // stream's event had already set job.state before the refresh compared it.)
+  let resultRequested = false;
+  const loadResultOnce = async () => {
+    if (resultRequested) return;
+    resultRequested = true;
+    // A failed load may be tried again by the next refresh.
+    if ((await loadResult()) === false) resultRequested = false;
+  };
+
   const refreshJob = async () => {
-    const before = job.state;
     try {
       job = await getJob(job.id);
     } catch {
       return;
     }
     renderMeta();
-    if (job.state === 'succeeded' && before !== 'succeeded') await loadResult();
+    if (job.state === 'succeeded') await loadResultOnce();
     if (isTerminal(job.state)) stopLive();
   };
 
@@ -416,7 +426,7 @@ export async function renderJob(main, { id }) {
     },
   });
   if (isTerminal(job.state)) {
-    if (job.state === 'succeeded') await loadResult();
+    if (job.state === 'succeeded') await loadResultOnce();
   } else {
     pollTimer = setTimeout(poll, POLL_MS);
   }
