@@ -83,6 +83,25 @@ fn json_and_multipart_jobs_train_to_succeeded_with_results_and_gcode() {
             .filter(|(name, _)| name == "progress")
             .count();
         assert_eq!(streamed_progress, EPISODES as usize, "SSE: {streamed:?}");
+
+        // The first progress event carries the latest deposit for the live overlay: finite
+        // (x, y) points in metres, at most 300 of them.
+        let first = streamed
+            .iter()
+            .find(|(name, _)| name == "progress")
+            .map(|(_, data)| &data["payload"])
+            .expect("a progress event");
+        let live = first["deposited_m"]
+            .as_array()
+            .unwrap_or_else(|| panic!("no deposited_m in the first progress event: {first}"));
+        assert!(
+            (2..=300).contains(&live.len()),
+            "{} live points",
+            live.len()
+        );
+        assert!(live.iter().all(|p| p.as_array().is_some_and(
+            |xy| xy.len() == 2 && xy.iter().all(|v| v.as_f64().is_some_and(f64::is_finite))
+        )));
     }
 }
 

@@ -97,7 +97,7 @@ export async function renderJob(main, { id }) {
   const overlayBox = h('div', { class: 'overlay-box', id: 'overlay' }, h('p', { class: 'muted' }, 'Loading target…'));
   const layerToggles = h('div', { class: 'checks layer-toggles' });
   const rolloutSelect = h('select', { id: 'rollout-select', disabled: true }, h('option', { value: '' }, 'no result yet'));
-  const overlayNote = h('p', { class: 'help' });
+  const overlayNote = h('p', { class: 'help', id: 'overlay-note' });
 
   const metricsBox = h('div', { class: 'table-wrap' }, h('p', { class: 'muted' }, 'Metrics appear when the job has succeeded.'));
   const coherenceBox = h('div', { class: 'chart', id: 'coherence-chart' }, h('p', { class: 'muted' }, 'Appears with the result.'));
@@ -138,7 +138,8 @@ export async function renderJob(main, { id }) {
   const reports = new Map(); // episode -> report
   let chart = null;
   let target = null; // {points, bridge}
-  let latestDeposit = null; // from progress events, if the worker sends one
+  let latestDeposit = null; // from progress events: the worker sends the latest deposit now and then
+  let latestDepositInfo = null; // {episode (1-based count done), from: 'evaluation' | 'training'}
   let result = null;
   let closeEvents = null;
   let pollTimer = null;
@@ -267,7 +268,9 @@ export async function renderJob(main, { id }) {
       : '';
     overlayNote.textContent = ro
       ? `${ro.name}: ${toXY(ro.deposited ?? []).length} deposited points${ro.print_time_s ? `, printed in ${number(ro.print_time_s, 3)} s` : ''}.${kept}`
-      : 'The deposited thread and the nozzle path appear with the result.';
+      : latestDeposit
+        ? `Latest deposit, live: ${latestDepositInfo?.from === 'evaluation' ? `the policy's evaluation after episode ${latestDepositInfo.episode}` : `training episode ${latestDepositInfo?.episode}`} (${latestDeposit.length} points). The nozzle path appears with the result.`
+        : 'The deposited thread appears after the first episodes; the nozzle path with the result.';
   };
   rolloutSelect.addEventListener('change', renderOverlay);
 
@@ -412,8 +415,10 @@ export async function renderJob(main, { id }) {
         addReport(r);
         if (r?.best_return !== undefined || r?.best_reward !== undefined) job.progress.best_reward = r.best_reward ?? r.best_return;
         if (Number.isFinite(r?.episodes)) job.progress.episodes = r.episodes;
-        if (r?.deposited && !result) {
-          latestDeposit = toXY(r.deposited);
+        const live = r?.deposited_m ?? r?.deposited;
+        if (Array.isArray(live) && live.length > 1 && !result) {
+          latestDeposit = toXY(live);
+          latestDepositInfo = { episode: r.episode, from: r.deposited_from };
           renderOverlay();
         }
         renderReward();

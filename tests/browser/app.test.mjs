@@ -302,7 +302,7 @@ test('an SVG uploaded through the page trains to succeeded; curve, overlay and G
   await p.close();
 });
 
-test('Cancel on the job page cancels the job', { timeout: 150_000 }, async () => {
+test('a running job shows the latest deposit live; Cancel on the job page cancels it', { timeout: 150_000 }, async () => {
   // A job with a budget it will not finish before the click.
   const created = await api('api/jobs', {
     method: 'POST',
@@ -314,8 +314,18 @@ test('Cancel on the job page cancels the job', { timeout: 150_000 }, async () =>
   const p = await openPage(DESKTOP);
   await p.page.goto(`${BASE_URL}#/jobs/${encodeURIComponent(id)}`);
   await waitForState(p.page, ['queued', 'running'], 10_000);
-  // Cancel while it runs where the worker gets to it in time; a queued job cancels as well.
-  await waitForState(p.page, ['running'], 60_000).catch(() => {});
+  assert.equal(await waitForState(p.page, ['running'], 60_000), 'running');
+  // While it trains, the worker's progress events bring the latest deposited pattern, drawn
+  // over the target before any result exists.
+  await p.page.waitForSelector('#overlay svg [data-layer="deposited"] polyline', { state: 'attached', timeout: 60_000 });
+  const livePoints = await p.page.$eval('#overlay svg [data-layer="deposited"] polyline', (pl) => pl.points.numberOfItems);
+  assert.ok(livePoints >= 2, `live deposit drawn (${livePoints} points)`);
+  // In the target's frame: the thread starts where the target starts (drawing units are mm).
+  const [t0, d0] = await p.page.$$eval('#overlay svg [data-layer] polyline', (pls) => pls.slice(0, 2).map((pl) => [pl.points[0].x, pl.points[0].y]));
+  assert.ok(Math.hypot(t0[0] - d0[0], t0[1] - d0[1]) < 0.5, `live deposit starts at ${d0}, the target at ${t0} (mm)`);
+  assert.match(await p.page.textContent('#overlay-note'), /^Latest deposit, live: /);
+  assert.equal((await api(`api/jobs/${encodeURIComponent(id)}`)).body.state, 'running', 'drawn while the job runs');
+  await shot(p.page, 'desktop-job-running');
   await p.page.click('#cancel-job');
   const state = await waitForState(p.page, ['cancelled', 'failed', 'succeeded'], 90_000);
   assert.equal(state, 'cancelled');

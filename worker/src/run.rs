@@ -300,6 +300,26 @@ async fn heartbeat_loop(
     }
 }
 
+/// Longest wait between two progress events that carry the latest deposit.
+const LIVE_DEPOSIT_EVERY: Duration = Duration::from_secs(3);
+/// Most points of a deposit sent with a progress event.
+const LIVE_DEPOSIT_POINTS: usize = 300;
+
+/// The (x, y) of at most `max_points` of `deposited` ([x, y, t, radius] rows), evenly spaced in
+/// index and always keeping the first and the last.
+fn thin_xy(deposited: &[[f64; 4]], max_points: usize) -> Vec<[f64; 2]> {
+    let n = deposited.len();
+    if n <= max_points || max_points < 2 {
+        return deposited.iter().map(|p| [p[0], p[1]]).collect();
+    }
+    (0..max_points)
+        .map(|i| {
+            let p = deposited[i * (n - 1) / (max_points - 1)];
+            [p[0], p[1]]
+        })
+        .collect()
+}
+
 /// Everything the training thread needs.
 struct JobContext {
     queue: Queue,
@@ -345,6 +365,7 @@ fn train_job(context: JobContext) -> Result<JobEnd> {
     };
 
     let mut last_checkpoint = Instant::now();
+    let mut last_deposit_sent: Option<Instant> = None;
     while trainer.episodes_done() < episodes {
         if flags.lease_lost.load(Ordering::SeqCst) {
             return Ok(JobEnd::LeaseLost);
@@ -361,11 +382,33 @@ fn train_job(context: JobContext) -> Result<JobEnd> {
         let report = trainer
             .run_episode()
             .with_context(|| format!("training episode {}", trainer.episodes_done() + 1))?;
+        let mut payload =
+            serde_json::to_value(&report).context("serialising the episode report")?;
+        // The latest deposited pattern, for the job page's live overlay: after every evaluation
+        // (the deterministic policy) and otherwise at most every few seconds (the training
+        // episode's), thinned to a few hundred points so the events table stays small.
+        let evaluated = report.eval_return.is_some();
+        if evaluated || last_deposit_sent.is_none_or(|at| at.elapsed() >= LIVE_DEPOSIT_EVERY) {
+            // In the target's own frame (as the job page previews it), not the simulator's.
+            let given = &trainer.config().env.target;
+            let start = trainer.env().target().point_at_m(0.0);
+            let deposited: Vec<[f64; 2]> = thin_xy(
+                &trainer.env().deposited_since_snapshot(),
+                LIVE_DEPOSIT_POINTS,
+            )
+            .into_iter()
+            .map(|p| trainer::unplace_point(given, start, p))
+            .collect();
+            payload["deposited_m"] = serde_json::json!(deposited);
+            payload["deposited_from"] =
+                serde_json::json!(if evaluated { "evaluation" } else { "training" });
+            last_deposit_sent = Some(Instant::now());
+        }
         let progress = Progress {
             episode: trainer.episodes_done() as u32,
             episodes: episodes as u32,
             best_reward: report.best_return.is_finite().then_some(report.best_return),
-            payload: serde_json::to_value(&report).context("serialising the episode report")?,
+            payload,
         };
         // Progress renews the lease too and answers whether a cancel is pending, so a cancel
         // takes effect within one episode.
@@ -408,4 +451,36 @@ fn train_job(context: JobContext) -> Result<JobEnd> {
         path: checkpoint_dir,
     });
     Ok(JobEnd::Finished(written))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::thin_xy;
+
+    fn rows(n: usize) -> Vec<[f64; 4]> {
+        (0..n).map(|i| [i as f64, -(i as f64), 0.0, 1e-4]).collect()
+    }
+
+    #[test]
+    fn a_short_deposit_is_sent_whole() {
+        assert_eq!(
+            thin_xy(&rows(5), 300),
+            vec![
+                [0.0, -0.0],
+                [1.0, -1.0],
+                [2.0, -2.0],
+                [3.0, -3.0],
+                [4.0, -4.0]
+            ]
+        );
+    }
+
+    #[test]
+    fn a_long_deposit_is_thinned_keeping_both_ends_in_order() {
+        let thinned = thin_xy(&rows(10_001), 300);
+        assert_eq!(thinned.len(), 300);
+        assert_eq!(thinned[0], [0.0, -0.0]);
+        assert_eq!(thinned[299], [10_000.0, -10_000.0]);
+        assert!(thinned.windows(2).all(|w| w[1][0] > w[0][0]));
+    }
 }

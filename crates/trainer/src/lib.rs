@@ -30,5 +30,5 @@ pub use error::TrainError;
 pub use learner::{EpisodeEnd, Vracer};
 pub use net::{Activation, NetworkKind};
 pub use policy::KlDirection;
-pub use printing::{Dof, EnvConfig, LeadIn, Observation, PrintingEnv};
+pub use printing::{Dof, EnvConfig, LeadIn, Observation, PrintingEnv, place_target, unplace_point};
 pub use trainer::{EpisodeReport, Rollout, TrainConfig, TrainOutcome, Trainer};

@@ -347,6 +347,17 @@ pub fn place_target(target: &Polyline, start: [f64; 2]) -> Polyline {
         .translated(start)
 }
 
+/// Where a point of the placed frame (the simulator's, where the target starts at `start`)
+/// lies in the frame the `target` was given in: the inverse of [`place_target`]. The job page
+/// draws live deposits over the target as the user gave it.
+pub fn unplace_point(target: &Polyline, start: [f64; 2], p: [f64; 2]) -> [f64; 2] {
+    let tangent = target.tangent_at_m(0.0);
+    let (s, c) = tangent[1].atan2(tangent[0]).sin_cos();
+    let origin = target.point_at_m(0.0);
+    let (dx, dy) = (p[0] - start[0], p[1] - start[1]);
+    [origin[0] + c * dx - s * dy, origin[1] + s * dx + c * dy]
+}
+
 /// A recorded run (for the result).
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct Recording {
@@ -642,5 +653,36 @@ impl Environment for PrintingEnv {
             .map(|(a, (lo, hi))| a.clamp(*lo, *hi))
             .collect();
         Ok(self.step_velocity(velocity))
+    }
+}
+
+#[cfg(test)]
+mod placement_tests {
+    use super::{place_target, unplace_point};
+    use pattern::Polyline;
+
+    #[test]
+    fn unplace_point_inverts_place_target() {
+        // A kinked curve leaving at 30° from (0.01, -0.02).
+        let (s, c) = 30f64.to_radians().sin_cos();
+        let target = Polyline::new(vec![
+            [0.01, -0.02],
+            [0.01 + 0.005 * c, -0.02 + 0.005 * s],
+            [0.02, -0.01],
+        ])
+        .unwrap();
+        let start = [0.0226, 4.6e-7];
+        let placed = place_target(&target, start);
+        assert!(
+            (placed.points_m[1][1] - start[1]).abs() < 1e-15,
+            "placed leaves along +x"
+        );
+        for (given, moved) in target.points_m.iter().zip(&placed.points_m) {
+            let back = unplace_point(&target, start, *moved);
+            assert!(
+                (back[0] - given[0]).abs() < 1e-15 && (back[1] - given[1]).abs() < 1e-15,
+                "{back:?} vs {given:?}"
+            );
+        }
     }
 }
