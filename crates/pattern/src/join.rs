@@ -153,10 +153,19 @@ fn merge_touching(strokes: Vec<Stroke>, tol: f64) -> Vec<Stroke> {
 }
 
 /// Entry vertices per closed loop (evenly spread) put into the index: many for a few loops,
-/// few for thousands (each costs an R-tree removal; a 1 MB drawing of 10 000 loops joins in
-/// half the time with 4 than with 16).
+/// one for thousands (each costs an R-tree removal: the 1 MB benchmark drawing of 7 600 loops
+/// orders in 13 ms with one, 26 ms with four). The loop is then entered at its vertex nearest
+/// the current end, whichever entry found it.
 fn loop_entries(loops: usize) -> usize {
-    if loops <= 1000 { 32 } else { 4 }
+    if loops <= 1000 { 32 } else { 1 }
+}
+
+/// The vertex of a closed loop (last point = first) nearest `here`.
+fn nearest_vertex(ring: &[[f64; 2]], here: [f64; 2]) -> usize {
+    let d2 = |p: &[f64; 2]| (p[0] - here[0]).powi(2) + (p[1] - here[1]).powi(2);
+    (0..ring.len() - 1)
+        .min_by(|&a, &b| d2(&ring[a]).total_cmp(&d2(&ring[b])))
+        .unwrap_or(0)
 }
 
 fn entries_of(strokes: &[Stroke], k: usize, per_loop: usize) -> Vec<Entry> {
@@ -195,6 +204,7 @@ fn order_nearest_neighbour(pool: Vec<Stroke>) -> Vec<Stroke> {
     let mut taken: Vec<Option<Stroke>> = pool.into_iter().map(Some).collect();
     let mut out = Vec::with_capacity(taken.len());
     let mut next = (start, START);
+    let mut here = first(&taken[start].as_ref().expect("not taken yet").points_m);
     loop {
         let (k, which) = next;
         for e in &own[k] {
@@ -204,16 +214,17 @@ fn order_nearest_neighbour(pool: Vec<Stroke>) -> Vec<Stroke> {
         match which {
             START => {}
             END => s.points_m.reverse(),
-            v => {
-                // Closed: points[0] == points[n-1]; enter at v and come back to v.
+            _ => {
+                // Closed: points[0] == points[n-1]; enter at the vertex nearest the current
+                // end and come back to it.
                 let n = s.points_m.len();
-                let mut ring: Vec<[f64; 2]> = s.points_m[..n - 1].to_vec();
-                ring.rotate_left(v as usize % (n - 1));
-                ring.push(ring[0]);
-                s.points_m = ring;
+                let v = nearest_vertex(&s.points_m, here);
+                s.points_m.pop();
+                s.points_m.rotate_left(v % (n - 1));
+                s.points_m.push(s.points_m[0]);
             }
         }
-        let here = last(&s.points_m);
+        here = last(&s.points_m);
         out.push(s);
         match tree.nearest_neighbor(here) {
             Some(e) => next = e.data,

@@ -85,33 +85,23 @@ pub fn svg_strokes(data: &[u8], limits: &SvgLimits) -> Result<SvgStrokes, Patter
         warnings.push(format!("{image_count} image element(s) ignored"));
     }
 
-    let mut paths: Vec<kurbo::BezPath> = Vec::new();
+    let mut paths: Vec<usvg::tiny_skia_path::Path> = Vec::new();
     collect_paths(tree.root(), &mut paths);
-    // Control-point bounds: they contain the curve, cost one pass, and only set the scale of
-    // the flattening tolerance.
-    let mut bbox: Option<kurbo::Rect> = None;
-    let mut grow = |p: kurbo::Point| {
-        let r = kurbo::Rect::from_points(p, p);
-        bbox = Some(bbox.map_or(r, |b| b.union(r)));
-    };
-    for bp in &paths {
-        for el in bp.elements() {
-            match *el {
-                kurbo::PathEl::MoveTo(p) | kurbo::PathEl::LineTo(p) => grow(p),
-                kurbo::PathEl::QuadTo(a, b) => {
-                    grow(a);
-                    grow(b);
-                }
-                kurbo::PathEl::CurveTo(a, b, c) => {
-                    grow(a);
-                    grow(b);
-                    grow(c);
-                }
-                kurbo::PathEl::ClosePath => {}
-            }
-        }
-    }
-    let Some(bbox) = bbox else {
+    // Control-point bounds (tiny-skia keeps them with each path): they contain the curve and
+    // only set the scale of the flattening tolerance.
+    let Some(bbox) = paths
+        .iter()
+        .map(|p| {
+            let b = p.bounds();
+            kurbo::Rect::new(
+                b.left() as f64,
+                b.top() as f64,
+                b.right() as f64,
+                b.bottom() as f64,
+            )
+        })
+        .reduce(|a, b| a.union(b))
+    else {
         return Err(PatternError::NothingDrawable(
             "no visible path or shape in the SVG".into(),
         ));
@@ -140,7 +130,7 @@ pub fn svg_strokes(data: &[u8], limits: &SvgLimits) -> Result<SvgStrokes, Patter
                 cur.clear();
             }
         };
-        kurbo::flatten(bp.iter(), tol_px, |el| {
+        kurbo::flatten(elements(bp), tol_px, |el| {
             if too_many {
                 return;
             }
@@ -204,7 +194,7 @@ pub fn svg_strokes(data: &[u8], limits: &SvgLimits) -> Result<SvgStrokes, Patter
 
 /// Every visible path under `group`, in absolute user coordinates (usvg's `abs_transform`
 /// already holds every ancestor transform and the viewBox mapping).
-fn collect_paths(group: &usvg::Group, out: &mut Vec<kurbo::BezPath>) {
+fn collect_paths(group: &usvg::Group, out: &mut Vec<usvg::tiny_skia_path::Path>) {
     for node in group.children() {
         match node {
             usvg::Node::Group(g) => collect_paths(g, out),
@@ -212,27 +202,24 @@ fn collect_paths(group: &usvg::Group, out: &mut Vec<kurbo::BezPath>) {
                 if !p.is_visible() {
                     continue;
                 }
-                let ts = p.abs_transform();
-                let Some(data) = p.data().clone().transform(ts) else {
-                    continue;
-                };
-                let mut bp = kurbo::BezPath::new();
-                let pt = |p: usvg::tiny_skia_path::Point| kurbo::Point::new(p.x as f64, p.y as f64);
-                for seg in data.segments() {
-                    use usvg::tiny_skia_path::PathSegment as S;
-                    match seg {
-                        S::MoveTo(p) => bp.move_to(pt(p)),
-                        S::LineTo(p) => bp.line_to(pt(p)),
-                        S::QuadTo(a, b) => bp.quad_to(pt(a), pt(b)),
-                        S::CubicTo(a, b, c) => bp.curve_to(pt(a), pt(b), pt(c)),
-                        S::Close => bp.close_path(),
-                    }
-                }
-                if !bp.elements().is_empty() {
-                    out.push(bp);
+                if let Some(data) = p.data().clone().transform(p.abs_transform()) {
+                    out.push(data);
                 }
             }
             usvg::Node::Image(_) | usvg::Node::Text(_) => {}
         }
     }
+}
+
+/// A tiny-skia path as kurbo elements, read on the fly for `kurbo::flatten` (no copy).
+fn elements(path: &usvg::tiny_skia_path::Path) -> impl Iterator<Item = kurbo::PathEl> + '_ {
+    use usvg::tiny_skia_path::PathSegment as S;
+    let pt = |p: usvg::tiny_skia_path::Point| kurbo::Point::new(p.x as f64, p.y as f64);
+    path.segments().map(move |seg| match seg {
+        S::MoveTo(p) => kurbo::PathEl::MoveTo(pt(p)),
+        S::LineTo(p) => kurbo::PathEl::LineTo(pt(p)),
+        S::QuadTo(a, b) => kurbo::PathEl::QuadTo(pt(a), pt(b)),
+        S::CubicTo(a, b, c) => kurbo::PathEl::CurveTo(pt(a), pt(b), pt(c)),
+        S::Close => kurbo::PathEl::ClosePath,
+    })
 }
