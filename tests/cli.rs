@@ -99,6 +99,15 @@ fn simulate_writes_the_result_contract_and_svg() {
     assert!((stats["sim_time_s"].as_f64().unwrap() - 1.0).abs() < 1e-6);
     let svg_text = std::fs::read_to_string(&svg).unwrap();
     assert!(svg_text.contains("<svg"), "an SVG document");
+    // A simulation has no target: the deposit is drawn as the printed layer, not as a target.
+    assert!(
+        svg_text.contains(r#"class="printed""#),
+        "deposit drawn as printed"
+    );
+    assert!(
+        !svg_text.contains(r#"class="target"#),
+        "no target layer in a simulation"
+    );
 }
 
 #[test]

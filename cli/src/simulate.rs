@@ -51,15 +51,8 @@ pub fn run(args: SimulateArgs) -> Result<()> {
     if let Some(svg_path) = &args.svg {
         let deposit: Vec<[f64; 2]> = result.deposited.iter().map(|p| [p.x_m, p.y_m]).collect();
         let nozzle: Vec<[f64; 2]> = result.nozzle.iter().map(|n| [n[1], n[2]]).collect();
-        // pattern's preview draws its first curve in black: here that is the deposit (there is
-        // no target in a simulation), with the nozzle path in blue.
-        let deposit = pattern::Polyline::new(deposit).map_err(|e| {
-            anyhow!(
-                "cannot draw {}: the deposit is not a curve: {e}",
-                svg_path.display()
-            )
-        })?;
-        let svg = pattern::svg_out::pattern_svg(&deposit, None, Some(&nozzle));
+        // No target in a simulation: the deposit in red, the nozzle path in blue.
+        let svg = pattern::svg_out::deposit_svg(&deposit, Some(&nozzle));
         io::write_bytes(svg_path, svg.as_bytes())?;
     }
     eprintln!(
