@@ -5,7 +5,8 @@
 //! (the decaying sine with vx, vy, vz), `cursive` (the word at `--height`), `throughput`.
 //! Options: `--episodes N`, `--bound M_S`, `--height M`, `--network mlp|lstm`,
 //! `--observation paper|rich`, `--eval-every N`, `--seed N`, `--threads N`, `--length M`,
-//! `--batch N`, `--min-steps N`, `--lr X`, `--csv PATH`.
+//! `--batch N`, `--min-steps N`, `--lr X`, `--grad-ratio X` (gradient steps per environment
+//! step, default 1), `--csv PATH`.
 
 use std::collections::HashMap;
 use std::time::Instant;
@@ -81,6 +82,7 @@ fn main() {
         batch_size: arg(&args, "batch", 256),
         buffer_min_steps: arg(&args, "min-steps", 4096),
         learning_rate: arg(&args, "lr", 1e-4),
+        grad_steps_per_env_step: arg(&args, "grad-ratio", 1.0),
         ..VracerConfig::default()
     };
     let cfg = TrainConfig {
