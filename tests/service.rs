@@ -182,4 +182,43 @@ fn check_gcode(text: &str, result: &Value) {
         extent(&y_mm),
         extent(&path_y)
     );
+    // The path is centred on the default profile's origin, the middle of its 220 mm bed.
+    let middle = |v: &[f64]| {
+        0.5 * (v.iter().cloned().fold(f64::NEG_INFINITY, f64::max)
+            + v.iter().cloned().fold(f64::INFINITY, f64::min))
+    };
+    for (axis, v) in [("x", &x_mm), ("y", &y_mm)] {
+        assert!(
+            (middle(v) - 110.0).abs() < GCODE_TOLERANCE_MM,
+            "{axis}: the G-code's middle is at {} mm, not the bed centre",
+            middle(v)
+        );
+    }
+}
+
+/// The README's first job: the `line` preset (8 cm) with every other field at its default, here
+/// with a small budget. Its nozzle path starts several centimetres from the simulator's origin
+/// (the lead-in runs first), and the G-code must still fit the default bed.
+#[test]
+fn the_default_line_preset_job_succeeds_with_gcode_on_the_bed() {
+    let _serial = serial();
+    let service = Service::start(1).expect("service starts");
+    let id = service
+        .create_job(&serde_json::json!({"target": {"preset": "line"}, "training": {"episodes": 2}}))
+        .expect("job created");
+    let job = service
+        .wait_terminal(&id, Duration::from_secs(300))
+        .expect("job finishes");
+    assert_eq!(state(&job), "succeeded", "{job}\n{}", service.log_tail());
+    let result = service
+        .get_json(&format!("/api/jobs/{id}/result"))
+        .expect("result");
+    let gcode = service
+        .http
+        .get(service.url(&format!("/api/jobs/{id}/gcode")))
+        .send()
+        .unwrap()
+        .text()
+        .unwrap();
+    check_gcode(&gcode, &result);
 }

@@ -88,32 +88,42 @@ const REWARD_CSV_HEADER: [&str; 10] = [
     "best_return",
 ];
 
-/// G-code of the learned policy's nozzle path with the spec's machine profile.
+/// G-code of the learned policy's nozzle path with the spec's machine profile. The path is
+/// centred first (see [`centred_trajectory`]), so the profile's `origin_m` (the bed centre by
+/// default) is where the middle of the print goes.
 pub fn gcode_for(outcome: &TrainOutcome, context: &ArtifactContext<'_>) -> Result<String> {
     let profile: MachineProfile =
         serde_json::from_value(serde_json::Value::Object(context.spec.machine.clone()))
             .context("the spec's `machine` is not a valid G-code machine profile")?;
-    let trajectory: Vec<TrajectorySample> = outcome
-        .policy
-        .nozzle
-        .iter()
-        .map(
-            |&[t_s, x_m, y_m, z_m, phi_rad, theta_rad]| TrajectorySample {
-                t_s,
-                x_m,
-                y_m,
-                z_m,
-                phi_rad,
-                theta_rad,
-            },
-        )
-        .collect();
+    let trajectory = centred_trajectory(&outcome.policy.nozzle);
     let meta = GcodeMeta {
         job_id: context.job_id.clone(),
         settings_json: serde_json::to_string(context.spec).context("serialising the spec")?,
         flow_rate_m3_s: context.spec.resolved_flow_rate_m3_s(),
     };
     write_gcode(&trajectory, &profile, &meta).context("writing the G-code of the learned path")
+}
+
+/// The nozzle samples ([t, x, y, z, phi, theta], simulator frame) as G-code trajectory samples
+/// moved so that the centre of their x–y bounding box is (0, 0). The simulator's origin is
+/// where the stabilisation started, several centimetres behind the pattern (the lead-in runs
+/// along +x before the first episode), so taking its frame as is pushed an 8 cm line off a
+/// 22 cm bed.
+pub fn centred_trajectory(nozzle: &[[f64; 6]]) -> Vec<TrajectorySample> {
+    let (mut lo, mut hi) = ([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]);
+    for n in nozzle {
+        for axis in 0..2 {
+            lo[axis] = lo[axis].min(n[axis + 1]);
+            hi[axis] = hi[axis].max(n[axis + 1]);
+        }
+    }
+    let centre = [0.5 * (lo[0] + hi[0]), 0.5 * (lo[1] + hi[1])];
+    nozzle
+        .iter()
+        .map(|&[t, x, y, z, phi, theta]| {
+            TrajectorySample::from_row([t, x - centre[0], y - centre[1], z, phi, theta])
+        })
+        .collect()
 }
 
 /// Target, the policy's deposit and its nozzle path in one SVG.
@@ -135,4 +145,54 @@ fn write_atomic(dir: &Path, kind: ArtifactKind, bytes: &[u8]) -> Result<WrittenA
     fs::write(&temporary, bytes).with_context(|| format!("writing {}", temporary.display()))?;
     fs::rename(&temporary, &path).with_context(|| format!("renaming to {}", path.display()))?;
     Ok(WrittenArtifact { kind, path })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::centred_trajectory;
+    use pattern::gcode::{GcodeMeta, MachineProfile, write_gcode};
+
+    /// An 8 cm line printed at 5 cm/s, 5 cm up, starting 3 cm from the simulator's origin, as
+    /// a default job's nozzle path is.
+    fn line_path() -> Vec<[f64; 6]> {
+        (0..=170)
+            .map(|i| {
+                let t = 4.5 + 0.01 * i as f64;
+                [t, 0.031 + 0.05 * 0.01 * i as f64, 1e-4, 0.05, 0.0, 0.0]
+            })
+            .collect()
+    }
+
+    #[test]
+    fn the_path_is_centred_on_the_origin() {
+        let samples = centred_trajectory(&line_path());
+        let xs: Vec<f64> = samples.iter().map(|s| s.x_m).collect();
+        let (min, max) = xs
+            .iter()
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &x| {
+                (a.min(x), b.max(x))
+            });
+        assert!((min + max).abs() < 1e-12, "x from {min} to {max}");
+        assert!((max - min - 0.085).abs() < 1e-12, "the shape is kept");
+        assert!(samples.iter().all(|s| s.y_m.abs() < 1e-12 && s.z_m == 0.05));
+        assert_eq!(samples[17].t_s, 4.5 + 0.17);
+    }
+
+    #[test]
+    fn a_default_jobs_line_fits_the_default_bed() {
+        let profile = MachineProfile::default();
+        let meta = GcodeMeta {
+            job_id: None,
+            settings_json: "{}".into(),
+            flow_rate_m3_s: 2.15e-9,
+        };
+        // Uncentred, the line would end at 110 + 116 mm, beyond the 220 mm bed.
+        let uncentred: Vec<_> = line_path()
+            .into_iter()
+            .map(pattern::gcode::TrajectorySample::from_row)
+            .collect();
+        assert!(write_gcode(&uncentred, &profile, &meta).is_err());
+        let gcode = write_gcode(&centred_trajectory(&line_path()), &profile, &meta).unwrap();
+        assert!(gcode.contains("G1"), "{gcode}");
+    }
 }

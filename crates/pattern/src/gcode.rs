@@ -88,7 +88,8 @@ pub struct MachineProfile {
     pub flavour: Flavour,
     /// Bed x, y, and the largest z, m.
     pub bed_size_m: [f64; 3],
-    /// Where the trajectory's (0, 0) lies on the bed, m.
+    /// Where the trajectory's (0, 0) lies on the bed, m. Jobs and `ropetrick train` centre the
+    /// learned nozzle path's bounding box on (0, 0), so this is where the print's middle goes.
     pub origin_m: [f64; 2],
     /// Highest feed rate in XYZ, mm/min.
     pub max_feed_mm_min: f64,
