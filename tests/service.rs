@@ -157,15 +157,25 @@ fn check_gcode(text: &str, result: &Value) {
     // The travel (G0) to the first sample and the printing moves (G1) together visit the path.
     let x_mm: Vec<f64> = moves.iter().filter_map(|m| m.x_mm).collect();
     let y_mm: Vec<f64> = moves.iter().filter_map(|m| m.y_mm).collect();
+    // The G-code repeats the stabilisation first: from where the nozzle was held still, along
+    // +x to where the learned path starts.
     let nozzle = result["policy"]["nozzle"].as_array().unwrap();
-    let path_x: Vec<f64> = nozzle
+    let still = &result["lead_in"]["still_nozzle_m"];
+    let mut path_x: Vec<f64> = nozzle
         .iter()
         .map(|n| n[1].as_f64().unwrap() * 1e3)
         .collect();
-    let path_y: Vec<f64> = nozzle
+    let mut path_y: Vec<f64> = nozzle
         .iter()
         .map(|n| n[2].as_f64().unwrap() * 1e3)
         .collect();
+    path_x.push(
+        still[0]
+            .as_f64()
+            .expect("lead_in.still_nozzle_m in the result")
+            * 1e3,
+    );
+    path_y.push(still[1].as_f64().unwrap() * 1e3);
     let extent = |v: &[f64]| {
         v.iter().cloned().fold(f64::NEG_INFINITY, f64::max)
             - v.iter().cloned().fold(f64::INFINITY, f64::min)

@@ -10,7 +10,7 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, Result};
 use jobs::{ArtifactKind, JobSpec};
 use pattern::gcode::{GcodeMeta, MachineProfile, TrajectorySample, write_gcode};
-use trainer::TrainOutcome;
+use trainer::{LeadIn, TrainOutcome};
 
 /// The trainer checkpoint directory inside an artifact directory.
 pub const CHECKPOINT_DIR: &str = "checkpoint";
@@ -88,20 +88,48 @@ const REWARD_CSV_HEADER: [&str; 10] = [
     "best_return",
 ];
 
-/// G-code of the learned policy's nozzle path with the spec's machine profile. The path is
-/// centred first (see [`centred_trajectory`]), so the profile's `origin_m` (the bed centre by
-/// default) is where the middle of the print goes.
+/// G-code of the learned policy's nozzle path, after the stabilisation that precedes it
+/// ([`with_stabilisation`]), with the spec's machine profile. The motion is centred first
+/// ([`centred_trajectory`]), so the profile's `origin_m` (the bed centre by default) is where
+/// the middle of the print goes.
 pub fn gcode_for(outcome: &TrainOutcome, context: &ArtifactContext<'_>) -> Result<String> {
     let profile: MachineProfile =
         serde_json::from_value(serde_json::Value::Object(context.spec.machine.clone()))
             .context("the spec's `machine` is not a valid G-code machine profile")?;
-    let trajectory = centred_trajectory(&outcome.policy.nozzle);
+    let trajectory = centred_trajectory(&with_stabilisation(
+        &outcome.lead_in,
+        &outcome.policy.nozzle,
+    ));
     let meta = GcodeMeta {
         job_id: context.job_id.clone(),
         settings_json: serde_json::to_string(context.spec).context("serialising the spec")?,
         flow_rate_m3_s: context.spec.resolved_flow_rate_m3_s(),
     };
     write_gcode(&trajectory, &profile, &meta).context("writing the G-code of the learned path")
+}
+
+/// The whole motion a printer must make to lay what the simulator laid: the stabilisation the
+/// trainer ran once before every episode's snapshot (the nozzle dispensing in place until the
+/// coil is steady, then moving along +x at the lead-in speed until the trace is straight),
+/// ending exactly where the learned path begins, then the learned path. Without it the
+/// printer would start the learned path with a coiling thread the policy never saw. Rows are
+/// [t, x, y, z, phi, theta] in the simulator's frame; a checkpoint from before the lead-in
+/// was recorded (no still position) gives the learned path alone.
+pub fn with_stabilisation(lead: &LeadIn, path: &[[f64; 6]]) -> Vec<[f64; 6]> {
+    let mut rows = Vec::with_capacity(path.len() + 2);
+    let recorded = lead.still_nozzle_m[2] > 0.0;
+    if let Some(first) = path.first()
+        && recorded
+        && lead.motion_start_s < first[0]
+    {
+        let [x, y, z] = lead.still_nozzle_m;
+        if lead.motion_start_s > 0.0 {
+            rows.push([0.0, x, y, z, 0.0, 0.0]);
+        }
+        rows.push([lead.motion_start_s, x, y, z, 0.0, 0.0]);
+    }
+    rows.extend_from_slice(path);
+    rows
 }
 
 /// The nozzle samples ([t, x, y, z, phi, theta], simulator frame) as G-code trajectory samples
@@ -149,7 +177,7 @@ fn write_atomic(dir: &Path, kind: ArtifactKind, bytes: &[u8]) -> Result<WrittenA
 
 #[cfg(test)]
 mod tests {
-    use super::centred_trajectory;
+    use super::{centred_trajectory, with_stabilisation};
     use pattern::gcode::{GcodeMeta, MachineProfile, write_gcode};
 
     /// An 8 cm line printed at 5 cm/s, 5 cm up, starting 3 cm from the simulator's origin, as
@@ -176,6 +204,51 @@ mod tests {
         assert!((max - min - 0.085).abs() < 1e-12, "the shape is kept");
         assert!(samples.iter().all(|s| s.y_m.abs() < 1e-12 && s.z_m == 0.05));
         assert_eq!(samples[17].t_s, 4.5 + 0.17);
+    }
+
+    fn lead_in() -> trainer::LeadIn {
+        trainer::LeadIn {
+            laying_speed_m_s: 0.0174,
+            lead_in_speed_m_s: 0.0208,
+            lag_m: [0.0088, 0.0],
+            snapshot_time_s: 4.5,
+            straight: true,
+            spread_m: 7e-6,
+            motion_start_s: 3.0,
+            still_nozzle_m: [0.0, 0.0, 0.05],
+        }
+    }
+
+    #[test]
+    fn the_printer_repeats_the_stabilisation_before_the_learned_path() {
+        let path = line_path();
+        let rows = with_stabilisation(&lead_in(), &path);
+        assert_eq!(rows.len(), path.len() + 2);
+        // Dispensing in place from t = 0 to the end of the still phase...
+        assert_eq!(rows[0], [0.0, 0.0, 0.0, 0.05, 0.0, 0.0]);
+        assert_eq!(rows[1], [3.0, 0.0, 0.0, 0.05, 0.0, 0.0]);
+        // ...then one straight move to where the learned path starts, then the path itself.
+        assert_eq!(&rows[2..], &path[..]);
+        // The stabilisation fits the default bed with the 8 cm line after it.
+        let profile = MachineProfile::default();
+        let meta = GcodeMeta {
+            job_id: None,
+            settings_json: "{}".into(),
+            flow_rate_m3_s: 2.15e-9,
+        };
+        let gcode = write_gcode(&centred_trajectory(&rows), &profile, &meta).unwrap();
+        assert!(
+            gcode.contains("G1 E"),
+            "dispensing in place during the still phase:\n{gcode}"
+        );
+    }
+
+    #[test]
+    fn a_lead_in_without_a_recorded_still_position_adds_nothing() {
+        let mut old = lead_in();
+        old.motion_start_s = 0.0;
+        old.still_nozzle_m = [0.0; 3];
+        assert_eq!(with_stabilisation(&old, &line_path()), line_path());
     }
 
     #[test]

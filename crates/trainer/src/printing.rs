@@ -227,6 +227,13 @@ pub struct LeadIn {
     pub straight: bool,
     /// RMS spread of the last second of trace at the snapshot, m.
     pub spread_m: f64,
+    /// Simulated time at which the nozzle, held still until the coil was steady, started the
+    /// lead-in along +x, s (0 in checkpoints written before it was recorded).
+    #[serde(default)]
+    pub motion_start_s: f64,
+    /// Nozzle position (x, y, z) while it was held still, m.
+    #[serde(default)]
+    pub still_nozzle_m: [f64; 3],
 }
 
 fn sim_err(during: &str) -> impl Fn(viscous_thread::SimError) -> TrainError + '_ {
@@ -296,6 +303,7 @@ pub fn stabilise(cfg: &EnvConfig) -> Result<(Simulation, LeadIn), TrainError> {
         .unwrap_or_else(|| 1.2 * measured_laying.unwrap_or(0.0));
     let laying = measured_laying.unwrap_or(v0);
     let start = sim.time_s();
+    let still = sim.nozzle();
     let window = 1.0;
     let (straight, spread) = loop {
         sim.advance([v0, 0.0, 0.0, 0.0, 0.0], period)
@@ -332,6 +340,8 @@ pub fn stabilise(cfg: &EnvConfig) -> Result<(Simulation, LeadIn), TrainError> {
         snapshot_time_s: sim.time_s(),
         straight,
         spread_m: spread,
+        motion_start_s: start,
+        still_nozzle_m: [still.x_m, still.y_m, still.z_m],
     };
     Ok((sim, lead))
 }

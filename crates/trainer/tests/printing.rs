@@ -34,6 +34,20 @@ fn stabilisation_is_straight_and_the_target_starts_at_the_contact_tangent_to_the
         "{tangent:?}"
     );
     assert!((env.target().length_m() - (0.01 + 0.005f64.hypot(0.01))).abs() < 1e-12);
+    // The recorded stabilisation replays to the snapshot: held still, then v0 along +x from
+    // motion_start_s to the snapshot (what the G-code repeats before the learned path).
+    let nozzle = env.simulation().nozzle();
+    let [x, y, z] = lead.still_nozzle_m;
+    assert!(
+        0.0 < lead.motion_start_s && lead.motion_start_s < lead.snapshot_time_s,
+        "{lead:?}"
+    );
+    let travelled = lead.lead_in_speed_m_s * (lead.snapshot_time_s - lead.motion_start_s);
+    assert!(
+        (nozzle.x_m - (x + travelled)).abs() < 1e-9,
+        "{nozzle:?} vs {lead:?}"
+    );
+    assert!((nozzle.y_m - y).abs() < 1e-12 && (nozzle.z_m - z).abs() < 1e-12);
 }
 
 #[test]
