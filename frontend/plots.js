@@ -45,7 +45,8 @@ export function rewardChart(container, { height = 260 } = {}) {
     legend: { live: true },
     cursor: { drag: { x: true, y: false } },
     axes: [
-      { label: 'episode', stroke: '#444' },
+      // Whole episodes only: uPlot would otherwise tick 1.1, 1.2, ... on a short run.
+      { label: 'episode', stroke: '#444', incrs: [1, 2, 5, 10, 20, 25, 50, 100, 200, 250, 500, 1000, 2000, 2500, 5000, 10000, 20000, 50000, 100000] },
       { label: 'return (mm²)', stroke: '#444', size: 64 },
     ],
     series: [
