@@ -271,13 +271,19 @@ impl Service {
 
     /// `GET path` as JSON, failing on a non-2xx status.
     pub fn get_json(&self, path: &str) -> Result<Value> {
+        let text = self.get_text(path)?;
+        serde_json::from_str(&text).with_context(|| format!("GET {path}: not JSON: {text}"))
+    }
+
+    /// `GET path` as text; a non-success status is an error carrying the body.
+    pub fn get_text(&self, path: &str) -> Result<String> {
         let response = self.http.get(self.url(path)).send()?;
         let status = response.status();
         let text = response.text()?;
         if !status.is_success() {
             bail!("GET {path}: {status}: {text}");
         }
-        serde_json::from_str(&text).with_context(|| format!("GET {path}: not JSON: {text}"))
+        Ok(text)
     }
 
     /// `POST /api/jobs/{id}/cancel`.

@@ -53,22 +53,14 @@ fn json_and_multipart_jobs_train_to_succeeded_with_results_and_gcode() {
             .expect("result");
         check_result(&result);
 
-        let response = service
-            .http
-            .get(service.url(&format!("/api/jobs/{id}/gcode")))
-            .send()
-            .unwrap();
-        assert!(response.status().is_success());
-        let gcode = response.text().unwrap();
+        let gcode = service
+            .get_text(&format!("/api/jobs/{id}/gcode"))
+            .expect("G-code");
         check_gcode(&gcode, &result);
 
         let svg = service
-            .http
-            .get(service.url(&format!("/api/jobs/{id}/pattern.svg")))
-            .send()
-            .unwrap()
-            .text()
-            .unwrap();
+            .get_text(&format!("/api/jobs/{id}/pattern.svg"))
+            .expect("pattern.svg");
         assert!(svg.contains("<svg"), "pattern.svg");
 
         // One progress event per episode, in order, all in the one attempt.
@@ -224,11 +216,7 @@ fn the_default_line_preset_job_succeeds_with_gcode_on_the_bed() {
         .get_json(&format!("/api/jobs/{id}/result"))
         .expect("result");
     let gcode = service
-        .http
-        .get(service.url(&format!("/api/jobs/{id}/gcode")))
-        .send()
-        .unwrap()
-        .text()
-        .unwrap();
+        .get_text(&format!("/api/jobs/{id}/gcode"))
+        .expect("G-code");
     check_gcode(&gcode, &result);
 }

@@ -274,14 +274,7 @@ async fn start_training(
         training.check_alive();
         let mut all_training = true;
         for id in &jobs {
-            let job: Value = http
-                .get(format!("{base}/api/jobs/{id}"))
-                .send()
-                .await
-                .unwrap()
-                .json()
-                .await
-                .unwrap();
+            let job = get_job(http, base, *id).await;
             all_training &=
                 job["state"] == "running" && job["progress"]["episode"].as_i64() >= Some(1);
         }
@@ -399,16 +392,20 @@ async fn main() {
     serving.await.unwrap().unwrap();
 }
 
-async fn job_episode(http: &reqwest::Client, base: &str, id: i64) -> i64 {
-    let job: Value = http
-        .get(format!("{base}/api/jobs/{id}"))
+async fn get_job(http: &reqwest::Client, base: &str, id: i64) -> Value {
+    http.get(format!("{base}/api/jobs/{id}"))
         .send()
         .await
         .unwrap()
         .json()
         .await
-        .unwrap();
-    job["progress"]["episode"].as_i64().unwrap_or(0)
+        .unwrap()
+}
+
+async fn job_episode(http: &reqwest::Client, base: &str, id: i64) -> i64 {
+    get_job(http, base, id).await["progress"]["episode"]
+        .as_i64()
+        .unwrap_or(0)
 }
 
 /// Progress write -> SSE event on a quiet server, timed in this process: from the return of
