@@ -42,7 +42,7 @@ pub fn run(args: TrainArgs) -> Result<()> {
         .map_err(|e| anyhow!("{}: field `{}`: {}", args.spec.display(), e.field, e.reason))?;
     let mut config = worker::convert(&spec).with_context(|| args.spec.display().to_string())?;
     config.torch_threads = args.torch_threads;
-    let episodes = config.episodes;
+    let total_steps = config.total_steps();
     let checkpoint_dir = args.out.join(CHECKPOINT_DIR);
 
     let started = Instant::now();
@@ -50,33 +50,33 @@ pub fn run(args: TrainArgs) -> Result<()> {
     let mut trainer = if args.resume && checkpoint_dir.is_dir() {
         let trainer = Trainer::load_checkpoint(config, &checkpoint_dir)
             .with_context(|| format!("resuming from {}", checkpoint_dir.display()))?;
-        eprintln!("ropetrick: resumed at episode {}", trainer.episodes_done());
+        eprintln!("ropetrick: resumed at step {}", trainer.steps_done());
         trainer
     } else {
         Trainer::new(config).context("setting up the training")?
     };
 
-    let bar = ProgressBar::new(episodes as u64);
+    let bar = ProgressBar::new(total_steps as u64);
     bar.set_style(
         ProgressStyle::with_template(
-            "{spinner} episode {pos}/{len} [{bar:30}] {elapsed} ({eta} left) {msg}",
+            "{spinner} step {pos}/{len} [{bar:30}] {elapsed} ({eta} left) {msg}",
         )
         .expect("a valid progress template")
         .progress_chars("=> "),
     );
-    bar.set_position(trainer.episodes_done() as u64);
+    bar.set_position(trainer.steps_done() as u64);
     bar.enable_steady_tick(Duration::from_millis(250));
     let checkpoint_every = Duration::from_secs(args.checkpoint_every_s);
     let mut last_checkpoint = Instant::now();
-    while trainer.episodes_done() < episodes {
+    while !trainer.is_done() {
         let report = trainer
             .run_episode()
-            .with_context(|| format!("training episode {}", trainer.episodes_done() + 1))?;
-        bar.set_position(trainer.episodes_done() as u64);
-        bar.set_message(format!(
-            "return {:.3e} best {:.3e}",
-            report.episode_return, report.best_return
-        ));
+            .with_context(|| format!("training step {}", trainer.steps_done() + 1))?;
+        bar.set_position(trainer.steps_done() as u64);
+        bar.set_message(match report.best_composite_score_m {
+            Some(best) => format!("{} best composite {:.3} mm", report.phase, best * 1e3),
+            None => format!("{} return {:.3e}", report.phase, report.episode_return),
+        });
         if last_checkpoint.elapsed() >= checkpoint_every {
             trainer.save_checkpoint(&checkpoint_dir)?;
             last_checkpoint = Instant::now();
@@ -94,20 +94,26 @@ pub fn run(args: TrainArgs) -> Result<()> {
     };
     write_artifacts(&outcome, &context, &args.out)?;
 
-    let policy = &outcome.policy.metrics;
     eprintln!(
-        "ropetrick: {} episodes in {:.0} s; policy mean deviation {:.3} mm",
-        outcome.episodes_done,
+        "ropetrick: {} steps in {:.0} s",
+        outcome.reward_curve.len(),
         started.elapsed().as_secs_f64(),
-        policy.mean_deviation_m * 1e3
     );
-    for baseline in &outcome.baselines {
+    for rollout in outcome.rollouts() {
+        let m = &rollout.metrics;
         eprintln!(
-            "ropetrick: baseline {}: mean deviation {:.3} mm",
-            baseline.name,
-            baseline.metrics.mean_deviation_m * 1e3
+            "ropetrick: {:>14}: composite {:.3} mm (mean deviation {:.3} mm, Hausdorff {:.3} mm, curvature error {:.3})",
+            rollout.name,
+            m.composite_score_m * 1e3,
+            m.mean_deviation_m * 1e3,
+            m.hausdorff_m * 1e3,
+            m.curvature_error
         );
     }
+    eprintln!(
+        "ropetrick: delivered {} (path.gcode); every controller's G-code is in gcode/",
+        outcome.delivered.controller
+    );
     eprintln!("ropetrick: artifacts in {}", args.out.display());
     Ok(())
 }

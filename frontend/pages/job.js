@@ -1,6 +1,7 @@
 // One job: state, attempt and timestamps; progress with ETA; the live reward curve; target,
 // deposited pattern and nozzle path overlaid; policy against baselines; coherence and aligned
-// curvature; downloads; Cancel. Live through the job's SSE stream, with a slow poll as backstop.
+// curvature; the delivered controller (lowest composite score) and each controller's G-code;
+// downloads; Cancel. Live through the job's SSE stream, with a slow poll as backstop.
 
 import { ApiError, cancelJob, followEvents, getJob, getResult, isTerminal, normaliseTarget, previewTarget, toXY } from '../api.js';
 import { h, badge } from '../dom.js';
@@ -10,8 +11,12 @@ import { duration, length, number, parseTime, timestamp } from '../units.js';
 
 const POLL_MS = 5000;
 
+/** A length in metres, always in mm (the composite score: "1.23 mm"). */
+const inMm = (m) => `${number(m * 1e3, 3)} mm`;
+
 /** How each known metric is shown: [key, label, format, better]. Unknown scalars follow as they are. */
 const METRIC_ROWS = [
+  ['composite_score_m', 'Composite score (mean dev. + Hausdorff + 10 mm × ε)', inMm, 'low'],
   ['reward', 'Reward −∫|Δx| dS', (v) => `${number(v * 1e6, 4)} mm²`, 'high'],
   ['mean_deviation_m', 'Mean deviation', length, 'low'],
   ['rms_deviation_m', 'RMS deviation', length, 'low'],
@@ -57,13 +62,37 @@ function scaleFor(key) {
   return 1;
 }
 
+/** Every controller of a result: the policy, then the baselines (a list, or an object by name), as many as there are. */
 function rolloutsOf(result) {
   if (!result) return [];
   const list = [];
   if (result.policy) list.push({ ...result.policy, name: result.policy.name ?? 'policy' });
-  for (const b of result.baselines ?? []) list.push(b);
+  const baselines = result.baselines ?? [];
+  const entries = Array.isArray(baselines) ? baselines.map((b) => [b?.name, b]) : Object.entries(baselines);
+  for (const [name, b] of entries) if (b && typeof b === 'object') list.push({ ...b, name: b.name ?? name });
   if (list.length === 0 && Array.isArray(result.rollouts)) list.push(...result.rollouts);
-  return list;
+  return list.filter((r) => typeof r.name === 'string' && r.name !== '');
+}
+
+/** Human names of the controllers the worker knows; any other is shown by its name. */
+const CONTROLLER_LABELS = {
+  policy: 'Learned policy',
+  follow: 'Follow baseline',
+  'follow-lagged': 'Lagged follow baseline',
+  'follow-tangent': 'Tangent-lag follow baseline',
+  refine: 'Refined plan (ILC + CMA-ES)',
+};
+const controllerLabel = (name) => CONTROLLER_LABELS[name] ?? name;
+
+const ALGORITHM_LABELS = {
+  vracer: 'V-RACER',
+  refine: 'a refined plan (ILC + CMA-ES) as the learner\'s base',
+};
+
+/** {controller, composite_score_m} of a result that names one, else null (an older result). */
+function deliveredOf(result) {
+  const d = result?.delivered;
+  return d && typeof d === 'object' && typeof d.controller === 'string' && d.controller !== '' ? d : null;
 }
 
 export async function renderJob(main, { id }) {
@@ -85,6 +114,7 @@ export async function renderJob(main, { id }) {
   const cancelBtn = h('button', { type: 'button', class: 'danger', id: 'cancel-job' }, 'Cancel job');
   const cancelMsg = h('span', { class: 'muted small', 'aria-live': 'polite' });
   const downloads = h('ul', { class: 'downloads', 'aria-label': 'Downloads' });
+  const controllerDownloads = h('div', { class: 'controller-downloads', hidden: true });
 
   const progressBar = h('progress', { id: 'job-progress', max: 1, value: 0 });
   const progressText = h('p', { class: 'progress-text', 'aria-live': 'off' });
@@ -99,6 +129,7 @@ export async function renderJob(main, { id }) {
   const rolloutSelect = h('select', { id: 'rollout-select', disabled: true }, h('option', { value: '' }, 'no result yet'));
   const overlayNote = h('p', { class: 'help', id: 'overlay-note' });
 
+  const deliveredBox = h('p', { class: 'delivered-line', id: 'delivered', hidden: true });
   const metricsBox = h('div', { class: 'table-wrap' }, h('p', { class: 'muted' }, 'Metrics appear when the job has succeeded.'));
   const coherenceBox = h('div', { class: 'chart', id: 'coherence-chart' }, h('p', { class: 'muted' }, 'Appears with the result.'));
   const curvatureBox = h('div', { class: 'chart', id: 'curvature-chart' }, h('p', { class: 'muted' }, 'Appears with the result.'));
@@ -113,7 +144,7 @@ export async function renderJob(main, { id }) {
       h('section', { class: 'panel summary', 'aria-labelledby': 'h-summary' },
         h('h2', { id: 'h-summary' }, 'Status'), meta,
         h('div', { class: 'progress-block' }, h('label', { for: 'job-progress' }, 'Progress'), progressBar, progressText),
-        h('h3', {}, 'Downloads'), downloads),
+        h('h3', {}, 'Downloads'), downloads, controllerDownloads),
       h('section', { class: 'panel reward', 'aria-labelledby': 'h-reward' },
         h('h2', { id: 'h-reward' }, 'Reward per episode'),
         h('div', { class: 'control-row' }, h('label', { for: 'smoothing' }, 'Smoothing'), smoothing, smoothingOut),
@@ -123,7 +154,7 @@ export async function renderJob(main, { id }) {
         h('div', { class: 'control-row' }, h('label', { for: 'rollout-select' }, 'Rollout'), rolloutSelect),
         layerToggles, overlayBox, overlayNote),
       h('section', { class: 'panel metrics', 'aria-labelledby': 'h-metrics' },
-        h('h2', { id: 'h-metrics' }, 'Policy against baselines'), metricsBox),
+        h('h2', { id: 'h-metrics' }, 'Policy against baselines'), deliveredBox, metricsBox),
       h('section', { class: 'panel', 'aria-labelledby': 'h-coherence' },
         h('h2', { id: 'h-coherence' }, 'Curvature coherence'),
         h('p', { class: 'help' }, 'Magnitude-squared coherence of printed and target curvature against spatial frequency: 1 = the scale is reproduced.'),
@@ -176,15 +207,32 @@ export async function renderJob(main, { id }) {
   const renderDownloads = () => {
     const ok = job.state === 'succeeded';
     const base = `api/jobs/${encodeURIComponent(job.id)}`;
+    const delivered = deliveredOf(result);
     const items = [
-      ['G-code', `${base}/gcode`, `ropetrick-${job.id}.gcode`, 'gcode'],
+      [delivered ? `G-code (delivered: ${delivered.controller})` : 'G-code', `${base}/gcode`, `ropetrick-${job.id}.gcode`, 'gcode',
+        'The G-code of the delivered controller: the one with the lowest composite score'],
       ['Pattern SVG', `${base}/pattern.svg`, `ropetrick-${job.id}-pattern.svg`, 'pattern-svg'],
       ['Result JSON', `${base}/result`, `ropetrick-${job.id}-result.json`, 'result'],
       ['Policy checkpoint', `${base}/policy`, `ropetrick-${job.id}-policy`, 'policy'],
     ];
-    downloads.replaceChildren(...items.map(([label, href, file, key]) => h('li', {},
-      ok ? h('a', { class: 'button secondary', href, download: file, 'data-download': key }, label)
+    downloads.replaceChildren(...items.map(([label, href, file, key, title]) => h('li', {},
+      ok ? h('a', { class: 'button secondary', href, download: file, 'data-download': key, title }, label)
         : h('span', { class: 'button secondary disabled', 'aria-disabled': 'true', title: 'Available when the job has succeeded' }, label))));
+    // Each controller's own G-code: only a result that names the delivered one comes with them.
+    const perController = ok && delivered ? rolloutsOf(result) : [];
+    controllerDownloads.hidden = perController.length === 0;
+    controllerDownloads.replaceChildren(...(perController.length ? [
+      h('h3', { id: 'h-controller-gcode' }, 'G-code per controller'),
+      h('ul', { class: 'downloads', 'aria-labelledby': 'h-controller-gcode' }, perController.map((r) => h('li', {},
+        h('a', {
+          class: `button secondary${r.name === delivered.controller ? ' delivered' : ''}`,
+          href: `${base}/gcode?controller=${encodeURIComponent(r.name)}`,
+          download: `ropetrick-${job.id}-${r.name}.gcode`,
+          'data-download': `gcode-${r.name}`,
+          'data-controller': r.name,
+          title: `G-code of ${controllerLabel(r.name)}${r.name === delivered.controller ? ' (delivered)' : ''}`,
+        }, r.name)))),
+    ] : []));
   };
 
   const sortedReports = () => [...reports.values()].sort((a, b) => a.episode - b.episode);
@@ -266,8 +314,9 @@ export async function renderJob(main, { id }) {
     const kept = ro?.name === 'policy' && result && 'best_episode' in result
       ? (result.best_episode === null ? ' The kept policy is the untrained one (no evaluation beat it).' : ` The kept policy was evaluated after episode ${result.best_episode + 1}.`)
       : '';
+    const isDelivered = ro && deliveredOf(result)?.controller === ro.name ? ' The delivered controller.' : '';
     overlayNote.textContent = ro
-      ? `${ro.name}: ${toXY(ro.deposited ?? []).length} deposited points${ro.print_time_s ? `, printed in ${number(ro.print_time_s, 3)} s` : ''}.${kept}`
+      ? `${controllerLabel(ro.name)} (${ro.name}): ${toXY(ro.deposited ?? []).length} deposited points${ro.print_time_s ? `, printed in ${number(ro.print_time_s, 3)} s` : ''}.${isDelivered}${kept}`
       : latestDeposit
         ? `Latest deposit, live: ${latestDepositInfo?.from === 'evaluation' ? `the policy's evaluation after episode ${latestDepositInfo.episode}` : `training episode ${latestDepositInfo?.episode}`} (${latestDeposit.length} points). The nozzle path appears with the result.`
         : 'The deposited thread appears after the first episodes; the nozzle path with the result.';
@@ -289,23 +338,43 @@ export async function renderJob(main, { id }) {
   };
 
   // --- result: metrics and plots ---------------------------------------------------------------
+  const renderDelivered = () => {
+    const d = deliveredOf(result);
+    if (!d) {
+      deliveredBox.hidden = true;
+      return;
+    }
+    const algorithm = typeof result.algorithm === 'string' ? ` Learner: ${ALGORITHM_LABELS[result.algorithm] ?? result.algorithm}.` : '';
+    const score = Number.isFinite(d.composite_score_m) ? ` — composite ${inMm(d.composite_score_m)}` : '';
+    deliveredBox.replaceChildren(
+      h('strong', {}, 'Delivered: '),
+      h('span', { 'data-controller': d.controller }, controllerLabel(d.controller)),
+      controllerLabel(d.controller) === d.controller ? '' : h('span', { class: 'muted' }, ` (${d.controller})`),
+      score,
+      h('span', { class: 'muted small' }, `. The G-code download is this controller's path: the lowest composite score of those compared.${algorithm}`));
+    deliveredBox.hidden = false;
+  };
+
   const renderMetrics = () => {
     const rollouts = rolloutsOf(result);
     if (rollouts.length === 0) return;
+    const deliveredName = deliveredOf(result)?.controller ?? null;
+    const mark = (r) => (r.name === deliveredName ? ' delivered' : '');
     const metricsOf = (r) => r.metrics ?? {};
     const known = new Set(METRIC_ROWS.map((m) => m[0]));
     const extra = [...new Set(rollouts.flatMap((r) => Object.entries(metricsOf(r)).filter(([k, v]) => typeof v === 'number' && !known.has(k)).map(([k]) => k)))];
     const rows = [...METRIC_ROWS, ...extra.map((k) => [k, k.replaceAll('_', ' '), (v) => (k.endsWith('_m') ? length(v) : number(v, 4)), null])];
-    const headCells = rollouts.map((r) => h('th', { scope: 'col', class: 'num' }, r.name));
+    const headCells = rollouts.map((r) => h('th', { scope: 'col', class: `num${mark(r)}`, 'data-controller': r.name, title: controllerLabel(r.name) },
+      r.name, r.name === deliveredName ? h('span', { class: 'delivered-tag' }, 'delivered') : null));
     const body = rows.filter(([k]) => rollouts.some((r) => typeof metricValue(metricsOf(r), k) === 'number')).map(([k, label, fmt, better]) => {
       const vals = rollouts.map((r) => metricValue(metricsOf(r), k));
       const finite = vals.filter((v) => Number.isFinite(v));
       const best = better === 'high' ? Math.max(...finite) : better === 'low' ? Math.min(...finite) : null;
       return h('tr', {}, h('th', { scope: 'row' }, label),
-        ...vals.map((v) => h('td', { class: `num${best !== null && v === best && finite.length > 1 ? ' best' : ''}` }, Number.isFinite(v) ? fmt(v) : '—')));
+        ...vals.map((v, i) => h('td', { class: `num${best !== null && v === best && finite.length > 1 ? ' best' : ''}${mark(rollouts[i])}` }, Number.isFinite(v) ? fmt(v) : '—')));
     });
     metricsBox.replaceChildren(h('table', { class: 'metrics-table', id: 'metrics-table' },
-      h('caption', {}, 'Bold: the best of each row where lower or higher is better.'),
+      h('caption', {}, `Bold: the best of each row where lower or higher is better.${deliveredName ? ' Shaded: the delivered controller.' : ''}`),
       h('thead', {}, h('tr', {}, h('th', { scope: 'col' }, 'Metric'), ...headCells)),
       h('tbody', {}, body)));
   };
@@ -362,8 +431,12 @@ export async function renderJob(main, { id }) {
     renderReward();
     renderProgress();
     const rollouts = rolloutsOf(result);
-    rolloutSelect.replaceChildren(...rollouts.map((r) => h('option', { value: r.name }, r.name)));
+    const deliveredName = deliveredOf(result)?.controller;
+    rolloutSelect.replaceChildren(...rollouts.map((r) => h('option', { value: r.name, selected: r.name === deliveredName },
+      `${r.name}${r.name === deliveredName ? ' (delivered)' : ''}`)));
     rolloutSelect.disabled = rollouts.length === 0;
+    renderDownloads();
+    renderDelivered();
     await loadTarget();
     renderMetrics();
     renderCurvePlots();

@@ -364,6 +364,17 @@ pub struct EventParams {
     after: Option<String>,
 }
 
+/// Which G-code `GET /api/jobs/{id}/gcode` sends.
+#[derive(Debug, Deserialize, IntoParams)]
+#[into_params(parameter_in = Query)]
+pub struct GcodeParams {
+    /// A controller of the result (a rollout's `name`: `policy`, `follow`, `follow-lagged`,
+    /// `follow-tangent`, `refine` when the job refined a plan): that controller's G-code.
+    /// Without it, the delivered controller's (`delivered` in the result).
+    #[param(pattern = "^[a-z][a-z-]{0,31}$", min_length = 1, max_length = 32)]
+    controller: Option<String>,
+}
+
 // ---------------------------------------------------------------------------------------------
 // Helpers
 
@@ -1008,30 +1019,121 @@ async fn job_result(
     send_file(&path, "application/json", None).await
 }
 
-/// G-code of the learned nozzle path (attachment).
+/// G-code of the delivered nozzle path (attachment): the controller the result names in
+/// `delivered`, the one with the lowest composite score. With `?controller=NAME`, the G-code of
+/// that controller of the result instead (`policy` or a baseline's name).
 #[utoipa::path(
     get,
     path = "/api/jobs/{id}/gcode",
     tag = "results",
-    params(("id" = i64, Path, description = "Job id")),
+    params(("id" = i64, Path, description = "Job id"), GcodeParams),
     responses(
         (status = 200, description = "G-code", content_type = "text/x-gcode", body = String),
-        (status = 404, description = "Unknown job or missing artifact", body = Problem, content_type = "application/problem+json"),
+        (status = 400, description = "Malformed query string", body = Problem, content_type = "application/problem+json"),
+        (status = 404, description = "Unknown job, missing artifact, or no such controller (field `controller`, the detail lists those there are)", body = Problem, content_type = "application/problem+json"),
         (status = 409, description = "The job has not succeeded", body = Problem, content_type = "application/problem+json"),
     )
 )]
 async fn job_gcode(
     State(state): State<AppState>,
     Path(id): Path<String>,
+    Query(params): Query<GcodeParams>,
 ) -> Result<Response, ApiError> {
     let id = parse_id(&id)?;
-    let path = artifact_file(&state, id, ArtifactKind::Gcode).await?;
-    send_file(
-        &path,
-        "text/x-gcode; charset=utf-8",
-        Some(format!("ropetrick-job-{id}.gcode")),
+    let (path, download) = match params.controller {
+        None => (
+            artifact_file(&state, id, ArtifactKind::Gcode).await?,
+            format!("ropetrick-job-{id}.gcode"),
+        ),
+        Some(name) => (
+            controller_gcode(&state, id, &name).await?,
+            format!("ropetrick-job-{id}-{name}.gcode"),
+        ),
+    };
+    send_file(&path, "text/x-gcode; charset=utf-8", Some(download)).await
+}
+
+/// A controller's name as the result and the `gcode/` directory spell it: a lowercase letter,
+/// then up to 31 lowercase letters or `-` (so never a path).
+fn is_controller_name(name: &str) -> bool {
+    let mut chars = name.chars();
+    chars.next().is_some_and(|c| c.is_ascii_lowercase())
+        && name.len() <= 32
+        && chars.all(|c| c.is_ascii_lowercase() || c == '-')
+}
+
+/// The controllers with a `<name>.gcode` file in a `gcode/` artifact directory, sorted.
+async fn controllers_in(dir: &FsPath) -> Vec<String> {
+    let mut names = Vec::new();
+    let Ok(mut entries) = tokio::fs::read_dir(dir).await else {
+        return names;
+    };
+    while let Ok(Some(entry)) = entries.next_entry().await {
+        let file_name = entry.file_name();
+        let Some(stem) = file_name
+            .to_str()
+            .and_then(|f| f.strip_suffix(".gcode"))
+            .filter(|s| is_controller_name(s))
+        else {
+            continue;
+        };
+        if tokio::fs::metadata(entry.path())
+            .await
+            .is_ok_and(|m| m.is_file())
+        {
+            names.push(stem.to_string());
+        }
+    }
+    names.sort();
+    names
+}
+
+/// `gcode/<name>.gcode` of a succeeded job, or 404 naming `controller` with those there are.
+async fn controller_gcode(state: &AppState, id: i64, name: &str) -> Result<PathBuf, ApiError> {
+    // A job that succeeded before per-controller G-code existed has no such directory: that is
+    // a controller that is not there, not a missing artifact.
+    let dir = match artifact_file(state, id, ArtifactKind::ControllerGcode).await {
+        Ok(dir) => Some(dir),
+        Err(e) if e.kind == "artifact-missing" => None,
+        Err(e) => return Err(e),
+    };
+    let available = match &dir {
+        Some(d) => controllers_in(d).await,
+        None => Vec::new(),
+    };
+    if let Some(d) = &dir
+        && is_controller_name(name)
+        && available.iter().any(|c| c == name)
+    {
+        return Ok(d.join(format!("{name}.gcode")));
+    }
+    let shown: String = name.chars().take(40).collect();
+    let shown = if shown.len() < name.len() {
+        format!("{shown:?}…")
+    } else {
+        format!("{shown:?}")
+    };
+    let why = if is_controller_name(name) {
+        format!("job {id} has no G-code of controller {shown}")
+    } else {
+        format!(
+            "{shown} is not a controller name (a lowercase letter, then up to 31 lowercase letters or '-')"
+        )
+    };
+    let there = if available.is_empty() {
+        format!(
+            "; job {id} recorded no per-controller G-code, only the delivered one (leave out `controller`)"
+        )
+    } else {
+        format!("; available: {}", available.join(", "))
+    };
+    Err(ApiError::new(
+        StatusCode::NOT_FOUND,
+        "controller-not-found",
+        "Controller not found",
+        format!("{why}{there}"),
     )
-    .await
+    .with_field("controller"))
 }
 
 /// The deposited pattern over the target, as SVG.

@@ -966,6 +966,174 @@ async fn results_are_served_once_the_job_succeeded() {
 }
 
 #[tokio::test]
+async fn each_controllers_gcode_is_served_by_name_once_the_job_succeeded() {
+    let r = start().await;
+    let mut ids = Vec::new();
+    for _ in 0..2 {
+        let job: Value = post_json(&r, &json!({"target": {"preset": "line"}}))
+            .await
+            .json()
+            .await
+            .unwrap();
+        ids.push(job["id"].as_i64().unwrap());
+    }
+    let (id, old_id) = (ids[0], ids[1]);
+    let gcode = |id: i64, controller: Option<&str>| {
+        let mut url = reqwest::Url::parse(&r.url(&format!("/api/jobs/{id}/gcode"))).unwrap();
+        if let Some(c) = controller {
+            url.query_pairs_mut().append_pair("controller", c);
+        }
+        r.http.get(url).send()
+    };
+
+    // Claimed (running): 409 with or without a controller, like the other result files.
+    let claimed = r.queue.claim("w").await.unwrap().unwrap();
+    assert_eq!(claimed.id, id);
+    let lease = claimed.lease();
+    for controller in [None, Some("follow-tangent"), Some("../result")] {
+        let resp = gcode(id, controller).await.unwrap();
+        assert_problem(resp, StatusCode::CONFLICT, "id").await;
+    }
+    let rel = jobs::artifact_rel_dir(id, claimed.attempt);
+    let dir = r.data_dir.path().join(&rel);
+    std::fs::create_dir_all(dir.join("gcode/nested.gcode")).unwrap();
+    std::fs::write(
+        dir.join("result.json"),
+        br#"{"policy": {"name": "policy"}}"#,
+    )
+    .unwrap();
+    std::fs::write(dir.join("path.gcode"), b"; delivered\nG21\n").unwrap();
+    std::fs::write(dir.join("gcode/follow.gcode"), b"; follow\nG21\n").unwrap();
+    std::fs::write(
+        dir.join("gcode/follow-tangent.gcode"),
+        b"; follow-tangent\nG21\n",
+    )
+    .unwrap();
+    std::fs::write(dir.join("gcode/notes.txt"), b"not a controller").unwrap();
+    for (kind, file) in [
+        (ArtifactKind::Result, "result.json"),
+        (ArtifactKind::Gcode, "path.gcode"),
+        (ArtifactKind::ControllerGcode, "gcode"),
+    ] {
+        r.queue
+            .add_artifact(&lease, kind, rel.join(file))
+            .await
+            .unwrap();
+    }
+    r.queue.finish_succeeded(&lease).await.unwrap();
+
+    let resp = gcode(id, Some("follow-tangent")).await.unwrap();
+    assert_eq!(resp.status(), StatusCode::OK);
+    assert!(
+        resp.headers()[CONTENT_TYPE]
+            .to_str()
+            .unwrap()
+            .starts_with("text/x-gcode")
+    );
+    assert_eq!(
+        resp.headers()["content-disposition"],
+        format!("attachment; filename=\"ropetrick-job-{id}-follow-tangent.gcode\"").as_str()
+    );
+    assert_eq!(resp.text().await.unwrap(), "; follow-tangent\nG21\n");
+    let resp = gcode(id, None).await.unwrap();
+    assert_eq!(resp.status(), StatusCode::OK);
+    assert_eq!(
+        resp.headers()["content-disposition"],
+        format!("attachment; filename=\"ropetrick-job-{id}.gcode\"").as_str()
+    );
+    assert_eq!(resp.text().await.unwrap(), "; delivered\nG21\n");
+
+    // Unknown, malformed and path-like names: 404 naming `controller`, listing those there are.
+    for bad in [
+        "refine",
+        "../result",
+        "../path",
+        "nested",
+        "notes",
+        "Follow",
+        "",
+        "follow.gcode",
+        "/etc/passwd",
+        &"a".repeat(33),
+    ] {
+        let resp = gcode(id, Some(bad)).await.unwrap();
+        let body = assert_problem(resp, StatusCode::NOT_FOUND, "controller").await;
+        assert_eq!(body["errors"][0]["field"], "controller", "{body}");
+        let detail = body["detail"].as_str().unwrap();
+        assert!(
+            detail.ends_with("available: follow, follow-tangent"),
+            "{bad:?}: {detail}"
+        );
+    }
+    // Two values of the parameter are a malformed query: 400, not 500.
+    let resp = r
+        .http
+        .get(r.url(&format!(
+            "/api/jobs/{id}/gcode?controller=follow&controller=policy"
+        )))
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(resp.status(), StatusCode::BAD_REQUEST);
+    assert!(
+        resp.headers()[CONTENT_TYPE]
+            .to_str()
+            .unwrap()
+            .starts_with("application/problem+json")
+    );
+
+    // A job that succeeded without per-controller G-code: the delivered file only.
+    let claimed = r.queue.claim("w").await.unwrap().unwrap();
+    assert_eq!(claimed.id, old_id);
+    let lease = claimed.lease();
+    let rel = jobs::artifact_rel_dir(old_id, claimed.attempt);
+    let dir = r.data_dir.path().join(&rel);
+    std::fs::create_dir_all(&dir).unwrap();
+    std::fs::write(dir.join("path.gcode"), b"G21\n").unwrap();
+    r.queue
+        .add_artifact(&lease, ArtifactKind::Gcode, rel.join("path.gcode"))
+        .await
+        .unwrap();
+    r.queue.finish_succeeded(&lease).await.unwrap();
+    assert_eq!(gcode(old_id, None).await.unwrap().status(), StatusCode::OK);
+    let resp = gcode(old_id, Some("policy")).await.unwrap();
+    let body = assert_problem(resp, StatusCode::NOT_FOUND, "controller").await;
+    assert!(
+        body["detail"]
+            .as_str()
+            .unwrap()
+            .contains("no per-controller G-code"),
+        "{body}"
+    );
+
+    // An unknown job is still the job's 404.
+    let resp = gcode(old_id + 100, Some("policy")).await.unwrap();
+    assert_problem(resp, StatusCode::NOT_FOUND, "id").await;
+
+    // The parameter is in the OpenAPI document, with its pattern.
+    let doc: Value = r
+        .http
+        .get(r.url("/api/openapi.json"))
+        .send()
+        .await
+        .unwrap()
+        .json()
+        .await
+        .unwrap();
+    let params = doc["paths"]["/api/jobs/{id}/gcode"]["get"]["parameters"]
+        .as_array()
+        .unwrap();
+    let controller = params
+        .iter()
+        .find(|p| p["name"] == "controller")
+        .expect("controller parameter documented");
+    assert_eq!(controller["in"], "query");
+    assert_eq!(controller["required"], false);
+    assert_eq!(controller["schema"]["pattern"], "^[a-z][a-z-]{0,31}$");
+    r.stop().await;
+}
+
+#[tokio::test]
 async fn presets_and_preview_answer_from_the_pattern_crate() {
     let r = start().await;
     let presets: Value = r

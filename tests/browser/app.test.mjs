@@ -3,7 +3,8 @@
 //
 // What they check: a malformed SVG is refused at the file field with the API's message and
 // queues nothing; an SVG uploaded through the page trains to succeeded with the reward curve and
-// the overlay drawn, and its G-code downloads and parses; Cancel works from the page; no page
+// the overlay drawn, the delivered controller named with its composite score, a G-code link per
+// controller of the result, and its G-code downloads and parses; Cancel works from the page; no page
 // logs a console error; every page is photographed at desktop and phone width.
 
 import { test, before, after } from 'node:test';
@@ -275,9 +276,36 @@ test('an SVG uploaded through the page trains to succeeded; curve, overlay and G
   await p.page.check('#layer-nozzle');
   const rollouts = await p.page.$$eval('#rollout-select option', (os) => os.map((o) => o.value));
   assert.ok(rollouts.includes('policy') && rollouts.length >= 2, `policy and baselines offered: ${rollouts}`);
-  // Metrics table: the policy and each baseline, one column each.
-  const heads = await p.page.$$eval('#metrics-table thead th', (ths) => ths.map((t) => t.textContent));
-  assert.deepEqual(heads.slice(1), rollouts);
+  // Whatever controllers the result holds (the policy, then every baseline) are offered.
+  const { status: resultStatus, body: result } = await api(`api/jobs/${encodeURIComponent(id)}/result`);
+  assert.equal(resultStatus, 200);
+  const names = [result.policy?.name ?? 'policy', ...(result.baselines ?? []).map((b) => b.name)];
+  assert.deepEqual(rollouts, names, 'the rollout choice lists the result\'s controllers');
+  // Metrics table: the policy and each baseline, one column each, with the composite score.
+  const heads = await p.page.$$eval('#metrics-table thead th[data-controller]', (ths) => ths.map((t) => t.dataset.controller));
+  assert.deepEqual(heads, names);
+  const rowLabels = await p.page.$$eval('#metrics-table tbody th', (ths) => ths.map((t) => t.textContent));
+  assert.ok(rowLabels.some((l) => l.startsWith('Composite score')), `a composite score row: ${rowLabels}`);
+
+  // The delivered controller: one of the result's, named on the page with its composite score.
+  const delivered = result.delivered?.controller;
+  assert.ok(names.includes(delivered), `result.delivered names one of ${names}: ${JSON.stringify(result.delivered)}`);
+  assert.ok(Number.isFinite(result.delivered.composite_score_m), 'the delivered composite score is a number');
+  await p.page.waitForSelector('#delivered:not([hidden])');
+  const deliveredText = await p.page.textContent('#delivered');
+  assert.match(deliveredText, /^Delivered: .+ — composite [-0-9.e+]+ mm/);
+  assert.equal(await p.page.$eval('#delivered [data-controller]', (e) => e.dataset.controller), delivered);
+  assert.match(await p.page.textContent('[data-download="gcode"]'), /delivered/i, 'the main G-code says it is the delivered one');
+  // A G-code link per controller, each served by the API under that controller's name.
+  for (const name of names) {
+    const href = await p.page.getAttribute(`[data-download="gcode-${name}"]`, 'href');
+    assert.ok(href?.includes(`controller=${encodeURIComponent(name)}`), `G-code link of ${name}: ${href}`);
+    const got = await api(href);
+    assert.equal(got.status, 200, `G-code of ${name}: ${JSON.stringify(got.body)}`);
+    assert.ok((got.headers.get('content-disposition') ?? '').includes(`-${name}.gcode`), `download name of ${name}`);
+    const moves = checkGcode(parseGcode(got.body)).moves;
+    assert.ok(moves >= 2, `G-code of ${name} has ${moves} G1 moves`);
+  }
   await shot(p.page, 'desktop-job-succeeded');
 
   // G-code download through the page's link.

@@ -1,6 +1,8 @@
 //! The files a finished training leaves in its directory: `result.json` (metrics of the policy
-//! and of each baseline, deposited pattern, nozzle path, target as used), `reward.csv` (one row
-//! per episode), `path.gcode` (the learned nozzle path for a real printer) and `pattern.svg`.
+//! and of each baseline, deposited pattern, nozzle path, target as used, the delivered
+//! controller), `reward.csv` (one row per step), `path.gcode` (the delivered controller's nozzle
+//! path for a real printer: the one with the lowest composite shape score), `gcode/NAME.gcode`
+//! (every controller's) and `pattern.svg` (the delivered controller's deposit).
 //! The worker and `ropetrick train` both call [`write_artifacts`], so a job and an offline run
 //! leave the same files.
 
@@ -51,8 +53,11 @@ pub fn write_artifacts(
         ArtifactKind::RewardCsv,
         &reward_csv(outcome)?,
     )?);
-    let gcode = gcode_for(outcome, context)?;
+    let delivered = outcome.delivered_rollout();
+    let gcode = gcode_for(outcome, &delivered.nozzle, context)
+        .with_context(|| format!("the delivered controller `{}`", delivered.name))?;
     written.push(write_atomic(dir, ArtifactKind::Gcode, gcode.as_bytes())?);
+    written.push(write_controller_gcodes(outcome, context, dir)?);
     let svg = pattern_svg(outcome);
     written.push(write_atomic(dir, ArtifactKind::PatternSvg, svg.as_bytes())?);
     Ok(written)
@@ -74,9 +79,10 @@ pub fn reward_csv(outcome: &TrainOutcome) -> Result<Vec<u8>> {
     writer.into_inner().context("finishing the reward CSV")
 }
 
-/// Column names of reward.csv (the fields of `trainer::EpisodeReport`).
-const REWARD_CSV_HEADER: [&str; 10] = [
+/// Column names of reward.csv (the fields of `trainer::EpisodeReport`, in order).
+const REWARD_CSV_HEADER: [&str; 16] = [
     "episode",
+    "phase",
     "episode_return",
     "length_steps",
     "printed_length_m",
@@ -85,27 +91,64 @@ const REWARD_CSV_HEADER: [&str; 10] = [
     "sigma",
     "wall_time_s",
     "eval_return",
+    "eval_mean_deviation_m",
     "best_return",
+    "terminal",
+    "grad_steps",
+    "eval_composite_score_m",
+    "best_composite_score_m",
 ];
 
-/// G-code of the learned policy's nozzle path, after the stabilisation that precedes it
+/// G-code of one controller's nozzle path (`nozzle`, rows of the outcome's rollouts), after the stabilisation that precedes it
 /// ([`with_stabilisation`]), with the spec's machine profile. The motion is centred first
 /// ([`centred_trajectory`]), so the profile's `origin_m` (the bed centre by default) is where
 /// the middle of the print goes.
-pub fn gcode_for(outcome: &TrainOutcome, context: &ArtifactContext<'_>) -> Result<String> {
+pub fn gcode_for(
+    outcome: &TrainOutcome,
+    nozzle: &[[f64; 6]],
+    context: &ArtifactContext<'_>,
+) -> Result<String> {
     let profile: MachineProfile =
         serde_json::from_value(serde_json::Value::Object(context.spec.machine.clone()))
             .context("the spec's `machine` is not a valid G-code machine profile")?;
-    let trajectory = centred_trajectory(&with_stabilisation(
-        &outcome.lead_in,
-        &outcome.policy.nozzle,
-    ));
+    let trajectory = centred_trajectory(&with_stabilisation(&outcome.lead_in, nozzle));
     let meta = GcodeMeta {
         job_id: context.job_id.clone(),
         settings_json: serde_json::to_string(context.spec).context("serialising the spec")?,
         flow_rate_m3_s: context.spec.resolved_flow_rate_m3_s(),
     };
     write_gcode(&trajectory, &profile, &meta).context("writing the G-code of the learned path")
+}
+
+/// `gcode/NAME.gcode` for every controller of the outcome (written to a temporary directory,
+/// then renamed over the old one). A controller whose path cannot be written (it leaves the bed,
+/// say) is left out with a warning: it is not the one delivered unless `path.gcode` failed too.
+fn write_controller_gcodes(
+    outcome: &TrainOutcome,
+    context: &ArtifactContext<'_>,
+    dir: &Path,
+) -> Result<WrittenArtifact> {
+    let name = ArtifactKind::ControllerGcode.file_name();
+    let path = dir.join(name);
+    let temporary = dir.join(format!(".{name}.tmp"));
+    let _ = fs::remove_dir_all(&temporary);
+    fs::create_dir_all(&temporary)
+        .with_context(|| format!("creating {}", temporary.display()))?;
+    for rollout in outcome.rollouts() {
+        match gcode_for(outcome, &rollout.nozzle, context) {
+            Ok(gcode) => {
+                let file = temporary.join(format!("{}.gcode", rollout.name));
+                fs::write(&file, gcode).with_context(|| format!("writing {}", file.display()))?;
+            }
+            Err(e) => tracing::warn!(controller = %rollout.name, "no G-code: {e:#}"),
+        }
+    }
+    let _ = fs::remove_dir_all(&path);
+    fs::rename(&temporary, &path).with_context(|| format!("renaming to {}", path.display()))?;
+    Ok(WrittenArtifact {
+        kind: ArtifactKind::ControllerGcode,
+        path,
+    })
 }
 
 /// The whole motion a printer must make to lay what the simulator laid: the stabilisation the
@@ -154,15 +197,11 @@ pub fn centred_trajectory(nozzle: &[[f64; 6]]) -> Vec<TrajectorySample> {
         .collect()
 }
 
-/// Target, the policy's deposit and its nozzle path in one SVG.
+/// Target, the delivered controller's deposit and its nozzle path in one SVG.
 pub fn pattern_svg(outcome: &TrainOutcome) -> String {
-    let deposit: Vec<[f64; 2]> = outcome
-        .policy
-        .deposited
-        .iter()
-        .map(|p| [p[0], p[1]])
-        .collect();
-    let nozzle: Vec<[f64; 2]> = outcome.policy.nozzle.iter().map(|n| [n[1], n[2]]).collect();
+    let delivered = outcome.delivered_rollout();
+    let deposit: Vec<[f64; 2]> = delivered.deposited.iter().map(|p| [p[0], p[1]]).collect();
+    let nozzle: Vec<[f64; 2]> = delivered.nozzle.iter().map(|n| [n[1], n[2]]).collect();
     pattern::svg_out::pattern_svg(&outcome.target, Some(&deposit), Some(&nozzle))
 }
 

@@ -6,7 +6,10 @@
 use anyhow::{Context, Result, anyhow, bail};
 use jobs::JobSpec;
 use pattern::{Normalisation, Target};
-use trainer::{Dof, EnvConfig, NetworkKind, Observation, TrainConfig, VracerConfig};
+use trainer::{
+    ActionKind, Algorithm, BaseKind, Dof, EnvConfig, NetworkKind, Observation, RefineConfig,
+    ResidualConfig, TrainConfig, VracerConfig,
+};
 use viscous_thread::{Fluid, NozzleParams, SimParams};
 
 /// Longest episode, in simulated seconds, as a multiple of the time the thread needs to lay the
@@ -17,6 +20,9 @@ const SLOWEST_LAYING_SPEED_M_S: f64 = 0.002;
 /// Speed of the `follow` baseline when the spec leaves it open: the seed paper's uncontrolled
 /// translation of 0.5 cm/s (its Fig. 1), as issue 4 specifies.
 const DEFAULT_FOLLOW_SPEED_M_S: f64 = 0.005;
+/// Gradient steps with the policy loss off at the start of a residual run: the critic first
+/// learns the values of the base (≈ 50 two-second windows at the default 0.5 steps a decision).
+const RESIDUAL_VALUE_BURN_IN_STEPS: u64 = 1000;
 
 /// Converts a job spec into a training configuration. Errors name the spec field.
 pub fn convert(spec: &JobSpec) -> Result<TrainConfig> {
@@ -46,21 +52,46 @@ pub fn convert(spec: &JobSpec) -> Result<TrainConfig> {
     env.max_angular_speed_rad_s = nozzle.max_angular_speed_rad_s;
     env.control_period_s = nozzle.control_period_s;
     env.lead_in_speed_m_s = None;
-    env.observation = match training.observation {
+    // normalised() resolved every per-action default
+    let resolved = |what: &str| anyhow!("job spec field `training.{what}` was not normalised");
+    env.observation = match training.observation.ok_or_else(|| resolved("observation"))? {
         jobs::Observation::Paper => Observation::Paper,
         jobs::Observation::Rich => Observation::Rich,
+        jobs::Observation::Contact => Observation::Contact,
+    };
+    let residual_action = training.action == jobs::Action::Residual;
+    let decision_period_s = training
+        .decision_period_s
+        .ok_or_else(|| resolved("decision_period_s"))?;
+    let residual = ResidualConfig {
+        decision_steps: (decision_period_s / nozzle.control_period_s).round().max(1.0) as usize,
+        ..ResidualConfig::default()
+    };
+    let refine = RefineConfig {
+        ilc_iterations: training.refine_ilc_iterations as usize,
+        cma_generations: training.refine_generations as usize,
+        ..RefineConfig::default()
     };
     env.max_steps = max_steps;
     let learner = VracerConfig {
         learning_rate: training.learning_rate,
         batch_size: training.batch_size as usize,
-        gamma: training.gamma,
+        gamma: training.gamma.ok_or_else(|| resolved("gamma"))?,
         hidden_sizes: training.hidden_layers.iter().map(|&w| w as usize).collect(),
         buffer_max_steps: training.replay_size as usize,
         buffer_min_steps: training.replay_start_size as usize,
-        initial_std: training.initial_std,
+        initial_std: training.initial_std.ok_or_else(|| resolved("initial_std"))?,
         clip_imp_weight: training.ref_er_c,
         far_policy_target: training.ref_er_d,
+        grad_steps_per_env_step: training
+            .update_to_data
+            .ok_or_else(|| resolved("update_to_data"))?,
+        zero_mean_head: residual_action,
+        value_burn_in_steps: if residual_action {
+            RESIDUAL_VALUE_BURN_IN_STEPS
+        } else {
+            0
+        },
         ..VracerConfig::default()
     };
     learner
@@ -80,6 +111,21 @@ pub fn convert(spec: &JobSpec) -> Result<TrainConfig> {
         follow_speed_m_s: training
             .follow_speed_m_s
             .unwrap_or(DEFAULT_FOLLOW_SPEED_M_S),
+        algorithm: match training.algorithm {
+            jobs::Algorithm::Vracer => Algorithm::Vracer,
+            jobs::Algorithm::Refine => Algorithm::Refine,
+        },
+        action: if residual_action {
+            ActionKind::Residual
+        } else {
+            ActionKind::Absolute
+        },
+        base: match training.base {
+            jobs::Base::Refine => BaseKind::Refine,
+            jobs::Base::FollowTangent => BaseKind::FollowTangent,
+        },
+        refine,
+        residual,
     };
     config
         .validate()

@@ -348,7 +348,7 @@ fn train_job(context: JobContext) -> Result<JobEnd> {
     } = context;
     let dir = jobs::artifact_dir(&data_dir, lease.job_id, lease.attempt);
     let checkpoint_dir = dir.join(CHECKPOINT_DIR);
-    let episodes = train_config.episodes;
+    let total_steps = train_config.total_steps();
 
     let mut trainer = match latest_checkpoint(&data_dir, lease.job_id, lease.attempt) {
         Some(from) => match Trainer::load_checkpoint(train_config.clone(), &from) {
@@ -366,7 +366,7 @@ fn train_job(context: JobContext) -> Result<JobEnd> {
 
     let mut last_checkpoint = Instant::now();
     let mut last_deposit_sent: Option<Instant> = None;
-    while trainer.episodes_done() < episodes {
+    while !trainer.is_done() {
         if flags.lease_lost.load(Ordering::SeqCst) {
             return Ok(JobEnd::LeaseLost);
         }
@@ -381,7 +381,7 @@ fn train_job(context: JobContext) -> Result<JobEnd> {
         }
         let report = trainer
             .run_episode()
-            .with_context(|| format!("training episode {}", trainer.episodes_done() + 1))?;
+            .with_context(|| format!("training step {}", trainer.steps_done() + 1))?;
         let mut payload =
             serde_json::to_value(&report).context("serialising the episode report")?;
         // The latest deposited pattern, for the job page's live overlay: after every evaluation
@@ -405,8 +405,8 @@ fn train_job(context: JobContext) -> Result<JobEnd> {
             last_deposit_sent = Some(Instant::now());
         }
         let progress = Progress {
-            episode: trainer.episodes_done() as u32,
-            episodes: episodes as u32,
+            episode: trainer.steps_done() as u32,
+            episodes: total_steps as u32,
             best_reward: report.best_return.is_finite().then_some(report.best_return),
             payload,
         };

@@ -358,16 +358,20 @@ pub enum ArtifactKind {
     PatternSvg,
     /// `checkpoint/` (a directory) or a checkpoint file.
     Checkpoint,
+    /// `gcode/` (a directory): `<controller>.gcode` for every controller in `result.json`
+    /// (`path.gcode` is the delivered one's).
+    ControllerGcode,
 }
 
 impl ArtifactKind {
     /// Every kind.
-    pub const ALL: [ArtifactKind; 5] = [
+    pub const ALL: [ArtifactKind; 6] = [
         ArtifactKind::Result,
         ArtifactKind::RewardCsv,
         ArtifactKind::Gcode,
         ArtifactKind::PatternSvg,
         ArtifactKind::Checkpoint,
+        ArtifactKind::ControllerGcode,
     ];
 
     /// The stored name.
@@ -378,6 +382,7 @@ impl ArtifactKind {
             ArtifactKind::Gcode => "gcode",
             ArtifactKind::PatternSvg => "pattern_svg",
             ArtifactKind::Checkpoint => "checkpoint",
+            ArtifactKind::ControllerGcode => "controller_gcode",
         }
     }
 
@@ -389,6 +394,7 @@ impl ArtifactKind {
             ArtifactKind::Gcode => "path.gcode",
             ArtifactKind::PatternSvg => "pattern.svg",
             ArtifactKind::Checkpoint => "checkpoint",
+            ArtifactKind::ControllerGcode => "gcode",
         }
     }
 }

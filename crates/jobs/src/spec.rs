@@ -442,7 +442,7 @@ impl Default for NozzleSpec {
     }
 }
 
-/// The learning algorithm (only V-RACER with ReF-ER for now).
+/// The learning algorithm.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
 #[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
 #[serde(rename_all = "lowercase")]
@@ -450,6 +450,34 @@ pub enum Algorithm {
     /// V-RACER with Remember-and-Forget Experience Replay (rl.md).
     #[default]
     Vracer,
+    /// No network: iterative learning control on follow-tangent, then CMA-ES over smooth
+    /// offsets of the nozzle path, on the composite shape score (for one fixed target).
+    Refine,
+}
+
+/// What V-RACER's action is.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
+#[serde(rename_all = "lowercase")]
+pub enum Action {
+    /// A residual on the base controller's reference point (normal-offset rate and progress-rate
+    /// correction); zero action = the base exactly.
+    #[default]
+    Residual,
+    /// The nozzle's velocities on the degrees of freedom (the seed paper).
+    Absolute,
+}
+
+/// The controller a residual policy moves.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
+#[serde(rename_all = "kebab-case")]
+pub enum Base {
+    /// The refine plan, computed first inside the job.
+    #[default]
+    Refine,
+    /// The follow-tangent controller.
+    FollowTangent,
 }
 
 /// Policy/value network architecture.
@@ -474,6 +502,9 @@ pub enum Observation {
     Paper,
     /// A richer observation (rl.md).
     Rich,
+    /// Target-aware, in the frame of the deposited trace at the contact point (the residual
+    /// action's default; not with the absolute action).
+    Contact,
 }
 
 /// Learner settings; the hyperparameter defaults follow rl.md §2 (smarties VRACER.json) except
@@ -494,9 +525,30 @@ pub struct TrainingSpec {
     /// Network architecture.
     #[serde(default)]
     pub network: Network,
-    /// Observation kind.
+    /// Observation kind; `null` = `contact` with the residual action, `paper` with the
+    /// absolute one.
     #[serde(default)]
-    pub observation: Observation,
+    pub observation: Option<Observation>,
+    /// V-RACER's action.
+    #[serde(default)]
+    pub action: Action,
+    /// The residual's base controller.
+    #[serde(default)]
+    pub base: Base,
+    /// Time between two decisions of the policy (s); `null` = 0.05 with the residual action
+    /// (the 100 Hz servo runs in between), the control period with the absolute one.
+    #[serde(default)]
+    pub decision_period_s: Option<f64>,
+    /// Gradient steps per decision; `null` = 0.5 with the residual action, 1 with the
+    /// absolute one.
+    #[serde(default)]
+    pub update_to_data: Option<f64>,
+    /// Refine's iterative-learning-control iterations (the first is follow-tangent itself).
+    #[serde(default = "default_refine_ilc_iterations")]
+    pub refine_ilc_iterations: u32,
+    /// Refine's CMA-ES generations.
+    #[serde(default = "default_refine_generations")]
+    pub refine_generations: u32,
     /// Nozzle speed of the "follow the target" baseline (m/s); default 0.005 (the seed's
     /// uncontrolled translation speed); `null` is read as that default.
     #[serde(default = "default_follow_speed_m_s")]
@@ -510,9 +562,10 @@ pub struct TrainingSpec {
     /// Minibatch size.
     #[serde(default = "default_batch_size")]
     pub batch_size: u32,
-    /// Discount factor.
-    #[serde(default = "default_gamma")]
-    pub gamma: f64,
+    /// Discount factor per decision; `null` = 0.98 with the residual action, 0.995 with the
+    /// absolute one.
+    #[serde(default)]
+    pub gamma: Option<f64>,
     /// Hidden layer widths.
     #[serde(default = "default_hidden_layers")]
     pub hidden_layers: Vec<u32>,
@@ -522,9 +575,10 @@ pub struct TrainingSpec {
     /// Observations collected before learning starts.
     #[serde(default = "default_replay_start_size")]
     pub replay_start_size: u32,
-    /// Initial policy standard deviation (in units of the action bound).
-    #[serde(default = "default_initial_std")]
-    pub initial_std: f64,
+    /// Initial policy standard deviation (pre-tanh, in units of the action bound); `null` =
+    /// 0.15 with the residual action, √0.2 with the absolute one.
+    #[serde(default)]
+    pub initial_std: Option<f64>,
     /// ReF-ER importance-weight cutoff C.
     #[serde(default = "default_ref_er_c")]
     pub ref_er_c: f64,
@@ -548,8 +602,11 @@ fn default_learning_rate() -> f64 {
 fn default_batch_size() -> u32 {
     256
 }
-fn default_gamma() -> f64 {
-    0.995
+fn default_refine_ilc_iterations() -> u32 {
+    20
+}
+fn default_refine_generations() -> u32 {
+    40
 }
 fn default_hidden_layers() -> Vec<u32> {
     vec![128, 128]
@@ -560,7 +617,7 @@ fn default_replay_size() -> u32 {
 fn default_replay_start_size() -> u32 {
     1_024
 }
-fn default_initial_std() -> f64 {
+fn absolute_initial_std() -> f64 {
     0.447_214
 }
 fn default_ref_er_c() -> f64 {
@@ -577,16 +634,22 @@ impl Default for TrainingSpec {
             episodes: default_episodes(),
             seed: 0,
             network: Network::Mlp,
-            observation: Observation::Paper,
+            observation: None,
+            action: Action::Residual,
+            base: Base::Refine,
+            decision_period_s: None,
+            update_to_data: None,
+            refine_ilc_iterations: default_refine_ilc_iterations(),
+            refine_generations: default_refine_generations(),
             follow_speed_m_s: default_follow_speed_m_s(),
             eval_every: default_eval_every(),
             learning_rate: default_learning_rate(),
             batch_size: default_batch_size(),
-            gamma: default_gamma(),
+            gamma: None,
             hidden_layers: default_hidden_layers(),
             replay_size: default_replay_size(),
             replay_start_size: default_replay_start_size(),
-            initial_std: default_initial_std(),
+            initial_std: None,
             ref_er_c: default_ref_er_c(),
             ref_er_d: default_ref_er_d(),
         }
@@ -795,12 +858,6 @@ impl JobSpec {
             ));
         }
         check_int("training.batch_size", t.batch_size.into(), 1, 65_536)?;
-        if !(t.gamma.is_finite() && t.gamma > 0.0 && t.gamma <= 1.0) {
-            return Err(SpecError::new(
-                "training.gamma",
-                format!("{} must be in (0, 1]", t.gamma),
-            ));
-        }
         if t.hidden_layers.is_empty() || t.hidden_layers.len() > 8 {
             return Err(SpecError::new(
                 "training.hidden_layers",
@@ -820,9 +877,76 @@ impl JobSpec {
             0,
             t.replay_size.into(),
         )?;
-        check_positive("training.initial_std", t.initial_std, 10.0, "")?;
+        let residual = t.action == Action::Residual;
+        let observation = t.observation.unwrap_or(if residual {
+            Observation::Contact
+        } else {
+            Observation::Paper
+        });
+        if !residual && observation == Observation::Contact {
+            return Err(SpecError::new(
+                "training.observation",
+                "`contact` needs `training.action: \"residual\"` (it reads the base's reference)",
+            ));
+        }
+        let control_period_s = self.nozzle.control_period_s;
+        let decision_period_s = t.decision_period_s.unwrap_or(if residual {
+            (0.05f64).max(control_period_s)
+        } else {
+            control_period_s
+        });
+        let ratio = decision_period_s / control_period_s;
+        if !(decision_period_s.is_finite()
+            && ratio >= 1.0 - 1e-9
+            && (ratio - ratio.round()).abs() < 1e-6
+            && ratio.round() <= 1000.0)
+        {
+            return Err(SpecError::new(
+                "training.decision_period_s",
+                format!(
+                    "{decision_period_s} s must be 1 to 1000 whole control periods ({control_period_s} s)"
+                ),
+            ));
+        }
+        if !residual && ratio.round() != 1.0 {
+            return Err(SpecError::new(
+                "training.decision_period_s",
+                "the absolute action decides every control period",
+            ));
+        }
+        let update_to_data = t.update_to_data.unwrap_or(if residual { 0.5 } else { 1.0 });
+        check_positive("training.update_to_data", update_to_data, 64.0, "")?;
+        let gamma = t.gamma.unwrap_or(if residual { 0.98 } else { 0.995 });
+        if !(gamma.is_finite() && gamma > 0.0 && gamma <= 1.0) {
+            return Err(SpecError::new(
+                "training.gamma",
+                format!("{gamma} must be in (0, 1]"),
+            ));
+        }
+        let initial_std = t
+            .initial_std
+            .unwrap_or(if residual { 0.15 } else { absolute_initial_std() });
+        check_positive("training.initial_std", initial_std, 10.0, "")?;
+        check_int(
+            "training.refine_ilc_iterations",
+            t.refine_ilc_iterations.into(),
+            1,
+            1000,
+        )?;
+        check_int(
+            "training.refine_generations",
+            t.refine_generations.into(),
+            0,
+            10_000,
+        )?;
         check_range("training.ref_er_c", t.ref_er_c, 0.0, 1e3, "")?;
         check_range("training.ref_er_d", t.ref_er_d, 0.0, 1.0, "")?;
+        let t = &mut self.training;
+        t.observation = Some(observation);
+        t.decision_period_s = Some(decision_period_s);
+        t.update_to_data = Some(update_to_data);
+        t.gamma = Some(gamma);
+        t.initial_std = Some(initial_std);
         Ok(self)
     }
 }

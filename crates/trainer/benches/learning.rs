@@ -94,6 +94,11 @@ fn main() {
         eval_every: arg(&args, "eval-every", 5),
         torch_threads: Some(threads),
         follow_speed_m_s: 0.005,
+        algorithm: trainer::Algorithm::Vracer,
+        action: trainer::ActionKind::Absolute,
+        base: trainer::BaseKind::FollowTangent,
+        refine: trainer::RefineConfig::default(),
+        residual: trainer::ResidualConfig::default(),
     };
     if case == "throughput" {
         throughput(cfg);

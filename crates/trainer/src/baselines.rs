@@ -1,4 +1,4 @@
-//! The two controllers every result is compared with.
+//! The hand-written controllers every result is compared with.
 //!
 //! - `follow`: the printer without control. The nozzle moves along the target's shape (from where
 //!   it stands at the snapshot) at a constant speed, 0.5 cm/s by default (the seed's uncontrolled
@@ -6,12 +6,17 @@
 //! - `follow-lagged`: the controller a careful engineer would write. The nozzle runs the same
 //!   path shifted ahead by the steady nozzle-to-contact lag measured in the lead-in, at the lead-in
 //!   speed v0 (≥ the measured laying speed, so the thread does not coil), capped by the speed bound.
+//! - `follow-tangent`: the same lag, but rotated with the target's tangent: a carrot runs along
+//!   the target at v0 and the nozzle is held at the carrot plus the rotated lag, so the contact
+//!   point (which trails the nozzle by the lag) lands on the carrot instead of cutting the corner
+//!   ([`crate::reference`], design note on learning §6.1).
 //!
 //! Both only use the job's x/y degrees of freedom, within their bounds, and stop like an episode
 //! (printed length reaches the target's, or the step limit). Past the target's end the path goes
 //! on along the final tangent.
 
 use crate::printing::{Dof, PrintingEnv};
+use crate::reference::{Plan, TangentReference, run_plan};
 use pattern::Polyline;
 use serde::{Deserialize, Serialize};
 
@@ -23,6 +28,8 @@ pub enum Baseline {
     Follow,
     /// Trace it shifted ahead by the steady lag, at the lead-in speed.
     FollowLagged,
+    /// Hold the nozzle at the carrot plus the lag rotated with the target's tangent.
+    FollowTangent,
 }
 
 impl Baseline {
@@ -31,8 +38,16 @@ impl Baseline {
         match self {
             Baseline::Follow => "follow",
             Baseline::FollowLagged => "follow-lagged",
+            Baseline::FollowTangent => "follow-tangent",
         }
     }
+
+    /// Every baseline, in the order results list them.
+    pub const ALL: [Baseline; 3] = [
+        Baseline::Follow,
+        Baseline::FollowLagged,
+        Baseline::FollowTangent,
+    ];
 }
 
 /// target(s), extended past its end along the final tangent.
@@ -54,7 +69,7 @@ pub fn plan(env: &PrintingEnv, baseline: Baseline, follow_speed_m_s: f64) -> (f6
     let cap = env.config().max_speed_m_s;
     match baseline {
         Baseline::Follow => (follow_speed_m_s.min(cap), 0.0),
-        Baseline::FollowLagged => {
+        Baseline::FollowLagged | Baseline::FollowTangent => {
             let lead = env.lead_in();
             (
                 lead.lead_in_speed_m_s.min(cap),
@@ -66,6 +81,11 @@ pub fn plan(env: &PrintingEnv, baseline: Baseline, follow_speed_m_s: f64) -> (f6
 
 /// Run one baseline episode from the snapshot (recording on); returns its return.
 pub fn run(env: &mut PrintingEnv, baseline: Baseline, follow_speed_m_s: f64) -> f64 {
+    if baseline == Baseline::FollowTangent {
+        let reference = TangentReference::new(env);
+        env.set_recording(true);
+        return run_plan(env, &reference, &Plan::default()).episode_return;
+    }
     let (speed, offset) = plan(env, baseline, follow_speed_m_s);
     let target = env.target().clone();
     let start = env.start_pose();

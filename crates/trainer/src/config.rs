@@ -86,6 +86,10 @@ pub struct VracerConfig {
     /// Every this many gradient steps: refresh the normalisation (rate min(1, 10 η(t))), re-flag
     /// far-policy samples with the current c_max and recompute every Q^ret.
     pub refresh_every_steps: usize,
+    /// Mean rows of the output head start at exactly 0 (a residual starts as its base).
+    pub zero_mean_head: bool,
+    /// Gradient steps at the start with the policy loss off (the critic's burn-in).
+    pub value_burn_in_steps: u64,
 }
 
 impl Default for VracerConfig {
@@ -116,6 +120,8 @@ impl Default for VracerConfig {
             kl_direction: KlDirection::MuPi,
             value_loss: ValueLossWeighting::Smarties,
             refresh_every_steps: 1000,
+            zero_mean_head: false,
+            value_burn_in_steps: 0,
         }
     }
 }

@@ -159,12 +159,15 @@ impl Vracer {
             activation: cfg.activation,
         };
         // Separate streams: network initialisation and sampling/exploration.
-        let net = PolicyNet::new(
+        let mut net = PolicyNet::new(
             shape,
             cfg.initial_std,
             cfg.output_weight_factor,
             seed ^ 0x6e65_7477,
         );
+        if cfg.zero_mean_head {
+            net.zero_mean_head();
+        }
         let adam = Adam::new(net.params(), cfg.adam_beta1, cfg.adam_beta2, cfg.adam_eps);
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         rng.set_stream(1);
@@ -571,7 +574,13 @@ impl Vracer {
         };
         let beta = self.beta;
         let adv = (&qret - &v).detach();
-        let policy_loss = -(&near * &rho * &adv * &logp_pi) * beta;
+        // Value burn-in: the critic learns the base's values before the policy may move.
+        let policy_weight = if self.grad_steps < cfg.value_burn_in_steps {
+            0.0
+        } else {
+            beta
+        };
+        let policy_loss = -(&near * &rho * &adv * &logp_pi) * policy_weight;
         let trace = rho.clamp_max(1.0);
         let value_loss = match cfg.value_loss {
             ValueLossWeighting::Smarties => (&near * &trace * (&qret - &v).square()) * (0.5 * beta),

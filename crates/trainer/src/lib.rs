@@ -6,12 +6,16 @@
 //! (MLP/LSTM with V and mean heads), `adam` (optimizer with saveable state), `learner` (the
 //! V-RACER step), `env` (the environment trait and episode loops), `point_mass` (a cheap check
 //! task), `config` (hyperparameters and their sources), `printing` (the printing environment and
-//! its stabilisation), `baselines` (follow, follow-lagged), `trainer` (the job's training run,
-//! checkpoints, the outcome).
+//! its stabilisation), `baselines` (follow, follow-lagged, follow-tangent), `reference` (the
+//! follow-tangent reference, plans of offsets on it, the servo), `refine` (ILC then CMA-ES over
+//! the path), `cmaes` (separable CMA-ES), `residual` (the residual task: the policy moves the
+//! base's reference point), `trainer` (the job's training run, checkpoints, the outcome and the
+//! delivered controller).
 
 pub mod adam;
 pub mod baselines;
 pub mod buffer;
+pub mod cmaes;
 pub mod config;
 pub mod env;
 pub mod error;
@@ -22,6 +26,9 @@ pub mod point_mass;
 pub mod policy;
 pub mod printing;
 pub mod refer;
+pub mod reference;
+pub mod refine;
+pub mod residual;
 pub mod retrace;
 pub mod trainer;
 
@@ -31,4 +38,9 @@ pub use learner::{EpisodeEnd, Vracer};
 pub use net::{Activation, NetworkKind};
 pub use policy::KlDirection;
 pub use printing::{Dof, EnvConfig, LeadIn, Observation, PrintingEnv, place_target, unplace_point};
-pub use trainer::{EpisodeReport, Rollout, TrainConfig, TrainOutcome, Trainer};
+pub use refine::RefineConfig;
+pub use residual::ResidualConfig;
+pub use trainer::{
+    ActionKind, Algorithm, BaseKind, Delivered, EpisodeReport, Rollout, TrainConfig, TrainOutcome,
+    Trainer,
+};

@@ -150,6 +150,20 @@ impl PolicyNet {
         &self.params
     }
 
+    /// Set the mean rows of the output head (weights and bias) to exactly 0, so the untrained
+    /// policy's mean is 0 for every input: a residual policy then starts as its base exactly
+    /// (residual policy learning, Silver et al. 2018).
+    pub fn zero_mean_head(&mut self) {
+        let act_dim = self.shape.act_dim as i64;
+        tch::no_grad(|| {
+            for (name, p) in self.names.iter().zip(self.params.iter_mut()) {
+                if name == "head.weight" || name == "head.bias" {
+                    let _ = p.narrow(0, 1, act_dim).zero_();
+                }
+            }
+        });
+    }
+
     /// Deep copies of the parameters (for the kept best policy and checkpoints).
     pub fn snapshot(&self) -> Vec<Tensor> {
         self.params.iter().map(|p| p.detach().copy()).collect()

@@ -62,6 +62,9 @@ pub enum Observation {
     /// of S relative to the contact point, the contact point (relative to the start), and the
     /// nozzle-to-contact lag.
     Rich,
+    /// The residual task's target-aware observation in the frame of the deposited trace at the
+    /// contact point (`residual` module); only with the residual action.
+    Contact,
 }
 
 /// The printing environment's configuration.
@@ -375,7 +378,20 @@ pub struct Recording {
     pub nozzle: Vec<[f64; 6]>,
 }
 
+/// The state of an episode in progress, to restart a later episode from it (training windows
+/// that start part-way through a print).
+#[derive(Debug, Clone)]
+pub struct EpisodeState {
+    sim: Simulation,
+    printed: Vec<[f64; 2]>,
+    printed_length_m: f64,
+    seen_deposited: usize,
+    last_action: Vec<f64>,
+    steps: usize,
+}
+
 /// The printing environment: restarts from the snapshot every episode.
+#[derive(Clone)]
 pub struct PrintingEnv {
     cfg: EnvConfig,
     snapshot: Simulation,
@@ -447,6 +463,76 @@ impl PrintingEnv {
     /// The configuration.
     pub fn config(&self) -> &EnvConfig {
         &self.cfg
+    }
+
+    /// The episode so far, to [`restore`](Self::restore) later.
+    pub fn episode_state(&self) -> EpisodeState {
+        EpisodeState {
+            sim: self.sim.clone(),
+            printed: self.printed.clone(),
+            printed_length_m: self.printed_length_m,
+            seen_deposited: self.seen_deposited,
+            last_action: self.last_action.clone(),
+            steps: self.steps,
+        }
+    }
+
+    /// Continue from a saved episode state (recording, if on, restarts empty there).
+    pub fn restore(&mut self, state: &EpisodeState) {
+        self.sim = state.sim.clone();
+        self.printed = state.printed.clone();
+        self.printed_length_m = state.printed_length_m;
+        self.seen_deposited = state.seen_deposited;
+        self.last_action = state.last_action.clone();
+        self.steps = state.steps;
+        self.sim_failure = None;
+        if let Some(rec) = &mut self.recording {
+            *rec = Recording::default();
+            rec.nozzle
+                .push(pose_row(self.sim.time_s(), self.sim.nozzle()));
+        }
+    }
+
+    /// Control steps taken in this episode.
+    pub fn steps(&self) -> usize {
+        self.steps
+    }
+
+    /// Length of the placed target, m.
+    pub fn target_length_m(&self) -> f64 {
+        self.target_length_m
+    }
+
+    /// The printed curve of this episode as a polyline (a single point is doubled).
+    pub fn printed_polyline(&self) -> Polyline {
+        let mut pts = self.printed.clone();
+        if pts.len() < 2 {
+            pts.push(pts[0]);
+        }
+        Polyline::new(pts).expect("deposited points are finite")
+    }
+
+    /// The pattern metrics of this episode's print against the placed target, with the print
+    /// time and height filled in (`None` when nothing was printed).
+    pub fn metrics(&self) -> Option<pattern::metrics::Metrics> {
+        let print_time_s = self.episode_time_s();
+        let opts = pattern::metrics::MetricOptions {
+            height_m: Some(self.cfg.height_m),
+            print_time_s: (print_time_s > 0.0).then_some(print_time_s),
+            ..pattern::metrics::MetricOptions::default()
+        };
+        pattern::metrics::evaluate(&self.target, &self.printed_polyline(), &opts).ok()
+    }
+
+    /// The composite shape score of this episode's print, m (+∞ when it cannot be scored or
+    /// the simulation failed).
+    pub fn composite_score_m(&self) -> f64 {
+        if self.sim_failure.is_some() {
+            return f64::INFINITY;
+        }
+        self.metrics()
+            .map(|m| m.composite_score_m)
+            .unwrap_or(f64::INFINITY)
     }
 
     /// The measured stabilisation.
@@ -530,7 +616,9 @@ impl PrintingEnv {
             .collect()
     }
 
-    fn observation(&self) -> Vec<f64> {
+    /// The observation now (the `paper` or `rich` layout; `contact` is the residual task's and
+    /// reads as `paper` here).
+    pub fn observation(&self) -> Vec<f64> {
         let pose = self.sim.nozzle();
         let mut obs = vec![self.printed_length_m];
         for d in &self.cfg.dof {
@@ -568,7 +656,7 @@ impl PrintingEnv {
     pub fn observation_dim(&self) -> usize {
         let base = 1 + 2 * self.cfg.dof.len();
         match self.cfg.observation {
-            Observation::Paper => base,
+            Observation::Paper | Observation::Contact => base,
             Observation::Rich => base + 2 * self.cfg.lookahead_points + 4,
         }
     }

@@ -1,13 +1,20 @@
-//! The training run a job executes: [`Trainer`] stabilises the thread once, trains V-RACER one
-//! episode at a time with periodic deterministic evaluations (keeping the best policy),
-//! checkpoints and resumes exactly, and finishes by rolling out the best policy and both
-//! baselines with the pattern metrics.
+//! The training run a job executes: [`Trainer`] stabilises the thread once, then runs the job's
+//! algorithm one step at a time — `refine` (ILC then CMA-ES, [`crate::refine`]) and/or V-RACER
+//! episodes, on the absolute task (the paper's nozzle velocities) or the residual one
+//! ([`crate::residual`]) — with periodic deterministic evaluations that keep the policy with the
+//! best composite shape score (the untrained one, which on the residual task is its base
+//! exactly, is the first candidate). It checkpoints and resumes exactly, and finishes by rolling
+//! out the kept policy and every baseline with the pattern metrics and naming the controller
+//! with the lowest composite score as the one delivered.
 
 use crate::baselines::{self, Baseline};
 use crate::env::{Environment, evaluate_episode, train_episode};
 use crate::learner::{EpisodeEnd, Vracer};
 use crate::net::NetworkKind;
-use crate::printing::{EnvConfig, LeadIn, PrintingEnv};
+use crate::printing::{EnvConfig, LeadIn, Observation, PrintingEnv};
+use crate::reference::{Plan, TangentReference, run_plan};
+use crate::refine::{Refine, RefineConfig, RefinePhase};
+use crate::residual::{ResidualConfig, ResidualEnv};
 use crate::{TrainError, VracerConfig};
 use pattern::Polyline;
 use pattern::metrics::{MetricOptions, Metrics};
@@ -15,6 +22,39 @@ use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 use tch::Tensor;
+
+/// Which algorithm a run uses.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Algorithm {
+    /// V-RACER with ReF-ER.
+    #[default]
+    Vracer,
+    /// ILC then CMA-ES over the nozzle path, no network.
+    Refine,
+}
+
+/// What V-RACER's action is.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum ActionKind {
+    /// The nozzle's velocities (the paper).
+    #[default]
+    Absolute,
+    /// A residual on a base controller's reference point ([`crate::residual`]).
+    Residual,
+}
+
+/// The base a residual policy moves.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum BaseKind {
+    /// `follow-tangent`.
+    #[default]
+    FollowTangent,
+    /// The `refine` plan (refine runs first, inside the job).
+    Refine,
+}
 
 /// Everything a training run needs.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -35,9 +75,47 @@ pub struct TrainConfig {
     pub torch_threads: Option<usize>,
     /// Speed of the `follow` baseline, m/s (default 0.005).
     pub follow_speed_m_s: f64,
+    /// The algorithm.
+    #[serde(default)]
+    pub algorithm: Algorithm,
+    /// V-RACER's action (absolute in checkpoints written before residuals existed).
+    #[serde(default)]
+    pub action: ActionKind,
+    /// The residual's base.
+    #[serde(default)]
+    pub base: BaseKind,
+    /// Settings of refine (the algorithm, or the residual's base).
+    #[serde(default)]
+    pub refine: RefineConfig,
+    /// Settings of the residual task.
+    #[serde(default)]
+    pub residual: ResidualConfig,
 }
 
 impl TrainConfig {
+    /// Whether the run computes a refine plan.
+    pub fn uses_refine(&self) -> bool {
+        self.algorithm == Algorithm::Refine
+            || (self.action == ActionKind::Residual && self.base == BaseKind::Refine)
+    }
+
+    /// Whether V-RACER episodes are trained.
+    pub fn uses_vracer(&self) -> bool {
+        self.algorithm == Algorithm::Vracer
+    }
+
+    /// Steps of the whole run: refine's (ILC iterations and CMA-ES generations) then V-RACER's
+    /// episodes.
+    pub fn total_steps(&self) -> usize {
+        let refine = if self.uses_refine() {
+            self.refine.total_steps()
+        } else {
+            0
+        };
+        let vracer = if self.uses_vracer() { self.episodes } else { 0 };
+        refine + vracer
+    }
+
     /// Check every range.
     pub fn validate(&self) -> Result<(), TrainError> {
         self.env.validate()?;
@@ -51,15 +129,26 @@ impl TrainConfig {
         if self.torch_threads == Some(0) {
             return Err(TrainError::config("torch_threads", "must be >= 1"));
         }
+        self.refine.validate()?;
+        self.residual.validate()?;
+        if self.action == ActionKind::Absolute && self.env.observation == Observation::Contact {
+            return Err(TrainError::config(
+                "env.observation",
+                "`contact` is the residual action's observation (it reads the base's reference)",
+            ));
+        }
         Ok(())
     }
 }
 
-/// One episode's progress.
+/// One step's progress: a V-RACER episode, an ILC iteration or a CMA-ES generation.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct EpisodeReport {
-    /// 0-based episode index.
+    /// 0-based step index over the whole run.
     pub episode: usize,
+    /// "vracer", "ilc" or "cma-es".
+    #[serde(default = "vracer_phase")]
+    pub phase: String,
     /// Sum of rewards (m², ≤ 0).
     pub episode_return: f64,
     /// Control steps.
@@ -84,12 +173,32 @@ pub struct EpisodeReport {
     pub terminal: bool,
     /// Gradient steps so far.
     pub grad_steps: u64,
+    /// Composite shape score of this step's evaluation (V-RACER) or of its best roll-out
+    /// (refine), m.
+    #[serde(default)]
+    pub eval_composite_score_m: Option<f64>,
+    /// Best composite score so far (of the kept policy, or of the refine plan), m.
+    #[serde(default)]
+    pub best_composite_score_m: Option<f64>,
+}
+
+fn vracer_phase() -> String {
+    "vracer".into()
+}
+
+/// The controller a result delivers.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Delivered {
+    /// "policy" or a baseline's name.
+    pub controller: String,
+    /// Its composite shape score, m.
+    pub composite_score_m: f64,
 }
 
 /// One recorded run for the result.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Rollout {
-    /// "policy" | "follow" | "follow-lagged".
+    /// "policy" | "follow" | "follow-lagged" | "follow-tangent" | "refine".
     pub name: String,
     /// Points laid from the snapshot on, [x, y, t, radius] (m, m, s, m).
     pub deposited: Vec<[f64; 4]>,
@@ -106,10 +215,18 @@ pub struct Rollout {
 /// The result of a training run.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct TrainOutcome {
-    /// The best kept policy, deterministic.
+    /// The job's learned controller, deterministic: the kept V-RACER policy, or the refine plan
+    /// when the algorithm is refine.
     pub policy: Rollout,
-    /// `follow` and `follow-lagged`.
+    /// `follow`, `follow-lagged`, `follow-tangent`, and `refine` when a refine plan was the
+    /// residual's base.
     pub baselines: Vec<Rollout>,
+    /// The algorithm that made `policy`.
+    #[serde(default)]
+    pub algorithm: Algorithm,
+    /// The controller with the lowest composite score: its path is the job's G-code.
+    #[serde(default = "delivered_policy")]
+    pub delivered: Delivered,
     /// Every episode's report.
     pub reward_curve: Vec<EpisodeReport>,
     /// The target as used (placed at the contact point).
@@ -122,6 +239,27 @@ pub struct TrainOutcome {
     pub best_episode: Option<usize>,
 }
 
+fn delivered_policy() -> Delivered {
+    Delivered {
+        controller: "policy".into(),
+        composite_score_m: f64::INFINITY,
+    }
+}
+
+impl TrainOutcome {
+    /// Every rollout: the policy, then the baselines.
+    pub fn rollouts(&self) -> impl Iterator<Item = &Rollout> {
+        std::iter::once(&self.policy).chain(&self.baselines)
+    }
+
+    /// The rollout of the delivered controller (the policy when the name is unknown).
+    pub fn delivered_rollout(&self) -> &Rollout {
+        self.rollouts()
+            .find(|r| r.name == self.delivered.controller)
+            .unwrap_or(&self.policy)
+    }
+}
+
 #[derive(Serialize, Deserialize)]
 struct TrainerState {
     config: TrainConfig,
@@ -129,19 +267,61 @@ struct TrainerState {
     reward_curve: Vec<EpisodeReport>,
     best_return: f64,
     best_episode: Option<usize>,
+    #[serde(default = "infinite")]
+    best_score_m: f64,
+    #[serde(default)]
+    refine: Option<Refine>,
+}
+
+fn infinite() -> f64 {
+    f64::INFINITY
 }
 
 const TRAINER_STATE: &str = "trainer_state.json";
 const BEST_POLICY: &str = "best_policy.ot";
 
+/// The task V-RACER acts on.
+enum Task {
+    /// The paper's: the nozzle's velocities.
+    Absolute(PrintingEnv),
+    /// A residual on a plan of the follow-tangent reference.
+    Residual(Box<ResidualEnv>),
+}
+
+impl Task {
+    fn printing(&self) -> &PrintingEnv {
+        match self {
+            Task::Absolute(env) => env,
+            Task::Residual(env) => env.inner(),
+        }
+    }
+
+    fn printing_mut(&mut self) -> &mut PrintingEnv {
+        match self {
+            Task::Absolute(env) => env,
+            Task::Residual(env) => env.inner_mut(),
+        }
+    }
+
+    fn environment(&mut self) -> &mut dyn Environment {
+        match self {
+            Task::Absolute(env) => env,
+            Task::Residual(env) => env.as_mut(),
+        }
+    }
+}
+
 /// A training run.
 pub struct Trainer {
     cfg: TrainConfig,
-    env: PrintingEnv,
+    task: Task,
+    reference: TangentReference,
     learner: Vracer,
+    refine: Option<Refine>,
     episodes_done: usize,
     reward_curve: Vec<EpisodeReport>,
     best_return: f64,
+    best_score_m: f64,
     best_episode: Option<usize>,
     best_params: Vec<Tensor>,
 }
@@ -153,32 +333,74 @@ fn apply_threads(cfg: &TrainConfig) {
     tch::manual_seed(cfg.seed as i64);
 }
 
+/// What one deterministic evaluation of the current policy gave.
+struct Evaluation {
+    episode_return: f64,
+    mean_deviation_m: f64,
+    composite_score_m: f64,
+}
+
 impl Trainer {
-    /// Validate, stabilise the thread once, build the network, evaluate the untrained policy.
+    /// Validate, stabilise the thread once, build the task and the network, evaluate the
+    /// untrained policy (on the residual task: its base, exactly).
     pub fn new(cfg: TrainConfig) -> Result<Self, TrainError> {
+        let mut trainer = Self::build(cfg)?;
+        if trainer.refine_pending() {
+            // The untrained policy is evaluated once refine has given the base.
+            return Ok(trainer);
+        }
+        let eval = trainer.evaluate()?;
+        trainer.best_return = eval.episode_return;
+        trainer.best_score_m = eval.composite_score_m;
+        Ok(trainer)
+    }
+
+    fn build(cfg: TrainConfig) -> Result<Self, TrainError> {
         cfg.validate()?;
         apply_threads(&cfg);
         let env = PrintingEnv::new(cfg.env.clone())?;
+        let reference = TangentReference::new(&env);
+        let task = match cfg.action {
+            ActionKind::Absolute => Task::Absolute(env),
+            ActionKind::Residual => Task::Residual(Box::new(ResidualEnv::new(
+                env,
+                cfg.residual.clone(),
+                Plan::default(),
+                cfg.seed,
+            )?)),
+        };
+        let mut task = task;
+        let (obs_dim, bounds) = {
+            let e = task.environment();
+            (e.obs_dim(), e.action_bounds())
+        };
         let learner = Vracer::new(
             cfg.learner.clone(),
             cfg.network,
-            env.obs_dim(),
-            &env.action_bounds(),
+            obs_dim,
+            &bounds,
             cfg.seed,
         )?;
-        let mut trainer = Trainer {
+        let refine = cfg
+            .uses_refine()
+            .then(|| Refine::new(cfg.refine.clone(), cfg.seed));
+        Ok(Trainer {
             best_params: learner.net().snapshot(),
             cfg,
-            env,
+            task,
+            reference,
             learner,
+            refine,
             episodes_done: 0,
             reward_curve: Vec::new(),
             best_return: f64::NEG_INFINITY,
+            best_score_m: f64::INFINITY,
             best_episode: None,
-        };
-        let (ret, _) = trainer.evaluate()?;
-        trainer.best_return = ret;
-        Ok(trainer)
+        })
+    }
+
+    fn refine_pending(&self) -> bool {
+        self.refine.as_ref().is_some_and(|r| !r.is_done())
     }
 
     /// The configuration.
@@ -186,19 +408,30 @@ impl Trainer {
         &self.cfg
     }
 
-    /// Episodes trained.
+    /// V-RACER episodes trained.
     pub fn episodes_done(&self) -> usize {
         self.episodes_done
     }
 
-    /// Whether `episodes` episodes have been trained (`run_episode` itself never refuses more).
-    pub fn is_done(&self) -> bool {
-        self.episodes_done >= self.cfg.episodes
+    /// Steps run (refine's and V-RACER's), out of [`TrainConfig::total_steps`].
+    pub fn steps_done(&self) -> usize {
+        self.refine.as_ref().map_or(0, |r| r.steps_done())
+            + if self.cfg.uses_vracer() {
+                self.episodes_done
+            } else {
+                0
+            }
     }
 
-    /// The environment.
+    /// Whether every step has run (`run_episode` itself never refuses more V-RACER episodes).
+    pub fn is_done(&self) -> bool {
+        !self.refine_pending()
+            && (!self.cfg.uses_vracer() || self.episodes_done >= self.cfg.episodes)
+    }
+
+    /// The printing environment.
     pub fn env(&self) -> &PrintingEnv {
-        &self.env
+        self.task.printing()
     }
 
     /// The learner.
@@ -211,33 +444,55 @@ impl Trainer {
         &self.reward_curve
     }
 
-    /// Deterministic run of the current policy: (return, mean deviation over the common length).
-    fn evaluate(&mut self) -> Result<(f64, f64), TrainError> {
-        let summary = evaluate_episode(&mut self.env, &self.learner)?;
-        Ok((summary.episode_return, mean_deviation(&self.env)))
+    /// The refine state, when the run uses one.
+    pub fn refine(&self) -> Option<&Refine> {
+        self.refine.as_ref()
     }
 
-    /// One training episode, its gradient steps, and the evaluation when due.
+    /// Deterministic whole print of the current policy.
+    fn evaluate(&mut self) -> Result<Evaluation, TrainError> {
+        if let Task::Residual(env) = &mut self.task {
+            env.begin_evaluation();
+        }
+        let summary = evaluate_episode(self.task.environment(), &self.learner)?;
+        let env = self.task.printing();
+        Ok(Evaluation {
+            episode_return: summary.episode_return,
+            mean_deviation_m: mean_deviation(env),
+            composite_score_m: env.composite_score_m(),
+        })
+    }
+
+    /// The next step: a refine iteration while refine runs, else one V-RACER episode with its
+    /// gradient steps and the evaluation when due.
     pub fn run_episode(&mut self) -> Result<EpisodeReport, TrainError> {
+        if self.refine_pending() {
+            return self.refine_step();
+        }
         let started = Instant::now();
-        let summary = train_episode(&mut self.env, &mut self.learner)?;
-        let printed_length_m = self.env.printed_length_m();
+        if let Task::Residual(env) = &mut self.task {
+            env.begin_training_episode(self.episodes_done as u64);
+        }
+        let summary = train_episode(self.task.environment(), &mut self.learner)?;
+        let printed_length_m = self.task.printing().printed_length_m();
         let episode = self.episodes_done;
         self.episodes_done += 1;
         let due = self.cfg.eval_every > 0 && self.episodes_done.is_multiple_of(self.cfg.eval_every);
-        let (eval_return, eval_dev) = if due {
-            let (ret, dev) = self.evaluate()?;
-            if ret > self.best_return {
-                self.best_return = ret;
+        let eval = if due {
+            let eval = self.evaluate()?;
+            if eval.composite_score_m < self.best_score_m {
+                self.best_return = eval.episode_return;
+                self.best_score_m = eval.composite_score_m;
                 self.best_episode = Some(episode);
                 self.best_params = self.learner.net().snapshot();
             }
-            (Some(ret), Some(dev))
+            Some(eval)
         } else {
-            (None, None)
+            None
         };
         let report = EpisodeReport {
-            episode,
+            episode: self.reward_curve.len(),
+            phase: vracer_phase(),
             episode_return: summary.episode_return,
             length_steps: summary.length_steps,
             printed_length_m,
@@ -245,61 +500,138 @@ impl Trainer {
             far_policy_fraction: self.learner.buffer().far_fraction(),
             sigma: self.learner.mean_sigma(),
             wall_time_s: started.elapsed().as_secs_f64(),
-            eval_return,
-            eval_mean_deviation_m: eval_dev,
+            eval_return: eval.as_ref().map(|e| e.episode_return),
+            eval_mean_deviation_m: eval.as_ref().map(|e| e.mean_deviation_m),
             best_return: self.best_return,
             terminal: summary.end == EpisodeEnd::Terminal,
             grad_steps: self.learner.grad_steps(),
+            eval_composite_score_m: eval.as_ref().map(|e| e.composite_score_m),
+            best_composite_score_m: Some(self.best_score_m).filter(|s| s.is_finite()),
         };
         self.reward_curve.push(report.clone());
         Ok(report)
     }
 
-    /// Roll out the best kept policy (deterministic) and both baselines, with metrics.
+    fn refine_step(&mut self) -> Result<EpisodeReport, TrainError> {
+        let started = Instant::now();
+        let refine = self.refine.as_mut().expect("refine pending");
+        let env = self.task.printing_mut();
+        env.set_recording(false);
+        let step = refine
+            .step(env, &self.reference)
+            .expect("a pending refine has a step");
+        let done = refine.is_done();
+        let best_plan = refine.best_plan().clone();
+        let printed_length_m = env.printed_length_m();
+        let length_steps = env.steps();
+        if done {
+            // Refine has given the residual's base: the untrained policy (= that plan, exactly)
+            // is the first candidate.
+            if let Task::Residual(env) = &mut self.task {
+                env.set_plan(best_plan);
+            }
+            if self.cfg.uses_vracer() {
+                let eval = self.evaluate()?;
+                self.best_return = eval.episode_return;
+                self.best_score_m = eval.composite_score_m;
+                self.best_params = self.learner.net().snapshot();
+            }
+        }
+        let report = EpisodeReport {
+            episode: self.reward_curve.len(),
+            phase: match step.phase {
+                RefinePhase::Ilc => "ilc".into(),
+                RefinePhase::CmaEs => "cma-es".into(),
+            },
+            episode_return: step.episode_return,
+            length_steps,
+            printed_length_m,
+            beta: self.learner.beta(),
+            far_policy_fraction: 0.0,
+            sigma: 0.0,
+            wall_time_s: started.elapsed().as_secs_f64(),
+            eval_return: None,
+            eval_mean_deviation_m: None,
+            best_return: self.best_return,
+            terminal: false,
+            grad_steps: self.learner.grad_steps(),
+            eval_composite_score_m: Some(step.score_m).filter(|s| s.is_finite()),
+            best_composite_score_m: Some(step.best_score_m).filter(|s| s.is_finite()),
+        };
+        self.reward_curve.push(report.clone());
+        Ok(report)
+    }
+
+    /// Roll out the kept policy (deterministic) and every baseline, with metrics, and name the
+    /// delivered controller.
     pub fn finish(&mut self) -> Result<TrainOutcome, TrainError> {
-        let current = self.learner.net().snapshot();
-        self.learner.net_mut().load(&self.best_params)?;
-        self.env.set_recording(true);
-        let policy = evaluate_episode(&mut self.env, &self.learner);
-        self.learner.net_mut().load(&current)?;
-        let policy = self.rollout("policy", policy?.episode_return)?;
+        let refine_plan = self.refine.as_ref().map(|r| r.best_plan().clone());
+        let policy = match (self.cfg.algorithm, &refine_plan) {
+            (Algorithm::Refine, Some(plan)) => {
+                let env = self.task.printing_mut();
+                env.set_recording(true);
+                let ret = run_plan(env, &self.reference, plan).episode_return;
+                self.rollout("policy", ret)?
+            }
+            _ => {
+                let current = self.learner.net().snapshot();
+                self.learner.net_mut().load(&self.best_params)?;
+                self.task.printing_mut().set_recording(true);
+                if let Task::Residual(env) = &mut self.task {
+                    env.begin_evaluation();
+                }
+                let summary = evaluate_episode(self.task.environment(), &self.learner);
+                self.learner.net_mut().load(&current)?;
+                self.rollout("policy", summary?.episode_return)?
+            }
+        };
         let mut baselines = Vec::new();
-        for b in [Baseline::Follow, Baseline::FollowLagged] {
-            let ret = baselines::run(&mut self.env, b, self.cfg.follow_speed_m_s);
+        for b in Baseline::ALL {
+            let ret = baselines::run(self.task.printing_mut(), b, self.cfg.follow_speed_m_s);
             baselines.push(self.rollout(b.name(), ret)?);
         }
-        self.env.set_recording(false);
+        if self.cfg.algorithm == Algorithm::Vracer
+            && let Some(plan) = &refine_plan
+        {
+            let env = self.task.printing_mut();
+            env.set_recording(true);
+            let ret = run_plan(env, &self.reference, plan).episode_return;
+            baselines.push(self.rollout("refine", ret)?);
+        }
+        self.task.printing_mut().set_recording(false);
+        let delivered = deliver(std::iter::once(&policy).chain(&baselines));
         Ok(TrainOutcome {
             policy,
             baselines,
+            algorithm: self.cfg.algorithm,
+            delivered,
             reward_curve: self.reward_curve.clone(),
-            target: self.env.target().clone(),
+            target: self.task.printing().target().clone(),
             episodes_done: self.episodes_done,
-            lead_in: *self.env.lead_in(),
+            lead_in: *self.task.printing().lead_in(),
             best_episode: self.best_episode,
         })
     }
 
     fn rollout(&self, name: &str, episode_return: f64) -> Result<Rollout, TrainError> {
-        let print_time_s = self.env.episode_time_s();
-        let printed = printed_polyline(&self.env);
+        let env = self.task.printing();
+        let print_time_s = env.episode_time_s();
+        let printed = printed_polyline(env);
         let opts = MetricOptions {
             height_m: Some(self.cfg.env.height_m),
             print_time_s: (print_time_s > 0.0).then_some(print_time_s),
             ..MetricOptions::default()
         };
-        let metrics =
-            pattern::metrics::evaluate(self.env.target(), &printed, &opts).map_err(|e| {
-                TrainError::Pattern {
-                    during: format!("metrics of {name}"),
-                    message: e.to_string(),
-                }
-            })?;
+        let metrics = pattern::metrics::evaluate(env.target(), &printed, &opts).map_err(|e| {
+            TrainError::Pattern {
+                during: format!("metrics of {name}"),
+                message: e.to_string(),
+            }
+        })?;
         Ok(Rollout {
             name: name.to_string(),
-            deposited: self.env.deposited_since_snapshot(),
-            nozzle: self
-                .env
+            deposited: env.deposited_since_snapshot(),
+            nozzle: env
                 .recording()
                 .map(|r| r.nozzle.clone())
                 .unwrap_or_default(),
@@ -322,6 +654,8 @@ impl Trainer {
             reward_curve: self.reward_curve.clone(),
             best_return: self.best_return,
             best_episode: self.best_episode,
+            best_score_m: self.best_score_m,
+            refine: self.refine.clone(),
         };
         let path = tmp.join(TRAINER_STATE);
         let json = serde_json::to_vec(&state).map_err(|e| TrainError::checkpoint(&path, e))?;
@@ -353,28 +687,35 @@ impl Trainer {
         let bytes = std::fs::read(&path).map_err(|e| TrainError::checkpoint(&path, e))?;
         let state: TrainerState =
             serde_json::from_slice(&bytes).map_err(|e| TrainError::checkpoint(&path, e))?;
-        let saved = &state.config;
-        for (field, same) in [
-            ("env", saved.env == cfg.env),
-            ("learner", saved.learner == cfg.learner),
-            ("network", saved.network == cfg.network),
-            ("seed", saved.seed == cfg.seed),
-            (
-                "follow_speed_m_s",
-                saved.follow_speed_m_s == cfg.follow_speed_m_s,
-            ),
-        ] {
-            if !same {
-                return Err(TrainError::checkpoint(
-                    dir,
-                    format!("`{field}` differs from the checkpoint's"),
-                ));
-            }
+        let mut comparable = cfg.clone();
+        comparable.episodes = state.config.episodes;
+        comparable.eval_every = state.config.eval_every;
+        comparable.torch_threads = state.config.torch_threads;
+        if comparable != state.config {
+            let saved = &state.config;
+            let field = [
+                ("env", saved.env == cfg.env),
+                ("learner", saved.learner == cfg.learner),
+                ("network", saved.network == cfg.network),
+                ("seed", saved.seed == cfg.seed),
+                ("follow_speed_m_s", saved.follow_speed_m_s == cfg.follow_speed_m_s),
+                ("algorithm", saved.algorithm == cfg.algorithm),
+                ("action", saved.action == cfg.action),
+                ("base", saved.base == cfg.base),
+                ("refine", saved.refine == cfg.refine),
+                ("residual", saved.residual == cfg.residual),
+            ]
+            .into_iter()
+            .find(|(_, same)| !same)
+            .map_or("the configuration", |(f, _)| f);
+            return Err(TrainError::checkpoint(
+                dir,
+                format!("`{field}` differs from the checkpoint's"),
+            ));
         }
-        apply_threads(&cfg);
-        let env = PrintingEnv::new(cfg.env.clone())?;
+        let mut trainer = Self::build(cfg)?;
         let learner = Vracer::load(dir)?;
-        if learner.net().shape().obs_dim != env.obs_dim() {
+        if learner.net().shape().obs_dim != trainer.task.environment().obs_dim() {
             return Err(TrainError::checkpoint(dir, "observation dimension differs"));
         }
         let path = dir.join(BEST_POLICY);
@@ -390,17 +731,44 @@ impl Trainer {
                     .ok_or_else(|| TrainError::checkpoint(&path, format!("missing tensor {n}")))
             })
             .collect::<Result<Vec<_>, _>>()?;
-        Ok(Trainer {
-            cfg,
-            env,
-            learner,
-            episodes_done: state.episodes_done,
-            reward_curve: state.reward_curve,
-            best_return: state.best_return,
-            best_episode: state.best_episode,
-            best_params,
-        })
+        if let Some(refine) = &state.refine
+            && refine.is_done()
+            && let Task::Residual(env) = &mut trainer.task
+        {
+            env.set_plan(refine.best_plan().clone());
+        }
+        trainer.learner = learner;
+        trainer.best_params = best_params;
+        trainer.episodes_done = state.episodes_done;
+        trainer.reward_curve = state.reward_curve;
+        trainer.best_return = state.best_return;
+        trainer.best_episode = state.best_episode;
+        trainer.best_score_m = state.best_score_m;
+        if trainer.cfg.uses_refine() {
+            trainer.refine = state.refine;
+        }
+        Ok(trainer)
     }
+}
+
+/// The controller with the lowest composite score; ties go to the earlier one (the policy
+/// first), and a run that could not be scored never wins.
+pub fn deliver<'a>(rollouts: impl IntoIterator<Item = &'a Rollout>) -> Delivered {
+    let mut best: Option<Delivered> = None;
+    for r in rollouts {
+        let score = r.metrics.composite_score_m;
+        let better = match &best {
+            None => true,
+            Some(b) => score < b.composite_score_m,
+        };
+        if better {
+            best = Some(Delivered {
+                controller: r.name.clone(),
+                composite_score_m: score,
+            });
+        }
+    }
+    best.unwrap_or_else(delivered_policy)
 }
 
 fn sibling(dir: &Path, suffix: &str) -> PathBuf {

@@ -19,6 +19,11 @@ fn vracer_beats_follow_on_the_straight_line() {
         eval_every: 5,
         torch_threads: Some(1),
         follow_speed_m_s: 0.005,
+        algorithm: trainer::Algorithm::Vracer,
+        action: trainer::ActionKind::Absolute,
+        base: trainer::BaseKind::FollowTangent,
+        refine: trainer::RefineConfig::default(),
+        residual: trainer::ResidualConfig::default(),
     };
     let mut trainer = Trainer::new(cfg.clone()).unwrap();
     for _ in 0..cfg.episodes {

@@ -25,6 +25,11 @@ fn config(network: NetworkKind) -> TrainConfig {
         eval_every: 2,
         torch_threads: Some(1),
         follow_speed_m_s: 0.005,
+        algorithm: trainer::Algorithm::Vracer,
+        action: trainer::ActionKind::Absolute,
+        base: trainer::BaseKind::FollowTangent,
+        refine: trainer::RefineConfig::default(),
+        residual: trainer::ResidualConfig::default(),
     }
 }
 

@@ -280,6 +280,29 @@ pub struct Metrics {
     pub v_star: Option<f64>,
     /// Curvature sampling step used, m.
     pub curvature_step_m: f64,
+    /// The shape score controllers are ranked by: mean deviation + Hausdorff +
+    /// [`COMPOSITE_CURVATURE_WEIGHT_M`] × curvature error, m (lower is better; see
+    /// [`composite_score_m`]). 0 in results written before it existed.
+    #[serde(default)]
+    pub composite_score_m: f64,
+}
+
+/// Metres of composite score per unit of curvature error ε: 10 mm, so that a print whose shape
+/// is off by ε = 0.1 costs as much as one that is displaced by 1 mm.
+pub const COMPOSITE_CURVATURE_WEIGHT_M: f64 = 0.010;
+
+/// The composite shape score, m: mean deviation (registration along the arc) + Hausdorff
+/// distance (a missing or extra loop anywhere) + 10 mm × curvature error ε (the shape of the
+/// line itself). The paper's reward alone scores a tangle that waits near the target better
+/// than a legible but displaced figure (design note on learning, §0); each term catches what
+/// the others miss. A non-finite term makes the score +∞, so such a print never wins.
+pub fn composite_score_m(mean_deviation_m: f64, hausdorff_m: f64, curvature_error: f64) -> f64 {
+    let score = mean_deviation_m + hausdorff_m + COMPOSITE_CURVATURE_WEIGHT_M * curvature_error;
+    if score.is_finite() {
+        score
+    } else {
+        f64::INFINITY
+    }
 }
 
 fn check_options(o: &MetricOptions) -> Result<(), PatternError> {
@@ -447,9 +470,11 @@ pub fn evaluate(
         _ => None,
     };
 
+    let mean_deviation_m = abs_int / walked;
     Ok(Metrics {
+        composite_score_m: composite_score_m(mean_deviation_m, hausdorff_m, curvature_error),
         reward: -abs_int,
-        mean_deviation_m: abs_int / walked,
+        mean_deviation_m,
         frechet_m,
         hausdorff_m,
         rms_deviation_m: (sq_int / walked).sqrt(),

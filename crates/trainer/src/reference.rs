@@ -1,0 +1,307 @@
+//! Reference paths: where a controller wants the nozzle at each control step, and the servo that
+//! takes it there.
+//!
+//! - [`TangentReference`] is `follow-tangent` (design note on learning, §6.1): a carrot runs along
+//!   the target at the lead-in speed v0, s = v0·dt·τ (τ the plan time in control steps), and the
+//!   nozzle goal is the carrot plus the steady nozzle-to-contact lag measured in the lead-in,
+//!   rotated with the target's tangent (averaged over s ± lag/2). The contact point trails the
+//!   nozzle by that lag, so it lands on the carrot; `follow-lagged` instead shifts the whole
+//!   target ahead along its own arc, which cuts every corner by the lag.
+//! - [`Plan`] adds offsets to that reference: per control step (what iterative learning control
+//!   writes) and at knots along the carrot's arc, in the frame of the target's tangent (what
+//!   CMA-ES searches). An empty plan is the reference itself.
+//! - [`Tracker`] is the state a residual policy moves: the plan time τ (its rate is 1 + the
+//!   progress correction) and a normal offset n (integrated from its rate). With a zero residual
+//!   τ is the step count and n stays 0, so the goal is the plan's exactly, bit for bit.
+//! - [`servo_velocity`] is the dead-beat position servo every controller uses:
+//!   v = (goal − nozzle)/dt on the job's x/y degrees of freedom, clamped to the speed bound.
+
+use crate::env::Step;
+use crate::printing::{Dof, PrintingEnv};
+use pattern::Polyline;
+use serde::{Deserialize, Serialize};
+
+/// Samples on each side of the carrot when the tangent is averaged.
+const TANGENT_SAMPLES_PER_SIDE: usize = 8;
+
+/// target(s) for any s: before the start along the initial tangent (the lead-in's +x), past the
+/// end along the final tangent.
+pub fn extended_point(target: &Polyline, s: f64) -> [f64; 2] {
+    let length = target.length_m();
+    if s <= 0.0 {
+        let start = target.point_at_m(0.0);
+        let t = target.tangent_at_m(0.0);
+        return [start[0] + s * t[0], start[1] + s * t[1]];
+    }
+    if s <= length {
+        return target.point_at_m(s);
+    }
+    let end = target.point_at_m(length);
+    let t = target.tangent_at_m(length);
+    [end[0] + (s - length) * t[0], end[1] + (s - length) * t[1]]
+}
+
+fn extended_tangent(target: &Polyline, s: f64) -> [f64; 2] {
+    target.tangent_at_m(s.clamp(0.0, target.length_m()))
+}
+
+/// The `follow-tangent` reference of one placed target.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TangentReference {
+    target: Polyline,
+    speed_m_s: f64,
+    dt_s: f64,
+    lag_m: [f64; 2],
+    smoothing_m: f64,
+}
+
+impl TangentReference {
+    /// The reference of `env`'s placed target: v0 (capped by the speed bound) and the measured
+    /// lag of its lead-in.
+    pub fn new(env: &PrintingEnv) -> Self {
+        let lead = env.lead_in();
+        TangentReference {
+            target: env.target().clone(),
+            speed_m_s: lead.lead_in_speed_m_s.min(env.config().max_speed_m_s),
+            dt_s: env.config().control_period_s,
+            lag_m: lead.lag_m,
+            smoothing_m: 0.5 * lead.lag_m[0].hypot(lead.lag_m[1]),
+        }
+    }
+
+    /// The carrot's speed along the target, m/s.
+    pub fn speed_m_s(&self) -> f64 {
+        self.speed_m_s
+    }
+
+    /// Length of the steady lag, m.
+    pub fn lag_length_m(&self) -> f64 {
+        self.lag_m[0].hypot(self.lag_m[1])
+    }
+
+    /// The placed target.
+    pub fn target(&self) -> &Polyline {
+        &self.target
+    }
+
+    /// Control period, s.
+    pub fn dt_s(&self) -> f64 {
+        self.dt_s
+    }
+
+    /// The carrot's arc length at plan time `tau` (control steps), m.
+    pub fn carrot_arc_m(&self, tau: f64) -> f64 {
+        self.speed_m_s * self.dt_s * tau
+    }
+
+    /// The target's unit tangent at `s`, averaged over s ± lag/2 (a corner turns the lag over
+    /// the time the thread needs to follow it, not in one step).
+    pub fn smoothed_tangent(&self, s: f64) -> [f64; 2] {
+        let n = TANGENT_SAMPLES_PER_SIDE as f64;
+        let mut sum = [0.0, 0.0];
+        for j in -(TANGENT_SAMPLES_PER_SIDE as i64)..=(TANGENT_SAMPLES_PER_SIDE as i64) {
+            let t = extended_tangent(&self.target, s + j as f64 / n * self.smoothing_m);
+            sum[0] += t[0];
+            sum[1] += t[1];
+        }
+        let norm = sum[0].hypot(sum[1]);
+        if norm > 1e-9 {
+            [sum[0] / norm, sum[1] / norm]
+        } else {
+            extended_tangent(&self.target, s)
+        }
+    }
+
+    /// Nozzle goal and the smoothed tangent at plan time `tau`.
+    pub fn goal(&self, tau: f64) -> ([f64; 2], [f64; 2]) {
+        let s = self.carrot_arc_m(tau);
+        let carrot = extended_point(&self.target, s);
+        let t = self.smoothed_tangent(s);
+        let [lx, ly] = self.lag_m;
+        (
+            [
+                carrot[0] + t[0] * lx - t[1] * ly,
+                carrot[1] + t[1] * lx + t[0] * ly,
+            ],
+            t,
+        )
+    }
+}
+
+/// Offsets on a reference (see the module doc). Knot `i` sits at carrot arc (i + 1)·spacing; the
+/// offset is 0 at s = 0 (the print starts where the lead-in left it) and held past the last knot.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+pub struct Plan {
+    /// World-frame offset of the goal at control step k (index k), m; held past the end.
+    pub step_offsets_m: Vec<[f64; 2]>,
+    /// Spacing of the knots along the carrot's arc, m (0 with no knots).
+    pub knot_spacing_m: f64,
+    /// (tangential, normal) offsets at the knots, m.
+    pub knot_offsets_m: Vec<[f64; 2]>,
+}
+
+fn lerp2(a: [f64; 2], b: [f64; 2], f: f64) -> [f64; 2] {
+    [a[0] + f * (b[0] - a[0]), a[1] + f * (b[1] - a[1])]
+}
+
+impl Plan {
+    /// The step offset at plan time `tau` (linear between steps).
+    fn step_offset(&self, tau: f64) -> [f64; 2] {
+        let n = self.step_offsets_m.len();
+        if n == 0 {
+            return [0.0, 0.0];
+        }
+        let tau = tau.max(0.0);
+        let i = tau.floor() as usize;
+        if i + 1 >= n {
+            return self.step_offsets_m[n - 1];
+        }
+        lerp2(
+            self.step_offsets_m[i],
+            self.step_offsets_m[i + 1],
+            tau - i as f64,
+        )
+    }
+
+    /// The (tangential, normal) knot offset at carrot arc `s`.
+    pub fn knot_offset(&self, s: f64) -> [f64; 2] {
+        let n = self.knot_offsets_m.len();
+        if n == 0 || self.knot_spacing_m <= 0.0 || s <= 0.0 {
+            return [0.0, 0.0];
+        }
+        let x = s / self.knot_spacing_m; // knot i at x = i + 1
+        if x >= n as f64 {
+            return self.knot_offsets_m[n - 1];
+        }
+        let i = x.floor() as usize; // between knot i-1 (or 0 at x = 0) and knot i
+        let lo = if i == 0 {
+            [0.0, 0.0]
+        } else {
+            self.knot_offsets_m[i - 1]
+        };
+        lerp2(lo, self.knot_offsets_m[i], x - i as f64)
+    }
+
+    /// Nozzle goal and the smoothed tangent at plan time `tau`. An empty plan gives the
+    /// reference's goal unchanged (no arithmetic is done on it).
+    pub fn goal(&self, reference: &TangentReference, tau: f64) -> ([f64; 2], [f64; 2]) {
+        let (mut g, t) = reference.goal(tau);
+        if !self.step_offsets_m.is_empty() {
+            let d = self.step_offset(tau);
+            g[0] += d[0];
+            g[1] += d[1];
+        }
+        if !self.knot_offsets_m.is_empty() {
+            let [along, across] = self.knot_offset(reference.carrot_arc_m(tau));
+            g[0] += along * t[0] - across * t[1];
+            g[1] += along * t[1] + across * t[0];
+        }
+        (g, t)
+    }
+}
+
+/// The state a residual moves (see the module doc).
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+pub struct Tracker {
+    /// Plan time, control steps.
+    pub tau: f64,
+    /// Offset along the smoothed normal, m.
+    pub normal_offset_m: f64,
+}
+
+/// One control step's residual: the normal-offset rate, the progress-rate correction (the
+/// carrot's speed is (1 + it)·v0) and, with `vz`, the vertical velocity.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Residual {
+    /// dn/dt, m/s.
+    pub normal_rate_m_s: f64,
+    /// Relative progress-rate correction.
+    pub progress: f64,
+    /// Vertical velocity, m/s (ignored without the vz degree of freedom).
+    pub vz_m_s: f64,
+}
+
+/// The dead-beat servo towards `goal` on `env`'s x/y degrees of freedom.
+pub fn servo_velocity(env: &PrintingEnv, goal: [f64; 2]) -> [f64; 5] {
+    let cfg = env.config();
+    let dt = cfg.control_period_s;
+    let cap = cfg.max_speed_m_s;
+    let now = env.simulation().nozzle();
+    let mut v = [0.0; 5];
+    if cfg.dof.contains(&Dof::Vx) {
+        v[0] = ((goal[0] - now.x_m) / dt).clamp(-cap, cap);
+    }
+    if cfg.dof.contains(&Dof::Vy) {
+        v[1] = ((goal[1] - now.y_m) / dt).clamp(-cap, cap);
+    }
+    v
+}
+
+/// One control step of `plan` with `residual` applied: advances the tracker, moves the nozzle.
+/// `normal_limit_m` bounds |n|.
+pub fn track_step(
+    env: &mut PrintingEnv,
+    reference: &TangentReference,
+    plan: &Plan,
+    tracker: &mut Tracker,
+    residual: Residual,
+    normal_limit_m: f64,
+) -> Step {
+    let dt = env.config().control_period_s;
+    tracker.tau += 1.0 + residual.progress;
+    tracker.normal_offset_m = (tracker.normal_offset_m + residual.normal_rate_m_s * dt)
+        .clamp(-normal_limit_m, normal_limit_m);
+    let (mut goal, t) = plan.goal(reference, tracker.tau);
+    if tracker.normal_offset_m != 0.0 {
+        goal[0] -= tracker.normal_offset_m * t[1];
+        goal[1] += tracker.normal_offset_m * t[0];
+    }
+    let mut v = servo_velocity(env, goal);
+    if env.config().dof.contains(&Dof::Vz) {
+        let cap = env.config().max_speed_m_s;
+        v[2] = residual.vz_m_s.clamp(-cap, cap);
+    }
+    env.step_velocity(v)
+}
+
+/// What one deterministic run of a plan gave.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct PlanRun {
+    /// Sum of the environment's rewards.
+    pub episode_return: f64,
+    /// Contact point after each control step (the last deposit when there is none).
+    pub contacts_m: Vec<[f64; 2]>,
+    /// Carrot (target at s = v0·dt·k) at each control step.
+    pub carrots_m: Vec<[f64; 2]>,
+}
+
+/// Run `plan` from the snapshot with no residual until the episode ends.
+pub fn run_plan(env: &mut PrintingEnv, reference: &TangentReference, plan: &Plan) -> PlanRun {
+    crate::env::Environment::reset(env).expect("reset from the snapshot cannot fail");
+    let mut tracker = Tracker::default();
+    let mut run = PlanRun::default();
+    loop {
+        let step = track_step(
+            env,
+            reference,
+            plan,
+            &mut tracker,
+            Residual::default(),
+            0.0,
+        );
+        run.episode_return += step.reward;
+        let contact = env
+            .simulation()
+            .contact()
+            .map(|c| [c.x_m, c.y_m])
+            .unwrap_or_else(|| *env.printed().last().expect("printed has its start"));
+        run.contacts_m.push(contact);
+        run.carrots_m.push(extended_point(
+            reference.target(),
+            reference.carrot_arc_m(tracker.tau),
+        ));
+        if step.end.is_some() {
+            return run;
+        }
+    }
+}
