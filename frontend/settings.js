@@ -57,7 +57,7 @@ export const SECTIONS = [
     id: 'training',
     title: 'Training',
     fields: [
-      ['training.episodes', 'Episodes', 'none', 100, { min: 1, step: 1 }, 'Training budget.'],
+      ['training.episodes', 'Episodes', 'none', 300, { min: 1, step: 1 }, 'V-RACER budget: two-second windows and whole prints, after refine.'],
       ['training.seed', 'Seed', 'none', 0, { min: 0, step: 1 }, 'Same seed, same result.'],
     ],
   },
@@ -71,11 +71,12 @@ export const ADVANCED = [
   ['training.eval_every', 'Evaluate every', 'none', 10, { min: 1, step: 1 }, 'Episodes between deterministic evaluations.'],
   ['training.learning_rate', 'Learning rate', 'none', 1e-4, { min: 0, step: 'any' }, ''],
   ['training.batch_size', 'Batch size', 'none', 256, { min: 1, step: 1 }, ''],
-  ['training.gamma', 'Discount γ', 'none', 0.995, { min: 0, max: 1, step: 'any' }, ''],
+  ['training.gamma', 'Discount γ', 'none', 0.98, { min: 0, max: 1, step: 'any' }, 'Per decision; empty: 0.98 (residual) or 0.995 (absolute).'],
+  ['training.refine_generations', 'CMA-ES generations', 'none', 40, { min: 0, step: 1 }, 'Refine\'s search budget.'],
 ];
 
 /** Spec fields that hold whole numbers. */
-export const INTEGER_FIELDS = new Set(['training.episodes', 'training.seed', 'training.batch_size', 'training.eval_every']);
+export const INTEGER_FIELDS = new Set(['training.episodes', 'training.seed', 'training.batch_size', 'training.eval_every', 'training.refine_generations']);
 
 export const DOFS = [
   ['vx', 'x velocity'],
@@ -87,9 +88,15 @@ export const DOFS = [
 export const DEFAULT_DOF = ['vx', 'vy'];
 
 export const CHOICES = [
+  // refine: ILC then CMA-ES over the nozzle path (no network); vracer: the learned policy.
+  ['training.algorithm', 'Algorithm', [['vracer', 'V-RACER (learned policy)'], ['refine', 'refine (path optimisation)']], 'vracer'],
+  // residual: the policy moves the base controller's reference point; absolute: the paper's velocities.
+  ['training.action', 'Action', [['residual', 'residual on the base'], ['absolute', 'nozzle velocities (paper)']], 'residual'],
+  ['training.base', 'Residual base', [['refine', 'refine plan'], ['follow-tangent', 'follow-tangent']], 'refine'],
   ['training.network', 'Network', [['mlp', 'MLP'], ['lstm', 'LSTM']], 'mlp'],
-  // "paper": arc length printed, nozzle pose and last action (the seed paper's state).
-  ['training.observation', 'Observation', [['paper', 'paper'], ['rich', 'rich']], 'paper'],
+  // contact: target ahead in the frame of the laid trace (residual only); paper: arc length
+  // printed, nozzle pose and last action (the seed paper's state).
+  ['training.observation', 'Observation', [['', 'default for the action'], ['contact', 'contact frame'], ['paper', 'paper'], ['rich', 'rich']], ''],
 ];
 
 /** Set a dotted path in a nested object: set(o, 'a.b', 1) -> o.a.b = 1. */

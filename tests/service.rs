@@ -51,12 +51,12 @@ fn json_and_multipart_jobs_train_to_succeeded_with_results_and_gcode() {
         let result = service
             .get_json(&format!("/api/jobs/{id}/result"))
             .expect("result");
-        check_result(&result);
-
-        let gcode = service
-            .get_text(&format!("/api/jobs/{id}/gcode"))
-            .expect("G-code");
-        check_gcode(&gcode, &result);
+        check_result(&result, &["follow", "follow-lagged", "follow-tangent"]);
+        assert_eq!(
+            result["reward_curve"].as_array().unwrap().len(),
+            EPISODES as usize
+        );
+        check_every_gcode(&service, id, &result);
 
         let svg = service
             .get_text(&format!("/api/jobs/{id}/pattern.svg"))
@@ -99,7 +99,7 @@ fn json_and_multipart_jobs_train_to_succeeded_with_results_and_gcode() {
 
 /// The result has the policy and both baselines, each with finite metrics, the deposit, the
 /// nozzle path and the target as used.
-fn check_result(result: &Value) {
+fn check_result(result: &Value, baselines: &[&str]) {
     let policy = &result["policy"];
     assert_eq!(policy["name"], "policy");
     let mut names: Vec<&str> = result["baselines"]
@@ -109,7 +109,7 @@ fn check_result(result: &Value) {
         .map(|b| b["name"].as_str().unwrap())
         .collect();
     names.sort();
-    assert_eq!(names, ["follow", "follow-lagged"]);
+    assert_eq!(names, baselines);
     let rollouts = std::iter::once(policy).chain(result["baselines"].as_array().unwrap());
     for rollout in rollouts {
         let metrics = &rollout["metrics"];
@@ -119,6 +119,7 @@ fn check_result(result: &Value) {
             "hausdorff_m",
             "rms_deviation_m",
             "reward",
+            "composite_score_m",
         ] {
             let value = metrics[key].as_f64();
             assert!(
@@ -132,17 +133,51 @@ fn check_result(result: &Value) {
         assert!(!rollout["nozzle"].as_array().unwrap().is_empty());
     }
     assert!(result["target"]["points_m"].as_array().unwrap().len() >= 2);
+    // Delivered: the controller with the lowest composite score.
+    let best = std::iter::once(policy)
+        .chain(result["baselines"].as_array().unwrap())
+        .min_by(|a, b| {
+            let score = |r: &Value| r["metrics"]["composite_score_m"].as_f64().unwrap();
+            score(a).total_cmp(&score(b))
+        })
+        .unwrap();
     assert_eq!(
-        result["reward_curve"].as_array().unwrap().len(),
-        EPISODES as usize
+        result["delivered"]["controller"], best["name"],
+        "{}",
+        result["delivered"]
     );
+    assert_eq!(
+        result["delivered"]["composite_score_m"],
+        best["metrics"]["composite_score_m"]
+    );
+}
+
+/// `/gcode` is the delivered controller's path, and `?controller=NAME` serves each one's.
+fn check_every_gcode(service: &Service, id: &str, result: &Value) {
+    let delivered = result["delivered"]["controller"].as_str().unwrap();
+    let gcode = service
+        .get_text(&format!("/api/jobs/{id}/gcode"))
+        .expect("G-code");
+    check_gcode(&gcode, result, delivered);
+    let rollouts =
+        std::iter::once(&result["policy"]).chain(result["baselines"].as_array().unwrap());
+    for rollout in rollouts {
+        let name = rollout["name"].as_str().unwrap();
+        let text = service
+            .get_text(&format!("/api/jobs/{id}/gcode?controller={name}"))
+            .unwrap_or_else(|e| panic!("G-code of {name}: {e}"));
+        check_gcode(&text, result, name);
+        if name == delivered {
+            assert_eq!(text, gcode, "gcode/{name}.gcode differs from path.gcode");
+        }
+    }
 }
 
 /// The G-code parses (gcode 0.7, strictly) and its moves follow the policy's nozzle path:
 /// the X and Y extents of the moves match the path's within the default profile's
 /// merge tolerance of 0.01 mm plus the 1e-4 mm of the written decimals (the profile places the
 /// print on the bed, so extents, not absolute positions).
-fn check_gcode(text: &str, result: &Value) {
+fn check_gcode(text: &str, result: &Value, controller: &str) {
     let moves = gcode_moves(text).expect("the G-code parses");
     let printing: Vec<_> = moves.iter().filter(|m| m.g == 1).collect();
     assert!(printing.len() >= 2, "G1 moves in:\n{text}");
@@ -151,7 +186,11 @@ fn check_gcode(text: &str, result: &Value) {
     let y_mm: Vec<f64> = moves.iter().filter_map(|m| m.y_mm).collect();
     // The G-code repeats the stabilisation first: from where the nozzle was held still, along
     // +x to where the learned path starts.
-    let nozzle = result["policy"]["nozzle"].as_array().unwrap();
+    let rollout = std::iter::once(&result["policy"])
+        .chain(result["baselines"].as_array().unwrap())
+        .find(|r| r["name"] == controller)
+        .unwrap_or_else(|| panic!("no rollout {controller}"));
+    let nozzle = rollout["nozzle"].as_array().unwrap();
     let still = &result["lead_in"]["still_nozzle_m"];
     let mut path_x: Vec<f64> = nozzle
         .iter()
@@ -215,8 +254,20 @@ fn the_default_line_preset_job_succeeds_with_gcode_on_the_bed() {
     let result = service
         .get_json(&format!("/api/jobs/{id}/result"))
         .expect("result");
-    let gcode = service
-        .get_text(&format!("/api/jobs/{id}/gcode"))
-        .expect("G-code");
-    check_gcode(&gcode, &result);
+    // The default job refines a plan first: it is reported, and the kept policy (whose first
+    // candidate is that plan) is never worse than it.
+    check_result(
+        &result,
+        &["follow", "follow-lagged", "follow-tangent", "refine"],
+    );
+    let score = |name: &str| {
+        std::iter::once(&result["policy"])
+            .chain(result["baselines"].as_array().unwrap())
+            .find(|r| r["name"] == name)
+            .unwrap()["metrics"]["composite_score_m"]
+            .as_f64()
+            .unwrap()
+    };
+    assert!(score("policy") <= score("refine") && score("refine") <= score("follow-tangent"));
+    check_every_gcode(&service, &id, &result);
 }

@@ -86,7 +86,7 @@ const controllerLabel = (name) => CONTROLLER_LABELS[name] ?? name;
 
 const ALGORITHM_LABELS = {
   vracer: 'V-RACER',
-  refine: 'a refined plan (ILC + CMA-ES) as the learner\'s base',
+  refine: 'refine (ILC + CMA-ES over the nozzle path, no network)',
 };
 
 /** {controller, composite_score_m} of a result that names one, else null (an older result). */
@@ -154,7 +154,14 @@ export async function renderJob(main, { id }) {
         h('div', { class: 'control-row' }, h('label', { for: 'rollout-select' }, 'Rollout'), rolloutSelect),
         layerToggles, overlayBox, overlayNote),
       h('section', { class: 'panel metrics', 'aria-labelledby': 'h-metrics' },
-        h('h2', { id: 'h-metrics' }, 'Policy against baselines'), deliveredBox, metricsBox),
+        h('h2', { id: 'h-metrics' }, 'Policy against baselines'),
+        h('p', { class: 'help', id: 'controllers-help' },
+          'follow: the target traced at 0.5 cm/s, no control. follow-lagged: the target shifted ahead by the steady nozzle-to-contact lag. '
+          + 'follow-tangent: the lag rotated with the target\'s tangent, so the thread lands on the target instead of cutting corners. '
+          + 'refine: follow-tangent improved for this target by iterative learning control and CMA-ES. '
+          + 'policy: the learned controller (V-RACER, by default a residual on the refined plan; or refine itself). '
+          + 'The job delivers the one with the lowest composite score; its G-code is the main download.'),
+        deliveredBox, metricsBox),
       h('section', { class: 'panel', 'aria-labelledby': 'h-coherence' },
         h('h2', { id: 'h-coherence' }, 'Curvature coherence'),
         h('p', { class: 'help' }, 'Magnitude-squared coherence of printed and target curvature against spatial frequency: 1 = the scale is reproduced.'),

@@ -348,7 +348,11 @@ export async function renderNewJob(main) {
     const spec = { spec_version: 1, configuration: configSelect.value };
     const problems = [];
     for (const [field, input] of settingInputs) {
-      if (input.tagName === 'SELECT') { setPath(spec, field, input.value); continue; }
+      if (input.tagName === 'SELECT') {
+        // an empty choice leaves the field to the server's default
+        if (input.value !== '') setPath(spec, field, input.value);
+        continue;
+      }
       if (input.value === '') {
         if (!input.placeholder) problems.push([field, 'Enter a number.']);
         continue;
@@ -358,7 +362,6 @@ export async function renderNewJob(main) {
       setPath(spec, field, INTEGER_FIELDS.has(field) ? Math.round(v) : toSI(v, input.dataset.unit));
     }
     spec.nozzle.dof = [...form.querySelectorAll('input[name="dof"]:checked')].map((c) => c.value);
-    spec.training.algorithm = 'vracer';
     const f = fitValue();
     if (f) spec.fit = f;
     if (source() === 'preset') spec.target = presetTarget();

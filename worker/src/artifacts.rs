@@ -132,8 +132,7 @@ fn write_controller_gcodes(
     let path = dir.join(name);
     let temporary = dir.join(format!(".{name}.tmp"));
     let _ = fs::remove_dir_all(&temporary);
-    fs::create_dir_all(&temporary)
-        .with_context(|| format!("creating {}", temporary.display()))?;
+    fs::create_dir_all(&temporary).with_context(|| format!("creating {}", temporary.display()))?;
     for rollout in outcome.rollouts() {
         match gcode_for(outcome, &rollout.nozzle, context) {
             Ok(gcode) => {

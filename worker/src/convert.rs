@@ -54,7 +54,10 @@ pub fn convert(spec: &JobSpec) -> Result<TrainConfig> {
     env.lead_in_speed_m_s = None;
     // normalised() resolved every per-action default
     let resolved = |what: &str| anyhow!("job spec field `training.{what}` was not normalised");
-    env.observation = match training.observation.ok_or_else(|| resolved("observation"))? {
+    env.observation = match training
+        .observation
+        .ok_or_else(|| resolved("observation"))?
+    {
         jobs::Observation::Paper => Observation::Paper,
         jobs::Observation::Rich => Observation::Rich,
         jobs::Observation::Contact => Observation::Contact,
@@ -64,7 +67,9 @@ pub fn convert(spec: &JobSpec) -> Result<TrainConfig> {
         .decision_period_s
         .ok_or_else(|| resolved("decision_period_s"))?;
     let residual = ResidualConfig {
-        decision_steps: (decision_period_s / nozzle.control_period_s).round().max(1.0) as usize,
+        decision_steps: (decision_period_s / nozzle.control_period_s)
+            .round()
+            .max(1.0) as usize,
         ..ResidualConfig::default()
     };
     let refine = RefineConfig {
@@ -80,7 +85,9 @@ pub fn convert(spec: &JobSpec) -> Result<TrainConfig> {
         hidden_sizes: training.hidden_layers.iter().map(|&w| w as usize).collect(),
         buffer_max_steps: training.replay_size as usize,
         buffer_min_steps: training.replay_start_size as usize,
-        initial_std: training.initial_std.ok_or_else(|| resolved("initial_std"))?,
+        initial_std: training
+            .initial_std
+            .ok_or_else(|| resolved("initial_std"))?,
         clip_imp_weight: training.ref_er_c,
         far_policy_target: training.ref_er_d,
         grad_steps_per_env_step: training
@@ -178,5 +185,70 @@ fn dof(d: jobs::Dof) -> Dof {
         jobs::Dof::Vz => Dof::Vz,
         jobs::Dof::Vphi => Dof::Vphi,
         jobs::Dof::Vtheta => Dof::Vtheta,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::convert;
+    use jobs::JobSpec;
+    use trainer::TrainConfig;
+
+    fn spec(json: &str) -> JobSpec {
+        JobSpec::from_json(json).unwrap().normalised().unwrap()
+    }
+
+    #[test]
+    fn a_default_spec_trains_what_the_trainer_calls_the_job_default() {
+        let converted = convert(&spec(r#"{"target": {"preset": "zigzag"}}"#)).unwrap();
+        let expected = TrainConfig::job_default(converted.env.clone(), 0);
+        assert_eq!(converted, expected);
+        assert_eq!(converted.env.observation, trainer::Observation::Contact);
+    }
+
+    #[test]
+    fn the_absolute_action_keeps_the_papers_learner() {
+        let converted = convert(&spec(
+            r#"{"target": {"preset": "line"}, "training": {"action": "absolute"}}"#,
+        ))
+        .unwrap();
+        assert_eq!(converted.action, trainer::ActionKind::Absolute);
+        assert_eq!(converted.env.observation, trainer::Observation::Paper);
+        assert_eq!(converted.learner.gamma, 0.995);
+        assert!((converted.learner.initial_std - 0.2f64.sqrt()).abs() < 1e-6);
+        assert_eq!(converted.learner.grad_steps_per_env_step, 1.0);
+        assert!(!converted.learner.zero_mean_head);
+        // every control period is a decision
+        assert_eq!(converted.residual.decision_steps, 1);
+    }
+
+    #[test]
+    fn refine_and_its_budget_come_from_the_spec() {
+        let converted = convert(&spec(
+            r#"{"target": {"preset": "circle"}, "training": {"algorithm": "refine", "refine_generations": 7, "refine_ilc_iterations": 3}}"#,
+        ))
+        .unwrap();
+        assert_eq!(converted.algorithm, trainer::Algorithm::Refine);
+        assert_eq!(converted.refine.cma_generations, 7);
+        assert_eq!(converted.refine.ilc_iterations, 3);
+        assert_eq!(converted.total_steps(), 10);
+    }
+
+    #[test]
+    fn a_decision_period_that_is_not_whole_control_periods_is_refused_by_name() {
+        let e = JobSpec::from_json(
+            r#"{"target": {"preset": "line"}, "training": {"decision_period_s": 0.015}}"#,
+        )
+        .unwrap()
+        .normalised()
+        .unwrap_err();
+        assert_eq!(e.field, "training.decision_period_s");
+        let e = JobSpec::from_json(
+            r#"{"target": {"preset": "line"}, "training": {"action": "absolute", "observation": "contact"}}"#,
+        )
+        .unwrap()
+        .normalised()
+        .unwrap_err();
+        assert_eq!(e.field, "training.observation");
     }
 }

@@ -15,6 +15,6 @@ pub use queue::{
     QueueOptions, artifact_dir, artifact_rel_dir, db_path,
 };
 pub use spec::{
-    Action, Algorithm, Base, Configuration, Dof, FitSpec, Fluid, FluidSpec, JobSpec, Network, NozzleSpec,
-    Observation, SPEC_VERSION, SpecError, TargetSpec, TrainingSpec,
+    Action, Algorithm, Base, Configuration, Dof, FitSpec, Fluid, FluidSpec, JobSpec, Network,
+    NozzleSpec, Observation, SPEC_VERSION, SpecError, TargetSpec, TrainingSpec,
 };

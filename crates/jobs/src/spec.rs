@@ -588,7 +588,7 @@ pub struct TrainingSpec {
 }
 
 fn default_episodes() -> u32 {
-    100
+    300
 }
 fn default_follow_speed_m_s() -> Option<f64> {
     Some(0.005)
@@ -923,9 +923,11 @@ impl JobSpec {
                 format!("{gamma} must be in (0, 1]"),
             ));
         }
-        let initial_std = t
-            .initial_std
-            .unwrap_or(if residual { 0.15 } else { absolute_initial_std() });
+        let initial_std = t.initial_std.unwrap_or(if residual {
+            0.15
+        } else {
+            absolute_initial_std()
+        });
         check_positive("training.initial_std", initial_std, 10.0, "")?;
         check_int(
             "training.refine_ilc_iterations",

@@ -1,7 +1,10 @@
 //! Learning benchmarks (BENCHMARKS.md "## Learning"): a bench binary, run with
 //! `cargo bench -p trainer --bench learning -- <case> [options]`.
 //!
-//! Cases: `line` (paper Fig. 2A straight line, h = 7 cm, vx/vy bounded by `--bound`), `sine`
+//! Cases: `suite` (the learning suite with the job defaults: every controller on twelve tasks,
+//! `--seeds N`, `--tasks a,b`, `--episodes N`, `--generations N`, `--out DIR`; a table, a CSV
+//! and one PNG per task and seed), `ablate` (V-RACER's choices one at a time on `--task`),
+//! `line` (paper Fig. 2A straight line, h = 7 cm, vx/vy bounded by `--bound`), `sine`
 //! (the decaying sine with vx, vy, vz), `cursive` (the word at `--height`), `throughput`.
 //! Options: `--episodes N`, `--bound M_S`, `--height M`, `--network mlp|lstm`,
 //! `--observation paper|rich`, `--eval-every N`, `--seed N`, `--threads N`, `--length M`,
@@ -52,6 +55,14 @@ fn main() {
     }
     let threads: usize = arg(&args, "threads", 1);
     tch::set_num_threads(threads as i32);
+    if case == "suite" {
+        suite(&args);
+        return;
+    }
+    if case == "ablate" {
+        ablate(&args);
+        return;
+    }
     let network = match arg(&args, "network", "mlp".to_string()).as_str() {
         "lstm" => NetworkKind::Lstm,
         _ => NetworkKind::Mlp,
@@ -307,6 +318,328 @@ fn throughput(cfg: TrainConfig) {
             cfg.learner.batch_size,
             k as f64 / t.elapsed().as_secs_f64(),
             k as f64 / (cpu_s() - c)
+        );
+    }
+}
+
+/// One task of the learning suite (issue "Learning that writes", BENCHMARKS.md).
+struct SuiteTask {
+    name: &'static str,
+    target: serde_json::Value,
+    height_m: f64,
+    dof: Vec<Dof>,
+}
+
+fn figure_eight() -> serde_json::Value {
+    // Lemniscate of Bernoulli 3 cm wide, from its crossing point.
+    let a = 0.015;
+    let points: Vec<[f64; 2]> = (0..=400)
+        .map(|i| {
+            let t = std::f64::consts::FRAC_PI_2 + std::f64::consts::TAU * i as f64 / 400.0;
+            let d = 1.0 + t.sin().powi(2);
+            [a * t.cos() / d, a * t.sin() * t.cos() / d]
+        })
+        .collect();
+    serde_json::json!({ "points_m": points })
+}
+
+fn staircase() -> serde_json::Value {
+    // Three 1 cm steps: 70 mm of right angles.
+    let mm = |x: f64, y: f64| [x * 1e-3, y * 1e-3];
+    serde_json::json!({ "points_m": [
+        mm(0.0, 0.0), mm(10.0, 0.0), mm(10.0, 10.0), mm(20.0, 10.0), mm(20.0, 20.0),
+        mm(30.0, 20.0), mm(30.0, 30.0), mm(40.0, 30.0)
+    ] })
+}
+
+fn suite_tasks() -> Vec<SuiteTask> {
+    use serde_json::json;
+    let xy = vec![Dof::Vx, Dof::Vy];
+    let task = |name, target, height_m, dof: &Vec<Dof>| SuiteTask {
+        name,
+        target,
+        height_m,
+        dof: dof.clone(),
+    };
+    let cambridge = json!({"preset": "cursive", "text": "Cambridge", "width_m": 0.10});
+    vec![
+        task(
+            "line-7cm",
+            json!({"preset": "line", "length_m": 0.05}),
+            0.07,
+            &xy,
+        ),
+        task(
+            "sine-vz-5cm",
+            json!({"preset": "sine"}),
+            0.05,
+            &vec![Dof::Vx, Dof::Vy, Dof::Vz],
+        ),
+        task("cambridge-2cm", cambridge.clone(), 0.02, &xy),
+        task("cambridge-4cm", cambridge.clone(), 0.04, &xy),
+        task("cambridge-7cm", cambridge.clone(), 0.07, &xy),
+        task("cambridge-10cm", cambridge, 0.10, &xy),
+        task("peano-5cm", json!({"preset": "peano"}), 0.05, &xy),
+        task("eight-5cm", figure_eight(), 0.05, &xy),
+        task("staircase-5cm", staircase(), 0.05, &xy),
+        task("spiral-5cm", json!({"preset": "spiral"}), 0.05, &xy),
+        task("zigzag-5cm", json!({"preset": "zigzag"}), 0.05, &xy),
+        task("circle-5cm", json!({"preset": "circle"}), 0.05, &xy),
+    ]
+}
+
+/// The environment a default job builds for `task` (the worker's conversion: default fluid,
+/// 5 cm/s bound, heights 1–12.5 cm, 0.01 s control, episodes capped at 3 × L / 2 mm/s).
+fn suite_env(task: &SuiteTask) -> EnvConfig {
+    let spec: pattern::TargetSpec = serde_json::from_value(task.target.clone()).unwrap();
+    let target = pattern::load_target(&spec, &pattern::Normalisation::default()).unwrap();
+    let mut env = EnvConfig::straight_line(target.length_m, 0.05).unwrap();
+    env.target = target.curve;
+    env.height_m = task.height_m;
+    env.min_height_m = 0.01;
+    env.max_height_m = 0.125;
+    env.dof = task.dof.clone();
+    env.max_steps = (3.0 * target.length_m / 0.002 / env.control_period_s).ceil() as usize;
+    env
+}
+
+const SUITE_COLOURS: [&str; 6] = [
+    "#d62728", "#1f77b4", "#2ca02c", "#ff7f0e", "#9467bd", "#8c564b",
+];
+
+/// Target (grey, drawn 1 mm wide) and each rollout's deposit (coloured, 0.3 mm), one panel per
+/// rollout side by side at the same scale, as a PNG.
+fn suite_png(outcome: &trainer::TrainOutcome, names: &[&str], path: &std::path::Path) {
+    let [x0, y0, x1, y1] = outcome.target.bounds_m();
+    let margin = 0.006;
+    let (w, h) = (x1 - x0 + 2.0 * margin, y1 - y0 + 2.0 * margin);
+    let px_per_m = 8000.0; // 8 px per mm
+    let mut body = String::new();
+    let target: Vec<String> = outcome
+        .target
+        .points_m
+        .iter()
+        .map(|p| format!("{:.6},{:.6}", p[0], p[1]))
+        .collect();
+    for (i, name) in names.iter().enumerate() {
+        let Some(r) = outcome.rollouts().find(|r| r.name == *name) else {
+            continue;
+        };
+        let dx = i as f64 * w - x0 + margin;
+        let dy = y1 + margin;
+        let deposit: Vec<String> = r
+            .deposited
+            .iter()
+            .map(|p| format!("{:.6},{:.6}", p[0], p[1]))
+            .collect();
+        body.push_str(&format!(
+            "<clipPath id=\"p{i}\"><rect x=\"{}\" y=\"0\" width=\"{w}\" height=\"{h}\"/></clipPath><g clip-path=\"url(#p{i})\"><g transform=\"translate({dx} {dy}) scale(1 -1)\"><polyline points=\"{}\" fill=\"none\" stroke=\"#c8c8c8\" stroke-width=\"0.001\" stroke-linejoin=\"round\"/><polyline points=\"{}\" fill=\"none\" stroke=\"{}\" stroke-width=\"0.0003\"/></g></g><rect x=\"{}\" y=\"0\" width=\"{w}\" height=\"{h}\" fill=\"none\" stroke=\"#888\" stroke-width=\"0.0002\"/>",
+            i as f64 * w,
+            target.join(" "),
+            deposit.join(" "),
+            SUITE_COLOURS[i % SUITE_COLOURS.len()],
+            i as f64 * w
+        ));
+    }
+    let total_w = w * names.len() as f64;
+    let svg = format!(
+        "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"{}\" height=\"{}\" viewBox=\"0 0 {total_w} {h}\"><rect width=\"{total_w}\" height=\"{h}\" fill=\"white\"/>{body}</svg>",
+        (total_w * px_per_m).round(),
+        (h * px_per_m).round()
+    );
+    let tree = resvg::usvg::Tree::from_str(&svg, &resvg::usvg::Options::default()).unwrap();
+    let size = tree.size().to_int_size();
+    let mut pixmap = resvg::tiny_skia::Pixmap::new(size.width(), size.height()).unwrap();
+    resvg::render(
+        &tree,
+        resvg::tiny_skia::Transform::default(),
+        &mut pixmap.as_mut(),
+    );
+    pixmap.save_png(path).unwrap();
+}
+
+/// `suite [--seeds N] [--tasks a,b] [--episodes N] [--generations N] [--out DIR]`: every task
+/// with the job defaults (refine, then V-RACER residual on the refine plan), one row per
+/// controller; medians over seeds in the summary.
+fn suite(args: &HashMap<String, String>) {
+    let seeds: u64 = arg(args, "seeds", 3);
+    let only: String = arg(args, "tasks", String::new());
+    // the workspace's target/ (a bench runs in its package's directory)
+    let default_out =
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../target/learning-suite");
+    let out: String = arg(args, "out", default_out.display().to_string());
+    let out = std::path::PathBuf::from(out);
+    std::fs::create_dir_all(&out).unwrap();
+    let names = [
+        "policy",
+        "refine",
+        "follow-tangent",
+        "follow-lagged",
+        "follow",
+    ];
+    let mut csv = String::from(
+        "task,seed,controller,mean_deviation_m,hausdorff_m,curvature_error,srvf_amplitude,composite_m,v_star,print_time_s,wall_s,delivered\n",
+    );
+    println!(
+        "| task | seed | controller | mean dev (mm) | Hausdorff (mm) | ε | SRVF amp. | composite (mm) | v* | print (s) | wall (s) |"
+    );
+    println!("|---|---|---|---|---|---|---|---|---|---|---|");
+    for task in suite_tasks() {
+        if !only.is_empty() && !only.split(',').any(|t| t == task.name) {
+            continue;
+        }
+        for seed in 0..seeds {
+            let mut cfg = TrainConfig::job_default(suite_env(&task), seed);
+            cfg.episodes = arg(args, "episodes", cfg.episodes);
+            cfg.refine.cma_generations = arg(args, "generations", cfg.refine.cma_generations);
+            let started = Instant::now();
+            let mut trainer = Trainer::new(cfg).expect("trainer");
+            let mut refine_wall = 0.0;
+            while !trainer.is_done() {
+                let r = trainer.run_episode().expect("step");
+                if r.phase != "vracer" {
+                    refine_wall += r.wall_time_s;
+                }
+            }
+            let outcome = trainer.finish().expect("finish");
+            let wall = started.elapsed().as_secs_f64();
+            for name in names {
+                let Some(r) = outcome.rollouts().find(|r| r.name == name) else {
+                    continue;
+                };
+                let m = &r.metrics;
+                let label = if name == "policy" { "vracer" } else { name };
+                let own_wall = match name {
+                    "policy" => wall,
+                    "refine" => refine_wall,
+                    _ => 0.0,
+                };
+                let delivered = outcome.delivered.controller == name;
+                println!(
+                    "| {} | {seed} | {label}{} | {:.3} | {:.3} | {:.3} | {:.3} | {:.3} | {:.4} | {:.2} | {:.0} |",
+                    task.name,
+                    if delivered { " (delivered)" } else { "" },
+                    m.mean_deviation_m * 1e3,
+                    m.hausdorff_m * 1e3,
+                    m.curvature_error,
+                    m.srvf.amplitude_distance,
+                    m.composite_score_m * 1e3,
+                    m.v_star.unwrap_or(f64::NAN),
+                    r.print_time_s,
+                    own_wall
+                );
+                csv.push_str(&format!(
+                    "{},{seed},{label},{:.6e},{:.6e},{:.6e},{:.6e},{:.6e},{:.6e},{:.4},{:.2},{}\n",
+                    task.name,
+                    m.mean_deviation_m,
+                    m.hausdorff_m,
+                    m.curvature_error,
+                    m.srvf.amplitude_distance,
+                    m.composite_score_m,
+                    m.v_star.unwrap_or(f64::NAN),
+                    r.print_time_s,
+                    own_wall,
+                    delivered
+                ));
+            }
+            suite_png(
+                &outcome,
+                &names,
+                &out.join(format!("{}-seed{seed}.png", task.name)),
+            );
+            std::fs::write(out.join("suite.csv"), &csv).unwrap();
+        }
+    }
+    println!(
+        "panels left to right: vracer (red), refine (blue), follow-tangent (green), follow-lagged (orange), follow (purple); target grey"
+    );
+}
+
+/// `ablate [--task NAME] [--episodes N] [--seed N]`: V-RACER's choices switched off one at a time
+/// on one suite task (default the figure eight), each against follow-tangent as the base (so
+/// that learning, not refine, is measured): the kept policy's composite score, the episode it
+/// came from, and the best evaluation seen.
+fn ablate(args: &HashMap<String, String>) {
+    let name: String = arg(args, "task", "eight-5cm".to_string());
+    let task = suite_tasks()
+        .into_iter()
+        .find(|t| t.name == name)
+        .expect("a suite task");
+    let episodes: usize = arg(args, "episodes", 300);
+    let seed: u64 = arg(args, "seed", 0);
+    let base = {
+        let mut cfg = TrainConfig::job_default(suite_env(&task), seed);
+        cfg.base = trainer::BaseKind::FollowTangent;
+        cfg.episodes = episodes;
+        cfg
+    };
+    let variants: Vec<(&str, TrainConfig)> = vec![
+        (
+            "residual on follow-tangent, contact frame, windows, contouring (default)",
+            base.clone(),
+        ),
+        ("absolute velocities, paper observation (the seed paper)", {
+            let mut c = base.clone();
+            c.action = trainer::ActionKind::Absolute;
+            c.env.observation = Observation::Paper;
+            c.learner = VracerConfig {
+                buffer_min_steps: 1024,
+                buffer_max_steps: 65_536,
+                ..VracerConfig::default()
+            };
+            c
+        }),
+        ("paper observation instead of the contact frame", {
+            let mut c = base.clone();
+            c.env.observation = Observation::Paper;
+            c
+        }),
+        ("whole prints only, no windows", {
+            let mut c = base.clone();
+            c.residual.full_print_every = 1;
+            c
+        }),
+        ("no contouring term in the reward", {
+            let mut c = base.clone();
+            c.residual.contouring_weight = 0.0;
+            c
+        }),
+        ("decision every control step (no decision period)", {
+            let mut c = base.clone();
+            c.residual.decision_steps = 1;
+            c.learner.gamma = 0.995;
+            c
+        }),
+        ("random initial mean head, no value burn-in", {
+            let mut c = base.clone();
+            c.learner.zero_mean_head = false;
+            c.learner.value_burn_in_steps = 0;
+            c
+        }),
+    ];
+    println!(
+        "| variant | kept composite (mm) | best evaluation (mm) | kept from episode | wall (s) |"
+    );
+    println!("|---|---|---|---|---|");
+    for (label, cfg) in variants {
+        let started = Instant::now();
+        let mut trainer = Trainer::new(cfg).expect("trainer");
+        let mut best_eval = f64::INFINITY;
+        while !trainer.is_done() {
+            let r = trainer.run_episode().expect("episode");
+            if let Some(s) = r.eval_composite_score_m {
+                best_eval = best_eval.min(s);
+            }
+        }
+        let outcome = trainer.finish().expect("finish");
+        println!(
+            "| {label} | {:.3} | {:.3} | {} | {:.0} |",
+            outcome.policy.metrics.composite_score_m * 1e3,
+            best_eval * 1e3,
+            outcome
+                .best_episode
+                .map_or("untrained".to_string(), |e| (e + 1).to_string()),
+            started.elapsed().as_secs_f64()
         );
     }
 }

@@ -188,7 +188,10 @@ mod tests {
     use super::SepCmaes;
 
     fn sphere(x: &[f64]) -> f64 {
-        x.iter().enumerate().map(|(i, v)| (v - i as f64 * 0.1).powi(2)).sum()
+        x.iter()
+            .enumerate()
+            .map(|(i, v)| (v - i as f64 * 0.1).powi(2))
+            .sum()
     }
 
     #[test]

@@ -208,6 +208,17 @@ impl Vracer {
         &mut self.net
     }
 
+    /// The state normalisation the policy acts through (refreshed while training, so a kept
+    /// policy is its parameters together with this).
+    pub fn normaliser(&self) -> &Normaliser {
+        &self.norm
+    }
+
+    /// Replace the state normalisation (to act as a kept policy did).
+    pub fn set_normaliser(&mut self, norm: Normaliser) {
+        self.norm = norm;
+    }
+
     /// Current β.
     pub fn beta(&self) -> f64 {
         self.beta

@@ -281,14 +281,7 @@ pub fn run_plan(env: &mut PrintingEnv, reference: &TangentReference, plan: &Plan
     let mut tracker = Tracker::default();
     let mut run = PlanRun::default();
     loop {
-        let step = track_step(
-            env,
-            reference,
-            plan,
-            &mut tracker,
-            Residual::default(),
-            0.0,
-        );
+        let step = track_step(env, reference, plan, &mut tracker, Residual::default(), 0.0);
         run.episode_return += step.reward;
         let contact = env
             .simulation()

@@ -15,10 +15,10 @@
 //! one ILC iteration or one CMA-ES generation; the state is serialisable for checkpoints, and
 //! the same seed gives the same plan whatever the thread count (every roll-out is deterministic).
 
+use crate::TrainError;
 use crate::cmaes::SepCmaes;
 use crate::printing::PrintingEnv;
 use crate::reference::{Plan, TangentReference, run_plan};
-use crate::TrainError;
 use serde::{Deserialize, Serialize};
 
 /// Settings of the refine peer.
@@ -129,6 +129,7 @@ pub struct Refine {
     seed: u64,
     /// The best plan seen.
     best_plan: Plan,
+    #[serde(deserialize_with = "crate::trainer::null_as_inf")]
     best_score_m: f64,
     /// The ILC plan being iterated.
     ilc_plan: Plan,
@@ -189,7 +190,11 @@ impl Refine {
     }
 
     /// Run the next ILC iteration or CMA-ES generation (`None` when done).
-    pub fn step(&mut self, env: &mut PrintingEnv, reference: &TangentReference) -> Option<RefineStep> {
+    pub fn step(
+        &mut self,
+        env: &mut PrintingEnv,
+        reference: &TangentReference,
+    ) -> Option<RefineStep> {
         if self.ilc_done < self.cfg.ilc_iterations {
             let plan = self.ilc_plan.clone();
             let run = run_plan(env, reference, &plan);
@@ -251,17 +256,28 @@ impl Refine {
         None
     }
 
-    fn ilc_update(&mut self, reference: &TangentReference, carrots: &[[f64; 2]], contacts: &[[f64; 2]]) {
+    fn ilc_update(
+        &mut self,
+        reference: &TangentReference,
+        carrots: &[[f64; 2]],
+        contacts: &[[f64; 2]],
+    ) {
         let n = carrots.len().min(contacts.len());
         if n == 0 {
             return;
         }
         let step_arc = (reference.speed_m_s() * reference.dt_s()).max(1e-9);
         let sigma_steps = (self.cfg.ilc_filter_m / step_arc).max(0.5);
-        let lead = (self.cfg.ilc_lead_fraction * reference.lag_length_m() / step_arc).round() as usize;
+        let lead =
+            (self.cfg.ilc_lead_fraction * reference.lag_length_m() / step_arc).round() as usize;
         // e[k] for plan time τ = k + 1 (contacts[k] is after step k + 1).
         let error: Vec<[f64; 2]> = (0..n)
-            .map(|k| [carrots[k][0] - contacts[k][0], carrots[k][1] - contacts[k][1]])
+            .map(|k| {
+                [
+                    carrots[k][0] - contacts[k][0],
+                    carrots[k][1] - contacts[k][1],
+                ]
+            })
             .collect();
         let filtered = gaussian_filter(&error, sigma_steps);
         let offsets = &mut self.ilc_plan.step_offsets_m;
@@ -289,7 +305,12 @@ fn with_knots(base: &Plan, x: &[f64], cfg: &RefineConfig) -> Plan {
     plan.knot_spacing_m = cfg.knot_spacing_m;
     plan.knot_offsets_m = x
         .chunks(2)
-        .map(|c| [c[0].clamp(-limit, limit), c.get(1).copied().unwrap_or(0.0).clamp(-limit, limit)])
+        .map(|c| {
+            [
+                c[0].clamp(-limit, limit),
+                c.get(1).copied().unwrap_or(0.0).clamp(-limit, limit),
+            ]
+        })
         .collect();
     plan
 }

@@ -20,8 +20,8 @@
 //!
 //! Reward per decision: the paper's arc-length term plus `contouring_weight` × the mean
 //! closest-point distance of the new deposit to the target near S times the new arc length (both
-//! m²). A contact further than `off_track_lags`·lag from the target ends the episode (terminal)
-//! with the penalty −(remaining length)·that distance.
+//! m²). In training, a contact further than `off_track_lags`·lag from the target ends the
+//! episode (terminal) with the penalty −(remaining length)·that distance.
 //!
 //! Training episodes are windows: every `full_print_every`-th one is a whole print from the
 //! snapshot, the others start from a state of the base roll-out (saved every
@@ -87,7 +87,10 @@ impl ResidualConfig {
     /// Check every range; the error names the field (prefixed `residual.`).
     pub fn validate(&self) -> Result<(), TrainError> {
         if self.decision_steps == 0 {
-            return Err(TrainError::config("residual.decision_steps", "must be >= 1"));
+            return Err(TrainError::config(
+                "residual.decision_steps",
+                "must be >= 1",
+            ));
         }
         if self.full_print_every == 0 {
             return Err(TrainError::config(
@@ -191,7 +194,9 @@ impl ResidualEnv {
         self.plan = plan;
         let recording = self.env.recording().is_some();
         self.env.set_recording(false);
-        self.env.reset().expect("reset from the snapshot cannot fail");
+        self.env
+            .reset()
+            .expect("reset from the snapshot cannot fail");
         let mut tracker = Tracker::default();
         let every = (self.cfg.snapshot_every_s / self.env.config().control_period_s)
             .round()
@@ -317,7 +322,12 @@ impl ResidualEnv {
         let t = self
             .trace_direction(self.env.printed().len() - 1, 3e-3)
             .unwrap_or_else(|| self.reference.target().tangent_at_m(0.0));
-        let frame = |v: [f64; 2]| [(v[0] * t[0] + v[1] * t[1]) / lag, (-v[0] * t[1] + v[1] * t[0]) / lag];
+        let frame = |v: [f64; 2]| {
+            [
+                (v[0] * t[0] + v[1] * t[1]) / lag,
+                (-v[0] * t[1] + v[1] * t[0]) / lag,
+            ]
+        };
         let target = self.reference.target();
         let s = self.env.printed_length_m();
         let mut obs = Vec::with_capacity(32);
@@ -332,7 +342,8 @@ impl ResidualEnv {
             target.tangent_at_m((s - 1e-3).max(0.0)),
             target.tangent_at_m((s + 1e-3).min(target.length_m())),
         );
-        let kappa_target = (ta[0] * tb[1] - ta[1] * tb[0]).atan2(ta[0] * tb[0] + ta[1] * tb[1]) / 2e-3;
+        let kappa_target =
+            (ta[0] * tb[1] - ta[1] * tb[0]).atan2(ta[0] * tb[0] + ta[1] * tb[1]) / 2e-3;
         obs.push(kappa_target * lag);
         obs.push(self.laid_curvature() * lag);
         let ts = target.tangent_at_m(s.min(target.length_m()));
@@ -367,7 +378,10 @@ impl ResidualEnv {
     fn bounds(&self) -> Vec<(f64, f64)> {
         let v0 = self.reference.speed_m_s();
         let mut b = vec![
-            (-self.cfg.normal_rate_lags * v0, self.cfg.normal_rate_lags * v0),
+            (
+                -self.cfg.normal_rate_lags * v0,
+                self.cfg.normal_rate_lags * v0,
+            ),
             (-self.cfg.progress_limit, self.cfg.progress_limit),
         ];
         if self.has_vz() {
@@ -472,7 +486,11 @@ impl Environment for ResidualEnv {
         if action.len() != bounds.len() {
             return Err(TrainError::config(
                 "env.action",
-                format!("{} values for {} residual actions", action.len(), bounds.len()),
+                format!(
+                    "{} values for {} residual actions",
+                    action.len(),
+                    bounds.len()
+                ),
             ));
         }
         let a: Vec<f64> = action
@@ -513,7 +531,9 @@ impl Environment for ResidualEnv {
             let d = self.mean_distance_to_target(new_points, s_before - window, s_after + window);
             reward -= self.cfg.contouring_weight * d * (s_after - s_before);
         }
-        if end != Some(EpisodeEnd::Terminal) {
+        // Off-track ends training episodes only: an evaluation prints the whole target, so
+        // that it is scored on the same footing as every other controller.
+        if end != Some(EpisodeEnd::Terminal) && matches!(self.mode, Mode::Train { .. }) {
             let off_track = self.cfg.off_track_lags * self.lag();
             let c = self.contact();
             let s = s_after;

@@ -11,6 +11,7 @@ use crate::baselines::{self, Baseline};
 use crate::env::{Environment, evaluate_episode, train_episode};
 use crate::learner::{EpisodeEnd, Vracer};
 use crate::net::NetworkKind;
+use crate::norm::Normaliser;
 use crate::printing::{EnvConfig, LeadIn, Observation, PrintingEnv};
 use crate::reference::{Plan, TangentReference, run_plan};
 use crate::refine::{Refine, RefineConfig, RefinePhase};
@@ -92,7 +93,54 @@ pub struct TrainConfig {
     pub residual: ResidualConfig,
 }
 
+/// Episodes of a default job (two-second windows and whole prints of the residual task).
+pub const JOB_DEFAULT_EPISODES: usize = 300;
+
 impl TrainConfig {
+    /// What a job spec with every training field left to its default trains (the worker's
+    /// conversion gives exactly this; its tests check it): refine first, then V-RACER as a
+    /// residual on the refine plan with the contact-frame observation, a 0.05 s decision period,
+    /// 0.5 gradient steps a decision, γ = 0.98, σ₀ = 0.15, a zero mean head and a 1000-step
+    /// value burn-in. `env` keeps its own observation unless it is the absolute task's.
+    pub fn job_default(mut env: EnvConfig, seed: u64) -> TrainConfig {
+        env.observation = Observation::Contact;
+        let decision_steps = (0.05f64.max(env.control_period_s) / env.control_period_s)
+            .round()
+            .max(1.0) as usize;
+        TrainConfig {
+            env,
+            learner: VracerConfig {
+                learning_rate: 1e-4,
+                batch_size: 256,
+                gamma: 0.98,
+                hidden_sizes: vec![128, 128],
+                buffer_max_steps: 65_536,
+                buffer_min_steps: 1024,
+                initial_std: 0.15,
+                clip_imp_weight: 4.0,
+                far_policy_target: 0.1,
+                grad_steps_per_env_step: 0.5,
+                zero_mean_head: true,
+                value_burn_in_steps: 1000,
+                ..VracerConfig::default()
+            },
+            network: NetworkKind::Mlp,
+            episodes: JOB_DEFAULT_EPISODES,
+            seed,
+            eval_every: 10,
+            torch_threads: None,
+            follow_speed_m_s: 0.005,
+            algorithm: Algorithm::Vracer,
+            action: ActionKind::Residual,
+            base: BaseKind::Refine,
+            refine: RefineConfig::default(),
+            residual: ResidualConfig {
+                decision_steps,
+                ..ResidualConfig::default()
+            },
+        }
+    }
+
     /// Whether the run computes a refine plan.
     pub fn uses_refine(&self) -> bool {
         self.algorithm == Algorithm::Refine
@@ -167,7 +215,9 @@ pub struct EpisodeReport {
     pub eval_return: Option<f64>,
     /// Mean deviation of that evaluation over the common arc length, m.
     pub eval_mean_deviation_m: Option<f64>,
-    /// Best evaluation return so far (the untrained policy is evaluated at the start).
+    /// Best evaluation return so far (the untrained policy is evaluated at the start; −∞,
+    /// written `null`, before the first evaluation).
+    #[serde(deserialize_with = "null_as_neg_inf")]
     pub best_return: f64,
     /// Whether the episode ended on an invalid height or a simulator failure.
     pub terminal: bool,
@@ -182,6 +232,16 @@ pub struct EpisodeReport {
     pub best_composite_score_m: Option<f64>,
 }
 
+/// JSON has no infinities: serde_json writes them as `null`, and these read `null` back as the
+/// infinity it stood for (best-so-far values before anything was scored).
+fn null_as_neg_inf<'de, D: serde::Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
+    Ok(Option::<f64>::deserialize(d)?.unwrap_or(f64::NEG_INFINITY))
+}
+
+pub(crate) fn null_as_inf<'de, D: serde::Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
+    Ok(Option::<f64>::deserialize(d)?.unwrap_or(f64::INFINITY))
+}
+
 fn vracer_phase() -> String {
     "vracer".into()
 }
@@ -191,7 +251,8 @@ fn vracer_phase() -> String {
 pub struct Delivered {
     /// "policy" or a baseline's name.
     pub controller: String,
-    /// Its composite shape score, m.
+    /// Its composite shape score, m (`null` when nothing could be scored).
+    #[serde(deserialize_with = "null_as_inf")]
     pub composite_score_m: f64,
 }
 
@@ -265,12 +326,16 @@ struct TrainerState {
     config: TrainConfig,
     episodes_done: usize,
     reward_curve: Vec<EpisodeReport>,
+    #[serde(deserialize_with = "null_as_neg_inf")]
     best_return: f64,
     best_episode: Option<usize>,
-    #[serde(default = "infinite")]
+    #[serde(default = "infinite", deserialize_with = "null_as_inf")]
     best_score_m: f64,
     #[serde(default)]
     refine: Option<Refine>,
+    /// The kept policy's normalisation (checkpoints from before it was kept: the learner's).
+    #[serde(default)]
+    best_norm: Option<Normaliser>,
 }
 
 fn infinite() -> f64 {
@@ -324,6 +389,8 @@ pub struct Trainer {
     best_score_m: f64,
     best_episode: Option<usize>,
     best_params: Vec<Tensor>,
+    /// The normalisation the kept policy was evaluated with: it acts through both.
+    best_norm: Normaliser,
 }
 
 fn apply_threads(cfg: &TrainConfig) {
@@ -374,18 +441,13 @@ impl Trainer {
             let e = task.environment();
             (e.obs_dim(), e.action_bounds())
         };
-        let learner = Vracer::new(
-            cfg.learner.clone(),
-            cfg.network,
-            obs_dim,
-            &bounds,
-            cfg.seed,
-        )?;
+        let learner = Vracer::new(cfg.learner.clone(), cfg.network, obs_dim, &bounds, cfg.seed)?;
         let refine = cfg
             .uses_refine()
             .then(|| Refine::new(cfg.refine.clone(), cfg.seed));
         Ok(Trainer {
             best_params: learner.net().snapshot(),
+            best_norm: learner.normaliser().clone(),
             cfg,
             task,
             reference,
@@ -485,6 +547,7 @@ impl Trainer {
                 self.best_score_m = eval.composite_score_m;
                 self.best_episode = Some(episode);
                 self.best_params = self.learner.net().snapshot();
+                self.best_norm = self.learner.normaliser().clone();
             }
             Some(eval)
         } else {
@@ -535,6 +598,7 @@ impl Trainer {
                 self.best_return = eval.episode_return;
                 self.best_score_m = eval.composite_score_m;
                 self.best_params = self.learner.net().snapshot();
+                self.best_norm = self.learner.normaliser().clone();
             }
         }
         let report = EpisodeReport {
@@ -575,13 +639,16 @@ impl Trainer {
             }
             _ => {
                 let current = self.learner.net().snapshot();
+                let current_norm = self.learner.normaliser().clone();
                 self.learner.net_mut().load(&self.best_params)?;
+                self.learner.set_normaliser(self.best_norm.clone());
                 self.task.printing_mut().set_recording(true);
                 if let Task::Residual(env) = &mut self.task {
                     env.begin_evaluation();
                 }
                 let summary = evaluate_episode(self.task.environment(), &self.learner);
                 self.learner.net_mut().load(&current)?;
+                self.learner.set_normaliser(current_norm);
                 self.rollout("policy", summary?.episode_return)?
             }
         };
@@ -656,6 +723,7 @@ impl Trainer {
             best_episode: self.best_episode,
             best_score_m: self.best_score_m,
             refine: self.refine.clone(),
+            best_norm: Some(self.best_norm.clone()),
         };
         let path = tmp.join(TRAINER_STATE);
         let json = serde_json::to_vec(&state).map_err(|e| TrainError::checkpoint(&path, e))?;
@@ -698,7 +766,10 @@ impl Trainer {
                 ("learner", saved.learner == cfg.learner),
                 ("network", saved.network == cfg.network),
                 ("seed", saved.seed == cfg.seed),
-                ("follow_speed_m_s", saved.follow_speed_m_s == cfg.follow_speed_m_s),
+                (
+                    "follow_speed_m_s",
+                    saved.follow_speed_m_s == cfg.follow_speed_m_s,
+                ),
                 ("algorithm", saved.algorithm == cfg.algorithm),
                 ("action", saved.action == cfg.action),
                 ("base", saved.base == cfg.base),
@@ -737,6 +808,9 @@ impl Trainer {
         {
             env.set_plan(refine.best_plan().clone());
         }
+        trainer.best_norm = state
+            .best_norm
+            .unwrap_or_else(|| learner.normaliser().clone());
         trainer.learner = learner;
         trainer.best_params = best_params;
         trainer.episodes_done = state.episodes_done;

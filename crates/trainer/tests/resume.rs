@@ -89,9 +89,10 @@ fn n_plus_checkpoint_plus_m_equals_n_plus_m() {
             b.policy.episode_return.to_bits()
         );
         assert_eq!(a.best_episode, b.best_episode);
-        assert_eq!(a.baselines.len(), 2);
+        assert_eq!(a.baselines.len(), 3);
         assert_eq!(a.baselines[0].name, "follow");
         assert_eq!(a.baselines[1].name, "follow-lagged");
+        assert_eq!(a.baselines[2].name, "follow-tangent");
         // the outcome round-trips through JSON
         let json = serde_json::to_string(&a).unwrap();
         let back: trainer::TrainOutcome = serde_json::from_str(&json).unwrap();

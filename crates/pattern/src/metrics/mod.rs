@@ -282,9 +282,14 @@ pub struct Metrics {
     pub curvature_step_m: f64,
     /// The shape score controllers are ranked by: mean deviation + Hausdorff +
     /// [`COMPOSITE_CURVATURE_WEIGHT_M`] × curvature error, m (lower is better; see
-    /// [`composite_score_m`]). 0 in results written before it existed.
-    #[serde(default)]
+    /// [`composite_score_m`]). 0 in results written before it existed; +∞ (written `null`)
+    /// for a print that could not be scored.
+    #[serde(default, deserialize_with = "null_as_infinity")]
     pub composite_score_m: f64,
+}
+
+fn null_as_infinity<'de, D: serde::Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
+    Ok(Option::<f64>::deserialize(d)?.unwrap_or(f64::INFINITY))
 }
 
 /// Metres of composite score per unit of curvature error ε: 10 mm, so that a print whose shape
