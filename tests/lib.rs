@@ -402,15 +402,16 @@ pub fn parse_sse(body: &str) -> Vec<(String, Value)> {
     events
 }
 
-/// A job spec that trains for real but briefly: a 1 cm line, `episodes` episodes (of the
-/// residual on follow-tangent, so no refine steps come first), small replay and batch so that
-/// learning starts within the budget.
+/// A job spec that trains for real but briefly: a 1 cm line, `episodes` whole-print episodes of
+/// the paper's absolute action (no refine steps first, and episodes long enough that the
+/// recovery tests can kill a worker mid-job), small replay and batch so that learning starts
+/// within the budget.
 pub fn short_spec(episodes: u32, seed: u64) -> Value {
     json!({
         "target": {"points_m": [[0.0, 0.0], [0.01, 0.0]]},
         "nozzle": {"height_m": 0.02, "min_height_m": 0.005, "max_height_m": 0.04},
         "training": {
-            "base": "follow-tangent",
+            "action": "absolute",
             "episodes": episodes,
             "seed": seed,
             "batch_size": 16,

@@ -610,6 +610,21 @@ fn ablate(args: &HashMap<String, String>) {
             c.learner.gamma = 0.995;
             c
         }),
+        ("0.25 gradient steps a decision (default 0.5)", {
+            let mut c = base.clone();
+            c.learner.grad_steps_per_env_step = 0.25;
+            c
+        }),
+        ("1 gradient step a decision", {
+            let mut c = base.clone();
+            c.learner.grad_steps_per_env_step = 1.0;
+            c
+        }),
+        ("2 gradient steps a decision", {
+            let mut c = base.clone();
+            c.learner.grad_steps_per_env_step = 2.0;
+            c
+        }),
         ("random initial mean head, no value burn-in", {
             let mut c = base.clone();
             c.learner.zero_mean_head = false;

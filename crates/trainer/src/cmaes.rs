@@ -143,12 +143,12 @@ impl SepCmaes {
                 y_w[j] += w[k] * y;
             }
         }
-        for j in 0..n {
-            self.mean[j] += self.sigma * y_w[j];
+        for (m, y) in self.mean.iter_mut().zip(&y_w) {
+            *m += self.sigma * y;
         }
         let ps_gain = (c_sigma * (2.0 - c_sigma) * mu_eff).sqrt();
-        for j in 0..n {
-            self.path_sigma[j] = (1.0 - c_sigma) * self.path_sigma[j] + ps_gain * z_w[j];
+        for (p, z) in self.path_sigma.iter_mut().zip(&z_w) {
+            *p = (1.0 - c_sigma) * *p + ps_gain * z;
         }
         let ps_norm = self.path_sigma.iter().map(|x| x * x).sum::<f64>().sqrt();
         let g = (self.generation + 1) as f64;
@@ -156,8 +156,8 @@ impl SepCmaes {
             < (1.4 + 2.0 / (nf + 1.0)) * chi_n;
         let h = if h_sigma { 1.0 } else { 0.0 };
         let pc_gain = (c_c * (2.0 - c_c) * mu_eff).sqrt();
-        for j in 0..n {
-            self.path_c[j] = (1.0 - c_c) * self.path_c[j] + h * pc_gain * y_w[j];
+        for (p, y) in self.path_c.iter_mut().zip(&y_w) {
+            *p = (1.0 - c_c) * *p + h * pc_gain * y;
         }
         for j in 0..n {
             let rank_mu: f64 = order[..mu]

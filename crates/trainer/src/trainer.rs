@@ -348,7 +348,7 @@ const BEST_POLICY: &str = "best_policy.ot";
 /// The task V-RACER acts on.
 enum Task {
     /// The paper's: the nozzle's velocities.
-    Absolute(PrintingEnv),
+    Absolute(Box<PrintingEnv>),
     /// A residual on a plan of the follow-tangent reference.
     Residual(Box<ResidualEnv>),
 }
@@ -356,21 +356,21 @@ enum Task {
 impl Task {
     fn printing(&self) -> &PrintingEnv {
         match self {
-            Task::Absolute(env) => env,
+            Task::Absolute(env) => env.as_ref(),
             Task::Residual(env) => env.inner(),
         }
     }
 
     fn printing_mut(&mut self) -> &mut PrintingEnv {
         match self {
-            Task::Absolute(env) => env,
+            Task::Absolute(env) => env.as_mut(),
             Task::Residual(env) => env.inner_mut(),
         }
     }
 
     fn environment(&mut self) -> &mut dyn Environment {
         match self {
-            Task::Absolute(env) => env,
+            Task::Absolute(env) => env.as_mut(),
             Task::Residual(env) => env.as_mut(),
         }
     }
@@ -428,7 +428,7 @@ impl Trainer {
         let env = PrintingEnv::new(cfg.env.clone())?;
         let reference = TangentReference::new(&env);
         let task = match cfg.action {
-            ActionKind::Absolute => Task::Absolute(env),
+            ActionKind::Absolute => Task::Absolute(Box::new(env)),
             ActionKind::Residual => Task::Residual(Box::new(ResidualEnv::new(
                 env,
                 cfg.residual.clone(),
