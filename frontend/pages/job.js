@@ -146,7 +146,8 @@ export async function renderJob(main, { id }) {
         h('div', { class: 'progress-block' }, h('label', { for: 'job-progress' }, 'Progress'), progressBar, progressText),
         h('h3', {}, 'Downloads'), downloads, controllerDownloads),
       h('section', { class: 'panel reward', 'aria-labelledby': 'h-reward' },
-        h('h2', { id: 'h-reward' }, 'Reward per episode'),
+        h('h2', { id: 'h-reward' }, 'Reward per step'),
+        h('p', { class: 'help' }, 'Refine\'s iterations (ILC, then CMA-ES generations: their best roll-out), then V-RACER\'s episodes.'),
         h('div', { class: 'control-row' }, h('label', { for: 'smoothing' }, 'Smoothing'), smoothing, smoothingOut),
         rewardEmpty, rewardBox, rewardSummary),
       h('section', { class: 'panel pattern-panel', 'aria-labelledby': 'h-pattern' },
@@ -250,7 +251,7 @@ export async function renderJob(main, { id }) {
     const done = job.state === 'succeeded' ? episodes : Math.min(lastEpisode, episodes || lastEpisode);
     progressBar.max = Math.max(1, episodes);
     progressBar.value = done;
-    let text = episodes ? `${done} / ${episodes} episodes` : `${done} episodes`;
+    let text = episodes ? `${done} / ${episodes} steps` : `${done} steps`;
     if (job.state === 'running' && done > 0 && episodes > done) {
       const started = parseTime(job.started_at);
       if (started !== null) {
