@@ -863,6 +863,22 @@ async fn with_a_token_every_write_needs_it_and_reads_do_not() {
     r.stop().await;
 }
 
+/// Record each (kind, file under `rel`) as an artifact of the lease, then mark the job succeeded.
+async fn succeed_with(
+    r: &Running,
+    lease: &jobs::Lease,
+    rel: &std::path::Path,
+    artifacts: &[(ArtifactKind, &str)],
+) {
+    for (kind, file) in artifacts {
+        r.queue
+            .add_artifact(lease, *kind, rel.join(file))
+            .await
+            .unwrap();
+    }
+    r.queue.finish_succeeded(lease).await.unwrap();
+}
+
 #[tokio::test]
 async fn results_are_served_once_the_job_succeeded() {
     let r = start().await;
@@ -919,17 +935,17 @@ async fn results_are_served_once_the_job_succeeded() {
         names.iter().any(|n| n == "checkpoint/policy.pt"),
         "{names:?}"
     );
-    for (kind, file) in [
-        (ArtifactKind::Result, "result.json"),
-        (ArtifactKind::Gcode, "path.gcode"),
-        (ArtifactKind::PatternSvg, "pattern.svg"),
-    ] {
-        r.queue
-            .add_artifact(&lease, kind, rel.join(file))
-            .await
-            .unwrap();
-    }
-    r.queue.finish_succeeded(&lease).await.unwrap();
+    succeed_with(
+        &r,
+        &lease,
+        &rel,
+        &[
+            (ArtifactKind::Result, "result.json"),
+            (ArtifactKind::Gcode, "path.gcode"),
+            (ArtifactKind::PatternSvg, "pattern.svg"),
+        ],
+    )
+    .await;
 
     let result: Value = r
         .http
@@ -1010,17 +1026,17 @@ async fn each_controllers_gcode_is_served_by_name_once_the_job_succeeded() {
     )
     .unwrap();
     std::fs::write(dir.join("gcode/notes.txt"), b"not a controller").unwrap();
-    for (kind, file) in [
-        (ArtifactKind::Result, "result.json"),
-        (ArtifactKind::Gcode, "path.gcode"),
-        (ArtifactKind::ControllerGcode, "gcode"),
-    ] {
-        r.queue
-            .add_artifact(&lease, kind, rel.join(file))
-            .await
-            .unwrap();
-    }
-    r.queue.finish_succeeded(&lease).await.unwrap();
+    succeed_with(
+        &r,
+        &lease,
+        &rel,
+        &[
+            (ArtifactKind::Result, "result.json"),
+            (ArtifactKind::Gcode, "path.gcode"),
+            (ArtifactKind::ControllerGcode, "gcode"),
+        ],
+    )
+    .await;
 
     let resp = gcode(id, Some("follow-tangent")).await.unwrap();
     assert_eq!(resp.status(), StatusCode::OK);
