@@ -458,12 +458,13 @@ fn suite_png(outcome: &trainer::TrainOutcome, names: &[&str], path: &std::path::
     pixmap.save_png(path).unwrap();
 }
 
-/// `suite [--seeds N] [--tasks a,b] [--episodes N] [--generations N] [--base B] [--out DIR]`:
+/// `suite [--seeds N] [--first-seed S] [--tasks a,b] [--episodes N] [--generations N] [--base B] [--out DIR]`:
 /// every task
 /// with the job defaults (refine, then V-RACER residual on the refine plan), one row per
 /// controller; medians over seeds in the summary.
 fn suite(args: &HashMap<String, String>) {
     let seeds: u64 = arg(args, "seeds", 3);
+    let first_seed: u64 = arg(args, "first-seed", 0);
     let only: String = arg(args, "tasks", String::new());
     // the workspace's target/ (a bench runs in its package's directory)
     let default_out =
@@ -489,7 +490,7 @@ fn suite(args: &HashMap<String, String>) {
         if !only.is_empty() && !only.split(',').any(|t| t == task.name) {
             continue;
         }
-        for seed in 0..seeds {
+        for seed in first_seed..first_seed + seeds {
             let mut cfg = TrainConfig::job_default(suite_env(&task), seed);
             cfg.episodes = arg(args, "episodes", cfg.episodes);
             cfg.refine.cma_generations = arg(args, "generations", cfg.refine.cma_generations);
