@@ -458,7 +458,8 @@ fn suite_png(outcome: &trainer::TrainOutcome, names: &[&str], path: &std::path::
     pixmap.save_png(path).unwrap();
 }
 
-/// `suite [--seeds N] [--first-seed S] [--tasks a,b] [--episodes N] [--generations N] [--base B] [--out DIR]`:
+/// `suite [--seeds N] [--first-seed S] [--tasks a,b] [--episodes N] [--generations N] [--base B]
+/// [--utd X] [--out DIR]`:
 /// every task
 /// with the job defaults (refine, then V-RACER residual on the refine plan), one row per
 /// controller; medians over seeds in the summary.
@@ -494,6 +495,8 @@ fn suite(args: &HashMap<String, String>) {
             let mut cfg = TrainConfig::job_default(suite_env(&task), seed);
             cfg.episodes = arg(args, "episodes", cfg.episodes);
             cfg.refine.cma_generations = arg(args, "generations", cfg.refine.cma_generations);
+            cfg.learner.grad_steps_per_env_step =
+                arg(args, "utd", cfg.learner.grad_steps_per_env_step);
             if arg(args, "base", "refine".to_string()) == "follow-tangent" {
                 // V-RACER alone on follow-tangent (no refine row: compare with a default run's)
                 cfg.base = trainer::BaseKind::FollowTangent;
