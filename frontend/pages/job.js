@@ -178,7 +178,7 @@ export async function renderJob(main, { id }) {
   let chart = null;
   let target = null; // {points, bridge}
   let latestDeposit = null; // from progress events: the worker sends the latest deposit now and then
-  let latestDepositInfo = null; // {episode (1-based count done), from: 'evaluation' | 'training'}
+  let latestDepositInfo = null; // {episode (1-based count done), from: 'evaluation' | 'training', phase}
   let result = null;
   let closeEvents = null;
   let pollTimer = null;
@@ -326,7 +326,9 @@ export async function renderJob(main, { id }) {
     overlayNote.textContent = ro
       ? `${controllerLabel(ro.name)} (${ro.name}): ${toXY(ro.deposited ?? []).length} deposited points${ro.print_time_s ? `, printed in ${number(ro.print_time_s, 3)} s` : ''}.${isDelivered}${kept}`
       : latestDeposit
-        ? `Latest deposit, live: ${latestDepositInfo?.from === 'evaluation' ? `the policy's evaluation after episode ${latestDepositInfo.episode}` : `training episode ${latestDepositInfo?.episode}`} (${latestDeposit.length} points). The nozzle path appears with the result.`
+        ? `Latest deposit, live: ${latestDepositInfo?.phase === 'ilc' || latestDepositInfo?.phase === 'cma-es'
+          ? (latestDepositInfo.from === 'evaluation' ? `refine's best plan so far, after step ${latestDepositInfo.episode}` : `refine's roll-out at step ${latestDepositInfo.episode}`)
+          : latestDepositInfo?.from === 'evaluation' ? `the policy's evaluation after step ${latestDepositInfo.episode}` : `training step ${latestDepositInfo?.episode}`} (${latestDeposit.length} points). The nozzle path appears with the result.`
         : 'The deposited thread appears after the first episodes; the nozzle path with the result.';
   };
   rolloutSelect.addEventListener('change', renderOverlay);
@@ -499,7 +501,7 @@ export async function renderJob(main, { id }) {
         const live = r?.deposited_m ?? r?.deposited;
         if (Array.isArray(live) && live.length > 1 && !result) {
           latestDeposit = toXY(live);
-          latestDepositInfo = { episode: r.episode, from: r.deposited_from };
+          latestDepositInfo = { episode: r.episode, from: r.deposited_from, phase: r.phase };
           renderOverlay();
         }
         renderReward();

@@ -211,7 +211,8 @@ pub struct EpisodeReport {
     pub sigma: f64,
     /// Wall time of this episode including its gradient steps and evaluation, s.
     pub wall_time_s: f64,
-    /// Return of the deterministic evaluation run after this episode, when one was due.
+    /// Return of the deterministic evaluation run after this episode, when one was due; for a
+    /// refine step, of the new best plan when the step found one.
     pub eval_return: Option<f64>,
     /// Mean deviation of that evaluation over the common arc length, m.
     pub eval_mean_deviation_m: Option<f64>,
@@ -580,11 +581,19 @@ impl Trainer {
         let refine = self.refine.as_mut().expect("refine pending");
         let env = self.task.printing_mut();
         env.set_recording(false);
+        let best_before = refine.best_score_m();
         let step = refine
             .step(env, &self.reference)
             .expect("a pending refine has a step");
         let done = refine.is_done();
         let best_plan = refine.best_plan().clone();
+        // A new best plan is rolled out once more, so that the environment (and the job page's
+        // live deposit, sent after every "evaluation") shows the best print so far.
+        let improved = step.best_score_m < best_before;
+        let best_print = improved.then(|| {
+            let run = run_plan(env, &self.reference, &best_plan);
+            (run.episode_return, mean_deviation(env))
+        });
         let printed_length_m = env.printed_length_m();
         let length_steps = env.steps();
         if done {
@@ -614,8 +623,8 @@ impl Trainer {
             far_policy_fraction: 0.0,
             sigma: 0.0,
             wall_time_s: started.elapsed().as_secs_f64(),
-            eval_return: None,
-            eval_mean_deviation_m: None,
+            eval_return: best_print.map(|(ret, _)| ret),
+            eval_mean_deviation_m: best_print.map(|(_, dev)| dev),
             best_return: self.best_return,
             terminal: false,
             grad_steps: self.learner.grad_steps(),
