@@ -89,14 +89,14 @@ export const DEFAULT_DOF = ['vx', 'vy'];
 
 export const CHOICES = [
   // refine: ILC then CMA-ES over the nozzle path (no network); vracer: the learned policy.
-  ['training.algorithm', 'Algorithm', [['vracer', 'V-RACER (learned policy)'], ['refine', 'refine (path optimisation)']], 'vracer'],
+  ['training.algorithm', 'Algorithm', [['vracer', 'V-RACER'], ['refine', 'refine']], 'vracer'],
   // residual: the policy moves the base controller's reference point; absolute: the paper's velocities.
-  ['training.action', 'Action', [['residual', 'residual on the base'], ['absolute', 'nozzle velocities (paper)']], 'residual'],
+  ['training.action', 'Action', [['residual', 'residual'], ['absolute', 'absolute (paper)']], 'residual'],
   ['training.base', 'Residual base', [['refine', 'refine plan'], ['follow-tangent', 'follow-tangent']], 'refine'],
   ['training.network', 'Network', [['mlp', 'MLP'], ['lstm', 'LSTM']], 'mlp'],
   // contact: target ahead in the frame of the laid trace (residual only); paper: arc length
   // printed, nozzle pose and last action (the seed paper's state).
-  ['training.observation', 'Observation', [['', 'default for the action'], ['contact', 'contact frame'], ['paper', 'paper'], ['rich', 'rich']], ''],
+  ['training.observation', 'Observation', [['', 'default'], ['contact', 'contact frame'], ['paper', 'paper'], ['rich', 'rich']], ''],
 ];
 
 /** Set a dotted path in a nested object: set(o, 'a.b', 1) -> o.a.b = 1. */
