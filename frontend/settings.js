@@ -89,10 +89,10 @@ export const DEFAULT_DOF = ['vx', 'vy'];
 
 export const CHOICES = [
   // refine: ILC then CMA-ES over the nozzle path (no network); vracer: the learned policy.
-  ['training.algorithm', 'Algorithm', [['vracer', 'V-RACER'], ['refine', 'refine']], 'vracer'],
+  ['training.algorithm', 'Algorithm', [['vracer', 'V-RACER'], ['refine', 'refine']], 'vracer', 'refine: ILC then CMA-ES over the path, no network.'],
   // residual: the policy moves the base controller's reference point; absolute: the paper's velocities.
-  ['training.action', 'Action', [['residual', 'residual'], ['absolute', 'absolute (paper)']], 'residual'],
-  ['training.base', 'Residual base', [['refine', 'refine plan'], ['follow-tangent', 'follow-tangent']], 'refine'],
+  ['training.action', 'Action', [['residual', 'residual'], ['absolute', 'absolute (paper)']], 'residual', 'Residual: moves the base controller\'s reference point.'],
+  ['training.base', 'Residual base', [['refine', 'refine plan'], ['follow-tangent', 'follow-tangent']], 'refine', 'What the residual moves.'],
   ['training.network', 'Network', [['mlp', 'MLP'], ['lstm', 'LSTM']], 'mlp'],
   // contact: target ahead in the frame of the laid trace (residual only); paper: arc length
   // printed, nozzle pose and last action (the seed paper's state).

@@ -118,10 +118,10 @@ export async function renderNewJob(main) {
         h('p', { class: 'field-error', id: 'err-nozzle.dof', 'data-error-for': 'nozzle.dof', role: 'alert', hidden: true })));
     }
     if (sec.id === 'training') {
-      for (const [field, label, options, def] of CHOICES) {
+      for (const [field, label, options, def, help] of CHOICES) {
         const sel = h('select', { id: `f-${field.replace(/\./g, '-')}`, name: field }, options.map(([v, l]) => h('option', { value: v, selected: v === def }, l)));
         settingInputs.set(field, sel);
-        rows.push(fieldRow(field, label, sel, ''));
+        rows.push(fieldRow(field, label, sel, help ?? ''));
       }
       const adv = ADVANCED.map((f) => numberRow(f, settingInputs));
       extra.push(h('details', { class: 'advanced' }, h('summary', {}, 'Advanced settings'), h('div', { class: 'grid' }, adv)));
