@@ -62,14 +62,12 @@ function scaleFor(key) {
   return 1;
 }
 
-/** Every controller of a result: the policy, then the baselines (a list, or an object by name), as many as there are. */
+/** Every controller of a result: the policy, then the baselines, as many as there are. */
 function rolloutsOf(result) {
   if (!result) return [];
   const list = [];
   if (result.policy) list.push({ ...result.policy, name: result.policy.name ?? 'policy' });
-  const baselines = result.baselines ?? [];
-  const entries = Array.isArray(baselines) ? baselines.map((b) => [b?.name, b]) : Object.entries(baselines);
-  for (const [name, b] of entries) if (b && typeof b === 'object') list.push({ ...b, name: b.name ?? name });
+  for (const b of result.baselines ?? []) list.push(b);
   if (list.length === 0 && Array.isArray(result.rollouts)) list.push(...result.rollouts);
   return list.filter((r) => typeof r.name === 'string' && r.name !== '');
 }

@@ -7,8 +7,8 @@ use anyhow::{Context, Result, anyhow, bail};
 use jobs::JobSpec;
 use pattern::{Normalisation, Target};
 use trainer::{
-    ActionKind, Algorithm, BaseKind, Dof, EnvConfig, NetworkKind, Observation, RefineConfig,
-    ResidualConfig, TrainConfig, VracerConfig,
+    ActionKind, Algorithm, BaseKind, Dof, EnvConfig, NetworkKind, Observation,
+    RESIDUAL_VALUE_BURN_IN_STEPS, RefineConfig, ResidualConfig, TrainConfig, VracerConfig,
 };
 use viscous_thread::{Fluid, NozzleParams, SimParams};
 
@@ -20,9 +20,6 @@ const SLOWEST_LAYING_SPEED_M_S: f64 = 0.002;
 /// Speed of the `follow` baseline when the spec leaves it open: the seed paper's uncontrolled
 /// translation of 0.5 cm/s (its Fig. 1), as issue 4 specifies.
 const DEFAULT_FOLLOW_SPEED_M_S: f64 = 0.005;
-/// Gradient steps with the policy loss off at the start of a residual run: the critic first
-/// learns the values of the base (≈ 50 two-second windows at the default 0.5 steps a decision).
-const RESIDUAL_VALUE_BURN_IN_STEPS: u64 = 1000;
 
 /// Converts a job spec into a training configuration. Errors name the spec field.
 pub fn convert(spec: &JobSpec) -> Result<TrainConfig> {

@@ -16,8 +16,7 @@
 //! on along the final tangent.
 
 use crate::printing::{Dof, PrintingEnv};
-use crate::reference::{Plan, TangentReference, run_plan};
-use pattern::Polyline;
+use crate::reference::{Plan, TangentReference, extended_point, run_plan};
 use serde::{Deserialize, Serialize};
 
 /// Which baseline.
@@ -48,20 +47,6 @@ impl Baseline {
         Baseline::FollowLagged,
         Baseline::FollowTangent,
     ];
-}
-
-/// target(s), extended past its end along the final tangent.
-fn extended_point(target: &Polyline, s: f64) -> [f64; 2] {
-    let length = target.length_m();
-    if s <= length {
-        return target.point_at_m(s.max(0.0));
-    }
-    let end = target.point_at_m(length);
-    let tangent = target.tangent_at_m(length);
-    [
-        end[0] + (s - length) * tangent[0],
-        end[1] + (s - length) * tangent[1],
-    ]
 }
 
 /// Speed and arc-length offset of a baseline in `env`.

@@ -41,6 +41,6 @@ pub use printing::{Dof, EnvConfig, LeadIn, Observation, PrintingEnv, place_targe
 pub use refine::RefineConfig;
 pub use residual::ResidualConfig;
 pub use trainer::{
-    ActionKind, Algorithm, BaseKind, Delivered, EpisodeReport, Rollout, TrainConfig, TrainOutcome,
-    Trainer,
+    ActionKind, Algorithm, BaseKind, Delivered, EpisodeReport, RESIDUAL_VALUE_BURN_IN_STEPS,
+    Rollout, TrainConfig, TrainOutcome, Trainer,
 };

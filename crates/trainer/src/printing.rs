@@ -400,13 +400,8 @@ pub struct PrintingEnv {
     target_length_m: f64,
     start_pose: NozzlePose,
     snapshot_deposited: usize,
-    // per episode
-    sim: Simulation,
-    printed: Vec<[f64; 2]>,
-    printed_length_m: f64,
-    seen_deposited: usize,
-    last_action: Vec<f64>,
-    steps: usize,
+    /// The episode in progress.
+    ep: EpisodeState,
     sim_failure: Option<String>,
     recording: Option<Recording>,
 }
@@ -431,12 +426,14 @@ impl PrintingEnv {
             target_length_m,
             start_pose,
             snapshot_deposited,
-            sim,
-            printed: Vec::new(),
-            printed_length_m: 0.0,
-            seen_deposited: 0,
-            last_action: vec![0.0; n_dof],
-            steps: 0,
+            ep: EpisodeState {
+                sim,
+                printed: Vec::new(),
+                printed_length_m: 0.0,
+                seen_deposited: 0,
+                last_action: vec![0.0; n_dof],
+                steps: 0,
+            },
             sim_failure: None,
             recording: None,
         };
@@ -445,18 +442,18 @@ impl PrintingEnv {
     }
 
     fn restart(&mut self) {
-        self.sim = self.snapshot.clone();
-        let contact = self.sim.contact().expect("snapshot has a contact");
-        self.printed = vec![[contact.x_m, contact.y_m]];
-        self.seen_deposited = self.snapshot_deposited;
-        self.printed_length_m = 0.0;
-        self.last_action = vec![0.0; self.cfg.dof.len()];
-        self.steps = 0;
+        self.ep.sim = self.snapshot.clone();
+        let contact = self.ep.sim.contact().expect("snapshot has a contact");
+        self.ep.printed = vec![[contact.x_m, contact.y_m]];
+        self.ep.seen_deposited = self.snapshot_deposited;
+        self.ep.printed_length_m = 0.0;
+        self.ep.last_action = vec![0.0; self.cfg.dof.len()];
+        self.ep.steps = 0;
         self.sim_failure = None;
         if let Some(rec) = &mut self.recording {
             *rec = Recording::default();
             rec.nozzle
-                .push(pose_row(self.sim.time_s(), self.sim.nozzle()));
+                .push(pose_row(self.ep.sim.time_s(), self.ep.sim.nozzle()));
         }
     }
 
@@ -467,35 +464,23 @@ impl PrintingEnv {
 
     /// The episode so far, to [`restore`](Self::restore) later.
     pub fn episode_state(&self) -> EpisodeState {
-        EpisodeState {
-            sim: self.sim.clone(),
-            printed: self.printed.clone(),
-            printed_length_m: self.printed_length_m,
-            seen_deposited: self.seen_deposited,
-            last_action: self.last_action.clone(),
-            steps: self.steps,
-        }
+        self.ep.clone()
     }
 
     /// Continue from a saved episode state (recording, if on, restarts empty there).
     pub fn restore(&mut self, state: &EpisodeState) {
-        self.sim = state.sim.clone();
-        self.printed = state.printed.clone();
-        self.printed_length_m = state.printed_length_m;
-        self.seen_deposited = state.seen_deposited;
-        self.last_action = state.last_action.clone();
-        self.steps = state.steps;
+        self.ep = state.clone();
         self.sim_failure = None;
         if let Some(rec) = &mut self.recording {
             *rec = Recording::default();
             rec.nozzle
-                .push(pose_row(self.sim.time_s(), self.sim.nozzle()));
+                .push(pose_row(self.ep.sim.time_s(), self.ep.sim.nozzle()));
         }
     }
 
     /// Control steps taken in this episode.
     pub fn steps(&self) -> usize {
-        self.steps
+        self.ep.steps
     }
 
     /// Length of the placed target, m.
@@ -505,7 +490,7 @@ impl PrintingEnv {
 
     /// The printed curve of this episode as a polyline (a single point is doubled).
     pub fn printed_polyline(&self) -> Polyline {
-        let mut pts = self.printed.clone();
+        let mut pts = self.ep.printed.clone();
         if pts.len() < 2 {
             pts.push(pts[0]);
         }
@@ -513,26 +498,37 @@ impl PrintingEnv {
     }
 
     /// The pattern metrics of this episode's print against the placed target, with the print
-    /// time and height filled in (`None` when nothing was printed).
-    pub fn metrics(&self) -> Option<pattern::metrics::Metrics> {
+    /// time and height filled in (an error when the print cannot be scored, e.g. nothing was
+    /// printed).
+    pub fn metrics(&self) -> Result<pattern::metrics::Metrics, pattern::PatternError> {
         let print_time_s = self.episode_time_s();
         let opts = pattern::metrics::MetricOptions {
             height_m: Some(self.cfg.height_m),
             print_time_s: (print_time_s > 0.0).then_some(print_time_s),
             ..pattern::metrics::MetricOptions::default()
         };
-        pattern::metrics::evaluate(&self.target, &self.printed_polyline(), &opts).ok()
+        pattern::metrics::evaluate(&self.target, &self.printed_polyline(), &opts)
     }
 
-    /// The composite shape score of this episode's print, m (+∞ when it cannot be scored or
-    /// the simulation failed).
+    /// [`metrics`](Self::metrics) and the composite shape score they give, m (+∞ when the print
+    /// cannot be scored or the simulation failed).
+    pub fn scored(
+        &self,
+    ) -> (
+        Result<pattern::metrics::Metrics, pattern::PatternError>,
+        f64,
+    ) {
+        let metrics = self.metrics();
+        let score = match &metrics {
+            Ok(m) if self.sim_failure.is_none() => m.composite_score_m,
+            _ => f64::INFINITY,
+        };
+        (metrics, score)
+    }
+
+    /// The composite shape score of this episode's print, m (see [`scored`](Self::scored)).
     pub fn composite_score_m(&self) -> f64 {
-        if self.sim_failure.is_some() {
-            return f64::INFINITY;
-        }
-        self.metrics()
-            .map(|m| m.composite_score_m)
-            .unwrap_or(f64::INFINITY)
+        self.scored().1
     }
 
     /// The measured stabilisation.
@@ -552,17 +548,18 @@ impl PrintingEnv {
 
     /// Printed arc length so far in this episode, m.
     pub fn printed_length_m(&self) -> f64 {
-        self.printed_length_m
+        self.ep.printed_length_m
     }
 
     /// The printed curve so far (from the snapshot's contact point).
     pub fn printed(&self) -> &[[f64; 2]] {
-        &self.printed
+        &self.ep.printed
     }
 
     /// Deposited points of this episode, [x, y, t, radius].
     pub fn deposited_since_snapshot(&self) -> Vec<[f64; 4]> {
-        self.sim
+        self.ep
+            .sim
             .deposited_from(self.snapshot_deposited.saturating_sub(1))
             .iter()
             .map(|p| [p.x_m, p.y_m, p.t_s, p.radius_m])
@@ -571,7 +568,7 @@ impl PrintingEnv {
 
     /// Simulated time since the snapshot, s.
     pub fn episode_time_s(&self) -> f64 {
-        self.sim.time_s() - self.lead_in.snapshot_time_s
+        self.ep.sim.time_s() - self.lead_in.snapshot_time_s
     }
 
     /// The simulator's message if the episode ended on a simulation failure.
@@ -591,7 +588,7 @@ impl PrintingEnv {
 
     /// The simulator now.
     pub fn simulation(&self) -> &Simulation {
-        &self.sim
+        &self.ep.sim
     }
 
     fn invalid_height_reward(&self) -> f64 {
@@ -619,8 +616,8 @@ impl PrintingEnv {
     /// The observation now (the `paper` or `rich` layout; `contact` is the residual task's and
     /// reads as `paper` here).
     pub fn observation(&self) -> Vec<f64> {
-        let pose = self.sim.nozzle();
-        let mut obs = vec![self.printed_length_m];
+        let pose = self.ep.sim.nozzle();
+        let mut obs = vec![self.ep.printed_length_m];
         for d in &self.cfg.dof {
             obs.push(match d {
                 Dof::Vx => pose.x_m - self.start_pose.x_m,
@@ -630,17 +627,17 @@ impl PrintingEnv {
                 Dof::Vtheta => pose.theta_rad,
             });
         }
-        obs.extend_from_slice(&self.last_action);
+        obs.extend_from_slice(&self.ep.last_action);
         if self.cfg.observation == Observation::Rich {
-            let contact = *self.printed.last().expect("printed has its start");
-            let contact = match self.sim.contact() {
+            let contact = *self.ep.printed.last().expect("printed has its start");
+            let contact = match self.ep.sim.contact() {
                 Some(c) => [c.x_m, c.y_m],
                 None => contact,
             };
             for k in 1..=self.cfg.lookahead_points {
                 let p = self
                     .target
-                    .point_at_m(self.printed_length_m + k as f64 * self.cfg.lookahead_spacing_m);
+                    .point_at_m(self.ep.printed_length_m + k as f64 * self.cfg.lookahead_spacing_m);
                 obs.push(p[0] - contact[0]);
                 obs.push(p[1] - contact[1]);
             }
@@ -664,11 +661,11 @@ impl PrintingEnv {
     /// Apply a full nozzle velocity for one control period (used by the baselines and by
     /// [`Environment::step`]).
     pub fn step_velocity(&mut self, velocity: NozzleVelocity) -> Step {
-        self.steps += 1;
-        let advanced = self.sim.advance(velocity, self.cfg.control_period_s);
+        self.ep.steps += 1;
+        let advanced = self.ep.sim.advance(velocity, self.cfg.control_period_s);
         if let Some(rec) = &mut self.recording {
             rec.nozzle
-                .push(pose_row(self.sim.time_s(), self.sim.nozzle()));
+                .push(pose_row(self.ep.sim.time_s(), self.ep.sim.nozzle()));
         }
         if let Err(e) = advanced {
             self.sim_failure = Some(e.to_string());
@@ -678,15 +675,15 @@ impl PrintingEnv {
                 end: Some(EpisodeEnd::Terminal),
             };
         }
-        let before = self.printed_length_m;
-        let new_points = self.sim.deposited_from(self.seen_deposited);
-        self.seen_deposited += new_points.len();
+        let before = self.ep.printed_length_m;
+        let new_points = self.ep.sim.deposited_from(self.ep.seen_deposited);
+        self.ep.seen_deposited += new_points.len();
         for p in new_points {
-            let last = *self.printed.last().expect("start point");
-            self.printed_length_m += (p.x_m - last[0]).hypot(p.y_m - last[1]);
-            self.printed.push([p.x_m, p.y_m]);
+            let last = *self.ep.printed.last().expect("start point");
+            self.ep.printed_length_m += (p.x_m - last[0]).hypot(p.y_m - last[1]);
+            self.ep.printed.push([p.x_m, p.y_m]);
         }
-        let z = self.sim.nozzle().z_m;
+        let z = self.ep.sim.nozzle().z_m;
         if !(self.cfg.min_height_m..=self.cfg.max_height_m).contains(&z) {
             return Step {
                 obs: self.observation(),
@@ -694,15 +691,15 @@ impl PrintingEnv {
                 end: Some(EpisodeEnd::Terminal),
             };
         }
-        let s1 = self.printed_length_m.min(self.target_length_m);
-        let reward = if s1 > before && self.printed.len() >= 2 {
-            let printed = Polyline::new(self.printed.clone()).expect("finite deposited points");
+        let s1 = self.ep.printed_length_m.min(self.target_length_m);
+        let reward = if s1 > before && self.ep.printed.len() >= 2 {
+            let printed = Polyline::new(self.ep.printed.clone()).expect("finite deposited points");
             -pattern::metrics::deviation_integral(&self.target, &printed, before, s1)
         } else {
             0.0
         };
         let done =
-            self.printed_length_m >= self.target_length_m || self.steps >= self.cfg.max_steps;
+            self.ep.printed_length_m >= self.target_length_m || self.ep.steps >= self.cfg.max_steps;
         Step {
             obs: self.observation(),
             reward,
@@ -745,7 +742,7 @@ impl Environment for PrintingEnv {
         for ((d, a), (lo, hi)) in self.cfg.dof.iter().zip(action).zip(&bounds) {
             velocity[d.index()] = a.clamp(*lo, *hi);
         }
-        self.last_action = action
+        self.ep.last_action = action
             .iter()
             .zip(&bounds)
             .map(|(a, (lo, hi))| a.clamp(*lo, *hi))

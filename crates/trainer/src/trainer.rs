@@ -18,7 +18,7 @@ use crate::refine::{Refine, RefineConfig, RefinePhase};
 use crate::residual::{ResidualConfig, ResidualEnv};
 use crate::{TrainError, VracerConfig};
 use pattern::Polyline;
-use pattern::metrics::{MetricOptions, Metrics};
+use pattern::metrics::Metrics;
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -96,6 +96,10 @@ pub struct TrainConfig {
 /// Episodes of a default job (two-second windows and whole prints of the residual task).
 pub const JOB_DEFAULT_EPISODES: usize = 300;
 
+/// Gradient steps with the policy loss off at the start of a residual run: the critic first
+/// learns the values of the base (≈ 50 two-second windows at 0.5 steps a decision).
+pub const RESIDUAL_VALUE_BURN_IN_STEPS: u64 = 1000;
+
 impl TrainConfig {
     /// What a job spec with every training field left to its default trains (the worker's
     /// conversion gives exactly this; its tests check it): refine first, then V-RACER as a
@@ -121,7 +125,7 @@ impl TrainConfig {
                 far_policy_target: 0.1,
                 grad_steps_per_env_step: 0.5,
                 zero_mean_head: true,
-                value_burn_in_steps: 1000,
+                value_burn_in_steps: RESIDUAL_VALUE_BURN_IN_STEPS,
                 ..VracerConfig::default()
             },
             network: NetworkKind::Mlp,
@@ -518,11 +522,11 @@ impl Trainer {
             env.begin_evaluation();
         }
         let summary = evaluate_episode(self.task.environment(), &self.learner)?;
-        let env = self.task.printing();
+        let (metrics, composite_score_m) = self.task.printing().scored();
         Ok(Evaluation {
             episode_return: summary.episode_return,
-            mean_deviation_m: mean_deviation(env),
-            composite_score_m: env.composite_score_m(),
+            mean_deviation_m: metrics.map_or(f64::NAN, |m| m.mean_deviation_m),
+            composite_score_m,
         })
     }
 
@@ -587,12 +591,16 @@ impl Trainer {
             .expect("a pending refine has a step");
         let done = refine.is_done();
         let best_plan = refine.best_plan().clone();
-        // A new best plan is rolled out once more, so that the environment (and the job page's
-        // live deposit, sent after every "evaluation") shows the best print so far.
-        let improved = step.best_score_m < best_before;
-        let best_print = improved.then(|| {
-            let run = run_plan(env, &self.reference, &best_plan);
-            (run.episode_return, mean_deviation(env))
+        // On a new best plan the environment (and so the job page's live deposit, sent after
+        // every "evaluation") should show its print: an ILC step has just printed it; a CMA-ES
+        // generation scored its candidates on copies, so the best one is printed once more.
+        let best_print = (step.best_score_m < best_before).then(|| {
+            let episode_return = match step.phase {
+                RefinePhase::Ilc => step.episode_return,
+                RefinePhase::CmaEs => run_plan(env, &self.reference, &best_plan).episode_return,
+            };
+            let mean_deviation_m = env.metrics().map_or(f64::NAN, |m| m.mean_deviation_m);
+            (episode_return, mean_deviation_m)
         });
         let printed_length_m = env.printed_length_m();
         let length_steps = env.steps();
@@ -692,17 +700,9 @@ impl Trainer {
     fn rollout(&self, name: &str, episode_return: f64) -> Result<Rollout, TrainError> {
         let env = self.task.printing();
         let print_time_s = env.episode_time_s();
-        let printed = printed_polyline(env);
-        let opts = MetricOptions {
-            height_m: Some(self.cfg.env.height_m),
-            print_time_s: (print_time_s > 0.0).then_some(print_time_s),
-            ..MetricOptions::default()
-        };
-        let metrics = pattern::metrics::evaluate(env.target(), &printed, &opts).map_err(|e| {
-            TrainError::Pattern {
-                during: format!("metrics of {name}"),
-                message: e.to_string(),
-            }
+        let metrics = env.metrics().map_err(|e| TrainError::Pattern {
+            during: format!("metrics of {name}"),
+            message: e.to_string(),
         })?;
         Ok(Rollout {
             name: name.to_string(),
@@ -860,23 +860,4 @@ fn sibling(dir: &Path, suffix: &str) -> PathBuf {
         .map(|n| n.to_string_lossy().into_owned())
         .unwrap_or_else(|| "checkpoint".into());
     dir.with_file_name(format!(".{name}.{suffix}"))
-}
-
-fn printed_polyline(env: &PrintingEnv) -> Polyline {
-    let mut pts = env.printed().to_vec();
-    if pts.len() < 2 {
-        pts.push(pts[0]);
-    }
-    Polyline::new(pts).expect("deposited points are finite")
-}
-
-/// ∫|target − printed| dS / common length of the episode just run.
-fn mean_deviation(env: &PrintingEnv) -> f64 {
-    let printed = printed_polyline(env);
-    let common = printed.length_m().min(env.target().length_m());
-    if common > 0.0 {
-        pattern::metrics::deviation_integral(env.target(), &printed, 0.0, common) / common
-    } else {
-        f64::NAN
-    }
 }
