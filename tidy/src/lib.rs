@@ -1,7 +1,8 @@
 //! Workspace invariants that no compiler checks: which crate may depend on which.
 //!
 //! The rules are the "Dependency rules (Architecture Invariants)" of the design: the physics and
-//! pattern crates stay pure leaves, only `trainer` (and what builds on it) links libtorch, the
+//! pattern crates stay pure leaves, the printing task (`printing`) links no libtorch, only
+//! `trainer` (and what builds on it) links libtorch, the
 //! server never reaches the trainer, the simulator or tch, even transitively, so that the service
 //! builds and tests without libtorch. The rules are read from the `Cargo.toml` files themselves,
 //! so a new dependency that breaks them fails `cargo test`.
@@ -163,8 +164,23 @@ pub const RULES: &[Rule] = &[
         forbid_in_dev: true,
     },
     Rule {
-        package: "trainer",
+        package: "printing",
         allowed_internal: &["viscous-thread", "pattern"],
+        forbidden: &[
+            "tch",
+            "torch-sys",
+            "trainer",
+            "sqlx",
+            "tokio",
+            "axum",
+            "hyper",
+            "jobs",
+        ],
+        forbid_in_dev: true,
+    },
+    Rule {
+        package: "trainer",
+        allowed_internal: &["viscous-thread", "pattern", "printing"],
         forbidden: &["sqlx", "tokio", "axum", "hyper", "jobs"],
         forbid_in_dev: true,
     },
@@ -182,7 +198,7 @@ pub const RULES: &[Rule] = &[
     },
     Rule {
         package: "worker",
-        allowed_internal: &["jobs", "trainer", "viscous-thread", "pattern"],
+        allowed_internal: &["jobs", "trainer", "printing", "viscous-thread", "pattern"],
         forbidden: &["axum", "server"],
         forbid_in_dev: false,
     },

@@ -1,31 +1,9 @@
-//! The environment interface the learner trains on, and the episode loop shared by every
-//! environment (the printing task and the cheap point-mass check).
+//! The episode loops shared by every environment (the printing task and the cheap point-mass
+//! check); the environment interface itself is `printing::env`, re-exported here.
 
 use crate::TrainError;
 use crate::learner::{EpisodeEnd, Vracer};
-
-/// One environment step's outcome.
-#[derive(Debug, Clone, PartialEq)]
-pub struct Step {
-    /// The next observation.
-    pub obs: Vec<f64>,
-    /// The reward received on arriving there.
-    pub reward: f64,
-    /// Whether and how the episode ended.
-    pub end: Option<EpisodeEnd>,
-}
-
-/// A continuous-control task with bounded actions.
-pub trait Environment {
-    /// Observation dimension.
-    fn obs_dim(&self) -> usize;
-    /// Per-dimension action bounds (lo, hi).
-    fn action_bounds(&self) -> Vec<(f64, f64)>;
-    /// Start an episode; the first observation.
-    fn reset(&mut self) -> Result<Vec<f64>, TrainError>;
-    /// Apply an action (within the bounds).
-    fn step(&mut self, action: &[f64]) -> Result<Step, TrainError>;
-}
+pub use printing::env::{Environment, Step};
 
 /// What one episode gave.
 #[derive(Debug, Clone, PartialEq)]

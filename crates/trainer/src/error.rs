@@ -2,7 +2,7 @@
 
 use thiserror::Error;
 
-/// Errors of the trainer (configuration, simulation, torch, checkpoint I/O).
+/// Errors of the trainer (configuration, the printing task, torch, checkpoint I/O).
 #[derive(Debug, Error)]
 pub enum TrainError {
     /// A configuration value is out of range or inconsistent.
@@ -13,22 +13,9 @@ pub enum TrainError {
         /// Why it is invalid.
         reason: String,
     },
-    /// The simulator failed outside an episode (during stabilisation or a baseline run).
-    #[error("simulation failed during {during}: {message}")]
-    Simulation {
-        /// The phase: "stabilisation", "baseline follow", ...
-        during: String,
-        /// The simulator's message.
-        message: String,
-    },
-    /// The target or the metrics could not be computed.
-    #[error("pattern error during {during}: {message}")]
-    Pattern {
-        /// The phase.
-        during: String,
-        /// The pattern crate's message.
-        message: String,
-    },
+    /// The printing task failed (its configuration, the simulator, the target or the metrics).
+    #[error(transparent)]
+    Printing(#[from] printing::PrintingError),
     /// libtorch reported an error.
     #[error("torch error: {0}")]
     Torch(#[from] tch::TchError),

@@ -18,15 +18,7 @@ use serde::{Deserialize, Serialize};
 use std::path::Path;
 use tch::{Kind, Tensor};
 
-/// How an episode ended.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum EpisodeEnd {
-    /// A terminal state: V(s_T) = 0 (invalid height).
-    Terminal,
-    /// A time limit or the target's end: bootstrap from V(s_T).
-    Truncated,
-}
+pub use printing::{EpisodeEnd, RngState};
 
 /// One action decision.
 #[derive(Debug, Clone, PartialEq)]
@@ -52,40 +44,6 @@ pub struct StepStats {
     pub mean_kl: f64,
     /// The loss value.
     pub loss: f64,
-}
-
-/// A serialisable ChaCha8 position.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct RngState {
-    /// The 32-byte seed.
-    pub seed: [u8; 32],
-    /// Stream id.
-    pub stream: u64,
-    /// Word position, as a decimal string (u128).
-    pub word_pos: String,
-}
-
-impl RngState {
-    /// Capture.
-    pub fn of(rng: &ChaCha8Rng) -> Self {
-        RngState {
-            seed: rng.get_seed(),
-            stream: rng.get_stream(),
-            word_pos: rng.get_word_pos().to_string(),
-        }
-    }
-
-    /// Restore.
-    pub fn restore(&self) -> Result<ChaCha8Rng, TrainError> {
-        let mut rng = ChaCha8Rng::from_seed(self.seed);
-        rng.set_stream(self.stream);
-        let pos: u128 = self
-            .word_pos
-            .parse()
-            .map_err(|e| TrainError::config("rng.word_pos", format!("{e}")))?;
-        rng.set_word_pos(pos);
-        Ok(rng)
-    }
 }
 
 /// Everything of the learner except tensors, for checkpoints.

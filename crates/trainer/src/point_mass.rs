@@ -3,9 +3,9 @@
 //! printing reward), fixed horizon (truncated, bootstrapped). Start positions are uniform in
 //! [−1, 1]² from the environment's own seeded stream.
 
-use crate::TrainError;
 use crate::env::{Environment, Step};
 use crate::learner::{EpisodeEnd, RngState};
+use printing::PrintingError;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
@@ -50,7 +50,7 @@ impl PointMass {
     }
 
     /// Restore the start stream.
-    pub fn set_rng_state(&mut self, state: &RngState) -> Result<(), TrainError> {
+    pub fn set_rng_state(&mut self, state: &RngState) -> Result<(), PrintingError> {
         self.rng = state.restore()?;
         Ok(())
     }
@@ -88,7 +88,7 @@ impl Environment for PointMass {
         vec![(-self.max_speed, self.max_speed); 2]
     }
 
-    fn reset(&mut self) -> Result<Vec<f64>, TrainError> {
+    fn reset(&mut self) -> Result<Vec<f64>, PrintingError> {
         self.position = match self.fixed_start {
             Some(p) => p,
             None => [
@@ -100,7 +100,7 @@ impl Environment for PointMass {
         Ok(self.position.to_vec())
     }
 
-    fn step(&mut self, action: &[f64]) -> Result<Step, TrainError> {
+    fn step(&mut self, action: &[f64]) -> Result<Step, PrintingError> {
         for (p, a) in self.position.iter_mut().zip(action) {
             *p += a.clamp(-self.max_speed, self.max_speed) * self.dt_s;
         }

@@ -7,18 +7,18 @@
 //! out the kept policy and every baseline with the pattern metrics and naming the controller
 //! with the lowest composite score as the one delivered.
 
-use crate::baselines::{self, Baseline};
 use crate::env::{Environment, evaluate_episode, train_episode};
 use crate::learner::{EpisodeEnd, Vracer};
 use crate::net::NetworkKind;
 use crate::norm::Normaliser;
-use crate::printing::{EnvConfig, LeadIn, Observation, PrintingEnv};
-use crate::reference::{Plan, TangentReference, run_plan};
-use crate::refine::{Refine, RefineConfig, RefinePhase};
-use crate::residual::{ResidualConfig, ResidualEnv};
 use crate::{TrainError, VracerConfig};
 use pattern::Polyline;
 use pattern::metrics::Metrics;
+use printing::baselines::{self, Baseline};
+use printing::reference::{Plan, TangentReference, run_plan};
+use printing::refine::{Refine, RefineConfig, RefinePhase};
+use printing::residual::{ResidualConfig, ResidualEnv};
+use printing::{EnvConfig, LeadIn, Observation, PrintingEnv, PrintingError, null_as_inf};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -241,10 +241,6 @@ pub struct EpisodeReport {
 /// infinity it stood for (best-so-far values before anything was scored).
 fn null_as_neg_inf<'de, D: serde::Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
     Ok(Option::<f64>::deserialize(d)?.unwrap_or(f64::NEG_INFINITY))
-}
-
-pub(crate) fn null_as_inf<'de, D: serde::Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
-    Ok(Option::<f64>::deserialize(d)?.unwrap_or(f64::INFINITY))
 }
 
 fn vracer_phase() -> String {
@@ -700,7 +696,7 @@ impl Trainer {
     fn rollout(&self, name: &str, episode_return: f64) -> Result<Rollout, TrainError> {
         let env = self.task.printing();
         let print_time_s = env.episode_time_s();
-        let metrics = env.metrics().map_err(|e| TrainError::Pattern {
+        let metrics = env.metrics().map_err(|e| PrintingError::Pattern {
             during: format!("metrics of {name}"),
             message: e.to_string(),
         })?;

@@ -15,10 +15,10 @@
 //! one ILC iteration or one CMA-ES generation; the state is serialisable for checkpoints, and
 //! the same seed gives the same plan whatever the thread count (every roll-out is deterministic).
 
-use crate::TrainError;
+use crate::PrintingError;
 use crate::cmaes::SepCmaes;
-use crate::printing::PrintingEnv;
 use crate::reference::{Plan, TangentReference, run_plan};
+use crate::task::PrintingEnv;
 use serde::{Deserialize, Serialize};
 
 /// Settings of the refine peer.
@@ -66,7 +66,7 @@ impl Default for RefineConfig {
 
 impl RefineConfig {
     /// Check every range; the error names the field (prefixed `refine.`).
-    pub fn validate(&self) -> Result<(), TrainError> {
+    pub fn validate(&self) -> Result<(), PrintingError> {
         for (field, v) in [
             ("refine.ilc_gain", self.ilc_gain),
             ("refine.ilc_filter_m", self.ilc_filter_m),
@@ -76,14 +76,14 @@ impl RefineConfig {
             ("refine.knot_limit_m", self.knot_limit_m),
         ] {
             if !(v.is_finite() && v > 0.0) {
-                return Err(TrainError::config(
+                return Err(PrintingError::config(
                     field,
                     format!("must be finite and > 0, got {v}"),
                 ));
             }
         }
         if !(self.ilc_lead_fraction.is_finite() && self.ilc_lead_fraction >= 0.0) {
-            return Err(TrainError::config(
+            return Err(PrintingError::config(
                 "refine.ilc_lead_fraction",
                 "must be finite and >= 0",
             ));
@@ -129,7 +129,7 @@ pub struct Refine {
     seed: u64,
     /// The best plan seen.
     best_plan: Plan,
-    #[serde(deserialize_with = "crate::trainer::null_as_inf")]
+    #[serde(deserialize_with = "crate::null_as_inf")]
     best_score_m: f64,
     /// The ILC plan being iterated.
     ilc_plan: Plan,

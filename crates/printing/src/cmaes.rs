@@ -9,7 +9,7 @@
 //! needed: the refine plans have 40–150 knot parameters, where the separable variant learns
 //! faster (Ros & Hansen).
 
-use crate::learner::RngState;
+use crate::env::RngState;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};

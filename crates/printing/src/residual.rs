@@ -28,11 +28,11 @@
 //! `snapshot_every_s`) chosen by a seeded hash of the episode index, and last `window_s`.
 //! Evaluation is always the whole print from the snapshot.
 
-use crate::TrainError;
+use crate::PrintingError;
+use crate::env::EpisodeEnd;
 use crate::env::{Environment, Step};
-use crate::learner::EpisodeEnd;
-use crate::printing::{Dof, EpisodeState, Observation, PrintingEnv};
 use crate::reference::{Plan, Residual, TangentReference, Tracker, extended_point, track_step};
+use crate::task::{Dof, EpisodeState, Observation, PrintingEnv};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
@@ -85,15 +85,15 @@ impl Default for ResidualConfig {
 
 impl ResidualConfig {
     /// Check every range; the error names the field (prefixed `residual.`).
-    pub fn validate(&self) -> Result<(), TrainError> {
+    pub fn validate(&self) -> Result<(), PrintingError> {
         if self.decision_steps == 0 {
-            return Err(TrainError::config(
+            return Err(PrintingError::config(
                 "residual.decision_steps",
                 "must be >= 1",
             ));
         }
         if self.full_print_every == 0 {
-            return Err(TrainError::config(
+            return Err(PrintingError::config(
                 "residual.full_print_every",
                 "must be >= 1",
             ));
@@ -108,20 +108,20 @@ impl ResidualConfig {
             ("residual.lookahead_spacing_m", self.lookahead_spacing_m),
         ] {
             if !(v.is_finite() && v > 0.0) {
-                return Err(TrainError::config(
+                return Err(PrintingError::config(
                     field,
                     format!("must be finite and > 0, got {v}"),
                 ));
             }
         }
         if self.progress_limit >= 1.0 {
-            return Err(TrainError::config(
+            return Err(PrintingError::config(
                 "residual.progress_limit",
                 "must be < 1 (the carrot may not run backwards)",
             ));
         }
         if !(self.contouring_weight.is_finite() && self.contouring_weight >= 0.0) {
-            return Err(TrainError::config(
+            return Err(PrintingError::config(
                 "residual.contouring_weight",
                 "must be finite and >= 0",
             ));
@@ -163,10 +163,10 @@ impl ResidualEnv {
         cfg: ResidualConfig,
         plan: Plan,
         seed: u64,
-    ) -> Result<Self, TrainError> {
+    ) -> Result<Self, PrintingError> {
         cfg.validate()?;
         if !(env.config().dof.contains(&Dof::Vx) && env.config().dof.contains(&Dof::Vy)) {
-            return Err(TrainError::config(
+            return Err(PrintingError::config(
                 "env.dof",
                 "the residual action moves the reference in the plane: it needs vx and vy",
             ));
@@ -451,7 +451,7 @@ impl Environment for ResidualEnv {
         self.bounds()
     }
 
-    fn reset(&mut self) -> Result<Vec<f64>, TrainError> {
+    fn reset(&mut self) -> Result<Vec<f64>, PrintingError> {
         self.tracker = Tracker::default();
         self.window_end_step = None;
         self.last_action = vec![0.0; self.last_action.len()];
@@ -481,10 +481,10 @@ impl Environment for ResidualEnv {
         Ok(self.observation())
     }
 
-    fn step(&mut self, action: &[f64]) -> Result<Step, TrainError> {
+    fn step(&mut self, action: &[f64]) -> Result<Step, PrintingError> {
         let bounds = self.bounds();
         if action.len() != bounds.len() {
-            return Err(TrainError::config(
+            return Err(PrintingError::config(
                 "env.action",
                 format!(
                     "{} values for {} residual actions",

@@ -11,9 +11,9 @@
 //! episode restarts from. The target is rotated so it leaves tangent to +x and moved to start at
 //! the contact point of the snapshot; the printed curve starts there too, so S = 0 for both.
 
-use crate::TrainError;
+use crate::PrintingError;
+use crate::env::EpisodeEnd;
 use crate::env::{Environment, Step};
-use crate::learner::EpisodeEnd;
 use pattern::Polyline;
 use serde::{Deserialize, Serialize};
 use viscous_thread::{NozzlePose, NozzleVelocity, SimParams, Simulation};
@@ -122,12 +122,13 @@ fn default_max_lead_in() -> f64 {
 impl EnvConfig {
     /// The paper's straight-line set-up (Fig. 2A): default fluid, h = 7 cm, vx and vy bounded by
     /// `max_speed_m_s`, a line of `length_m`.
-    pub fn straight_line(length_m: f64, max_speed_m_s: f64) -> Result<Self, TrainError> {
-        let target =
-            Polyline::new(vec![[0.0, 0.0], [length_m, 0.0]]).map_err(|e| TrainError::Pattern {
+    pub fn straight_line(length_m: f64, max_speed_m_s: f64) -> Result<Self, PrintingError> {
+        let target = Polyline::new(vec![[0.0, 0.0], [length_m, 0.0]]).map_err(|e| {
+            PrintingError::Pattern {
                 during: "target".into(),
                 message: e.to_string(),
-            })?;
+            }
+        })?;
         Ok(EnvConfig {
             sim: SimParams::ribe_2006(),
             target,
@@ -149,15 +150,15 @@ impl EnvConfig {
     }
 
     /// Check every range; the error names the field (prefixed `env.`).
-    pub fn validate(&self) -> Result<(), TrainError> {
+    pub fn validate(&self) -> Result<(), PrintingError> {
         self.sim
             .validate()
-            .map_err(|e| TrainError::config("env.sim", e.to_string()))?;
-        let pos = |field: &str, v: f64| -> Result<(), TrainError> {
+            .map_err(|e| PrintingError::config("env.sim", e.to_string()))?;
+        let pos = |field: &str, v: f64| -> Result<(), PrintingError> {
             if v.is_finite() && v > 0.0 {
                 Ok(())
             } else {
-                Err(TrainError::config(
+                Err(PrintingError::config(
                     field,
                     format!("must be finite and > 0, got {v}"),
                 ))
@@ -167,7 +168,7 @@ impl EnvConfig {
         pos("env.min_height_m", self.min_height_m)?;
         pos("env.max_height_m", self.max_height_m)?;
         if !(self.min_height_m <= self.height_m && self.height_m <= self.max_height_m) {
-            return Err(TrainError::config(
+            return Err(PrintingError::config(
                 "env.height_m",
                 format!(
                     "must lie in [min_height_m, max_height_m] = [{}, {}]",
@@ -184,29 +185,32 @@ impl EnvConfig {
         pos("env.max_lead_in_s", self.max_lead_in_s)?;
         pos("env.lookahead_spacing_m", self.lookahead_spacing_m)?;
         if self.dof.is_empty() {
-            return Err(TrainError::config(
+            return Err(PrintingError::config(
                 "env.dof",
                 "needs at least one degree of freedom",
             ));
         }
         for (i, d) in self.dof.iter().enumerate() {
             if self.dof[..i].contains(d) {
-                return Err(TrainError::config(
+                return Err(PrintingError::config(
                     "env.dof",
                     format!("{d:?} appears twice"),
                 ));
             }
         }
         if self.max_steps == 0 {
-            return Err(TrainError::config("env.max_steps", "must be >= 1"));
+            return Err(PrintingError::config("env.max_steps", "must be >= 1"));
         }
         if self.target.length_m().is_nan() || self.target.length_m() <= 0.0 {
-            return Err(TrainError::config("env.target", "target has zero length"));
+            return Err(PrintingError::config(
+                "env.target",
+                "target has zero length",
+            ));
         }
         if let Some(r) = self.invalid_height_reward
             && !(r.is_finite() && r <= 0.0)
         {
-            return Err(TrainError::config(
+            return Err(PrintingError::config(
                 "env.invalid_height_reward",
                 "must be finite and <= 0",
             ));
@@ -239,8 +243,8 @@ pub struct LeadIn {
     pub still_nozzle_m: [f64; 3],
 }
 
-fn sim_err(during: &str) -> impl Fn(viscous_thread::SimError) -> TrainError + '_ {
-    move |e| TrainError::Simulation {
+fn sim_err(during: &str) -> impl Fn(viscous_thread::SimError) -> PrintingError + '_ {
+    move |e| PrintingError::Simulation {
         during: during.to_string(),
         message: e.to_string(),
     }
@@ -254,7 +258,7 @@ fn arc_length(points: &[[f64; 2]]) -> f64 {
 }
 
 /// Run the stabilisation: returns the snapshot and its measurements.
-pub fn stabilise(cfg: &EnvConfig) -> Result<(Simulation, LeadIn), TrainError> {
+pub fn stabilise(cfg: &EnvConfig) -> Result<(Simulation, LeadIn), PrintingError> {
     let pose = NozzlePose::at_height(cfg.height_m);
     let mut sim = Simulation::new(cfg.sim, pose).map_err(sim_err("stabilisation"))?;
     let period = cfg.control_period_s.max(0.01);
@@ -275,7 +279,7 @@ pub fn stabilise(cfg: &EnvConfig) -> Result<(Simulation, LeadIn), TrainError> {
                     break;
                 }
                 if sim.time_s() > cfg.max_lead_in_s {
-                    return Err(TrainError::Simulation {
+                    return Err(PrintingError::Simulation {
                         during: "stabilisation (still phase)".into(),
                         message: format!(
                             "thread did not coil for 3 s within {} s",
@@ -293,7 +297,7 @@ pub fn stabilise(cfg: &EnvConfig) -> Result<(Simulation, LeadIn), TrainError> {
                 .collect();
             let rate = arc_length(&pts) / 1.0;
             if rate.is_nan() || rate <= 0.0 {
-                return Err(TrainError::Simulation {
+                return Err(PrintingError::Simulation {
                     during: "stabilisation (still phase)".into(),
                     message: "no deposition in the last second".into(),
                 });
@@ -331,7 +335,7 @@ pub fn stabilise(cfg: &EnvConfig) -> Result<(Simulation, LeadIn), TrainError> {
             }
         }
     };
-    let contact = sim.contact().ok_or_else(|| TrainError::Simulation {
+    let contact = sim.contact().ok_or_else(|| PrintingError::Simulation {
         during: "stabilisation".into(),
         message: "no contact point after the lead-in".into(),
     })?;
@@ -408,7 +412,7 @@ pub struct PrintingEnv {
 
 impl PrintingEnv {
     /// Validate, stabilise and place the target.
-    pub fn new(cfg: EnvConfig) -> Result<Self, TrainError> {
+    pub fn new(cfg: EnvConfig) -> Result<Self, PrintingError> {
         cfg.validate()?;
         let (snapshot, lead_in) = stabilise(&cfg)?;
         let contact = snapshot.contact().expect("checked in stabilise");
@@ -721,14 +725,14 @@ impl Environment for PrintingEnv {
         self.bounds()
     }
 
-    fn reset(&mut self) -> Result<Vec<f64>, TrainError> {
+    fn reset(&mut self) -> Result<Vec<f64>, PrintingError> {
         self.restart();
         Ok(self.observation())
     }
 
-    fn step(&mut self, action: &[f64]) -> Result<Step, TrainError> {
+    fn step(&mut self, action: &[f64]) -> Result<Step, PrintingError> {
         if action.len() != self.cfg.dof.len() {
-            return Err(TrainError::config(
+            return Err(PrintingError::config(
                 "env.action",
                 format!(
                     "{} values for {} degrees of freedom",

@@ -17,7 +17,7 @@
 //!   v = (goal − nozzle)/dt on the job's x/y degrees of freedom, clamped to the speed bound.
 
 use crate::env::Step;
-use crate::printing::{Dof, PrintingEnv};
+use crate::task::{Dof, PrintingEnv};
 use pattern::Polyline;
 use serde::{Deserialize, Serialize};
 

@@ -1,9 +1,9 @@
 //! The printing environment over the real simulator: stabilisation, target placement, reward,
 //! termination, observations, configuration errors, and the baselines.
 
-use trainer::env::Environment;
-use trainer::learner::EpisodeEnd;
-use trainer::{Dof, EnvConfig, Observation, PrintingEnv, TrainError};
+use printing::Environment;
+use printing::EpisodeEnd;
+use printing::{Dof, EnvConfig, Observation, PrintingEnv, PrintingError};
 
 fn line(length_m: f64) -> EnvConfig {
     EnvConfig::straight_line(length_m, 0.05).unwrap()
@@ -143,7 +143,7 @@ fn observation_dimensions_and_contents() {
 #[test]
 fn bad_configurations_name_the_field() {
     let field = |cfg: EnvConfig| match PrintingEnv::new(cfg) {
-        Err(TrainError::InvalidConfig { field, .. }) => field,
+        Err(PrintingError::InvalidConfig { field, .. }) => field,
         Err(e) => panic!("unexpected {e}"),
         Ok(_) => panic!("accepted"),
     };
@@ -167,10 +167,10 @@ fn bad_configurations_name_the_field() {
 #[test]
 fn follow_lagged_prints_the_line_far_better_than_follow() {
     let mut env = PrintingEnv::new(line(0.03)).unwrap();
-    let follow = trainer::baselines::run(&mut env, trainer::baselines::Baseline::Follow, 0.005);
+    let follow = printing::baselines::run(&mut env, printing::baselines::Baseline::Follow, 0.005);
     let follow_time = env.episode_time_s();
     let lagged =
-        trainer::baselines::run(&mut env, trainer::baselines::Baseline::FollowLagged, 0.005);
+        printing::baselines::run(&mut env, printing::baselines::Baseline::FollowLagged, 0.005);
     // follow at 0.5 cm/s against a ~2.8 cm/s laying speed coils; the lagged one runs straight
     assert!(lagged > 10.0 * follow, "{lagged} vs {follow}");
     assert!(env.episode_time_s() < follow_time);

@@ -15,8 +15,8 @@
 //! (printed length reaches the target's, or the step limit). Past the target's end the path goes
 //! on along the final tangent.
 
-use crate::printing::{Dof, PrintingEnv};
 use crate::reference::{Plan, TangentReference, extended_point, run_plan};
+use crate::task::{Dof, PrintingEnv};
 use serde::{Deserialize, Serialize};
 
 /// Which baseline.
