@@ -14,21 +14,34 @@ use nix::sys::signal::{Signal, kill};
 use nix::unistd::Pid;
 use serde_json::{Value, json};
 
-/// The `ropetrick` executable, built by cargo once per test binary (`ROPETRICK_BIN` overrides).
+/// The `ropetrick` executable, built by cargo once per test binary together with the
+/// `ropetrick-learn` beside it that `train`, `worker` and `serve --workers` run
+/// (`ROPETRICK_BIN`, and then `ROPETRICK_LEARN`, override).
 pub fn ropetrick_bin() -> &'static Path {
     static BIN: OnceLock<PathBuf> = OnceLock::new();
     BIN.get_or_init(|| {
         if let Some(path) = std::env::var_os("ROPETRICK_BIN") {
             return PathBuf::from(path);
         }
-        let manifest = Path::new(env!("CARGO_MANIFEST_DIR")).join("../cli/Cargo.toml");
-        let run = escargot::CargoBuild::new()
-            .manifest_path(manifest)
-            .package("ropetrick")
-            .bin("ropetrick")
-            .run()
-            .expect("building the ropetrick binary");
-        run.path().to_path_buf()
+        let build = |package: &str, manifest: &str| {
+            let manifest = Path::new(env!("CARGO_MANIFEST_DIR")).join(manifest);
+            escargot::CargoBuild::new()
+                .manifest_path(manifest)
+                .package(package)
+                .bin(package)
+                .run()
+                .unwrap_or_else(|e| panic!("building the {package} binary: {e}"))
+                .path()
+                .to_path_buf()
+        };
+        let learn = build("ropetrick-learn", "../learn/Cargo.toml");
+        let bin = build("ropetrick", "../cli/Cargo.toml");
+        assert_eq!(
+            learn.parent(),
+            bin.parent(),
+            "ropetrick finds ropetrick-learn beside itself"
+        );
+        bin
     })
 }
 

@@ -1,15 +1,16 @@
 //! `ropetrick`: the one user-facing command. Each subcommand lives in its own module; this file
 //! parses the command line, sets up logging, runs the subcommand and turns any error into a
-//! message on stderr and a non-zero exit status (never a panic).
+//! message on stderr and a non-zero exit status (never a panic). `train` and `worker` hand over
+//! to `ropetrick-learn` ([`learn`]), so this binary links no libtorch.
 
 mod io;
+mod learn;
 mod metrics_cmd;
 mod serve;
 mod simulate;
 mod target_cmd;
-mod train;
-mod worker_cmd;
 
+use std::ffi::OsString;
 use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
@@ -26,12 +27,23 @@ struct Cli {
 enum Command {
     /// HTTP API + frontend, and N supervised worker processes.
     Serve(serve::ServeArgs),
-    /// One worker process against the data directory's database.
-    Worker(worker_cmd::WorkerArgs),
+    /// One worker process against the data directory's database (runs `ropetrick-learn`).
+    #[command(disable_help_flag = true, disable_version_flag = true)]
+    Worker {
+        /// The arguments of `ropetrick-learn worker` (`ropetrick worker --help` lists them).
+        #[arg(trailing_var_arg = true, allow_hyphen_values = true, num_args = 0..)]
+        args: Vec<OsString>,
+    },
     /// Run the simulator for a given nozzle motion; write JSON (and optionally SVG).
     Simulate(simulate::SimulateArgs),
-    /// Train one job spec offline, writing the same artifacts a job writes.
-    Train(train::TrainArgs),
+    /// Train one job spec offline, writing the same artifacts a job writes (runs
+    /// `ropetrick-learn`).
+    #[command(disable_help_flag = true, disable_version_flag = true)]
+    Train {
+        /// The arguments of `ropetrick-learn train` (`ropetrick train --help` lists them).
+        #[arg(trailing_var_arg = true, allow_hyphen_values = true, num_args = 0..)]
+        args: Vec<OsString>,
+    },
     /// Compare a printed curve with a target; write the metrics JSON.
     Metrics(metrics_cmd::MetricsArgs),
     /// Read a target (SVG, points, preset); write it normalised with its size and warnings.
@@ -43,9 +55,9 @@ fn main() -> ExitCode {
     init_logging();
     let outcome = match cli.command {
         Command::Serve(args) => serve::run(args),
-        Command::Worker(args) => worker_cmd::run(args),
+        Command::Worker { args } => learn::hand_over("worker", args),
         Command::Simulate(args) => simulate::run(args),
-        Command::Train(args) => train::run(args),
+        Command::Train { args } => learn::hand_over("train", args),
         Command::Metrics(args) => metrics_cmd::run(args),
         Command::Target(args) => target_cmd::run(args),
     };
@@ -71,14 +83,6 @@ fn init_logging() {
 
 #[cfg(test)]
 mod tests {
-    use std::path::Path;
-
-    #[test]
-    fn server_and_workers_open_the_same_database() {
-        let dir = Path::new("/some/data-dir");
-        assert_eq!(worker::run::db_path(dir), server::db_path(dir));
-    }
-
     #[test]
     fn the_command_line_is_well_formed() {
         use clap::CommandFactory;

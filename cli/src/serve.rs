@@ -1,5 +1,5 @@
 //! `ropetrick serve`: the HTTP API and frontend (the `server` crate) plus `--workers N` child
-//! `ropetrick worker` processes on the same data directory. A worker that dies is restarted
+//! `ropetrick-learn worker` processes (the same as `ropetrick worker`) on the same data directory. A worker that dies is restarted
 //! (with a growing pause if it keeps dying at once); SIGTERM or Ctrl-C stops the server
 //! gracefully and sends SIGTERM to each worker, which checkpoints and gives its job back.
 
@@ -15,7 +15,7 @@ use tokio::process::{Child, Command};
 use tokio::sync::watch;
 use tracing::{info, warn};
 
-use crate::worker_cmd::WorkerTuning;
+use jobs::tuning::WorkerTuning;
 
 /// How long a worker gets to checkpoint and give its job back before it is killed.
 const WORKER_STOP_GRACE: Duration = Duration::from_secs(60);
@@ -41,10 +41,15 @@ pub struct ServeArgs {
 
 /// Runs `ropetrick serve`.
 pub fn run(args: ServeArgs) -> Result<()> {
-    args.tuning.validate()?;
+    args.tuning.validate().map_err(anyhow::Error::msg)?;
     std::fs::create_dir_all(&args.data_dir)
         .with_context(|| format!("creating the data directory {}", args.data_dir.display()))?;
-    let exe = std::env::current_exe().context("finding the ropetrick executable")?;
+    // Workers are `ropetrick-learn worker` processes: this process never loads libtorch.
+    let exe = if args.workers > 0 {
+        crate::learn::executable()?
+    } else {
+        PathBuf::new()
+    };
     let runtime = tokio::runtime::Builder::new_multi_thread()
         .enable_all()
         .build()

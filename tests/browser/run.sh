@@ -5,7 +5,7 @@
 # it started, whatever happens, and exits non-zero when a test fails.
 #
 # Environment:
-#   ROPETRICK_BIN          use this binary instead of building one (cargo build -p ropetrick)
+#   ROPETRICK_BIN          use this binary instead of building one (cargo build -p ropetrick -p ropetrick-learn)
 #   CARGO_TARGET_DIR       where cargo builds (default: <repo>/target)
 #   BROWSER_SHOTS_DIR      where the screenshots go (default: <repo>/target-browser-shots)
 #   CHROMIUM               the browser (default: /usr/bin/chromium, installed with apt if missing)
@@ -31,7 +31,7 @@ if [ -z "${ROPETRICK_BIN:-}" ]; then
     # shellcheck source=/dev/null
     source "$root/scripts/torch-env.sh"
     target_dir="${CARGO_TARGET_DIR:-$root/target}"
-    (cd "$root" && cargo build -p ropetrick --locked --quiet)
+    (cd "$root" && cargo build -p ropetrick -p ropetrick-learn --locked --quiet)
     ROPETRICK_BIN="$target_dir/debug/ropetrick"
 fi
 [ -x "$ROPETRICK_BIN" ] || { echo "browser tests: no ropetrick binary at $ROPETRICK_BIN" >&2; exit 1; }

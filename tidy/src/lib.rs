@@ -202,6 +202,20 @@ pub const RULES: &[Rule] = &[
         forbidden: &["axum", "server"],
         forbid_in_dev: false,
     },
+    Rule {
+        // The user-facing binary: `serve` and the non-learning commands never load libtorch;
+        // `train` and `worker` hand over to `ropetrick-learn`.
+        package: "ropetrick",
+        allowed_internal: &["server", "jobs", "pattern", "viscous-thread"],
+        forbidden: &["tch", "torch-sys", "trainer", "worker"],
+        forbid_in_dev: true,
+    },
+    Rule {
+        package: "ropetrick-learn",
+        allowed_internal: &["worker", "jobs", "trainer"],
+        forbidden: &["axum", "server"],
+        forbid_in_dev: false,
+    },
 ];
 
 /// A broken rule, in words a developer can act on.

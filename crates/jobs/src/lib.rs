@@ -8,6 +8,8 @@
 pub mod openapi;
 pub mod queue;
 pub mod spec;
+#[cfg(feature = "cli")]
+pub mod tuning;
 
 pub use queue::{
     Artifact, ArtifactKind, ClaimedJob, EnqueueOptions, Enqueued, EventKind, Heartbeat, JobEvent,

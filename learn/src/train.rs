@@ -12,8 +12,6 @@ use jobs::JobSpec;
 use trainer::Trainer;
 use worker::artifacts::{ArtifactContext, CHECKPOINT_DIR, write_artifacts};
 
-use crate::io;
-
 /// Arguments of `ropetrick train`.
 #[derive(Debug, Args)]
 pub struct TrainArgs {
@@ -36,7 +34,8 @@ pub struct TrainArgs {
 
 /// Runs `ropetrick train`.
 pub fn run(args: TrainArgs) -> Result<()> {
-    let text = io::read_text(&args.spec)?;
+    let text = std::fs::read_to_string(&args.spec)
+        .with_context(|| format!("reading {}", args.spec.display()))?;
     let spec = JobSpec::from_json(&text)
         .and_then(JobSpec::normalised)
         .map_err(|e| anyhow!("{}: field `{}`: {}", args.spec.display(), e.field, e.reason))?;
