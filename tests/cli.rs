@@ -270,6 +270,39 @@ fn metrics_measure_a_known_offset() {
     ]);
     assert!(output.status.success());
     assert!(read_json(&out)["mean_deviation_m"].as_f64().unwrap().abs() < 1e-12);
+
+    // README's chain: `ropetrick target` writes target.json, `ropetrick metrics` reads it back.
+    let csv_target = write(dir.path(), "line.csv", &csv);
+    let normalised = dir.path().join("target.json");
+    let output = ropetrick(&[
+        "target",
+        "--in",
+        &csv_target,
+        "--out",
+        normalised.to_str().unwrap(),
+    ]);
+    assert!(
+        output.status.success(),
+        "{}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    let out = dir.path().join("chained.json");
+    let normalised = normalised.to_str().unwrap();
+    let output = ropetrick(&[
+        "metrics",
+        "--target",
+        normalised,
+        "--printed",
+        normalised,
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(
+        output.status.success(),
+        "{}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    assert!(read_json(&out)["hausdorff_m"].as_f64().unwrap().abs() < 1e-12);
 }
 
 #[test]

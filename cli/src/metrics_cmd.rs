@@ -140,11 +140,14 @@ fn points_from_csv(bytes: &[u8]) -> Result<Polyline> {
     Polyline::new(points).map_err(|e| anyhow!("{e}"))
 }
 
-/// Points from JSON: `{"points_m"}`, `[[x, y], ...]`, `{"deposited"}` or `{"policy": {"deposited"}}`.
+/// Points from JSON: `{"points_m"}`, `ropetrick target`'s `{"curve": {"points_m"}}`,
+/// `[[x, y], ...]`, `{"deposited"}` or `{"policy": {"deposited"}}`.
 fn points_from_json(bytes: &[u8]) -> Result<Polyline> {
     let value: Value = serde_json::from_slice(bytes).context("not valid JSON")?;
     let points = if let Some(points) = value.get("points_m") {
         xy_pairs(points, "points_m")?
+    } else if let Some(points) = value.get("curve").and_then(|c| c.get("points_m")) {
+        xy_pairs(points, "curve.points_m")?
     } else if value.is_array() {
         xy_pairs(&value, "the top-level array")?
     } else if let Some(deposited) = value
@@ -153,7 +156,10 @@ fn points_from_json(bytes: &[u8]) -> Result<Polyline> {
     {
         deposited_points(deposited)?
     } else {
-        bail!("expected `points_m`, an array of [x, y], `deposited` or `policy.deposited`");
+        bail!(
+            "expected `points_m`, `curve.points_m`, an array of [x, y], `deposited` or \
+             `policy.deposited`"
+        );
     };
     Polyline::new(points).map_err(|e| anyhow!("{e}"))
 }
