@@ -1,6 +1,12 @@
-//! Every file of the shared SVG corpus (456 files from the resvg/usvg test suites) gives a
-//! normalised target or a typed refusal: no panic (caught to prove it), no hang (each file has
-//! a deadline), and accepted targets have the size usvg's own bounding box gives, in metres.
+//! Every file of an external SVG corpus gives a normalised target or a typed refusal: no panic
+//! (caught to prove it), no hang (each file has a deadline), and accepted targets have the size
+//! usvg's own bounding box gives, in metres.
+//!
+//! The corpus is an extra, not part of this repository: `ROPETRICK_SVG_CORPUS` names a folder
+//! of SVG files (walked recursively); by default it is `../shared/data/svg-corpus` beside the
+//! checkout (456 files from the resvg/usvg test suites, all of which must be there). Without
+//! it the test prints that it did not run and passes; `svg_hostile.rs` proves robustness on
+//! documents this project generates itself. A corpus named by the variable must exist.
 
 use pattern::svg_in::M_PER_PX;
 use pattern::{Normalisation, PatternError, target_from_file_bytes};
@@ -9,10 +15,32 @@ use std::path::{Path, PathBuf};
 use std::sync::mpsc;
 use std::time::Duration;
 
-const CORPUS: &str = concat!(
+/// The default corpus, beside the checkout, and how many files it holds.
+const DEFAULT_CORPUS: &str = concat!(
     env!("CARGO_MANIFEST_DIR"),
     "/../../../shared/data/svg-corpus"
 );
+const DEFAULT_CORPUS_FILES: usize = 456;
+
+/// The corpus folder and the file count it must have (None: any, at least one); None when the
+/// default corpus is absent.
+fn corpus() -> Option<(PathBuf, Option<usize>)> {
+    match std::env::var_os("ROPETRICK_SVG_CORPUS") {
+        Some(dir) => {
+            let dir = PathBuf::from(dir);
+            assert!(
+                dir.is_dir(),
+                "ROPETRICK_SVG_CORPUS={} is not a folder",
+                dir.display()
+            );
+            Some((dir, None))
+        }
+        None => {
+            let dir = PathBuf::from(DEFAULT_CORPUS);
+            dir.is_dir().then_some((dir, Some(DEFAULT_CORPUS_FILES)))
+        }
+    }
+}
 
 fn svg_files(dir: &Path, out: &mut Vec<PathBuf>) {
     let Ok(entries) = std::fs::read_dir(dir) else {
@@ -94,13 +122,24 @@ fn usvg_extent_m(bytes: &[u8]) -> Option<[f64; 2]> {
 
 #[test]
 fn every_corpus_file_gives_a_target_or_a_typed_refusal() {
+    let Some((dir, expected_files)) = corpus() else {
+        println!(
+            "external SVG corpus: not run (no folder at {DEFAULT_CORPUS}; set \
+             ROPETRICK_SVG_CORPUS to run it)"
+        );
+        return;
+    };
     let mut files = Vec::new();
-    svg_files(Path::new(CORPUS), &mut files);
-    assert_eq!(
-        files.len(),
-        456,
-        "corpus at {CORPUS} should hold 456 SVG files"
-    );
+    svg_files(&dir, &mut files);
+    match expected_files {
+        Some(n) => assert_eq!(
+            files.len(),
+            n,
+            "corpus at {} should hold {n} SVG files",
+            dir.display()
+        ),
+        None => assert!(!files.is_empty(), "no SVG file under {}", dir.display()),
+    }
     let norm = Normalisation {
         bed_size_m: [1.0, 1.0],
         ..Normalisation::default()
