@@ -1,5 +1,5 @@
 //! Printed curve P against target T: the paper's reward (−∫|x_T(S) − x_P(S)| dS at equal arc
-//! length S), distances (discrete Fréchet, Hausdorff, RMS), curvature κ(S), its coherence
+//! length S), distances (Fréchet and Hausdorff on the polylines as given, RMS), curvature κ(S), its coherence
 //! (scipy's definition), elastic alignment of the curvatures (fdasrsf's), the paper's curvature
 //! error ε, printing time and the dimensionless speed v*.
 //!
@@ -10,6 +10,7 @@
 
 pub mod coherence;
 pub mod curvature;
+pub mod distance;
 pub mod srvf;
 
 pub use coherence::{Coherence, coherence};
@@ -146,36 +147,6 @@ pub fn discrete_frechet(a: &[[f64; 2]], b: &[[f64; 2]]) -> f64 {
     prev[m - 1].sqrt()
 }
 
-fn point_segment_distance2(p: [f64; 2], a: [f64; 2], b: [f64; 2]) -> f64 {
-    let ab = [b[0] - a[0], b[1] - a[1]];
-    let ap = [p[0] - a[0], p[1] - a[1]];
-    let l2 = ab[0] * ab[0] + ab[1] * ab[1];
-    let t = if l2 > 0.0 {
-        ((ap[0] * ab[0] + ap[1] * ab[1]) / l2).clamp(0.0, 1.0)
-    } else {
-        0.0
-    };
-    let (dx, dy) = (ap[0] - t * ab[0], ap[1] - t * ab[1]);
-    dx * dx + dy * dy
-}
-
-fn directed_hausdorff(from: &[[f64; 2]], to: &[[f64; 2]]) -> f64 {
-    from.iter()
-        .map(|&p| {
-            to.windows(2)
-                .map(|w| point_segment_distance2(p, w[0], w[1]))
-                .fold(f64::INFINITY, f64::min)
-        })
-        .fold(0.0, f64::max)
-        .sqrt()
-}
-
-/// Hausdorff distance between two polylines: the larger of the two directed distances from
-/// each curve's vertices to the other curve's segments.
-pub fn hausdorff(a: &[[f64; 2]], b: &[[f64; 2]]) -> f64 {
-    directed_hausdorff(a, b).max(directed_hausdorff(b, a))
-}
-
 /// Options of [`evaluate`].
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -183,8 +154,8 @@ pub struct MetricOptions {
     /// Welch segment length for the coherence, samples (scipy's `nperseg`).
     pub coherence_segment: usize,
     /// Arc-length step of the curvature samples (None: the common length / 1023, i.e. 1024
-    /// samples, or the coarser curve's mean vertex spacing if larger). Fréchet and Hausdorff
-    /// use curves resampled at the same step.
+    /// samples, or the coarser curve's mean vertex spacing if larger, and at most the common
+    /// length / 63). Fréchet and Hausdorff do not depend on it: they are on the curves as given.
     pub curvature_step_m: Option<f64>,
     /// σ of the Gaussian smoothing of κ, in steps.
     pub curvature_smoothing_steps: f64,
@@ -251,9 +222,10 @@ pub struct Metrics {
     pub reward: f64,
     /// ∫|x_T − x_P| dS divided by the common length, m.
     pub mean_deviation_m: f64,
-    /// Discrete Fréchet distance (both curves resampled at the curvature step), m.
+    /// Fréchet distance between the two polylines as given (continuous, within 0.01 %), m.
     pub frechet_m: f64,
-    /// Hausdorff distance (same resampling), m.
+    /// Hausdorff distance between the two polylines as given (every point of both, within
+    /// 0.01 %), m.
     pub hausdorff_m: f64,
     /// sqrt(∫|x_T − x_P|² dS / common length), m.
     pub rms_deviation_m: f64,
@@ -421,19 +393,9 @@ pub fn evaluate(
     let kt = curvature_uniform(target, step, n, opts.curvature_smoothing_steps);
     let kp = curvature_uniform(printed, step, n, opts.curvature_smoothing_steps);
 
-    // Distances on curves resampled at the same step (full lengths).
-    let rt = target.sample_uniform(step, lt);
-    let rp = printed.sample_uniform(step, lp);
-    let mut rt = rt;
-    let mut rp = rp;
-    if rt.last() != target.points_m.last() {
-        rt.push(*target.points_m.last().expect("len >= 2"));
-    }
-    if rp.last() != printed.points_m.last() {
-        rp.push(*printed.points_m.last().expect("len >= 2"));
-    }
-    let frechet_m = discrete_frechet(&rt, &rp);
-    let hausdorff_m = hausdorff(&rt, &rp);
+    // Distances between the curves as given, every point of every segment (full lengths).
+    let hausdorff_m = distance::hausdorff_polyline(&target.points_m, &printed.points_m);
+    let frechet_m = distance::frechet_polyline(&target.points_m, &printed.points_m, hausdorff_m);
 
     let coherence = coherence(&kt, &kp, 1.0 / step, opts.coherence_segment);
 
@@ -544,6 +506,9 @@ mod tests {
         let b = [[0.0, 1.0], [2.0, 1.0]];
         // b's first point must pair with a's middle point or a's last with b's first.
         assert!((discrete_frechet(&a, &b) - 2f64.sqrt()).abs() < 1e-12);
-        assert!((hausdorff(&a, &b) - 1.0).abs() < 1e-12);
+        // The continuous distance pairs b's start with a's start and walks both evenly: 1.
+        let continuous = distance::frechet_polyline(&a, &b, 0.0);
+        assert!((continuous - 1.0).abs() < 1e-4, "{continuous}");
+        assert!((distance::hausdorff_polyline(&a, &b) - 1.0).abs() < 1e-12);
     }
 }
