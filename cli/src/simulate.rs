@@ -1,6 +1,6 @@
 //! `ropetrick simulate --config CONFIG.json --out RESULT.json [--svg PATTERN.svg]`: run the
-//! simulator for a given nozzle motion (CONFIG and RESULT as design/architecture.md's
-//! "Contracts" give them; `viscous_thread::config` owns both). Unknown or out-of-range fields
+//! simulator for a given nozzle motion (CONFIG and RESULT as docs/contracts.md §3
+//! gives them; `viscous_thread::config` owns both). Unknown or out-of-range fields
 //! are refused with the field's name; runs longer than a moment show progress on stderr.
 
 use std::path::PathBuf;

@@ -1,4 +1,4 @@
-//! The workspace's Cargo.toml files obey the dependency rules of design/architecture.md.
+//! The workspace's Cargo.toml files obey the dependency rules of ARCHITECTURE.md ("Invariants").
 
 use std::path::Path;
 use tidy::{DependencyKind, Package, RULES, check, read_workspace};

@@ -1,4 +1,4 @@
-//! The episode replay memory of ReF-ER (design/rl.md §1.1, §1.7, §1.8): whole episodes, uniform
+//! The episode replay memory of ReF-ER (Novati & Koumoutsakos 2019): whole episodes, uniform
 //! sampling of transitions without duplicates inside a batch, FIFO eviction ("oldest", the
 //! smarties default), and the per-step learner metadata (V, ρ, far flag, Q^ret, KL).
 

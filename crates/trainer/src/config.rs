@@ -1,4 +1,4 @@
-//! Hyperparameters of V-RACER with ReF-ER and their defaults (design/rl.md §2), with the choice made
+//! Hyperparameters of V-RACER with ReF-ER and their defaults (Novati & Koumoutsakos 2019), with the choice made
 //! wherever the sources disagree.
 //!
 //! Base column: the ICML-era smarties settings (S-ICML `settings_VRACER.sh`): η = 1e-4 annealed

@@ -1,4 +1,4 @@
-//! The V-RACER learner with ReF-ER (design/rl.md §1.5–1.11): acting with the squashed Gaussian,
+//! The V-RACER learner with ReF-ER (Novati & Koumoutsakos 2019): acting with the squashed Gaussian,
 //! storing episodes, one gradient step on a uniform minibatch with the ReF-ER loss, the metadata
 //! write-back, the lazy Retrace sweep, the β update, FIFO eviction and the periodic refresh.
 //! Synchronous and single-threaded in its own logic, so one seed gives one result.

@@ -1,5 +1,5 @@
-//! ropetrick trainer: V-RACER with Remember-and-Forget Experience Replay on tch (design/rl.md)
-//! over the `printing` crate's environments, and the job's training run.
+//! ropetrick trainer: V-RACER with Remember-and-Forget Experience Replay on tch (Novati &
+//! Koumoutsakos 2019) over the `printing` crate's environments, and the job's training run.
 //!
 //! Modules: `policy` (squashed Gaussian maths), `retrace` (targets), `refer` (c_max, β, η
 //! schedules), `buffer` (episode replay memory), `norm` (state/reward normalisation), `net`

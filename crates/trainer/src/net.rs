@@ -1,4 +1,4 @@
-//! The V-RACER network (design/rl.md §1.2, §1.10): one trunk (an MLP, or an LSTM run over a
+//! The V-RACER network (Novati & Koumoutsakos 2019): one trunk (an MLP, or an LSTM run over a
 //! truncated window from a zero state) with a linear head emitting `[V, mean_1..mean_nA]`, and a
 //! state-independent σ parameter mapped through (x + √(1+x²))/2.
 //!

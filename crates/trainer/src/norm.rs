@@ -1,4 +1,4 @@
-//! State and reward normalisation (design/rl.md §1.9): the network sees (s − mean)/std, and
+//! State and reward normalisation (Novati & Koumoutsakos 2019): the network sees (s − mean)/std, and
 //! rewards are scaled by 1/√E[r²] without centring (the S-ICML form; centring would change the
 //! incentive when an invalid height ends an episode early).
 

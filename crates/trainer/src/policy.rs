@@ -1,4 +1,4 @@
-//! The squashed Gaussian policy of V-RACER (design/rl.md §1.2–1.3), in the pre-tanh space `u`.
+//! The squashed Gaussian policy of V-RACER (Novati & Koumoutsakos 2019), in the pre-tanh space `u`.
 //!
 //! The learner stores `u` (never the bounded action), so the importance weight and the KL divergence
 //! are those of plain diagonal Gaussians: the tanh Jacobian is the same for π and μ at the same `u`

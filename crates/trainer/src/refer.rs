@@ -1,4 +1,4 @@
-//! ReF-ER schedules (design/rl.md §1.3, §1.6): the importance-weight cut-off c_max and the learning
+//! ReF-ER schedules (Novati & Koumoutsakos 2019): the importance-weight cut-off c_max and the learning
 //! rate annealed as 1/(1 + A t), the far-policy test, and the β update toward the far fraction D.
 
 /// c_max(t) = 1 + C/(1 + A t), t in gradient steps (smarties: C = 4 means c_max starts at 5).

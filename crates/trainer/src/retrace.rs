@@ -1,4 +1,4 @@
-//! Retrace targets of V-RACER (design/rl.md §1.4): with the advantage head removed the Retrace
+//! Retrace targets of V-RACER (Novati & Koumoutsakos 2019): with the advantage head removed the Retrace
 //! recursion is the V-trace one,
 //! `Q_t = r_{t+1} + γ [V_{t+1} + c_{t+1} (Q_{t+1} − V_{t+1})]`, `c = λ min(1, ρ)`,
 //! with `Q_T = V_T` for a truncated episode and `Q_T = 0` for a terminal one. V is the stored,
