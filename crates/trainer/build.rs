@@ -1,5 +1,5 @@
 //! Link libtorch so that test and bench binaries run without LD_LIBRARY_PATH
-//! (design/ecosystem.md §6.4, the same as tch-0.27.0's own build.rs): torch-sys passes the
+//! (the same as tch-0.27.0's own build.rs): torch-sys passes the
 //! rpath only to its C++ shim, and `--as-needed` would drop libtorch.so (and with it CUDA).
 fn main() {
     if std::env::var("CARGO_CFG_TARGET_OS").as_deref() == Ok("linux") {

@@ -11,7 +11,7 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
 use jobs::{ArtifactKind, JobSpec};
-use pattern::gcode::{GcodeMeta, MachineProfile, TrajectorySample, write_gcode};
+use pattern::gcode::{GcodeMeta, TrajectorySample, write_gcode};
 use trainer::{LeadIn, TrainOutcome};
 
 /// The trainer checkpoint directory inside an artifact directory.
@@ -108,9 +108,7 @@ pub fn gcode_for(
     nozzle: &[[f64; 6]],
     context: &ArtifactContext<'_>,
 ) -> Result<String> {
-    let profile: MachineProfile =
-        serde_json::from_value(serde_json::Value::Object(context.spec.machine.clone()))
-            .context("the spec's `machine` is not a valid G-code machine profile")?;
+    let profile = crate::convert::machine_profile(context.spec)?;
     let trajectory = centred_trajectory(&with_stabilisation(&outcome.lead_in, nozzle));
     let meta = GcodeMeta {
         job_id: context.job_id.clone(),

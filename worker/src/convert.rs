@@ -5,6 +5,7 @@
 
 use anyhow::{Context, Result, anyhow, bail};
 use jobs::JobSpec;
+use pattern::gcode::{GcodeError, MachineProfile};
 use pattern::{Normalisation, Target};
 use trainer::{
     ActionKind, Algorithm, BaseKind, Dof, EnvConfig, NetworkKind, Observation,
@@ -144,12 +145,30 @@ pub fn load_spec_target(spec: &JobSpec) -> Result<Target> {
     let value = serde_json::to_value(&spec.target).context("serialising the spec's target")?;
     let target_spec: pattern::TargetSpec =
         serde_json::from_value(value).map_err(|e| anyhow!("job spec field `target`: {e}"))?;
+    // The target must fit the printer's bed: the machine profile's, as the server checks it.
+    let profile = machine_profile(spec)?;
     let normalisation = Normalisation {
         fit_width_m: spec.fit.width_m,
+        bed_size_m: [profile.bed_size_m[0], profile.bed_size_m[1]],
         ..Normalisation::default()
     };
     pattern::load_target(&target_spec, &normalisation)
         .map_err(|e| anyhow!("job spec field `target`: {e}"))
+}
+
+/// The spec's G-code machine profile, validated (an error names the `machine.` field). Read
+/// when the job starts, so a bad profile fails it before training rather than after.
+pub fn machine_profile(spec: &JobSpec) -> Result<MachineProfile> {
+    let profile: MachineProfile =
+        serde_json::from_value(serde_json::Value::Object(spec.machine.clone()))
+            .map_err(|e| anyhow!("job spec field `machine`: {e}"))?;
+    profile.validate().map_err(|e| match e {
+        GcodeError::InvalidProfile { field, reason } => {
+            anyhow!("job spec field `machine.{field}`: {reason}")
+        }
+        other => anyhow!("job spec field `machine`: {other}"),
+    })?;
+    Ok(profile)
 }
 
 /// Simulator parameters: the named configuration, overridden by the spec's fluid and nozzle.
@@ -193,6 +212,23 @@ mod tests {
 
     fn spec(json: &str) -> JobSpec {
         JobSpec::from_json(json).unwrap().normalised().unwrap()
+    }
+
+    #[test]
+    fn the_target_is_checked_against_the_machine_profiles_bed() {
+        // A 21 cm line fits the default profile's 22 cm bed, which the server checks it against;
+        // the worker used to apply pattern's own 20 cm default instead and failed the job.
+        let line = r#"{"target": {"points_m": [[0, 0], [0.21, 0]]}}"#;
+        assert!(convert(&spec(line)).is_ok());
+        // and a smaller bed in the profile refuses it, naming the target
+        let small_bed = r#"{"target": {"points_m": [[0, 0], [0.21, 0]]},
+            "machine": {"bed_size_m": [0.15, 0.15, 0.1]}}"#;
+        let error = format!("{:#}", convert(&spec(small_bed)).unwrap_err());
+        assert!(error.contains("target"), "{error}");
+        // a bad profile fails before training, naming the field
+        let bad = r#"{"target": {"preset": "line"}, "machine": {"bed_size_m": [-1, 0.2, 0.1]}}"#;
+        let error = format!("{:#}", convert(&spec(bad)).unwrap_err());
+        assert!(error.contains("machine.bed_size_m"), "{error}");
     }
 
     #[test]

@@ -553,7 +553,7 @@ pub struct TrainingSpec {
     /// uncontrolled translation speed); `null` is read as that default.
     #[serde(default = "default_follow_speed_m_s")]
     pub follow_speed_m_s: Option<f64>,
-    /// Evaluate the deterministic policy every this many episodes (0 = only at the end).
+    /// Evaluate the deterministic policy every this many episodes and after the last (0 = only after the last).
     #[serde(default = "default_eval_every")]
     pub eval_every: u32,
     /// Adam learning rate.
@@ -871,10 +871,11 @@ impl JobSpec {
             ));
         }
         check_int("training.replay_size", t.replay_size.into(), 1, 16_777_216)?;
+        // Learning starts once a minibatch can be drawn: at least batch_size samples.
         check_int(
             "training.replay_start_size",
             t.replay_start_size.into(),
-            0,
+            t.batch_size.into(),
             t.replay_size.into(),
         )?;
         let residual = t.action == Action::Residual;

@@ -156,3 +156,17 @@ fn min_height_above_max_is_refused() {
     .unwrap_err();
     assert_eq!(err.field, "nozzle.min_height_m");
 }
+
+#[test]
+fn a_replay_start_below_one_minibatch_is_refused_by_name() {
+    // The trainer draws its first minibatch at replay_start_size samples: fewer than
+    // batch_size would fail the job after it was accepted, so the spec refuses it.
+    let e = JobSpec::from_json(
+        r#"{"target": {"preset": "line"}, "training": {"batch_size": 128, "replay_start_size": 64}}"#,
+    )
+    .unwrap()
+    .normalised()
+    .unwrap_err();
+    assert_eq!(e.field, "training.replay_start_size");
+    assert!(e.reason.contains("[128,"), "{}", e.reason);
+}

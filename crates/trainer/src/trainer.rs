@@ -540,7 +540,11 @@ impl Trainer {
         let printed_length_m = self.task.printing().printed_length_m();
         let episode = self.episodes_done;
         self.episodes_done += 1;
-        let due = self.cfg.eval_every > 0 && self.episodes_done.is_multiple_of(self.cfg.eval_every);
+        // Every `eval_every` episodes, and always after the last, so the final policy is a
+        // candidate too (`eval_every: 0` evaluates only then).
+        let due = (self.cfg.eval_every > 0
+            && self.episodes_done.is_multiple_of(self.cfg.eval_every))
+            || self.episodes_done == self.cfg.episodes;
         let eval = if due {
             let eval = self.evaluate()?;
             if eval.composite_score_m < self.best_score_m {

@@ -167,6 +167,31 @@ fn short_default_job(seed: u64) -> TrainConfig {
 }
 
 #[test]
+fn eval_every_zero_still_evaluates_the_final_policy() {
+    let mut cfg = short_default_job(0);
+    cfg.eval_every = 0;
+    cfg.episodes = 3;
+    let mut trainer = Trainer::new(cfg).unwrap();
+    let mut reports = Vec::new();
+    while !trainer.is_done() {
+        reports.push(trainer.run_episode().unwrap());
+    }
+    let evaluated: Vec<_> = reports
+        .iter()
+        .filter(|r| r.eval_composite_score_m.is_some())
+        .map(|r| r.phase.as_str())
+        .collect();
+    assert_eq!(evaluated.last(), Some(&"vracer"), "{reports:?}");
+    assert_eq!(
+        reports
+            .iter()
+            .filter(|r| r.phase == "vracer" && r.eval_composite_score_m.is_some())
+            .count(),
+        1
+    );
+}
+
+#[test]
 fn the_default_job_delivers_its_best_controller_and_the_same_seed_gives_the_same_result() {
     let run = |seed| {
         let mut trainer = Trainer::new(short_default_job(seed)).unwrap();
