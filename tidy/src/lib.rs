@@ -179,6 +179,13 @@ pub const RULES: &[Rule] = &[
         forbid_in_dev: true,
     },
     Rule {
+        // From a job spec to the printing task: shared by the worker and the Python package.
+        package: "setup",
+        allowed_internal: &["jobs", "printing", "pattern", "viscous-thread"],
+        forbidden: &["tch", "torch-sys", "trainer", "worker", "axum", "server"],
+        forbid_in_dev: true,
+    },
+    Rule {
         package: "trainer",
         allowed_internal: &["viscous-thread", "pattern", "printing"],
         forbidden: &["sqlx", "tokio", "axum", "hyper", "jobs"],
@@ -198,7 +205,14 @@ pub const RULES: &[Rule] = &[
     },
     Rule {
         package: "worker",
-        allowed_internal: &["jobs", "trainer", "printing", "viscous-thread", "pattern"],
+        allowed_internal: &[
+            "jobs",
+            "setup",
+            "trainer",
+            "printing",
+            "viscous-thread",
+            "pattern",
+        ],
         forbidden: &["axum", "server"],
         forbid_in_dev: false,
     },

@@ -6,11 +6,13 @@
 
 #[cfg(feature = "openapi")]
 pub mod openapi;
+#[cfg(feature = "queue")]
 pub mod queue;
 pub mod spec;
 #[cfg(feature = "cli")]
 pub mod tuning;
 
+#[cfg(feature = "queue")]
 pub use queue::{
     Artifact, ArtifactKind, ClaimedJob, EnqueueOptions, Enqueued, EventKind, Heartbeat, JobEvent,
     JobRecord, JobState, Lease, ListQuery, Progress, ProgressSummary, Queue, QueueError,
