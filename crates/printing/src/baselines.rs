@@ -9,14 +9,14 @@
 //! - `follow-tangent`: the same lag, but rotated with the target's tangent: a carrot runs along
 //!   the target at v0 and the nozzle is held at the carrot plus the rotated lag, so the contact
 //!   point (which trails the nozzle by the lag) lands on the carrot instead of cutting the corner
-//!   ([`crate::reference`], design note on learning §6.1).
+//!   ([`crate::reference`]).
 //!
 //! Both only use the job's x/y degrees of freedom, within their bounds, and stop like an episode
 //! (printed length reaches the target's, or the step limit). Past the target's end the path goes
 //! on along the final tangent.
 
-use crate::reference::{Plan, TangentReference, extended_point, run_plan};
-use crate::task::{Dof, PrintingEnv};
+use crate::reference::{Plan, TangentReference, extended_point, run_plan, servo_velocity};
+use crate::task::PrintingEnv;
 use serde::{Deserialize, Serialize};
 
 /// Which baseline.
@@ -64,37 +64,43 @@ pub fn plan(env: &PrintingEnv, baseline: Baseline, follow_speed_m_s: f64) -> (f6
     }
 }
 
+/// The nozzle velocity a baseline commands for the next control step of `env`'s episode (the
+/// step number is `env.steps() + 1`): the baseline as a step-by-step policy, for callers that
+/// drive the environment themselves (the Python package). [`run`] steps with exactly these.
+/// `reference` is `env`'s follow-tangent reference, needed by `follow-tangent` only.
+pub fn velocity(
+    env: &PrintingEnv,
+    baseline: Baseline,
+    follow_speed_m_s: f64,
+    reference: &TangentReference,
+) -> [f64; 5] {
+    let k = env.steps() + 1;
+    if baseline == Baseline::FollowTangent {
+        // A zero residual on the empty plan: the tracker's plan time is the step number.
+        let (goal, _) = Plan::default().goal(reference, k as f64);
+        return servo_velocity(env, goal);
+    }
+    let (speed, offset) = plan(env, baseline, follow_speed_m_s);
+    let target = env.target();
+    let start = env.start_pose();
+    let anchor = extended_point(target, offset);
+    let dt = env.config().control_period_s;
+    let p = extended_point(target, offset + speed * dt * k as f64);
+    servo_velocity(env, [start.x_m + p[0] - anchor[0], start.y_m + p[1] - anchor[1]])
+}
+
 /// Run one baseline episode from the snapshot (recording on); returns its return.
 pub fn run(env: &mut PrintingEnv, baseline: Baseline, follow_speed_m_s: f64) -> f64 {
+    let reference = TangentReference::new(env);
     if baseline == Baseline::FollowTangent {
-        let reference = TangentReference::new(env);
         env.set_recording(true);
         return run_plan(env, &reference, &Plan::default()).episode_return;
     }
-    let (speed, offset) = plan(env, baseline, follow_speed_m_s);
-    let target = env.target().clone();
-    let start = env.start_pose();
-    let anchor = extended_point(&target, offset);
-    let dt = env.config().control_period_s;
-    let cap = env.config().max_speed_m_s;
-    let has = |d: Dof| env.config().dof.contains(&d);
-    let (use_x, use_y) = (has(Dof::Vx), has(Dof::Vy));
     env.set_recording(true);
     crate::env::Environment::reset(env).expect("reset from the snapshot cannot fail");
     let mut total = 0.0;
-    let mut k = 0usize;
     loop {
-        k += 1;
-        let p = extended_point(&target, offset + speed * dt * k as f64);
-        let goal = [start.x_m + p[0] - anchor[0], start.y_m + p[1] - anchor[1]];
-        let now = env.simulation().nozzle();
-        let mut v = [0.0; 5];
-        if use_x {
-            v[0] = ((goal[0] - now.x_m) / dt).clamp(-cap, cap);
-        }
-        if use_y {
-            v[1] = ((goal[1] - now.y_m) / dt).clamp(-cap, cap);
-        }
+        let v = velocity(env, baseline, follow_speed_m_s, &reference);
         let step = env.step_velocity(v);
         total += step.reward;
         if step.end.is_some() {

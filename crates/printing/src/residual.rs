@@ -142,7 +142,8 @@ enum Mode {
     Train { episode: u64 },
 }
 
-/// The residual environment over a [`PrintingEnv`].
+/// The residual environment over a [`PrintingEnv`] (a clone is an independent copy).
+#[derive(Clone)]
 pub struct ResidualEnv {
     env: PrintingEnv,
     cfg: ResidualConfig,
