@@ -12,7 +12,7 @@ use printing::baselines::{self, Baseline};
 use printing::reference::{Plan, TangentReference};
 use printing::refine::Refine;
 use printing::residual::ResidualEnv;
-use printing::{EpisodeEnd, Environment, PrintingEnv};
+use printing::{Environment, EpisodeEnd, PrintingEnv};
 use pyo3::exceptions::{PyRuntimeError, PyValueError};
 use pyo3::prelude::*;
 
@@ -70,28 +70,30 @@ impl Task {
             .map_err(|e| PyRuntimeError::new_err(e.to_string()))?;
         let base = setup.spec.training.base;
         let seed = setup.spec.training.seed;
-        let built = py.detach(move || -> Result<(Stepper, TangentReference), (String, String)> {
-            let config_error = |e: printing::PrintingError| match e {
-                printing::PrintingError::InvalidConfig { field, reason } => (field, reason),
-                other => ("spec".to_string(), other.to_string()),
-            };
-            let mut env = PrintingEnv::new(setup.env.clone()).map_err(config_error)?;
-            let reference = TangentReference::new(&env);
-            if !setup.residual_action {
-                return Ok((Stepper::Absolute(env), reference));
-            }
-            let plan = match base {
-                jobs::Base::FollowTangent => Plan::default(),
-                jobs::Base::Refine => {
-                    let mut refine = Refine::new(setup.refine.clone(), seed);
-                    while refine.step(&mut env, &reference).is_some() {}
-                    refine.best_plan().clone()
+        let built = py.detach(
+            move || -> Result<(Stepper, TangentReference), (String, String)> {
+                let config_error = |e: printing::PrintingError| match e {
+                    printing::PrintingError::InvalidConfig { field, reason } => (field, reason),
+                    other => ("spec".to_string(), other.to_string()),
+                };
+                let mut env = PrintingEnv::new(setup.env.clone()).map_err(config_error)?;
+                let reference = TangentReference::new(&env);
+                if !setup.residual_action {
+                    return Ok((Stepper::Absolute(env), reference));
                 }
-            };
-            let residual =
-                ResidualEnv::new(env, setup.residual.clone(), plan, seed).map_err(config_error)?;
-            Ok((Stepper::Residual(Box::new(residual)), reference))
-        });
+                let plan = match base {
+                    jobs::Base::FollowTangent => Plan::default(),
+                    jobs::Base::Refine => {
+                        let mut refine = Refine::new(setup.refine.clone(), seed);
+                        while refine.step(&mut env, &reference).is_some() {}
+                        refine.best_plan().clone()
+                    }
+                };
+                let residual = ResidualEnv::new(env, setup.residual.clone(), plan, seed)
+                    .map_err(config_error)?;
+                Ok((Stepper::Residual(Box::new(residual)), reference))
+            },
+        );
         let (stepper, reference) = built.map_err(|(field, reason)| value_error(&field, reason))?;
         let dof = stepper
             .printing()
@@ -183,6 +185,19 @@ impl Task {
     /// state (the nozzle left its height range, or the simulator failed); `truncated` the end
     /// of the target or of the time allowed.
     fn step(&mut self, py: Python<'_>, action: Vec<f64>) -> PyResult<(Vec<f64>, f64, bool, bool)> {
+        let (obs, reward, terminated, truncated, _) = self.step_info(py, action)?;
+        Ok((obs, reward, terminated, truncated))
+    }
+
+    /// [`Task::step`] plus what the Gymnasium wrapper reports every step, in one call:
+    /// (observation, reward, terminated, truncated, (printed_length_m, latest_printed,
+    /// episode_time_s)).
+    #[allow(clippy::type_complexity)]
+    fn step_info(
+        &mut self,
+        py: Python<'_>,
+        action: Vec<f64>,
+    ) -> PyResult<(Vec<f64>, f64, bool, bool, (f64, Option<[f64; 2]>, f64))> {
         let expected = self.action_bounds().len();
         if action.len() != expected {
             return Err(value_error(
@@ -197,11 +212,17 @@ impl Task {
         let step = py
             .detach(|| stepper.environment().step(&action))
             .map_err(|e| PyRuntimeError::new_err(e.to_string()))?;
+        let env = self.stepper.printing();
         Ok((
             step.obs,
             step.reward,
             step.end == Some(EpisodeEnd::Terminal),
             step.end == Some(EpisodeEnd::Truncated),
+            (
+                env.printed_length_m(),
+                env.printed().last().copied(),
+                env.episode_time_s(),
+            ),
         ))
     }
 
@@ -259,6 +280,17 @@ impl Task {
         serde_json::to_string(&metrics).map_err(|e| PyRuntimeError::new_err(e.to_string()))
     }
 
+    /// This episode's print, kept for scoring later ([`FinishedPrint::metrics_json`]): the
+    /// metrics cost milliseconds, so the Gymnasium wrapper computes them only when asked.
+    fn finished_print(&self) -> FinishedPrint {
+        let env = self.stepper.printing();
+        FinishedPrint {
+            target: env.target().clone(),
+            printed: env.printed_polyline(),
+            options: env.metric_options(),
+        }
+    }
+
     /// The velocities (in `dof` order) a baseline commands for the next step: the baseline as
     /// a policy on the absolute task. `name`: follow, follow-lagged or follow-tangent.
     fn baseline_action(&self, name: &str) -> PyResult<Vec<f64>> {
@@ -307,6 +339,26 @@ impl Task {
     /// An independent copy in the same state (shares nothing; no re-stabilisation).
     fn copy(&self) -> Self {
         self.clone()
+    }
+}
+
+/// One episode's print and target, scored on demand.
+#[pyclass(module = "ropetrick._ropetrick", frozen)]
+struct FinishedPrint {
+    target: Polyline,
+    printed: Polyline,
+    options: MetricOptions,
+}
+
+#[pymethods]
+impl FinishedPrint {
+    /// The metrics of the print against the target, JSON (`null` = infinity), as
+    /// `Task.metrics_json` gives them at the episode's end.
+    fn metrics_json(&self, py: Python<'_>) -> PyResult<String> {
+        let metrics = py
+            .detach(|| pattern::metrics::evaluate(&self.target, &self.printed, &self.options))
+            .map_err(|e| value_error("printed", e))?;
+        serde_json::to_string(&metrics).map_err(|e| PyRuntimeError::new_err(e.to_string()))
     }
 }
 
@@ -367,6 +419,7 @@ fn metrics(target: Vec<[f64; 2]>, printed: Vec<[f64; 2]>, options_json: &str) ->
 #[pymodule]
 fn _ropetrick(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<Task>()?;
+    m.add_class::<FinishedPrint>()?;
     m.add_function(wrap_pyfunction!(simulate, m)?)?;
     m.add_function(wrap_pyfunction!(load_target, m)?)?;
     m.add_function(wrap_pyfunction!(metrics, m)?)?;

@@ -86,7 +86,10 @@ pub fn velocity(
     let anchor = extended_point(target, offset);
     let dt = env.config().control_period_s;
     let p = extended_point(target, offset + speed * dt * k as f64);
-    servo_velocity(env, [start.x_m + p[0] - anchor[0], start.y_m + p[1] - anchor[1]])
+    servo_velocity(
+        env,
+        [start.x_m + p[0] - anchor[0], start.y_m + p[1] - anchor[1]],
+    )
 }
 
 /// Run one baseline episode from the snapshot (recording on); returns its return.

@@ -505,13 +505,22 @@ impl PrintingEnv {
     /// time and height filled in (an error when the print cannot be scored, e.g. nothing was
     /// printed).
     pub fn metrics(&self) -> Result<pattern::metrics::Metrics, pattern::PatternError> {
+        pattern::metrics::evaluate(
+            &self.target,
+            &self.printed_polyline(),
+            &self.metric_options(),
+        )
+    }
+
+    /// The options [`metrics`](Self::metrics) scores this episode with: the nozzle height and
+    /// the episode's print time (for v*), the rest the defaults.
+    pub fn metric_options(&self) -> pattern::metrics::MetricOptions {
         let print_time_s = self.episode_time_s();
-        let opts = pattern::metrics::MetricOptions {
+        pattern::metrics::MetricOptions {
             height_m: Some(self.cfg.height_m),
             print_time_s: (print_time_s > 0.0).then_some(print_time_s),
             ..pattern::metrics::MetricOptions::default()
-        };
-        pattern::metrics::evaluate(&self.target, &self.printed_polyline(), &opts)
+        }
     }
 
     /// [`metrics`](Self::metrics) and the composite shape score they give, m (+∞ when the print

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from collections.abc import Mapping
 from typing import Any
 
 import gymnasium
@@ -32,8 +33,8 @@ class PrintingEnv(gymnasium.Env):
       residual task). ``terminated``: the nozzle left its height range or the simulator
       failed; ``truncated``: the target printed to its end, or the time allowed ran out.
     - ``info``: ``printed_length_m``, ``latest_printed_m`` (where the thread last landed) and
-      ``episode_time_s`` every step; at the episode's end also ``metrics`` (every metric of the
-      print against the target) and ``composite_score_m``.
+      ``episode_time_s`` every step; at the episode's end also ``metrics``, every metric of the
+      print against the target (``composite_score_m`` among them), computed when first read.
     - ``reset(options={"window": k})`` on the residual task starts V-RACER's k-th training
       window (two seconds from a state of the base's print) instead of the whole print.
     - ``render_mode="rgb_array"``: target (grey) and print (red) to scale.
@@ -63,14 +64,24 @@ class PrintingEnv(gymnasium.Env):
         return np.asarray(obs, dtype=np.float64), self._info(False)
 
     def step(self, action):
-        action = np.asarray(action, dtype=np.float64).reshape(-1)
+        action = np.asarray(action, dtype=np.float64)
         if action.shape != self.action_space.shape:
-            raise ValueError(
-                f"action: {action.size} values for {self.action_space.shape[0]} components"
-            )
-        obs, reward, terminated, truncated = self.task.step(action.tolist())
-        info = self._info(terminated or truncated)
-        return np.asarray(obs, dtype=np.float64), float(reward), terminated, truncated, info
+            action = action.reshape(-1)
+            if action.shape != self.action_space.shape:
+                raise ValueError(
+                    f"action: {action.size} values for {self.action_space.shape[0]} components"
+                )
+        obs, reward, terminated, truncated, (length, latest, time_s) = self.task.step_info(
+            action.tolist()
+        )
+        info: dict[str, Any] = {
+            "printed_length_m": length,
+            "latest_printed_m": latest,
+            "episode_time_s": time_s,
+        }
+        if terminated or truncated:
+            info.update(self._end_info())
+        return np.array(obs), reward, terminated, truncated, info
 
     def _info(self, ended: bool) -> dict[str, Any]:
         info: dict[str, Any] = {
@@ -79,14 +90,11 @@ class PrintingEnv(gymnasium.Env):
             "episode_time_s": self.task.episode_time_s,
         }
         if ended:
-            try:
-                metrics = json.loads(self.task.metrics_json())
-            except ValueError:
-                metrics = None  # too little printed to compare
-            info["metrics"] = metrics
-            score = None if metrics is None else metrics.get("composite_score_m")
-            info["composite_score_m"] = float("inf") if score is None else score
+            info.update(self._end_info())
         return info
+
+    def _end_info(self) -> dict[str, Any]:
+        return {"metrics": EpisodeMetrics(self.task.finished_print())}
 
     def render(self):
         if self.render_mode != "rgb_array":
@@ -96,6 +104,38 @@ class PrintingEnv(gymnasium.Env):
     def __reduce__(self):
         # The Rust task does not pickle; rebuilding it from the spec is deterministic.
         return (self.__class__, (self.spec_json, self.render_mode))
+
+
+class EpisodeMetrics(Mapping):
+    """The metrics of an episode's print against the target (``mean_deviation_m``,
+    ``hausdorff_m``, ``curvature_error``, ``composite_score_m``, ...), computed from the print
+    kept at the episode's end the first time a key is read: scoring costs milliseconds, and a
+    learner that never looks should not pay for it. Empty when too little was printed to
+    compare. ``dict(info["metrics"])`` gives a plain dict."""
+
+    def __init__(self, finished_print):
+        self._print = finished_print
+        self._values: dict[str, Any] | None = None
+
+    def _load(self) -> dict[str, Any]:
+        if self._values is None:
+            try:
+                self._values = json.loads(self._print.metrics_json())
+            except ValueError:
+                self._values = {}
+        return self._values
+
+    def __getitem__(self, key: str) -> Any:
+        return self._load()[key]
+
+    def __iter__(self):
+        return iter(self._load())
+
+    def __len__(self) -> int:
+        return len(self._load())
+
+    def __repr__(self) -> str:
+        return f"EpisodeMetrics({self._load()!r})"
 
 
 def draw_to_scale(target, printed, size_px: int = 400, margin_px: int = 10) -> np.ndarray:
