@@ -186,6 +186,13 @@ pub const RULES: &[Rule] = &[
         forbid_in_dev: true,
     },
     Rule {
+        // The Python package: the printing task without libtorch (its wheel links none).
+        package: "ropetrick-py",
+        allowed_internal: &["setup", "jobs", "printing", "pattern", "viscous-thread"],
+        forbidden: &["tch", "torch-sys", "trainer", "worker", "axum", "server"],
+        forbid_in_dev: true,
+    },
+    Rule {
         package: "trainer",
         allowed_internal: &["viscous-thread", "pattern", "printing"],
         forbidden: &["sqlx", "tokio", "axum", "hyper", "jobs"],
