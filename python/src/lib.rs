@@ -23,21 +23,21 @@ fn value_error(field: &str, reason: impl std::fmt::Display) -> PyErr {
 /// The environment a task steps: the paper's velocities, or a residual on a base plan.
 #[derive(Clone)]
 enum Stepper {
-    Absolute(PrintingEnv),
+    Absolute(Box<PrintingEnv>),
     Residual(Box<ResidualEnv>),
 }
 
 impl Stepper {
     fn printing(&self) -> &PrintingEnv {
         match self {
-            Stepper::Absolute(env) => env,
+            Stepper::Absolute(env) => env.as_ref(),
             Stepper::Residual(env) => env.inner(),
         }
     }
 
     fn environment(&mut self) -> &mut dyn Environment {
         match self {
-            Stepper::Absolute(env) => env,
+            Stepper::Absolute(env) => env.as_mut(),
             Stepper::Residual(env) => env.as_mut(),
         }
     }
@@ -79,7 +79,7 @@ impl Task {
                 let mut env = PrintingEnv::new(setup.env.clone()).map_err(config_error)?;
                 let reference = TangentReference::new(&env);
                 if !setup.residual_action {
-                    return Ok((Stepper::Absolute(env), reference));
+                    return Ok((Stepper::Absolute(Box::new(env)), reference));
                 }
                 let plan = match base {
                     jobs::Base::FollowTangent => Plan::default(),
@@ -301,7 +301,12 @@ impl Task {
             ));
         };
         let baseline = baseline_named(name)?;
-        let v = baselines::velocity(env, baseline, self.follow_speed_m_s, &self.reference);
+        let v = baselines::velocity(
+            env.as_ref(),
+            baseline,
+            self.follow_speed_m_s,
+            &self.reference,
+        );
         Ok(env.config().dof.iter().map(|d| v[d.index()]).collect())
     }
 
@@ -313,7 +318,7 @@ impl Task {
         let Stepper::Absolute(env) = &mut self.stepper else {
             return Err(value_error("name", "baselines run on the absolute task"));
         };
-        Ok(py.detach(|| baselines::run(env, baseline, follow_speed)))
+        Ok(py.detach(|| baselines::run(env.as_mut(), baseline, follow_speed)))
     }
 
     /// Runs `steps` steps of a constant action in Rust, resetting at each episode's end, and
