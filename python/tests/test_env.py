@@ -96,7 +96,10 @@ def test_info_carries_the_print_and_the_episode_metrics(line_spec):
     # computed only when read, from the print kept at the end: a new episode does not change it
     env.reset(seed=0)
     env.step(env.action_space.high)
+    copied = copy.deepcopy(info["metrics"])  # SB3 deep-copies infos
+    pickled = pickle.loads(pickle.dumps(info["metrics"]))  # vector envs send them across
     metrics = dict(info["metrics"])
+    assert dict(copied) == metrics and pickled == metrics
     assert {"mean_deviation_m", "hausdorff_m", "curvature_error", "composite_score_m"} <= set(metrics)
     assert metrics == at_end
 

@@ -137,6 +137,16 @@ class EpisodeMetrics(Mapping):
     def __repr__(self) -> str:
         return f"EpisodeMetrics({self._load()!r})"
 
+    def __deepcopy__(self, memo):
+        # The kept print is immutable: a copy shares it and stays lazy (SB3 deep-copies infos).
+        copied = EpisodeMetrics(self._print)
+        copied._values = None if self._values is None else dict(self._values)
+        return copied
+
+    def __reduce__(self):
+        # Across processes (SubprocVecEnv, AsyncVectorEnv) the values travel as a plain dict.
+        return (dict, (dict(self._load()),))
+
 
 def draw_to_scale(target, printed, size_px: int = 400, margin_px: int = 10) -> np.ndarray:
     """An RGB image of the target (grey) and the print (red), one scale for both axes."""
