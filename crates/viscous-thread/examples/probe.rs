@@ -4,7 +4,7 @@
 //! prints `t, vertices, dt, rejected steps, deposited points, (f Hz, R mm, a1 mm, U_c cm/s,
 //! circle residual, ΩRπa1²/Q)` over the last WIN s (default 3). Numerics overrides by
 //! environment: REFINE, NEAR, MAXE, EMIT, DTMAX, DEF, ITER, DT, TURN, STK, GAMMA, BELT, NOST
-//! (surface tension off); DUMP/ALL/SKIP print vertices, EDGES prints the upper edges.
+//! (surface tension off), JIT, JSEED (nozzle jitter), FINE=F (all numerics F times finer, last); DUMP/ALL/SKIP print vertices, DEPOSIT=FILE writes `x y t` per deposited point, EDGES prints the upper edges.
 use viscous_thread::{NozzlePose, SimParams, Simulation, analysis};
 
 fn main() {
@@ -53,8 +53,17 @@ fn main() {
     if let Some(v) = env("STK") {
         p.numerics.surface_tension_implicitness = v;
     }
+    if let Some(v) = env("JIT") {
+        p.numerics.nozzle_jitter_rel = v;
+    }
+    if let Some(v) = env("JSEED") {
+        p.numerics.jitter_seed = v as u64;
+    }
     if std::env::var("NOST").is_ok() {
         p.surface_tension = false;
+    }
+    if let Some(v) = env("FINE") {
+        p = p.refined(v);
     }
     let mut sim = Simulation::new(p, NozzlePose::at_height(h)).unwrap();
     let t0 = std::time::Instant::now();
@@ -94,6 +103,13 @@ fn main() {
         }
     }
     let dep = sim.deposited();
+    if let Ok(path) = std::env::var("DEPOSIT") {
+        let text: String = dep
+            .iter()
+            .map(|d| format!("{} {} {}\n", d.x_m, d.y_m, d.t_s))
+            .collect();
+        std::fs::write(path, text).unwrap();
+    }
     for w in [1.0, 3.0, 6.0] {
         let spread = analysis::trace_spread_m(&dep, sim.time_s() - w);
         println!("spread over last {w} s: {:?} mm", spread.map(|s| s * 1e3));

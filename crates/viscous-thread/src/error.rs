@@ -48,6 +48,44 @@ pub enum SimError {
         /// Radius of the neck in m.
         radius_m: f64,
     },
+    /// The deposit is laid in steps too coarse for its own curvature: over the last
+    /// `DEPOSIT_CHECK_POINTS` deposited points the median turning angle per point exceeds
+    /// `numerics.max_deposit_turn_rad`, so the coil or pattern on the plate is aliased, not
+    /// resolved. The message says which numerics to refine.
+    #[error(
+        "under-resolved deposit at t = {t_s} s: the median turning angle per deposited point is {median_turn_rad:.3} rad over the last {points} points, above numerics.max_deposit_turn_rad = {limit_rad} rad (the pattern on the plate is aliased); set smaller numerics.max_turn_rad (now {max_turn_rad}), numerics.near_edge_radii (now {near_edge_radii}) and numerics.min_edge_m (now {min_edge_m} m)"
+    )]
+    UnderResolved {
+        /// Simulated time in s.
+        t_s: f64,
+        /// The measured median turning angle per deposited point, rad.
+        median_turn_rad: f64,
+        /// The limit, rad.
+        limit_rad: f64,
+        /// How many deposited points were measured.
+        points: usize,
+        /// The run's `numerics.max_turn_rad`.
+        max_turn_rad: f64,
+        /// The run's `numerics.near_edge_radii`.
+        near_edge_radii: f64,
+        /// The run's effective shortest edge, m.
+        min_edge_m: f64,
+    },
+    /// The thread is no longer slender where it meets the plate: the radius it is laid with
+    /// exceeds a quarter of the nozzle's height, so the fluid heaps up instead of falling as a
+    /// thread, and the thin-thread model does not hold there (seen with strong capillarity at
+    /// low heights).
+    #[error(
+        "thread no longer slender at t = {t_s} s: laid with radius {radius_m} m under a nozzle {height_m} m up (more than a quarter of the height); the fluid heaps up and the thin-thread model does not hold: raise the nozzle, or lower the flow rate or the surface tension"
+    )]
+    NotSlender {
+        /// Simulated time in s.
+        t_s: f64,
+        /// Radius of the thread where it was laid, m.
+        radius_m: f64,
+        /// Nozzle height, m.
+        height_m: f64,
+    },
     /// The thread has more vertices than `numerics.max_vertices`.
     #[error("too many vertices ({count}) at t = {t_s} s")]
     TooManyVertices {

@@ -7,6 +7,8 @@
 //! - `sim`: the state, the time step, emission, sticking, remeshing and queries
 //!   ([`Simulation`]);
 //! - [`analysis`]: measuring a deposited coil (frequency, radius, laying speed);
+//! - [`resolution`]: shape-agnostic deposit measures and the convergence study of a parameter
+//!   set against its 2× finer numerics;
 //! - [`config`] (feature `serde`): the `ropetrick simulate` CONFIG/RESULT contract and [`config::run`];
 //! - `band`, `jet`, `vec3`: banded Cholesky, steady-jet initial profile, 3-vector helpers.
 //!
@@ -24,12 +26,13 @@ pub mod config;
 mod error;
 mod jet;
 pub mod params;
+pub mod resolution;
 mod sim;
 mod vec3;
 
 pub use error::SimError;
 pub use params::{Fluid, NozzleParams, Numerics, SimParams};
 pub use sim::{
-    ContactPoint, DepositedPoint, NozzlePose, NozzleVelocity, SimStats, Simulation, ThreadSpec,
-    VertexKind, VertexState,
+    ContactPoint, DEPOSIT_CHECK_POINTS, DepositedPoint, NozzlePose, NozzleVelocity, SimStats,
+    Simulation, ThreadSpec, VertexKind, VertexState,
 };

@@ -98,6 +98,22 @@ pub struct Numerics {
     /// Lateral offset of the initial jet's lower end, in units of a0. Default 0.2. A tiny
     /// deterministic asymmetry so that the straight jet starts to coil.
     pub initial_offset_radii: f64,
+    /// Lateral jitter of the nozzle, relative to the extrusion speed U0 (dimensionless). Each
+    /// vertex released from the nozzle gets a random velocity perpendicular to the nozzle
+    /// axis, uniform in a disc of radius this × U0. Default 0.01. A real nozzle is never
+    /// perfectly still and round; without this seeded noise, a thread started in an
+    /// axisymmetric state can fold in one plane for ever where a real one coils. 0 turns it
+    /// off (the run is then the unperturbed, still deterministic one).
+    pub nozzle_jitter_rel: f64,
+    /// Largest median turning angle per deposited point, in rad, over the last 64 points.
+    /// Default 0.5 (about 12 points per coil turn; the defaults lay 0.02–0.3 rad per point on
+    /// both named configurations at 0.5–12.5 cm). A deposit turning more per point is
+    /// aliased: the run stops with `SimError::UnderResolved`, saying which numerics to refine.
+    /// Infinite (JSON `null` is not accepted; use a large number) turns the check off.
+    pub max_deposit_turn_rad: f64,
+    /// Seed of the nozzle jitter's random stream. Default 0. The same seed gives the same
+    /// run, bit for bit.
+    pub jitter_seed: u64,
 }
 
 impl Default for Numerics {
@@ -119,6 +135,9 @@ impl Default for Numerics {
             iterations: 1,
             surface_tension_implicitness: 0.0,
             initial_offset_radii: 0.2,
+            nozzle_jitter_rel: 0.01,
+            max_deposit_turn_rad: 0.5,
+            jitter_seed: 0,
         }
     }
 }
@@ -211,6 +230,28 @@ impl SimParams {
         self.numerics
             .min_edge_m
             .unwrap_or(0.1 * self.nozzle.radius_m)
+    }
+
+    /// The same run with numerics `factor` times finer in mesh and time: every edge length
+    /// (emitted, longest, near-plate in radii, turning angle per edge, shortest), the
+    /// deformation per step and the largest step divided by `factor`; a fixed `dt_s` too. The
+    /// step budget and vertex cap grow with it; the deposit check's limit stays (it is a
+    /// safety net, not a resolution). A convergence study compares a run with
+    /// `refined(2.0)` of itself.
+    pub fn refined(&self, factor: f64) -> SimParams {
+        let mut p = *self;
+        let n = &mut p.numerics;
+        n.emit_edge_m = Some(self.emit_edge_m() / factor);
+        n.max_edge_m = Some(self.max_edge_m() / factor);
+        n.min_edge_m = Some(self.min_edge_m() / factor);
+        n.near_edge_radii /= factor;
+        n.max_turn_rad /= factor;
+        n.deformation_per_step /= factor;
+        n.dt_max_s /= factor;
+        n.dt_s = n.dt_s.map(|dt| dt / factor);
+        n.max_steps_per_s *= factor;
+        n.max_vertices = (n.max_vertices as f64 * factor).ceil() as usize;
+        p
     }
 
     /// Check every field's range; the error names the field.
@@ -347,6 +388,19 @@ impl SimParams {
             ));
         }
         non_negative("numerics.initial_offset_radii", n.initial_offset_radii)?;
+        non_negative("numerics.nozzle_jitter_rel", n.nozzle_jitter_rel)?;
+        if n.max_deposit_turn_rad.is_nan() || n.max_deposit_turn_rad <= 0.0 {
+            return Err(SimError::invalid(
+                "numerics.max_deposit_turn_rad",
+                format!("must be > 0, got {}", n.max_deposit_turn_rad),
+            ));
+        }
+        if n.nozzle_jitter_rel > 1.0 {
+            return Err(SimError::invalid(
+                "numerics.nozzle_jitter_rel",
+                format!("must be <= 1, got {}", n.nozzle_jitter_rel),
+            ));
+        }
         Ok(())
     }
 }

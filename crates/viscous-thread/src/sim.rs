@@ -45,6 +45,9 @@
 use std::collections::VecDeque;
 use std::f64::consts::PI;
 
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
 use crate::band::BandMatrix;
 use crate::jet::JetProfile;
 use crate::vec3::{self, V3, add, cross, dot, norm, scale, sub};
@@ -263,6 +266,16 @@ struct Reject(String);
 /// Prefix of a rejection cause that is reported as `SimError::NonFinite`.
 const NON_FINITE: &str = "non-finite";
 
+/// How many of the latest deposited points measure the deposit's bend near the contact.
+const CONTACT_BEND_POINTS: usize = 6;
+
+/// Largest laid thread radius, as a fraction of the nozzle height, before the run stops as not
+/// slender.
+const SLENDER_HEIGHT_FRACTION: f64 = 0.25;
+
+/// How many finalised points the deposit-resolution check measures at a time.
+pub const DEPOSIT_CHECK_POINTS: usize = 64;
+
 /// The viscous-thread simulation. `Clone` is the snapshot: it copies the whole state (thread,
 /// nozzle, time, deposited curve, counters).
 #[derive(Debug, Clone)]
@@ -286,6 +299,10 @@ pub struct Simulation {
     finalised_length: f64,
     /// Radius and height of the thinnest free edge at the last step.
     thinnest: (f64, f64),
+    /// The nozzle jitter's random stream (part of the state: a snapshot restores it).
+    jitter: ChaCha8Rng,
+    /// Finalised points at the last deposit-resolution check.
+    deposit_checked: usize,
     ws: Workspace,
 }
 
@@ -504,6 +521,8 @@ impl Simulation {
             last_dt: 0.0,
             finalised_length: 0.0,
             thinnest: (f64::INFINITY, 0.0),
+            jitter: ChaCha8Rng::seed_from_u64(params.numerics.jitter_seed),
+            deposit_checked: 0,
             ws: Workspace::default(),
         }
     }
@@ -614,6 +633,8 @@ impl Simulation {
         if self.plate {
             self.stick();
             self.remove_deposited();
+            self.check_deposit_resolution()?;
+            self.check_slender()?;
         }
         if self.remesh {
             self.remesh_pass();
@@ -936,11 +957,26 @@ impl Simulation {
         }
         self.nodes[n - 2].kind = VertexKind::Free;
         self.nodes[n - 2].spin_fixed = false;
+        let d = self.pose.direction();
+        let jitter = self.params.numerics.nozzle_jitter_rel * self.params.extrusion_speed_m_s();
+        if jitter > 0.0 {
+            // Uniform in a disc perpendicular to the nozzle axis d.
+            let helper = if d[2].abs() < 0.9 {
+                [0.0, 0.0, 1.0]
+            } else {
+                [1.0, 0.0, 0.0]
+            };
+            let e1 = scale(cross(d, helper), 1.0 / norm(cross(d, helper)));
+            let e2 = cross(d, e1);
+            let angle = self.jitter.random_range(0.0..2.0 * PI);
+            let r = jitter * self.jitter.random::<f64>().sqrt();
+            let kick = add(scale(e1, r * angle.cos()), scale(e2, r * angle.sin()));
+            self.nodes[n - 2].v = add(self.nodes[n - 2].v, kick);
+        }
         let VertexKind::Nozzle { s_m: s_top } = self.nodes[n - 1].kind else {
             return;
         };
         let s_new = s_top - l0;
-        let d = self.pose.direction();
         let vol = PI * a0 * a0 * l0;
         let top_v = self.nodes[n - 1].v;
         self.nodes[n - 1].vol = vol;
@@ -1070,18 +1106,27 @@ impl Simulation {
 
     /// Longest allowed edge at height z for an edge of radius a whose thread has the local
     /// radius of curvature `bend_radius` (infinite when straight).
-    fn max_edge_at(&self, z: f64, a: f64, bend_radius: f64) -> f64 {
+    fn max_edge_at(&self, z: f64, a: f64, bend_radius: f64, contact_bend_m: f64) -> f64 {
         let far = self.params.max_edge_m();
-        let by_turn = self.params.numerics.max_turn_rad * bend_radius;
-        let near = (self.params.numerics.near_edge_radii * a)
-            .max(by_turn)
-            .max(self.params.min_edge_m())
-            .min(far);
         let zr = self
             .params
             .numerics
             .refine_height_m
             .unwrap_or((0.06 * self.pose.z_m).max(3e-3));
+        // Near the plate the thread is about to be laid along the deposit's curve: edges
+        // there resolve the deposit's own bend (a coil of radius R gets edges <= θ·R before
+        // they touch down), not only the falling thread's, which is still straight just
+        // above a fast, tight coil.
+        let bend_radius = if z <= 2.0 * zr {
+            bend_radius.min(contact_bend_m)
+        } else {
+            bend_radius
+        };
+        let by_turn = self.params.numerics.max_turn_rad * bend_radius;
+        let near = (self.params.numerics.near_edge_radii * a)
+            .max(by_turn)
+            .max(self.params.min_edge_m())
+            .min(far);
         if z <= zr {
             near
         } else if z >= 2.0 * zr {
@@ -1090,6 +1135,97 @@ impl Simulation {
             let f = (z - zr) / zr;
             near + (far - near) * f
         }
+    }
+
+    /// Smallest radius of curvature, in the plate's plane, of the most recently laid part of
+    /// the deposit (its last `CONTACT_BEND_POINTS` points): the coil radius in a steady coil,
+    /// infinite on a straight trace or before anything is laid.
+    fn contact_bend_radius(&self) -> f64 {
+        let stuck = self.nodes.iter().take_while(|nd| nd.is_stuck()).count();
+        let from_solve = stuck.min(CONTACT_BEND_POINTS);
+        let from_finalised = (CONTACT_BEND_POINTS - from_solve).min(self.finalised.len());
+        let mut pts = [[0.0; 2]; CONTACT_BEND_POINTS];
+        let mut count = 0;
+        for p in &self.finalised[self.finalised.len() - from_finalised..] {
+            pts[count] = [p.x_m, p.y_m];
+            count += 1;
+        }
+        for i in stuck - from_solve..stuck {
+            let p = self.deposited_point(i);
+            pts[count] = [p.x_m, p.y_m];
+            count += 1;
+        }
+        pts[..count]
+            .windows(3)
+            .filter_map(|w| {
+                let angle = turning_angle(w[0], w[1], w[2])?;
+                let voronoi = 0.5
+                    * ((w[1][0] - w[0][0]).hypot(w[1][1] - w[0][1])
+                        + (w[2][0] - w[1][0]).hypot(w[2][1] - w[1][1]));
+                (angle > 0.0).then(|| voronoi / angle)
+            })
+            .fold(f64::INFINITY, f64::min)
+    }
+
+    /// The stuck vertices still in the solve were laid with a radius below a quarter of the
+    /// nozzle's height.
+    fn check_slender(&self) -> Result<(), SimError> {
+        if !self.nozzle {
+            return Ok(());
+        }
+        let widest = self
+            .nodes
+            .iter()
+            .take_while(|nd| nd.is_stuck())
+            .map(|nd| nd.stick_radius)
+            .fold(0.0, f64::max);
+        if widest > SLENDER_HEIGHT_FRACTION * self.pose.z_m {
+            return Err(SimError::NotSlender {
+                t_s: self.t,
+                radius_m: widest,
+                height_m: self.pose.z_m,
+            });
+        }
+        Ok(())
+    }
+
+    /// Every `DEPOSIT_CHECK_POINTS` finalised points: the median turning angle per point of
+    /// the latest ones against `numerics.max_deposit_turn_rad`.
+    fn check_deposit_resolution(&mut self) -> Result<(), SimError> {
+        let n = self.finalised.len();
+        if n < self.deposit_checked + DEPOSIT_CHECK_POINTS || n < DEPOSIT_CHECK_POINTS + 2 {
+            return Ok(());
+        }
+        self.deposit_checked = n;
+        let tail = &self.finalised[n - DEPOSIT_CHECK_POINTS - 2..];
+        let mut angles: Vec<f64> = tail
+            .windows(3)
+            .filter_map(|w| {
+                turning_angle(
+                    [w[0].x_m, w[0].y_m],
+                    [w[1].x_m, w[1].y_m],
+                    [w[2].x_m, w[2].y_m],
+                )
+            })
+            .collect();
+        if angles.len() < DEPOSIT_CHECK_POINTS / 2 {
+            return Ok(());
+        }
+        let mid = angles.len() / 2;
+        let median = *angles.select_nth_unstable_by(mid, f64::total_cmp).1;
+        let limit = self.params.numerics.max_deposit_turn_rad;
+        if median > limit {
+            return Err(SimError::UnderResolved {
+                t_s: self.t,
+                median_turn_rad: median,
+                limit_rad: limit,
+                points: angles.len(),
+                max_turn_rad: self.params.numerics.max_turn_rad,
+                near_edge_radii: self.params.numerics.near_edge_radii,
+                min_edge_m: self.params.min_edge_m(),
+            });
+        }
+        Ok(())
     }
 
     /// Local radius of curvature at vertex i: Voronoi length over turning angle.
@@ -1116,6 +1252,7 @@ impl Simulation {
     fn remesh_pass(&mut self) -> bool {
         let mut changed = false;
         let min_edge = self.params.min_edge_m();
+        let contact_bend = self.contact_bend_radius();
         // Split.
         let mut e = 0;
         while e + 1 < self.nodes.len() {
@@ -1126,7 +1263,8 @@ impl Simulation {
                 let radius = (lo.vol / (PI * len.max(1e-12))).sqrt();
                 let zmid = 0.5 * (lo.x[2] + hi.x[2]);
                 let bend = self.bend_radius_at(e).min(self.bend_radius_at(e + 1));
-                if len > self.max_edge_at(zmid, radius, bend) && len > 2.0 * min_edge {
+                if len > self.max_edge_at(zmid, radius, bend, contact_bend) && len > 2.0 * min_edge
+                {
                     let half = 0.5 * lo.vol;
                     self.nodes[e].vol = half;
                     let mid = Node {
@@ -1157,7 +1295,9 @@ impl Simulation {
                 let vol = lo.vol + mid.vol;
                 let len = l1 + l2;
                 let radius = (vol / (PI * len.max(1e-12))).sqrt();
-                if len < 0.4 * self.max_edge_at(mid.x[2], radius, self.bend_radius_at(i)) {
+                if len
+                    < 0.4 * self.max_edge_at(mid.x[2], radius, self.bend_radius_at(i), contact_bend)
+                {
                     let spin = (lo.spin * lo.vol + mid.spin * mid.vol) / vol;
                     self.nodes[i - 1].vol = vol;
                     self.nodes[i - 1].spin = spin;
@@ -1381,6 +1521,21 @@ const BREAKUP_RADIUS_FRACTION: f64 = 0.02;
 const STICK_TOLERANCE: f64 = 1.05;
 
 /// Allowed nozzle poses: above the plate by more than two nozzle radii, tilt below 80°.
+/// Turning angle at b of the plane polyline a, b, c in rad; `None` at a repeated point.
+fn turning_angle(a: [f64; 2], b: [f64; 2], c: [f64; 2]) -> Option<f64> {
+    let e0 = [b[0] - a[0], b[1] - a[1]];
+    let e1 = [c[0] - b[0], c[1] - b[1]];
+    let (l0, l1) = (e0[0].hypot(e0[1]), e1[0].hypot(e1[1]));
+    if l0 <= 0.0 || l1 <= 0.0 {
+        return None;
+    }
+    Some(
+        ((e0[0] * e1[0] + e0[1] * e1[1]) / (l0 * l1))
+            .clamp(-1.0, 1.0)
+            .acos(),
+    )
+}
+
 fn check_pose(pose: &NozzlePose, a0: f64, _t: f64) -> Result<(), String> {
     let vals = [pose.x_m, pose.y_m, pose.z_m, pose.phi_rad, pose.theta_rad];
     if vals.iter().any(|v| !v.is_finite()) {

@@ -107,6 +107,8 @@ fn thousand_random_control_sequences_never_panic_or_go_non_finite() {
                 | SimError::NoConvergence { .. }
                 | SimError::Breakup { .. }
                 | SimError::TooManyVertices { .. }
+                | SimError::UnderResolved { .. }
+                | SimError::NotSlender { .. }
                 | SimError::NonFinite { .. },
             ) => failed += 1,
             Err(e) => panic!("run {run}: unexpected error {e}"),

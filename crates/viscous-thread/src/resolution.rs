@@ -1,0 +1,196 @@
+//! Resolution: whether a run's numerics resolve what the thread lays on the plate. Owns the
+//! pattern-agnostic measures of a deposit (laying speed, size, turning rate: for a steady coil
+//! they are U_c = ΩR, R and Ω/2π; they also apply to folds and meanders) and the still-nozzle
+//! convergence study of a parameter set against its own 2× finer numerics
+//! ([`SimParams::refined`]), which BENCHMARKS.md's convergence table and the tests use.
+
+use crate::analysis::{CoilMeasurement, measure_coil};
+use crate::{DepositedPoint, NozzlePose, SimError, SimParams, Simulation};
+
+/// What a stretch of deposit looks like, whatever its shape.
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+pub struct DepositMeasure {
+    /// Deposited arc length per second, m/s (U_c for a coil).
+    pub laying_speed_m_s: f64,
+    /// RMS distance of the points from their centroid, m (R for a centred coil).
+    pub radius_of_gyration_m: f64,
+    /// Total absolute turning angle per second over 2π, Hz (the coil frequency for a coil;
+    /// a fold turning back and forth counts each turn-around as half a turn).
+    pub turning_frequency_hz: f64,
+    /// Median turning angle per deposited point, rad (how finely the deposit is sampled).
+    pub median_turn_rad: f64,
+    /// Points measured.
+    pub points: usize,
+}
+
+/// Measure the points deposited at t ≥ `from_t_s`; `None` with fewer than 8 points or no
+/// elapsed time.
+pub fn measure_deposit(points: &[DepositedPoint], from_t_s: f64) -> Option<DepositMeasure> {
+    let pts: Vec<&DepositedPoint> = points.iter().filter(|p| p.t_s >= from_t_s).collect();
+    let n = pts.len();
+    if n < 8 {
+        return None;
+    }
+    let elapsed = pts[n - 1].t_s - pts[0].t_s;
+    if elapsed.is_nan() || elapsed <= 0.0 {
+        return None;
+    }
+    let length: f64 = pts
+        .windows(2)
+        .map(|w| (w[1].x_m - w[0].x_m).hypot(w[1].y_m - w[0].y_m))
+        .sum();
+    let nf = n as f64;
+    let (cx, cy) = (
+        pts.iter().map(|p| p.x_m).sum::<f64>() / nf,
+        pts.iter().map(|p| p.y_m).sum::<f64>() / nf,
+    );
+    let gyration = (pts
+        .iter()
+        .map(|p| (p.x_m - cx).powi(2) + (p.y_m - cy).powi(2))
+        .sum::<f64>()
+        / nf)
+        .sqrt();
+    let mut turns: Vec<f64> = pts
+        .windows(3)
+        .filter_map(|w| {
+            let e0 = [w[1].x_m - w[0].x_m, w[1].y_m - w[0].y_m];
+            let e1 = [w[2].x_m - w[1].x_m, w[2].y_m - w[1].y_m];
+            let (l0, l1) = (e0[0].hypot(e0[1]), e1[0].hypot(e1[1]));
+            (l0 > 0.0 && l1 > 0.0).then(|| {
+                ((e0[0] * e1[0] + e0[1] * e1[1]) / (l0 * l1))
+                    .clamp(-1.0, 1.0)
+                    .acos()
+            })
+        })
+        .collect();
+    let total_turn: f64 = turns.iter().sum();
+    let median_turn_rad = if turns.is_empty() {
+        0.0
+    } else {
+        let mid = turns.len() / 2;
+        *turns.select_nth_unstable_by(mid, f64::total_cmp).1
+    };
+    Some(DepositMeasure {
+        laying_speed_m_s: length / elapsed,
+        radius_of_gyration_m: gyration,
+        turning_frequency_hz: total_turn / (2.0 * std::f64::consts::PI * elapsed),
+        median_turn_rad,
+        points: n,
+    })
+}
+
+/// One still-nozzle run of a study.
+#[derive(Debug, Clone, PartialEq)]
+pub struct StudyRun {
+    /// The deposit over the measuring window, or why there is none (the run's typed error, or
+    /// too few points).
+    pub measure: Result<DepositMeasure, String>,
+    /// The circle fit over the same window (meaningful when its residual is small).
+    pub coil: Option<CoilMeasurement>,
+    /// Mean number of vertices in the solve.
+    pub mean_vertices: f64,
+    /// Accepted steps.
+    pub steps: u64,
+}
+
+/// Largest relative difference allowed between a run and its 2× finer self (the and
+/// BENCHMARKS.md's bar: 5%).
+pub const CONVERGENCE_TOLERANCE: f64 = 0.05;
+
+/// A parameter set at one height against its 2× finer numerics.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ConvergenceStudy {
+    /// Nozzle height, m.
+    pub height_m: f64,
+    /// The run with the given numerics.
+    pub given: StudyRun,
+    /// The run with `refined(2.0)` numerics.
+    pub finer: StudyRun,
+    /// |given − finer| / finer for laying speed, radius of gyration and turning frequency,
+    /// when both runs measured a deposit.
+    pub relative_differences: Option<[f64; 3]>,
+}
+
+impl ConvergenceStudy {
+    /// Whether all three measures agree within [`CONVERGENCE_TOLERANCE`].
+    pub fn converged(&self) -> bool {
+        self.relative_differences
+            .is_some_and(|d| d.iter().all(|&x| x <= CONVERGENCE_TOLERANCE))
+    }
+}
+
+/// Run `params` with a still nozzle at `height_m` for `duration_s`, measuring the deposit laid
+/// at t ≥ `window_from_s`.
+pub fn study_run(
+    params: SimParams,
+    height_m: f64,
+    duration_s: f64,
+    window_from_s: f64,
+) -> StudyRun {
+    let outcome = Simulation::new(params, NozzlePose::at_height(height_m)).and_then(|mut sim| {
+        let result = sim.advance([0.0; 5], duration_s);
+        result.map(|()| sim)
+    });
+    match outcome {
+        Ok(sim) => {
+            let deposited = sim.deposited();
+            let stats = sim.stats();
+            StudyRun {
+                measure: measure_deposit(&deposited, window_from_s)
+                    .ok_or_else(|| "fewer than 8 points deposited in the window".to_string()),
+                coil: measure_coil(&deposited, window_from_s),
+                mean_vertices: stats.mean_active_nodes,
+                steps: stats.steps,
+            }
+        }
+        Err(e) => StudyRun {
+            measure: Err(describe(&e)),
+            coil: None,
+            mean_vertices: f64::NAN,
+            steps: 0,
+        },
+    }
+}
+
+fn describe(e: &SimError) -> String {
+    match e {
+        SimError::Breakup { t_s, .. } => format!("pinched off at {t_s:.2} s"),
+        SimError::UnderResolved { t_s, .. } => format!("refused as under-resolved at {t_s:.2} s"),
+        SimError::NotSlender { t_s, .. } => format!("refused as not slender at {t_s:.2} s"),
+        other => other.to_string(),
+    }
+}
+
+/// The convergence study of `params` at `height_m`: the run as given against `refined(2.0)`.
+/// The two runs go on two threads.
+pub fn convergence_study(
+    params: &SimParams,
+    height_m: f64,
+    duration_s: f64,
+    window_from_s: f64,
+) -> ConvergenceStudy {
+    let finer_params = params.refined(2.0);
+    let (given, finer) = std::thread::scope(|s| {
+        let finer = s.spawn(|| study_run(finer_params, height_m, duration_s, window_from_s));
+        let given = study_run(*params, height_m, duration_s, window_from_s);
+        (given, finer.join().expect("the finer run does not panic"))
+    });
+    let relative_differences = match (&given.measure, &finer.measure) {
+        (Ok(a), Ok(b)) => {
+            let rel = |x: f64, y: f64| (x - y).abs() / y.abs();
+            Some([
+                rel(a.laying_speed_m_s, b.laying_speed_m_s),
+                rel(a.radius_of_gyration_m, b.radius_of_gyration_m),
+                rel(a.turning_frequency_hz, b.turning_frequency_hz),
+            ])
+        }
+        _ => None,
+    };
+    ConvergenceStudy {
+        height_m,
+        given,
+        finer,
+        relative_differences,
+    }
+}

@@ -1,0 +1,134 @@
+//! Resolution: the default numerics converge (a run against its own 2× finer numerics), a
+//! deposit laid too coarsely is refused with a typed error that names what to set, the
+//! deposit measures are exact on a known curve, and the nozzle jitter is seeded.
+
+use std::f64::consts::PI;
+
+use viscous_thread::resolution::{CONVERGENCE_TOLERANCE, convergence_study, measure_deposit};
+use viscous_thread::{DepositedPoint, NozzlePose, SimError, SimParams, Simulation};
+
+#[test]
+fn default_numerics_converge_at_2_cm_for_the_reference_oil() {
+    // Laying speed, radius of gyration and turning frequency over 8–12 s, default against 2×
+    // finer numerics (BENCHMARKS.md "Convergence" has the whole table).
+    let study = convergence_study(&SimParams::ribe_2006(), 0.02, 12.0, 8.0);
+    let diffs = study
+        .relative_differences
+        .unwrap_or_else(|| panic!("both runs measure a deposit: {study:?}"));
+    for (name, d) in ["laying speed", "radius of gyration", "turning frequency"]
+        .iter()
+        .zip(diffs)
+    {
+        assert!(
+            d <= CONVERGENCE_TOLERANCE,
+            "{name} differs by {:.1}% from the 2x finer run",
+            d * 100.0
+        );
+    }
+    assert!(study.converged());
+    // The finer run really is finer: more vertices in the solve.
+    assert!(study.finer.mean_vertices > 1.5 * study.given.mean_vertices);
+}
+
+#[test]
+fn a_deposit_laid_too_coarsely_is_refused_naming_the_numerics_to_refine() {
+    // Edges near the plate allowed 1.5 rad of the coil each: the coil on the plate is aliased.
+    let mut p = SimParams::ribe_2006();
+    p.numerics.max_turn_rad = 1.5;
+    p.numerics.near_edge_radii = 8.0;
+    let mut sim = Simulation::new(p, NozzlePose::at_height(0.05)).unwrap();
+    let err = sim.advance([0.0; 5], 8.0).unwrap_err();
+    let SimError::UnderResolved {
+        median_turn_rad,
+        limit_rad,
+        max_turn_rad,
+        ..
+    } = err
+    else {
+        panic!("expected UnderResolved, got {err}");
+    };
+    assert!(median_turn_rad > limit_rad);
+    assert_eq!(limit_rad, 0.5);
+    assert_eq!(max_turn_rad, 1.5);
+    let message = err.to_string();
+    for field in [
+        "numerics.max_turn_rad",
+        "numerics.near_edge_radii",
+        "numerics.min_edge_m",
+    ] {
+        assert!(message.contains(field), "{message}");
+    }
+    // The same run with the defaults is not refused.
+    let mut sim = Simulation::new(SimParams::ribe_2006(), NozzlePose::at_height(0.05)).unwrap();
+    sim.advance([0.0; 5], 8.0).unwrap();
+}
+
+#[test]
+fn refined_divides_every_length_and_step_by_the_factor() {
+    let p = SimParams::seed_5pas();
+    let f = p.refined(2.0);
+    assert_eq!(f.emit_edge_m(), p.emit_edge_m() / 2.0);
+    assert_eq!(f.max_edge_m(), p.max_edge_m() / 2.0);
+    assert_eq!(f.min_edge_m(), p.min_edge_m() / 2.0);
+    assert_eq!(f.numerics.near_edge_radii, p.numerics.near_edge_radii / 2.0);
+    assert_eq!(f.numerics.max_turn_rad, p.numerics.max_turn_rad / 2.0);
+    assert_eq!(
+        f.numerics.deformation_per_step,
+        p.numerics.deformation_per_step / 2.0
+    );
+    assert_eq!(f.numerics.dt_max_s, p.numerics.dt_max_s / 2.0);
+    assert_eq!(f.fluid, p.fluid);
+    assert_eq!(f.nozzle, p.nozzle);
+    f.validate().unwrap();
+}
+
+#[test]
+fn deposit_measures_are_exact_on_a_uniform_circle() {
+    // R = 2 mm at 1.5 turns/s, 2000 points over 4 s (six whole turns).
+    let (r, omega) = (2e-3, 3.0 * PI);
+    let pts: Vec<DepositedPoint> = (0..=2000)
+        .map(|k| {
+            let t = 4.0 * k as f64 / 2000.0;
+            DepositedPoint {
+                x_m: r * (omega * t).cos(),
+                y_m: r * (omega * t).sin(),
+                t_s: t,
+                radius_m: 1e-4,
+            }
+        })
+        .collect();
+    let m = measure_deposit(&pts, 0.0).unwrap();
+    // Chords and turning angles of a polygon: exact up to O((Ω dt)²) ≈ 4e-4.
+    assert!(((m.laying_speed_m_s - omega * r) / (omega * r)).abs() < 1e-3);
+    assert!(((m.radius_of_gyration_m - r) / r).abs() < 1e-3);
+    let f = omega / (2.0 * PI);
+    assert!(((m.turning_frequency_hz - f) / f).abs() < 1e-3);
+    assert!((m.median_turn_rad - omega * 4.0 / 2000.0).abs() < 1e-9);
+    assert!(measure_deposit(&pts[..5], 0.0).is_none());
+}
+
+fn deposit_after(p: SimParams, seconds: f64) -> Vec<DepositedPoint> {
+    let mut sim = Simulation::new(p, NozzlePose::at_height(0.03)).unwrap();
+    sim.advance([0.0; 5], seconds).unwrap();
+    sim.deposited()
+}
+
+#[test]
+fn the_nozzle_jitter_is_seeded() {
+    let p = SimParams::ribe_2006();
+    assert!(p.numerics.nozzle_jitter_rel > 0.0, "on by default");
+    let a = deposit_after(p, 3.0);
+    assert_eq!(a, deposit_after(p, 3.0), "same seed, same run");
+    let mut other_seed = p;
+    other_seed.numerics.jitter_seed = 7;
+    assert_ne!(a, deposit_after(other_seed, 3.0), "the seed matters");
+    // Without jitter the seed plays no part.
+    let mut still = p;
+    still.numerics.nozzle_jitter_rel = 0.0;
+    let mut still_other_seed = still;
+    still_other_seed.numerics.jitter_seed = 7;
+    assert_eq!(
+        deposit_after(still, 3.0),
+        deposit_after(still_other_seed, 3.0)
+    );
+}
