@@ -3,7 +3,7 @@ environment steps (BENCHMARKS.md "V-RACER beside SB3").
 
     .venv/bin/pip install stable-baselines3==2.9.2
     .venv/bin/python python/benchmarks/sb3_peer.py [--tasks sine-residual,...] [--seeds 0,1,2]
-        [--episodes 300] [--out target/sb3-peer]
+        [--episodes 300] [--episodes-absolute 100] [--out target/sb3-peer]
 
 Protocol, for each task and seed:
 1. V-RACER: `ropetrick train` on the task's job spec (`algorithm: vracer`, base
@@ -137,6 +137,9 @@ def main() -> None:
     parser.add_argument("--tasks", default=",".join(TASKS))
     parser.add_argument("--seeds", default="0,1,2")
     parser.add_argument("--episodes", type=int, default=300)
+    parser.add_argument("--episodes-absolute", type=int, default=None,
+                        help="episodes on the absolute task (whole prints, ~5x the steps of a "
+                             "residual task's schedule); default: --episodes")
     parser.add_argument("--learners", default="vracer,sac,ppo")
     parser.add_argument("--out", default=str(ROOT / "target" / "sb3-peer"))
     args = parser.parse_args()
@@ -148,7 +151,8 @@ def main() -> None:
     for name in args.tasks.split(","):
         target, action = TASKS[name]
         for seed in (int(s) for s in args.seeds.split(",")):
-            job = spec(target, action, seed, args.episodes)
+            episodes = args.episodes_absolute if action == "absolute" and args.episodes_absolute else args.episodes
+            job = spec(target, action, seed, episodes)
             found, steps, wall = vracer(job, out / f"{name}-{seed}-vracer")
             results = [("vracer", found, steps, wall)]
             for learner in (x for x in args.learners.split(",") if x != "vracer"):

@@ -1,10 +1,10 @@
 //! Convergence table (a bench binary): for each named configuration, with and without surface
 //! tension, at nozzle heights 0.5–12.5 cm, the default numerics against 2× finer ones
 //! ([`SimParams::refined`]): laying speed, radius of gyration and turning frequency of the
-//! deposit over 8–12 s with a still nozzle, and whether they agree within 5%. Then the seed
+//! deposit over 12–20 s with a still nozzle, and whether they agree within 5%. Then the seed
 //! fluid without surface tension at 2, 5 and 10 cm with the nozzle jitter off, default and ×10:
-//! does it coil or fold? `cargo bench -p viscous-thread --bench convergence` prints Markdown;
-//! `-- --quick` runs 6 s (window 3–6 s) instead of 12 s.
+//! does it coil or fold (each deposit also as an SVG, to scale, in target/convergence/)? `cargo bench -p viscous-thread --bench convergence` prints Markdown;
+//! `-- --quick` runs 8 s (window 4–8 s) instead of 20 s.
 
 use viscous_thread::SimParams;
 use viscous_thread::analysis::trace_spread_m;
@@ -26,44 +26,104 @@ fn cell(run: &StudyRun) -> String {
     }
 }
 
-/// Coil, fold or neither, from the deposit laid at t ≥ `from`.
-fn shape(params: SimParams, h: f64, duration: f64, from: f64) -> String {
+/// The deposit laid at t ≥ `from` as an SVG polyline, to scale (1 px = 10 µm), centred.
+fn deposit_svg(dep: &[viscous_thread::DepositedPoint], from: f64) -> String {
+    let pts: Vec<[f64; 2]> = dep
+        .iter()
+        .filter(|p| p.t_s >= from)
+        .map(|p| [p.x_m * 1e5, -p.y_m * 1e5])
+        .collect();
+    let (mut lo, mut hi) = ([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]);
+    for p in &pts {
+        for k in 0..2 {
+            lo[k] = lo[k].min(p[k]);
+            hi[k] = hi[k].max(p[k]);
+        }
+    }
+    let d: Vec<String> = pts
+        .iter()
+        .map(|p| format!("{:.2},{:.2}", p[0], p[1]))
+        .collect();
+    format!(
+        "<svg xmlns=\"http://www.w3.org/2000/svg\" viewBox=\"{} {} {} {}\"><polyline fill=\"none\" stroke=\"#c00\" stroke-width=\"2\" points=\"{}\"/></svg>\n",
+        lo[0] - 20.0,
+        lo[1] - 20.0,
+        hi[0] - lo[0] + 40.0,
+        hi[1] - lo[1] + 40.0,
+        d.join(" ")
+    )
+}
+
+/// Coil, fold or neither, from the deposit laid at t ≥ `from`; the deposit goes to `svg_path`.
+fn shape(params: SimParams, h: f64, duration: f64, from: f64, svg_path: &str) -> String {
     let mut sim = match Simulation::new(params, NozzlePose::at_height(h)) {
         Ok(s) => s,
         Err(e) => return e.to_string(),
     };
     if let Err(e) = sim.advance([0.0; 5], duration) {
-        return format!("stopped: {e}");
+        return viscous_thread::resolution::summary(&e);
     }
     let dep = sim.deposited();
+    if let Err(e) = std::fs::write(svg_path, deposit_svg(&dep, from)) {
+        eprintln!("{svg_path}: {e}");
+    }
     let coil = viscous_thread::analysis::measure_coil(&dep, from);
-    let measure = viscous_thread::resolution::measure_deposit(&dep, from);
-    let spread = trace_spread_m(&dep, from);
-    match (coil, measure, spread) {
-        (Some(c), _, _) if c.residual_rel < 0.15 => format!(
-            "coils: f = {:.1} Hz, R = {:.2} mm (circle residual {:.2})",
-            c.frequency_hz,
-            c.radius_m * 1e3,
-            c.residual_rel
-        ),
-        (_, Some(m), Some(s)) if s < 0.1 * m.radius_of_gyration_m => format!(
-            "folds in a plane: {:.1} turn-arounds/s, half-width {:.2} mm, off-line {:.3} mm",
-            2.0 * m.turning_frequency_hz,
-            m.radius_of_gyration_m * 3f64.sqrt() * 1e3,
-            s * 1e3
-        ),
-        (_, Some(m), _) => format!(
-            "irregular: {:.1} Hz turning, size {:.2} mm",
-            m.turning_frequency_hz,
-            m.radius_of_gyration_m * 1e3
-        ),
-        _ => "no deposit".into(),
+    let Some(measure) = viscous_thread::resolution::measure_deposit(&dep, from) else {
+        return "no deposit".into();
+    };
+    let spread = trace_spread_m(&dep, from).unwrap_or(f64::NAN);
+    // Signed over absolute turning: ±1 for a coil turning one way, 0 for a fold.
+    let pts: Vec<[f64; 2]> = dep
+        .iter()
+        .filter(|p| p.t_s >= from)
+        .map(|p| [p.x_m, p.y_m])
+        .collect();
+    let (mut signed, mut absolute) = (0.0, 0.0);
+    for w in pts.windows(3) {
+        let e0 = [w[1][0] - w[0][0], w[1][1] - w[0][1]];
+        let e1 = [w[2][0] - w[1][0], w[2][1] - w[1][1]];
+        let angle = (e0[0] * e1[1] - e0[1] * e1[0]).atan2(e0[0] * e1[0] + e0[1] * e1[1]);
+        signed += angle;
+        absolute += angle.abs();
+    }
+    let handedness = if absolute > 0.0 {
+        signed / absolute
+    } else {
+        0.0
+    };
+    let size = measure.radius_of_gyration_m * 1e3;
+    let f = measure.turning_frequency_hz;
+    if handedness.abs() >= 0.8 {
+        match coil {
+            Some(c)
+                if c.residual_rel < 0.15 && c.radius_m < 10.0 * measure.radius_of_gyration_m =>
+            {
+                format!(
+                    "coils, steady: f = {:.1} Hz, R = {:.2} mm",
+                    c.frequency_hz,
+                    c.radius_m * 1e3
+                )
+            }
+            _ => format!("coils, centre precessing: {f:.1} turns/s, size {size:.2} mm"),
+        }
+    } else if handedness.abs() < 0.3 && spread < 0.1 * measure.radius_of_gyration_m {
+        format!(
+            "folds in one plane: {:.0} turn-arounds/s, {:.2} mm off the plane, size {size:.2} mm",
+            2.0 * f,
+            spread * 1e3
+        )
+    } else if handedness.abs() < 0.3 {
+        format!("folds, the plane wandering (loops between): {f:.1} Hz turning, size {size:.2} mm")
+    } else {
+        format!(
+            "mixed coiling and folding: handedness {handedness:.2}, {f:.1} Hz turning, size {size:.2} mm"
+        )
     }
 }
 
 fn main() {
     let quick = std::env::args().any(|a| a == "--quick");
-    let (duration, from) = if quick { (6.0, 3.0) } else { (12.0, 8.0) };
+    let (duration, from) = if quick { (8.0, 4.0) } else { (20.0, 12.0) };
     println!(
         "Still nozzle, {duration} s, deposit measured over {from}–{duration} s. Cells: laying speed (cm/s) / radius of gyration (mm) / turning frequency (Hz) (median turn per deposited point)."
     );
@@ -99,20 +159,47 @@ fn main() {
         }
     }
     println!();
-    println!("seed-5pas without surface tension: coil or fold (default numerics, jitter seed 0):");
+    let figures = concat!(env!("CARGO_MANIFEST_DIR"), "/../../target/convergence");
+    if let Err(e) = std::fs::create_dir_all(figures) {
+        eprintln!("{figures}: {e}");
+    }
+    println!(
+        "seed-5pas without surface tension: coil or fold (default numerics, jitter seed 0; deposits over the window as SVG in target/convergence/):"
+    );
     println!();
-    println!("| h (cm) | jitter 0 | jitter 0.01 (default) | jitter 0.1 |");
+    println!(
+        "| h (cm) | default numerics, no jitter | default numerics, jitter 0.05 (the default) | 2× finer, jitter 0.05 |"
+    );
     println!("|---|---|---|---|");
     for h in [0.02, 0.05, 0.10] {
-        let cells: Vec<String> = [0.0, 0.01, 0.1]
-            .iter()
-            .map(|&j| {
-                let mut p = SimParams::seed_5pas();
-                p.surface_tension = false;
-                p.numerics.nozzle_jitter_rel = j;
-                shape(p, h, duration, from)
-            })
-            .collect();
-        println!("| {:.0} | {} |", h * 100.0, cells.join(" | "));
+        let mut p = SimParams::seed_5pas();
+        p.surface_tension = false;
+        let mut still = p;
+        still.numerics.nozzle_jitter_rel = 0.0;
+        let cm = h * 100.0;
+        let cells = [
+            shape(
+                still,
+                h,
+                duration,
+                from,
+                &format!("{figures}/seed-5pas-no-st-{cm:.0}cm-no-jitter.svg"),
+            ),
+            shape(
+                p,
+                h,
+                duration,
+                from,
+                &format!("{figures}/seed-5pas-no-st-{cm:.0}cm.svg"),
+            ),
+            shape(
+                p.refined(2.0),
+                h,
+                duration,
+                from,
+                &format!("{figures}/seed-5pas-no-st-{cm:.0}cm-finer.svg"),
+            ),
+        ];
+        println!("| {cm:.0} | {} |", cells.join(" | "));
     }
 }

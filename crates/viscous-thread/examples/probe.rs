@@ -4,7 +4,7 @@
 //! prints `t, vertices, dt, rejected steps, deposited points, (f Hz, R mm, a1 mm, U_c cm/s,
 //! circle residual, ΩRπa1²/Q)` over the last WIN s (default 3). Numerics overrides by
 //! environment: REFINE, NEAR, MAXE, EMIT, DTMAX, DEF, ITER, DT, TURN, STK, GAMMA, BELT, NOST
-//! (surface tension off), JIT, JSEED (nozzle jitter), FINE=F (all numerics F times finer, last); DUMP/ALL/SKIP print vertices, DEPOSIT=FILE writes `x y t` per deposited point, EDGES prints the upper edges.
+//! (surface tension off), JIT, JSEED (nozzle jitter), FINE=F (all numerics F times finer, last), CHUNK (s per advance call, default 0.1); DUMP/ALL/SKIP print vertices, DEPOSIT=FILE writes `x y t` per deposited point, EDGES prints the upper edges.
 use viscous_thread::{NozzlePose, SimParams, Simulation, analysis};
 
 fn main() {
@@ -68,13 +68,14 @@ fn main() {
     let mut sim = Simulation::new(p, NozzlePose::at_height(h)).unwrap();
     let t0 = std::time::Instant::now();
     let mut k = 0;
+    let chunk = env("CHUNK").unwrap_or(0.1);
     while sim.time_s() < dur {
-        if let Err(e) = sim.advance([0.0; 5], 0.1) {
+        if let Err(e) = sim.advance([0.0; 5], chunk) {
             println!("error {e}");
             break;
         }
         k += 1;
-        if k % 10 == 0 {
+        if k % 10 == 0 || chunk > 0.1 {
             let s = sim.stats();
             let m = analysis::measure_coil(
                 &sim.deposited(),

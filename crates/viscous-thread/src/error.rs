@@ -37,8 +37,8 @@ pub enum SimError {
         /// What is wrong.
         reason: String,
     },
-    /// The thread pinched off: an edge thinned below 2% of the nozzle radius (capillary
-    /// breakup, which the model does not follow through).
+    /// The thread pinched off with surface tension acting: an edge thinned below 2% of the
+    /// nozzle radius (capillary breakup, which the model does not follow through).
     #[error("thread pinched off at t = {t_s} s, height {z_m} m (radius {radius_m} m)")]
     Breakup {
         /// Simulated time in s.
@@ -48,40 +48,32 @@ pub enum SimError {
         /// Radius of the neck in m.
         radius_m: f64,
     },
-    /// The deposit is laid in steps too coarse for its own curvature: over the last
-    /// `DEPOSIT_CHECK_POINTS` deposited points the median turning angle per point exceeds
-    /// `numerics.max_deposit_turn_rad`, so the coil or pattern on the plate is aliased, not
-    /// resolved. The message says which numerics to refine.
-    #[error(
-        "under-resolved deposit at t = {t_s} s: the median turning angle per deposited point is {median_turn_rad:.3} rad over the last {points} points, above numerics.max_deposit_turn_rad = {limit_rad} rad (the pattern on the plate is aliased); set smaller numerics.max_turn_rad (now {max_turn_rad}), numerics.near_edge_radii (now {near_edge_radii}) and numerics.min_edge_m (now {min_edge_m} m)"
-    )]
+    /// The numerics do not resolve the run: either the deposit is laid in steps too coarse
+    /// for its own curvature (over the last `DEPOSIT_CHECK_POINTS` deposited points the median
+    /// turning angle per point exceeds `numerics.max_deposit_turn_rad`: the pattern on the
+    /// plate is aliased), or the thread necked below 2% of the nozzle radius without surface
+    /// tension (a viscous thread cannot pinch off in finite time without it: the neck is
+    /// numerical). The message says which numerics to refine.
+    #[error("under-resolved at t = {t_s} s: {reason}; set smaller {refine}")]
     UnderResolved {
         /// Simulated time in s.
         t_s: f64,
-        /// The measured median turning angle per deposited point, rad.
-        median_turn_rad: f64,
-        /// The limit, rad.
-        limit_rad: f64,
-        /// How many deposited points were measured.
-        points: usize,
-        /// The run's `numerics.max_turn_rad`.
-        max_turn_rad: f64,
-        /// The run's `numerics.near_edge_radii`.
-        near_edge_radii: f64,
-        /// The run's effective shortest edge, m.
-        min_edge_m: f64,
+        /// What was measured, against which limit.
+        reason: String,
+        /// The numerics to refine, with their current values.
+        refine: String,
     },
-    /// The thread is no longer slender where it meets the plate: the radius it is laid with
-    /// exceeds a quarter of the nozzle's height, so the fluid heaps up instead of falling as a
+    /// The thread is no longer slender where it meets the plate: its radius there exceeds a
+    /// quarter of the nozzle's height, so the fluid heaps up instead of falling as a
     /// thread, and the thin-thread model does not hold there (seen with strong capillarity at
     /// low heights).
     #[error(
-        "thread no longer slender at t = {t_s} s: laid with radius {radius_m} m under a nozzle {height_m} m up (more than a quarter of the height); the fluid heaps up and the thin-thread model does not hold: raise the nozzle, or lower the flow rate or the surface tension"
+        "thread no longer slender at t = {t_s} s: radius {radius_m} m on the plate under a nozzle {height_m} m up (more than a quarter of the height); the fluid heaps up and the thin-thread model does not hold: raise the nozzle, or lower the flow rate or the surface tension"
     )]
     NotSlender {
         /// Simulated time in s.
         t_s: f64,
-        /// Radius of the thread where it was laid, m.
+        /// Radius of the thread on the plate, m.
         radius_m: f64,
         /// Nozzle height, m.
         height_m: f64,

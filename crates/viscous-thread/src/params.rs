@@ -100,10 +100,11 @@ pub struct Numerics {
     pub initial_offset_radii: f64,
     /// Lateral jitter of the nozzle, relative to the extrusion speed U0 (dimensionless). Each
     /// vertex released from the nozzle gets a random velocity perpendicular to the nozzle
-    /// axis, uniform in a disc of radius this × U0. Default 0.01. A real nozzle is never
-    /// perfectly still and round; without this seeded noise, a thread started in an
-    /// axisymmetric state can fold in one plane for ever where a real one coils. 0 turns it
-    /// off (the run is then the unperturbed, still deterministic one).
+    /// axis, uniform in a disc of radius this × U0. Default 0.05. A real nozzle is never
+    /// perfectly still and round; without this seeded noise a thread started in an
+    /// axisymmetric state can stay in a symmetric heap or fold in one plane where a real one
+    /// coils (measured: with 0 or 0.01 the seed fluid at 2 cm, 2× finer numerics, settles into
+    /// a heap; with 0.05 it coils like the default run). 0 turns it off.
     pub nozzle_jitter_rel: f64,
     /// Largest median turning angle per deposited point, in rad, over the last 64 points.
     /// Default 0.5 (about 12 points per coil turn; the defaults lay 0.02–0.3 rad per point on
@@ -135,7 +136,7 @@ impl Default for Numerics {
             iterations: 1,
             surface_tension_implicitness: 0.0,
             initial_offset_radii: 0.2,
-            nozzle_jitter_rel: 0.01,
+            nozzle_jitter_rel: 0.05,
             max_deposit_turn_rad: 0.5,
             jitter_seed: 0,
         }

@@ -145,7 +145,7 @@ pub fn study_run(
             }
         }
         Err(e) => StudyRun {
-            measure: Err(describe(&e)),
+            measure: Err(summary(&e)),
             coil: None,
             mean_vertices: f64::NAN,
             steps: 0,
@@ -153,7 +153,8 @@ pub fn study_run(
     }
 }
 
-fn describe(e: &SimError) -> String {
+/// A few words on why a run stopped, for a table cell.
+pub fn summary(e: &SimError) -> String {
     match e {
         SimError::Breakup { t_s, .. } => format!("pinched off at {t_s:.2} s"),
         SimError::UnderResolved { t_s, .. } => format!("refused as under-resolved at {t_s:.2} s"),

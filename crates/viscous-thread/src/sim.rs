@@ -641,10 +641,28 @@ impl Simulation {
         }
         self.ws.start.clear();
         if self.nozzle && self.thinnest.0 < BREAKUP_RADIUS_FRACTION * self.params.nozzle.radius_m {
+            let (radius_m, z_m) = self.thinnest;
+            let capillary =
+                self.params.surface_tension && self.params.fluid.surface_tension_n_m > 0.0;
+            if !capillary {
+                let n = &self.params.numerics;
+                return Err(SimError::UnderResolved {
+                    t_s: self.t,
+                    reason: format!(
+                        "the thread necked to radius {radius_m:e} m at height {z_m} m (below {BREAKUP_RADIUS_FRACTION} of the nozzle radius) without surface tension, which a viscous thread cannot do in finite time: the neck is numerical"
+                    ),
+                    refine: format!(
+                        "numerics.deformation_per_step (now {}), numerics.max_edge_m (now {:e} m) and numerics.emit_edge_m (now {:e} m), e.g. all halved",
+                        n.deformation_per_step,
+                        self.params.max_edge_m(),
+                        self.params.emit_edge_m()
+                    ),
+                });
+            }
             return Err(SimError::Breakup {
                 t_s: self.t,
-                z_m: self.thinnest.1,
-                radius_m: self.thinnest.0,
+                z_m,
+                radius_m,
             });
         }
         if self.nodes.len() > self.params.numerics.max_vertices {
@@ -1167,17 +1185,18 @@ impl Simulation {
             .fold(f64::INFINITY, f64::min)
     }
 
-    /// The stuck vertices still in the solve were laid with a radius below a quarter of the
-    /// nozzle's height.
+    /// The thread where it lies on the plate (the stuck vertices still in the solve) is
+    /// thinner than a quarter of the nozzle's height.
     fn check_slender(&self) -> Result<(), SimError> {
         if !self.nozzle {
             return Ok(());
         }
-        let widest = self
-            .nodes
-            .iter()
-            .take_while(|nd| nd.is_stuck())
-            .map(|nd| nd.stick_radius)
+        // The thread's radius now (it can thicken after sticking, as a heap grows), at the
+        // vertices laid during the run (the initial contact's radius is not a laid one).
+        let widest = (0..self.nodes.len())
+            .take_while(|&i| self.nodes[i].is_stuck())
+            .filter(|&i| matches!(self.nodes[i].kind, VertexKind::Stuck { t_s } if t_s > 0.0))
+            .map(|i| self.vertex_radius(i))
             .fold(0.0, f64::max);
         if widest > SLENDER_HEIGHT_FRACTION * self.pose.z_m {
             return Err(SimError::NotSlender {
@@ -1215,14 +1234,19 @@ impl Simulation {
         let median = *angles.select_nth_unstable_by(mid, f64::total_cmp).1;
         let limit = self.params.numerics.max_deposit_turn_rad;
         if median > limit {
+            let n = &self.params.numerics;
             return Err(SimError::UnderResolved {
                 t_s: self.t,
-                median_turn_rad: median,
-                limit_rad: limit,
-                points: angles.len(),
-                max_turn_rad: self.params.numerics.max_turn_rad,
-                near_edge_radii: self.params.numerics.near_edge_radii,
-                min_edge_m: self.params.min_edge_m(),
+                reason: format!(
+                    "the median turning angle per deposited point is {median:.3} rad over the last {} points, above numerics.max_deposit_turn_rad = {limit} rad (the pattern on the plate is aliased)",
+                    angles.len()
+                ),
+                refine: format!(
+                    "numerics.max_turn_rad (now {}), numerics.near_edge_radii (now {}) and numerics.min_edge_m (now {:e} m)",
+                    n.max_turn_rad,
+                    n.near_edge_radii,
+                    self.params.min_edge_m()
+                ),
             });
         }
         Ok(())

@@ -38,22 +38,15 @@ fn a_deposit_laid_too_coarsely_is_refused_naming_the_numerics_to_refine() {
     p.numerics.near_edge_radii = 8.0;
     let mut sim = Simulation::new(p, NozzlePose::at_height(0.05)).unwrap();
     let err = sim.advance([0.0; 5], 8.0).unwrap_err();
-    let SimError::UnderResolved {
-        median_turn_rad,
-        limit_rad,
-        max_turn_rad,
-        ..
-    } = err
-    else {
-        panic!("expected UnderResolved, got {err}");
-    };
-    assert!(median_turn_rad > limit_rad);
-    assert_eq!(limit_rad, 0.5);
-    assert_eq!(max_turn_rad, 1.5);
+    assert!(
+        matches!(err, SimError::UnderResolved { .. }),
+        "expected UnderResolved, got {err}"
+    );
     let message = err.to_string();
     for field in [
-        "numerics.max_turn_rad",
-        "numerics.near_edge_radii",
+        "numerics.max_deposit_turn_rad = 0.5",
+        "numerics.max_turn_rad (now 1.5)",
+        "numerics.near_edge_radii (now 8)",
         "numerics.min_edge_m",
     ] {
         assert!(message.contains(field), "{message}");
@@ -61,6 +54,52 @@ fn a_deposit_laid_too_coarsely_is_refused_naming_the_numerics_to_refine() {
     // The same run with the defaults is not refused.
     let mut sim = Simulation::new(SimParams::ribe_2006(), NozzlePose::at_height(0.05)).unwrap();
     sim.advance([0.0; 5], 8.0).unwrap();
+}
+
+#[test]
+fn a_numerical_neck_without_surface_tension_is_refused_as_under_resolved() {
+    // The seed fluid falling 10 cm without surface tension: with the default numerics a neck
+    // thins below 2% of the nozzle radius in the start-up transient. Without capillarity a
+    // viscous thread cannot pinch off in finite time, so this is the numerics, and the run
+    // says so (the 2x finer run goes on: BENCHMARKS.md "Convergence").
+    let mut p = SimParams::seed_5pas();
+    p.surface_tension = false;
+    let mut sim = Simulation::new(p, NozzlePose::at_height(0.10)).unwrap();
+    let err = sim.advance([0.0; 5], 2.0).unwrap_err();
+    assert!(
+        matches!(err, SimError::UnderResolved { .. }),
+        "expected UnderResolved, got {err}"
+    );
+    let message = err.to_string();
+    for needle in [
+        "without surface tension",
+        "numerics.deformation_per_step (now 0.1)",
+        "numerics.max_edge_m",
+        "numerics.emit_edge_m",
+    ] {
+        assert!(message.contains(needle), "{message}");
+    }
+    // With surface tension the same neck is a capillary pinch-off.
+    let mut sim = Simulation::new(SimParams::seed_5pas(), NozzlePose::at_height(0.10)).unwrap();
+    let err = sim.advance([0.0; 5], 2.0).unwrap_err();
+    assert!(matches!(err, SimError::Breakup { .. }), "got {err}");
+}
+
+#[test]
+fn a_heap_that_is_not_a_thread_is_refused() {
+    // The seed fluid 5 mm up with surface tension: capillarity holds the fluid in a heap
+    // thicker than a quarter of the height, outside the thin-thread model.
+    let mut sim = Simulation::new(SimParams::seed_5pas(), NozzlePose::at_height(0.005)).unwrap();
+    let err = sim.advance([0.0; 5], 3.0).unwrap_err();
+    let SimError::NotSlender {
+        radius_m, height_m, ..
+    } = err
+    else {
+        panic!("expected NotSlender, got {err}");
+    };
+    assert_eq!(height_m, 0.005);
+    assert!(radius_m > 0.25 * height_m);
+    assert!(err.to_string().contains("raise the nozzle"), "{err}");
 }
 
 #[test]
