@@ -1159,27 +1159,19 @@ impl Simulation {
     /// the deposit (its last `CONTACT_BEND_POINTS` points): the coil radius in a steady coil,
     /// infinite on a straight trace or before anything is laid.
     fn contact_bend_radius(&self) -> f64 {
-        let stuck = self.nodes.iter().take_while(|nd| nd.is_stuck()).count();
-        let from_solve = stuck.min(CONTACT_BEND_POINTS);
-        let from_finalised = (CONTACT_BEND_POINTS - from_solve).min(self.finalised.len());
-        let mut pts = [[0.0; 2]; CONTACT_BEND_POINTS];
-        let mut count = 0;
-        for p in &self.finalised[self.finalised.len() - from_finalised..] {
-            pts[count] = [p.x_m, p.y_m];
-            count += 1;
-        }
-        for i in stuck - from_solve..stuck {
-            let p = self.deposited_point(i);
-            pts[count] = [p.x_m, p.y_m];
-            count += 1;
-        }
-        pts[..count]
-            .windows(3)
+        // Only the finalised deposit: the stuck vertices still in the solve include the
+        // start-up contact, whose bends are not the laid pattern's.
+        let tail = &self.finalised[self.finalised.len().saturating_sub(CONTACT_BEND_POINTS)..];
+        tail.windows(3)
             .filter_map(|w| {
-                let angle = turning_angle(w[0], w[1], w[2])?;
-                let voronoi = 0.5
-                    * ((w[1][0] - w[0][0]).hypot(w[1][1] - w[0][1])
-                        + (w[2][0] - w[1][0]).hypot(w[2][1] - w[1][1]));
+                let (a, b, c) = (
+                    [w[0].x_m, w[0].y_m],
+                    [w[1].x_m, w[1].y_m],
+                    [w[2].x_m, w[2].y_m],
+                );
+                let angle = turning_angle(a, b, c)?;
+                let voronoi =
+                    0.5 * ((b[0] - a[0]).hypot(b[1] - a[1]) + (c[0] - b[0]).hypot(c[1] - b[1]));
                 (angle > 0.0).then(|| voronoi / angle)
             })
             .fold(f64::INFINITY, f64::min)
