@@ -1,28 +1,71 @@
 //! Convergence table (a bench binary): for each named configuration, with and without surface
 //! tension, at nozzle heights 0.5–12.5 cm, the default numerics against 2× finer ones
 //! ([`SimParams::refined`]): laying speed, radius of gyration and turning frequency of the
-//! deposit over 12–20 s with a still nozzle, and whether they agree within 5%. Then the seed
-//! fluid without surface tension at 2, 5 and 10 cm with the nozzle jitter off, default and ×10:
-//! does it coil or fold (each deposit also as an SVG, to scale, in target/convergence/)? `cargo bench -p viscous-thread --bench convergence` prints Markdown;
+//! deposit over 12–20 s with a still nozzle, for three jitter seeds, and whether the means
+//! agree within 5% (or within the seed-to-seed spread: above a few cm the coiling is chaotic or
+//! multistable, so one run against one finer run is not the comparison). Then the seed fluid
+//! without surface tension at 2, 5 and 10 cm, without jitter, with the default jitter, and with
+//! 2× finer numerics: does it coil or fold (each deposit also as an SVG, to scale, in
+//! target/convergence/)? `cargo bench -p viscous-thread --bench convergence` prints Markdown;
 //! `-- --quick` runs 8 s (window 4–8 s) instead of 20 s.
 
 use viscous_thread::SimParams;
 use viscous_thread::analysis::trace_spread_m;
-use viscous_thread::resolution::{StudyRun, convergence_study};
+use viscous_thread::resolution::{
+    CONVERGENCE_TOLERANCE, DepositMeasure, StudyRun, convergence_study,
+};
 use viscous_thread::{NozzlePose, Simulation};
 
 const HEIGHTS_M: [f64; 5] = [0.005, 0.02, 0.05, 0.10, 0.125];
 
-fn cell(run: &StudyRun) -> String {
-    match &run.measure {
-        Ok(m) => format!(
-            "{:.2} / {:.2} / {:.2} ({:.2} rad)",
-            m.laying_speed_m_s * 100.0,
-            m.radius_of_gyration_m * 1e3,
-            m.turning_frequency_hz,
-            m.median_turn_rad
-        ),
-        Err(why) => why.clone(),
+/// Jitter seeds of every study: the dynamics above a few cm are chaotic or multistable, so a
+/// default run is compared with its 2× finer self in distribution, over these seeds.
+const SEEDS: [u64; 3] = [0, 1, 2];
+
+/// Mean and sample standard deviation.
+fn mean_sd(xs: &[f64]) -> (f64, f64) {
+    let n = xs.len() as f64;
+    let mean = xs.iter().sum::<f64>() / n;
+    let var = xs.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (n - 1.0).max(1.0);
+    (mean, var.sqrt())
+}
+
+/// Per measure (laying speed, radius of gyration, turning frequency): the runs' values, or
+/// `None` when any run measured nothing.
+fn measures(runs: &[StudyRun]) -> Option<[Vec<f64>; 3]> {
+    let ok: Vec<&DepositMeasure> = runs
+        .iter()
+        .filter_map(|r| r.measure.as_ref().ok())
+        .collect();
+    if ok.len() < runs.len() {
+        return None;
+    }
+    Some([
+        ok.iter().map(|m| m.laying_speed_m_s * 100.0).collect(),
+        ok.iter().map(|m| m.radius_of_gyration_m * 1e3).collect(),
+        ok.iter().map(|m| m.turning_frequency_hz).collect(),
+    ])
+}
+
+/// "U / R_g / f" as mean ± sd over the seeds, or what each run did.
+fn cell(runs: &[StudyRun]) -> String {
+    match measures(runs) {
+        Some(ms) => ms
+            .iter()
+            .map(|xs| {
+                let (m, sd) = mean_sd(xs);
+                format!("{m:.2} ± {sd:.2}")
+            })
+            .collect::<Vec<_>>()
+            .join(" / "),
+        None => runs
+            .iter()
+            .map(|r| match &r.measure {
+                Ok(_) => "ran".to_string(),
+                Err(why) => why.clone(),
+            })
+            .collect::<Vec<_>>()
+            .join("; "),
     }
 }
 
@@ -125,35 +168,64 @@ fn main() {
     let quick = std::env::args().any(|a| a == "--quick");
     let (duration, from) = if quick { (8.0, 4.0) } else { (20.0, 12.0) };
     println!(
-        "Still nozzle, {duration} s, deposit measured over {from}–{duration} s. Cells: laying speed (cm/s) / radius of gyration (mm) / turning frequency (Hz) (median turn per deposited point)."
+        "Still nozzle, {duration} s, deposit measured over {from}–{duration} s, jitter seeds {SEEDS:?}. Cells: laying speed (cm/s) / radius of gyration (mm) / turning frequency (Hz), mean ± sd over the seeds. Verdict: converged when the means agree within 5%; within the seed-to-seed spread when a larger difference is under twice its standard error."
     );
     println!();
     println!(
-        "| configuration | surface tension | h (cm) | default numerics | 2× finer | max rel. difference | converged (≤ 5%) |"
+        "| configuration | surface tension | h (cm) | default numerics | 2× finer | max difference of the means | verdict |"
     );
     println!("|---|---|---|---|---|---|---|");
     for name in ["ribe-2006", "seed-5pas"] {
         for surface_tension in [true, false] {
             for h in HEIGHTS_M {
-                let mut p = SimParams::named(name).expect("a named configuration");
-                p.surface_tension = surface_tension;
-                let study = convergence_study(&p, h, duration, from);
-                let diff = study.relative_differences.map_or("–".to_string(), |d| {
-                    let labels = ["U", "R_g", "f"];
-                    let (k, worst) = d
-                        .iter()
-                        .enumerate()
-                        .max_by(|a, b| a.1.total_cmp(b.1))
-                        .expect("three");
-                    format!("{:.1}% ({})", worst * 100.0, labels[k])
-                });
+                let (mut given, mut finer) = (Vec::new(), Vec::new());
+                for seed in SEEDS {
+                    let mut p = SimParams::named(name).expect("a named configuration");
+                    p.surface_tension = surface_tension;
+                    p.numerics.jitter_seed = seed;
+                    let study = convergence_study(&p, h, duration, from);
+                    given.push(study.given);
+                    finer.push(study.finer);
+                }
+                let (diff, verdict) = match (measures(&given), measures(&finer)) {
+                    (Some(g), Some(f)) => {
+                        let labels = ["U", "R_g", "f"];
+                        let mut worst = (0.0, 0);
+                        let mut within_spread = true;
+                        for k in 0..3 {
+                            let ((mg, sg), (mf, sf)) = (mean_sd(&g[k]), mean_sd(&f[k]));
+                            let rel = (mg - mf).abs() / mf.abs();
+                            if rel > worst.0 {
+                                worst = (rel, k);
+                            }
+                            let n = SEEDS.len() as f64;
+                            let standard_error = (sg * sg / n + sf * sf / n).sqrt();
+                            if rel > CONVERGENCE_TOLERANCE && (mg - mf).abs() > 2.0 * standard_error
+                            {
+                                within_spread = false;
+                            }
+                        }
+                        let verdict = if worst.0 <= CONVERGENCE_TOLERANCE {
+                            "converged"
+                        } else if within_spread {
+                            "within the seed-to-seed spread"
+                        } else {
+                            "not converged"
+                        };
+                        (
+                            format!("{:.1}% ({})", worst.0 * 100.0, labels[worst.1]),
+                            verdict,
+                        )
+                    }
+                    (None, _) => ("–".to_string(), "refused"),
+                    (Some(_), None) => ("–".to_string(), "the finer runs stop"),
+                };
                 println!(
-                    "| {name} | {} | {:.1} | {} | {} | {diff} | {} |",
+                    "| {name} | {} | {:.1} | {} | {} | {diff} | {verdict} |",
                     if surface_tension { "on" } else { "off" },
                     h * 100.0,
-                    cell(&study.given),
-                    cell(&study.finer),
-                    if study.converged() { "yes" } else { "no" }
+                    cell(&given),
+                    cell(&finer),
                 );
             }
         }
