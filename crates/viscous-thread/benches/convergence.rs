@@ -175,7 +175,11 @@ fn main() {
         "| configuration | surface tension | h (cm) | default numerics | 2× finer | max difference of the means | verdict |"
     );
     println!("|---|---|---|---|---|---|---|");
-    for name in ["ribe-2006", "seed-5pas"] {
+    for (name, deposit_bend) in [
+        ("ribe-2006", false),
+        ("seed-5pas", false),
+        ("seed-5pas", true),
+    ] {
         for surface_tension in [true, false] {
             for h in HEIGHTS_M {
                 let (mut given, mut finer) = (Vec::new(), Vec::new());
@@ -183,6 +187,7 @@ fn main() {
                     let mut p = SimParams::named(name).expect("a named configuration");
                     p.surface_tension = surface_tension;
                     p.numerics.jitter_seed = seed;
+                    p.numerics.resolve_deposit_bend = deposit_bend;
                     let study = convergence_study(&p, h, duration, from);
                     given.push(study.given);
                     finer.push(study.finer);
@@ -220,8 +225,13 @@ fn main() {
                     (None, _) => ("–".to_string(), "refused"),
                     (Some(_), None) => ("–".to_string(), "the finer runs stop"),
                 };
+                let label = if deposit_bend {
+                    format!("{name}, resolve_deposit_bend")
+                } else {
+                    name.to_string()
+                };
                 println!(
-                    "| {name} | {} | {:.1} | {} | {} | {diff} | {verdict} |",
+                    "| {label} | {} | {:.1} | {} | {} | {diff} | {verdict} |",
                     if surface_tension { "on" } else { "off" },
                     h * 100.0,
                     cell(&given),
@@ -240,14 +250,16 @@ fn main() {
     );
     println!();
     println!(
-        "| h (cm) | default numerics, no jitter | default numerics, jitter 0.05 (the default) | 2× finer, jitter 0.05 |"
+        "| h (cm) | default numerics, no jitter | default numerics, jitter 0.05 (the default) | resolve_deposit_bend, jitter 0.05 | 2× finer, jitter 0.05 |"
     );
-    println!("|---|---|---|---|");
+    println!("|---|---|---|---|---|");
     for h in [0.02, 0.05, 0.10] {
         let mut p = SimParams::seed_5pas();
         p.surface_tension = false;
         let mut still = p;
         still.numerics.nozzle_jitter_rel = 0.0;
+        let mut bend = p;
+        bend.numerics.resolve_deposit_bend = true;
         let cm = h * 100.0;
         let cells = [
             shape(
@@ -263,6 +275,13 @@ fn main() {
                 duration,
                 from,
                 &format!("{figures}/seed-5pas-no-st-{cm:.0}cm.svg"),
+            ),
+            shape(
+                bend,
+                h,
+                duration,
+                from,
+                &format!("{figures}/seed-5pas-no-st-{cm:.0}cm-deposit-bend.svg"),
             ),
             shape(
                 p.refined(2.0),

@@ -4,7 +4,7 @@
 //! prints `t, vertices, dt, rejected steps, deposited points, (f Hz, R mm, a1 mm, U_c cm/s,
 //! circle residual, ΩRπa1²/Q)` over the last WIN s (default 3). Numerics overrides by
 //! environment: REFINE, NEAR, MAXE, EMIT, DTMAX, DEF, ITER, DT, TURN, STK, GAMMA, BELT, NOST
-//! (surface tension off), JIT, JSEED (nozzle jitter), FINE=F (all numerics F times finer, last), CHUNK (s per advance call, default 0.1); DUMP/ALL/SKIP print vertices, DEPOSIT=FILE writes `x y t` per deposited point, EDGES prints the upper edges.
+//! (surface tension off), JIT, JSEED (nozzle jitter), FINE=F (all numerics F times finer, last), RDB (resolve_deposit_bend), CHUNK (s per advance call, default 0.1); DUMP/ALL/SKIP print vertices, DEPOSIT=FILE writes `x y t` per deposited point, EDGES prints the upper edges.
 use viscous_thread::{NozzlePose, SimParams, Simulation, analysis};
 
 fn main() {
@@ -58,6 +58,9 @@ fn main() {
     }
     if let Some(v) = env("JSEED") {
         p.numerics.jitter_seed = v as u64;
+    }
+    if std::env::var("RDB").is_ok() {
+        p.numerics.resolve_deposit_bend = true;
     }
     if std::env::var("NOST").is_ok() {
         p.surface_tension = false;

@@ -106,11 +106,20 @@ pub struct Numerics {
     /// coils (measured: with 0 or 0.01 the seed fluid at 2 cm, 2× finer numerics, settles into
     /// a heap; with 0.05 it coils like the default run). 0 turns it off.
     pub nozzle_jitter_rel: f64,
+    /// Whether edges near the plate also resolve the bend of the deposit being laid (edges ≤
+    /// `max_turn_rad` × the median radius of curvature of the last laid points), not only the
+    /// falling thread's own bend. Default false. Turn it on where the deposit check refuses a
+    /// run as under-resolved: a fast, tight coil under a thread that is still straight just
+    /// above it (the seed fluid at 5 cm is laid 1 mm apart on a 0.8 mm coil without it). Off
+    /// by default because with a moving nozzle it changes the print by more than it resolves
+    /// (measured: follow-tangent on the sine preset at 5 cm, composite 9.0 mm without, 18.5 mm
+    /// with, 14.2 mm and 12.4 mm with 2× finer numerics without and with it).
+    pub resolve_deposit_bend: bool,
     /// Largest median turning angle per deposited point, in rad, over the last 64 points.
-    /// Default 0.5 (about 12 points per coil turn; the defaults lay 0.02–0.3 rad per point on
-    /// both named configurations at 0.5–12.5 cm). A deposit turning more per point is
-    /// aliased: the run stops with `SimError::UnderResolved`, saying which numerics to refine.
-    /// Infinite (JSON `null` is not accepted; use a large number) turns the check off.
+    /// Default 1.0 (about 6 points per coil turn; the validated coils of the reference oil lay
+    /// up to 0.64 rad per point, at 4 mm). A deposit turning more per point is aliased: the
+    /// run stops with `SimError::UnderResolved`, saying which numerics to refine. A large
+    /// number turns the check off.
     pub max_deposit_turn_rad: f64,
     /// Seed of the nozzle jitter's random stream. Default 0. The same seed gives the same
     /// run, bit for bit.
@@ -137,7 +146,8 @@ impl Default for Numerics {
             surface_tension_implicitness: 0.0,
             initial_offset_radii: 0.2,
             nozzle_jitter_rel: 0.05,
-            max_deposit_turn_rad: 0.5,
+            max_deposit_turn_rad: 1.0,
+            resolve_deposit_bend: false,
             jitter_seed: 0,
         }
     }

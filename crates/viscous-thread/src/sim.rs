@@ -267,7 +267,7 @@ struct Reject(String);
 const NON_FINITE: &str = "non-finite";
 
 /// How many of the latest deposited points measure the deposit's bend near the contact.
-const CONTACT_BEND_POINTS: usize = 6;
+const CONTACT_BEND_POINTS: usize = 18;
 
 /// Largest laid thread radius, as a fraction of the nozzle height, before the run stops as not
 /// slender.
@@ -1131,10 +1131,10 @@ impl Simulation {
             .numerics
             .refine_height_m
             .unwrap_or((0.06 * self.pose.z_m).max(3e-3));
-        // Near the plate the thread is about to be laid along the deposit's curve: edges
-        // there resolve the deposit's own bend (a coil of radius R gets edges <= θ·R before
-        // they touch down), not only the falling thread's, which is still straight just
-        // above a fast, tight coil.
+        // Near the plate the thread is about to be laid along the deposit's curve: with
+        // `resolve_deposit_bend` (else `contact_bend_m` is infinite) edges there resolve the
+        // deposit's own bend (a coil of radius R gets edges <= θ·R before they touch down), not
+        // only the falling thread's, which is still straight just above a fast, tight coil.
         let bend_radius = if z <= 2.0 * zr {
             bend_radius.min(contact_bend_m)
         } else {
@@ -1159,22 +1159,39 @@ impl Simulation {
     /// the deposit (its last `CONTACT_BEND_POINTS` points): the coil radius in a steady coil,
     /// infinite on a straight trace or before anything is laid.
     fn contact_bend_radius(&self) -> f64 {
+        if !self.params.numerics.resolve_deposit_bend {
+            return f64::INFINITY;
+        }
         // Only the finalised deposit: the stuck vertices still in the solve include the
-        // start-up contact, whose bends are not the laid pattern's.
+        // start-up contact, whose bends are not the laid pattern's. The median, not the
+        // smallest: one wiggle must not refine the mesh for a step and coarsen it the next
+        // (that churn adds noise of its own).
         let tail = &self.finalised[self.finalised.len().saturating_sub(CONTACT_BEND_POINTS)..];
-        tail.windows(3)
-            .filter_map(|w| {
-                let (a, b, c) = (
-                    [w[0].x_m, w[0].y_m],
-                    [w[1].x_m, w[1].y_m],
-                    [w[2].x_m, w[2].y_m],
-                );
-                let angle = turning_angle(a, b, c)?;
+        let mut radii = [f64::INFINITY; CONTACT_BEND_POINTS];
+        let mut count = 0;
+        for w in tail.windows(3) {
+            let (a, b, c) = (
+                [w[0].x_m, w[0].y_m],
+                [w[1].x_m, w[1].y_m],
+                [w[2].x_m, w[2].y_m],
+            );
+            if let Some(angle) = turning_angle(a, b, c) {
                 let voronoi =
                     0.5 * ((b[0] - a[0]).hypot(b[1] - a[1]) + (c[0] - b[0]).hypot(c[1] - b[1]));
-                (angle > 0.0).then(|| voronoi / angle)
-            })
-            .fold(f64::INFINITY, f64::min)
+                radii[count] = if angle > 0.0 {
+                    voronoi / angle
+                } else {
+                    f64::INFINITY
+                };
+                count += 1;
+            }
+        }
+        if count == 0 {
+            return f64::INFINITY;
+        }
+        let radii = &mut radii[..count];
+        radii.sort_by(f64::total_cmp);
+        radii[count / 2]
     }
 
     /// The thread where it lies on the plate (the stuck vertices still in the solve) is
@@ -1234,10 +1251,16 @@ impl Simulation {
                     angles.len()
                 ),
                 refine: format!(
-                    "numerics.max_turn_rad (now {}), numerics.near_edge_radii (now {}) and numerics.min_edge_m (now {:e} m)",
+                    "numerics.max_edge_m (now {:e} m), numerics.max_turn_rad (now {}), numerics.near_edge_radii (now {}) and numerics.min_edge_m (now {:e} m){}",
+                    self.params.max_edge_m(),
                     n.max_turn_rad,
                     n.near_edge_radii,
-                    self.params.min_edge_m()
+                    self.params.min_edge_m(),
+                    if n.resolve_deposit_bend {
+                        ""
+                    } else {
+                        ", with numerics.resolve_deposit_bend true (now false) so that edges near the plate follow the deposit's bend"
+                    }
                 ),
             });
         }

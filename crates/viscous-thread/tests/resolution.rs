@@ -32,10 +32,12 @@ fn default_numerics_converge_at_2_cm_for_the_reference_oil() {
 
 #[test]
 fn a_deposit_laid_too_coarsely_is_refused_naming_the_numerics_to_refine() {
-    // Edges near the plate allowed 1.5 rad of the coil each: the coil on the plate is aliased.
+    // Edges up to 4 mm long, near the plate up to 3 rad of bend or 20 radii: the 2 mm coil
+    // on the plate is laid a few points a turn, aliased.
     let mut p = SimParams::ribe_2006();
-    p.numerics.max_turn_rad = 1.5;
-    p.numerics.near_edge_radii = 8.0;
+    p.numerics.max_edge_m = Some(4e-3);
+    p.numerics.max_turn_rad = 3.0;
+    p.numerics.near_edge_radii = 20.0;
     let mut sim = Simulation::new(p, NozzlePose::at_height(0.05)).unwrap();
     let err = sim.advance([0.0; 5], 8.0).unwrap_err();
     assert!(
@@ -44,9 +46,11 @@ fn a_deposit_laid_too_coarsely_is_refused_naming_the_numerics_to_refine() {
     );
     let message = err.to_string();
     for field in [
-        "numerics.max_deposit_turn_rad = 0.5",
-        "numerics.max_turn_rad (now 1.5)",
-        "numerics.near_edge_radii (now 8)",
+        "numerics.max_deposit_turn_rad = 1",
+        "numerics.max_edge_m (now 4e-3 m)",
+        "numerics.max_turn_rad (now 3)",
+        "numerics.near_edge_radii (now 20)",
+        "numerics.resolve_deposit_bend true",
         "numerics.min_edge_m",
     ] {
         assert!(message.contains(field), "{message}");
@@ -61,8 +65,10 @@ fn a_numerical_neck_without_surface_tension_is_refused_as_under_resolved() {
     // The seed fluid falling 10 cm without surface tension: with the default numerics a neck
     // thins below 2% of the nozzle radius in the start-up transient. Without capillarity a
     // viscous thread cannot pinch off in finite time, so this is the numerics, and the run
-    // says so (the 2x finer run goes on: BENCHMARKS.md "Convergence").
+    // says so (the 2x finer run goes on: BENCHMARKS.md "Convergence"). The deposit is resolved
+    // (`resolve_deposit_bend`): without it the run is refused earlier, as aliased.
     let mut p = SimParams::seed_5pas();
+    p.numerics.resolve_deposit_bend = true;
     p.surface_tension = false;
     let mut sim = Simulation::new(p, NozzlePose::at_height(0.10)).unwrap();
     let err = sim.advance([0.0; 5], 2.0).unwrap_err();
@@ -80,7 +86,8 @@ fn a_numerical_neck_without_surface_tension_is_refused_as_under_resolved() {
         assert!(message.contains(needle), "{message}");
     }
     // With surface tension the same neck is a capillary pinch-off.
-    let mut sim = Simulation::new(SimParams::seed_5pas(), NozzlePose::at_height(0.10)).unwrap();
+    p.surface_tension = true;
+    let mut sim = Simulation::new(p, NozzlePose::at_height(0.10)).unwrap();
     let err = sim.advance([0.0; 5], 2.0).unwrap_err();
     assert!(matches!(err, SimError::Breakup { .. }), "got {err}");
 }
