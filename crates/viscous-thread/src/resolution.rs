@@ -5,6 +5,7 @@
 //! ([`SimParams::refined`]), which BENCHMARKS.md's convergence table and the tests use.
 
 use crate::analysis::{CoilMeasurement, measure_coil};
+use crate::sim::turning_angle;
 use crate::{DepositedPoint, NozzlePose, SimError, SimParams, Simulation};
 
 /// What a stretch of deposit looks like, whatever its shape.
@@ -54,14 +55,11 @@ pub fn measure_deposit(points: &[DepositedPoint], from_t_s: f64) -> Option<Depos
     let mut turns: Vec<f64> = pts
         .windows(3)
         .filter_map(|w| {
-            let e0 = [w[1].x_m - w[0].x_m, w[1].y_m - w[0].y_m];
-            let e1 = [w[2].x_m - w[1].x_m, w[2].y_m - w[1].y_m];
-            let (l0, l1) = (e0[0].hypot(e0[1]), e1[0].hypot(e1[1]));
-            (l0 > 0.0 && l1 > 0.0).then(|| {
-                ((e0[0] * e1[0] + e0[1] * e1[1]) / (l0 * l1))
-                    .clamp(-1.0, 1.0)
-                    .acos()
-            })
+            turning_angle(
+                [w[0].x_m, w[0].y_m],
+                [w[1].x_m, w[1].y_m],
+                [w[2].x_m, w[2].y_m],
+            )
         })
         .collect();
     let total_turn: f64 = turns.iter().sum();

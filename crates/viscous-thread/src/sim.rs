@@ -1155,9 +1155,10 @@ impl Simulation {
         }
     }
 
-    /// Smallest radius of curvature, in the plate's plane, of the most recently laid part of
-    /// the deposit (its last `CONTACT_BEND_POINTS` points): the coil radius in a steady coil,
-    /// infinite on a straight trace or before anything is laid.
+    /// Median radius of curvature, in the plate's plane, of the most recently laid part of the
+    /// deposit (its last `CONTACT_BEND_POINTS` finalised points): the coil radius in a steady
+    /// coil, infinite on a straight trace, before anything is laid, or without
+    /// `numerics.resolve_deposit_bend`.
     fn contact_bend_radius(&self) -> f64 {
         if !self.params.numerics.resolve_deposit_bend {
             return f64::INFINITY;
@@ -1559,9 +1560,8 @@ const BREAKUP_RADIUS_FRACTION: f64 = 0.02;
 /// plate asymptotically, so an exact z = a would leave lying vertices free indefinitely.
 const STICK_TOLERANCE: f64 = 1.05;
 
-/// Allowed nozzle poses: above the plate by more than two nozzle radii, tilt below 80°.
 /// Turning angle at b of the plane polyline a, b, c in rad; `None` at a repeated point.
-fn turning_angle(a: [f64; 2], b: [f64; 2], c: [f64; 2]) -> Option<f64> {
+pub(crate) fn turning_angle(a: [f64; 2], b: [f64; 2], c: [f64; 2]) -> Option<f64> {
     let e0 = [b[0] - a[0], b[1] - a[1]];
     let e1 = [c[0] - b[0], c[1] - b[1]];
     let (l0, l1) = (e0[0].hypot(e0[1]), e1[0].hypot(e1[1]));
@@ -1575,6 +1575,7 @@ fn turning_angle(a: [f64; 2], b: [f64; 2], c: [f64; 2]) -> Option<f64> {
     )
 }
 
+/// Allowed nozzle poses: above the plate by more than two nozzle radii, tilt below 80°.
 fn check_pose(pose: &NozzlePose, a0: f64, _t: f64) -> Result<(), String> {
     let vals = [pose.x_m, pose.y_m, pose.z_m, pose.phi_rad, pose.theta_rad];
     if vals.iter().any(|v| !v.is_finite()) {
