@@ -5,7 +5,8 @@
 //! `--seeds N`, `--tasks a,b`, `--episodes N`, `--generations N`, `--out DIR`; a table, a CSV
 //! and one PNG per task and seed), `ablate` (V-RACER's choices one at a time on `--task`),
 //! `line` (paper Fig. 2A straight line, h = 7 cm, vx/vy bounded by `--bound`), `sine`
-//! (the decaying sine with vx, vy, vz), `cursive` (the word at `--height`), `throughput`.
+//! (the decaying sine with vx, vy, vz), `cursive` (the word at `--height`), `throughput`, `utd`
+//! (update-to-data ratios with and without the collector thread).
 //! Options: `--episodes N`, `--bound M_S`, `--height M`, `--network mlp|lstm`,
 //! `--observation paper|rich`, `--eval-every N`, `--seed N`, `--threads N`, `--length M`,
 //! `--batch N`, `--min-steps N`, `--lr X`, `--grad-ratio X` (gradient steps per environment
@@ -61,6 +62,10 @@ fn main() {
     }
     if case == "ablate" {
         ablate(&args);
+        return;
+    }
+    if case == "utd" {
+        update_to_data(&args);
         return;
     }
     let network = match arg(&args, "network", "mlp".to_string()).as_str() {
@@ -235,6 +240,22 @@ fn cpu_s() -> f64 {
                 .and_then(|v| v.parse::<f64>().ok())
         })
         .map(|ns| ns * 1e-9)
+        .unwrap_or(f64::NAN)
+}
+
+/// CPU time of the whole process so far (every thread, joined ones included), s.
+fn process_cpu_s() -> f64 {
+    // /proc/self/stat fields 14 and 15 (utime, stime) in clock ticks; the name field (2) may
+    // hold spaces, so count from the closing parenthesis.
+    let ticks_per_s = 100.0; // USER_HZ on Linux
+    std::fs::read_to_string("/proc/self/stat")
+        .ok()
+        .and_then(|s| {
+            let rest = s.rsplit_once(')')?.1.split_whitespace().collect::<Vec<_>>();
+            let utime: f64 = rest.get(11)?.parse().ok()?;
+            let stime: f64 = rest.get(12)?.parse().ok()?;
+            Some((utime + stime) / ticks_per_s)
+        })
         .unwrap_or(f64::NAN)
 }
 
@@ -562,6 +583,67 @@ fn suite(args: &HashMap<String, String>) {
     println!(
         "panels left to right: vracer (red), refine (blue), follow-tangent (green), follow-lagged (orange), follow (purple); target grey"
     );
+}
+
+/// `utd [--tasks a,b] [--ratios 0.5,1,2] [--episodes N] [--seed N]`: V-RACER alone (the residual
+/// on follow-tangent, as in `ablate`) at each update-to-data ratio, in one thread and with the
+/// collector on its own thread: the kept composite score, wall time and the process's CPU time,
+/// beside refine's (the default 20 + 40 steps) on the same task.
+fn update_to_data(args: &HashMap<String, String>) {
+    let tasks: String = arg(args, "tasks", "eight-5cm".to_string());
+    let ratios: String = arg(args, "ratios", "0.5,1,2".to_string());
+    let episodes: usize = arg(args, "episodes", 300);
+    let seed: u64 = arg(args, "seed", 0);
+    println!(
+        "| task | controller | update-to-data | collector thread | kept composite (mm) | wall (s) | CPU (s) | episodes/s wall |"
+    );
+    println!("|---|---|---|---|---|---|---|---|");
+    for name in tasks.split(',') {
+        let task = suite_tasks()
+            .into_iter()
+            .find(|t| t.name == name)
+            .expect("a suite task");
+        let mut refine_cfg = TrainConfig::job_default(suite_env(&task), seed);
+        refine_cfg.algorithm = trainer::Algorithm::Refine;
+        let (wall0, cpu0) = (Instant::now(), process_cpu_s());
+        let mut trainer = Trainer::new(refine_cfg).expect("trainer");
+        while !trainer.is_done() {
+            trainer.run_episode().expect("refine step");
+        }
+        let outcome = trainer.finish().expect("finish");
+        println!(
+            "| {name} | refine | | | {:.3} | {:.1} | {:.1} | |",
+            outcome.policy.metrics.composite_score_m * 1e3,
+            wall0.elapsed().as_secs_f64(),
+            process_cpu_s() - cpu0
+        );
+        for ratio in ratios
+            .split(',')
+            .map(|r| r.parse::<f64>().expect("a ratio"))
+        {
+            for collector_thread in [false, true] {
+                let mut cfg = TrainConfig::job_default(suite_env(&task), seed);
+                cfg.base = trainer::BaseKind::FollowTangent;
+                cfg.episodes = episodes;
+                cfg.learner.grad_steps_per_env_step = ratio;
+                cfg.learner.collector_thread = collector_thread;
+                let (wall0, cpu0) = (Instant::now(), process_cpu_s());
+                let mut trainer = Trainer::new(cfg).expect("trainer");
+                while !trainer.is_done() {
+                    trainer.run_episode().expect("episode");
+                }
+                let outcome = trainer.finish().expect("finish");
+                let wall = wall0.elapsed().as_secs_f64();
+                println!(
+                    "| {name} | V-RACER on follow-tangent | {ratio} | {} | {:.3} | {wall:.1} | {:.1} | {:.1} |",
+                    if collector_thread { "yes" } else { "no" },
+                    outcome.policy.metrics.composite_score_m * 1e3,
+                    process_cpu_s() - cpu0,
+                    episodes as f64 / wall
+                );
+            }
+        }
+    }
 }
 
 /// `ablate [--task NAME] [--episodes N] [--seed N]`: V-RACER's choices switched off one at a time

@@ -90,6 +90,10 @@ pub struct VracerConfig {
     pub zero_mean_head: bool,
     /// Gradient steps at the start with the policy loss off (the critic's burn-in).
     pub value_burn_in_steps: u64,
+    /// Act each training episode on a collector thread beside the gradient steps
+    /// ([`crate::env::train_episode_with_collector`]): the acting policy is one episode behind
+    /// the learner. Off: one thread, acting with the newest policy (the reference code's order).
+    pub collector_thread: bool,
 }
 
 impl Default for VracerConfig {
@@ -122,6 +126,7 @@ impl Default for VracerConfig {
             refresh_every_steps: 1000,
             zero_mean_head: false,
             value_burn_in_steps: 0,
+            collector_thread: false,
         }
     }
 }

@@ -1,7 +1,9 @@
 //! The V-RACER learner with ReF-ER (Novati & Koumoutsakos 2019): acting with the squashed Gaussian,
 //! storing episodes, one gradient step on a uniform minibatch with the ReF-ER loss, the metadata
 //! write-back, the lazy Retrace sweep, the β update, FIFO eviction and the periodic refresh.
-//! Synchronous and single-threaded in its own logic, so one seed gives one result.
+//! Synchronous and single-threaded in its own logic, so one seed gives one result. [`Actor`] is
+//! its acting half on its own: a frozen copy of the policy that records one episode on a
+//! collector thread while the learner runs its gradient steps ([`crate::env`]).
 
 use crate::TrainError;
 use crate::adam::Adam;
@@ -62,6 +64,9 @@ struct LearnerState {
     adam_steps: u64,
     current: Option<Episode>,
     last_stats: StepStats,
+    /// The collector's sampling stream (checkpoints from before collectors: a fresh one).
+    #[serde(default)]
+    actor_rng: Option<RngState>,
 }
 
 /// The learner.
@@ -77,8 +82,19 @@ pub struct Vracer {
     env_steps: u64,
     learning_started_at: Option<u64>,
     rng: ChaCha8Rng,
+    /// Sampling stream of the [`Actor`]s (stream 2), separate from `rng` (minibatches and the
+    /// in-thread actions) so a collector's actions do not depend on how many minibatches ran
+    /// beside it.
+    actor_rng: ChaCha8Rng,
     current: Option<Episode>,
     last_stats: StepStats,
+}
+
+/// The sampling stream of the collector's actions for a learner seeded `seed`.
+fn actor_stream(seed: u64) -> ChaCha8Rng {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    rng.set_stream(2);
+    rng
 }
 
 impl Vracer {
@@ -141,6 +157,7 @@ impl Vracer {
             env_steps: 0,
             learning_started_at: None,
             rng,
+            actor_rng: actor_stream(seed),
             current: None,
             last_stats: StepStats::default(),
         })
@@ -225,60 +242,25 @@ impl Vracer {
         self.net.shape().act_dim
     }
 
-    /// Network input for the states `history[..=t]` (flattened), one sample.
-    fn push_input(&self, history: &[f64], t: usize, flat: &mut Vec<f32>, mask: &mut Vec<f32>) {
-        let dim = self.obs_dim();
-        match self.net.shape().kind {
-            NetworkKind::Mlp => self.norm.apply(&history[t * dim..(t + 1) * dim], flat),
-            NetworkKind::Lstm => {
-                let window = self.cfg.bptt_window;
-                let used = window.min(t);
-                let pad = window - used;
-                flat.extend(std::iter::repeat_n(0f32, pad * dim));
-                mask.extend(std::iter::repeat_n(0f32, pad));
-                for k in t - used..=t {
-                    self.norm.apply(&history[k * dim..(k + 1) * dim], flat);
-                    mask.push(1.0);
-                }
-            }
+    fn input_view(&self) -> InputView<'_> {
+        InputView {
+            net: &self.net,
+            norm: &self.norm,
+            bptt_window: self.cfg.bptt_window,
         }
     }
 
+    fn push_input(&self, history: &[f64], t: usize, flat: &mut Vec<f32>, mask: &mut Vec<f32>) {
+        self.input_view().push_input(history, t, flat, mask);
+    }
+
     fn make_input(&self, flat: Vec<f32>, mask: Vec<f32>, batch: usize) -> NetInput {
-        let dim = self.obs_dim() as i64;
-        match self.net.shape().kind {
-            NetworkKind::Mlp => {
-                NetInput::Flat(Tensor::from_slice(&flat).reshape([batch as i64, dim]))
-            }
-            NetworkKind::Lstm => {
-                let steps = self.cfg.bptt_window as i64 + 1;
-                NetInput::Windows(
-                    Tensor::from_slice(&flat).reshape([batch as i64, steps, dim]),
-                    Tensor::from_slice(&mask).reshape([batch as i64, steps]),
-                )
-            }
-        }
+        self.input_view().make_input(flat, mask, batch)
     }
 
     /// (V, mean, std) of the policy at the last state of `history` (flattened states).
     pub fn evaluate_policy(&self, history: &[f64]) -> (f64, Vec<f64>, Vec<f64>) {
-        let t = history.len() / self.obs_dim() - 1;
-        let (mut flat, mut mask) = (Vec::new(), Vec::new());
-        self.push_input(history, t, &mut flat, &mut mask);
-        let input = self.make_input(flat, mask, 1);
-        tch::no_grad(|| {
-            let (v, mean) = self.net.forward(&input);
-            let mean = mean.clamp(-MAX_PRE_TANH, MAX_PRE_TANH);
-            let mut m = vec![0f32; self.act_dim()];
-            mean.copy_data(&mut m, self.act_dim());
-            let mut s = vec![0f32; self.act_dim()];
-            self.net.sigma().copy_data(&mut s, self.act_dim());
-            (
-                v.double_value(&[0]),
-                m.into_iter().map(f64::from).collect(),
-                s.into_iter().map(f64::from).collect(),
-            )
-        })
+        self.input_view().evaluate(history)
     }
 
     /// Deterministic action (the mean through tanh) for evaluation.
@@ -289,34 +271,7 @@ impl Vracer {
 
     /// Start recording an episode at observation `obs`.
     pub fn begin_episode(&mut self, obs: &[f64]) -> Result<(), TrainError> {
-        if obs.len() != self.obs_dim() {
-            return Err(TrainError::config(
-                "env.observation",
-                format!(
-                    "observation has {} values, expected {}",
-                    obs.len(),
-                    self.obs_dim()
-                ),
-            ));
-        }
-        let mut ep = Episode {
-            id: 0,
-            obs_dim: self.obs_dim(),
-            act_dim: self.act_dim(),
-            states: obs.to_vec(),
-            actions: Vec::new(),
-            mu_mean: Vec::new(),
-            mu_std: Vec::new(),
-            rewards: vec![0.0],
-            terminal: false,
-            values: Vec::new(),
-            rho: Vec::new(),
-            qret: Vec::new(),
-            far: Vec::new(),
-            kl: Vec::new(),
-        };
-        ep.values.reserve(256);
-        self.current = Some(ep);
+        self.current = Some(new_episode(self.obs_dim(), self.act_dim(), obs)?);
         Ok(())
     }
 
@@ -342,27 +297,12 @@ impl Vracer {
         next_obs: &[f64],
         end: Option<EpisodeEnd>,
     ) -> Result<(), TrainError> {
-        if next_obs.len() != self.obs_dim() {
-            return Err(TrainError::config(
-                "env.observation",
-                "observation length changed",
-            ));
-        }
-        if !reward.is_finite() {
-            return Err(TrainError::config(
-                "env.reward",
-                format!("non-finite reward {reward}"),
-            ));
-        }
-        {
-            let ep = self.current.as_mut().expect("begin_episode first");
-            ep.actions.extend_from_slice(&act.u);
-            ep.mu_mean.extend_from_slice(&act.mean);
-            ep.mu_std.extend_from_slice(&act.std);
-            ep.values.push(act.value);
-            ep.rewards.push(reward);
-            ep.states.extend_from_slice(next_obs);
-        }
+        push_transition(
+            self.current.as_mut().expect("begin_episode first"),
+            act,
+            reward,
+            next_obs,
+        )?;
         self.env_steps += 1;
         if let Some(end) = end {
             self.finish_episode(end);
@@ -372,7 +312,6 @@ impl Vracer {
 
     fn finish_episode(&mut self, end: EpisodeEnd) {
         let mut ep = self.current.take().expect("an episode in progress");
-        let len = ep.len();
         let terminal = end == EpisodeEnd::Terminal;
         let last_value = if terminal {
             0.0
@@ -381,6 +320,13 @@ impl Vracer {
         };
         ep.terminal = terminal;
         ep.values.push(last_value);
+        self.store_episode(ep);
+    }
+
+    /// Store a finished episode (its values complete, V_T included): fresh metadata, its Q^ret,
+    /// and the start of learning once the memory holds `buffer_min_steps`.
+    fn store_episode(&mut self, mut ep: Episode) {
+        let len = ep.len();
         ep.rho = vec![1.0; len + 1];
         ep.rho[len] = 0.0;
         ep.far = vec![false; len];
@@ -400,6 +346,40 @@ impl Vracer {
             }
             self.learning_started_at = Some(self.env_steps);
         }
+    }
+
+    /// A frozen copy of the current policy (parameters and state normalisation) with the
+    /// collector's sampling stream, to act one episode on another thread. Give it back with
+    /// [`Vracer::store_actor_episode`].
+    pub fn actor(&mut self) -> Actor {
+        Actor {
+            net: self.net.detached_copy(),
+            norm: self.norm.clone(),
+            action_map: self.action_map.clone(),
+            bptt_window: self.cfg.bptt_window,
+            rng: self.actor_rng.clone(),
+            current: None,
+            finished: None,
+        }
+    }
+
+    /// Store the episode `actor` recorded and take its sampling stream back (the gradient steps
+    /// it makes due run at the next [`Vracer::train_due`]).
+    pub fn store_actor_episode(&mut self, actor: Actor) -> Result<(), TrainError> {
+        let Actor { rng, finished, .. } = actor;
+        let ep = finished.ok_or_else(|| {
+            TrainError::config("learner", "the collector returned no finished episode")
+        })?;
+        if ep.obs_dim != self.obs_dim() || ep.act_dim != self.act_dim() {
+            return Err(TrainError::config(
+                "env.observation",
+                "the collector's episode does not fit the network",
+            ));
+        }
+        self.actor_rng = rng;
+        self.env_steps += ep.len() as u64;
+        self.store_episode(ep);
+        Ok(())
     }
 
     fn recompute_qret(&self, ep: &mut Episode) {
@@ -442,7 +422,7 @@ impl Vracer {
 
     /// Run the gradient steps due: `grad_steps_per_env_step` per environment step since the buffer
     /// first held `buffer_min_steps`.
-    fn train_due(&mut self) -> Result<(), TrainError> {
+    pub fn train_due(&mut self) -> Result<(), TrainError> {
         let Some(start) = self.learning_started_at else {
             return Ok(());
         };
@@ -651,6 +631,200 @@ impl Vracer {
     }
 }
 
+/// What the network reads for one decision: the parameters, the state normalisation and the
+/// LSTM window, shared by the learner and its [`Actor`]s.
+struct InputView<'a> {
+    net: &'a PolicyNet,
+    norm: &'a Normaliser,
+    bptt_window: usize,
+}
+
+impl InputView<'_> {
+    /// Network input for the states `history[..=t]` (flattened), one sample.
+    fn push_input(&self, history: &[f64], t: usize, flat: &mut Vec<f32>, mask: &mut Vec<f32>) {
+        let dim = self.net.shape().obs_dim;
+        match self.net.shape().kind {
+            NetworkKind::Mlp => self.norm.apply(&history[t * dim..(t + 1) * dim], flat),
+            NetworkKind::Lstm => {
+                let window = self.bptt_window;
+                let used = window.min(t);
+                let pad = window - used;
+                flat.extend(std::iter::repeat_n(0f32, pad * dim));
+                mask.extend(std::iter::repeat_n(0f32, pad));
+                for k in t - used..=t {
+                    self.norm.apply(&history[k * dim..(k + 1) * dim], flat);
+                    mask.push(1.0);
+                }
+            }
+        }
+    }
+
+    fn make_input(&self, flat: Vec<f32>, mask: Vec<f32>, batch: usize) -> NetInput {
+        let dim = self.net.shape().obs_dim as i64;
+        match self.net.shape().kind {
+            NetworkKind::Mlp => {
+                NetInput::Flat(Tensor::from_slice(&flat).reshape([batch as i64, dim]))
+            }
+            NetworkKind::Lstm => {
+                let steps = self.bptt_window as i64 + 1;
+                NetInput::Windows(
+                    Tensor::from_slice(&flat).reshape([batch as i64, steps, dim]),
+                    Tensor::from_slice(&mask).reshape([batch as i64, steps]),
+                )
+            }
+        }
+    }
+
+    /// (V, mean, std) of the policy at the last state of `history` (flattened states).
+    fn evaluate(&self, history: &[f64]) -> (f64, Vec<f64>, Vec<f64>) {
+        let act_dim = self.net.shape().act_dim;
+        let t = history.len() / self.net.shape().obs_dim - 1;
+        let (mut flat, mut mask) = (Vec::new(), Vec::new());
+        self.push_input(history, t, &mut flat, &mut mask);
+        let input = self.make_input(flat, mask, 1);
+        tch::no_grad(|| {
+            let (v, mean) = self.net.forward(&input);
+            let mean = mean.clamp(-MAX_PRE_TANH, MAX_PRE_TANH);
+            let mut m = vec![0f32; act_dim];
+            mean.copy_data(&mut m, act_dim);
+            let mut s = vec![0f32; act_dim];
+            self.net.sigma().copy_data(&mut s, act_dim);
+            (
+                v.double_value(&[0]),
+                m.into_iter().map(f64::from).collect(),
+                s.into_iter().map(f64::from).collect(),
+            )
+        })
+    }
+}
+
+/// An empty episode starting at `obs`.
+fn new_episode(obs_dim: usize, act_dim: usize, obs: &[f64]) -> Result<Episode, TrainError> {
+    if obs.len() != obs_dim {
+        return Err(TrainError::config(
+            "env.observation",
+            format!("observation has {} values, expected {obs_dim}", obs.len()),
+        ));
+    }
+    let mut values = Vec::new();
+    values.reserve(256);
+    Ok(Episode {
+        id: 0,
+        obs_dim,
+        act_dim,
+        states: obs.to_vec(),
+        actions: Vec::new(),
+        mu_mean: Vec::new(),
+        mu_std: Vec::new(),
+        rewards: vec![0.0],
+        terminal: false,
+        values,
+        rho: Vec::new(),
+        qret: Vec::new(),
+        far: Vec::new(),
+        kl: Vec::new(),
+    })
+}
+
+/// Append the transition taken with `act` to `ep`.
+fn push_transition(
+    ep: &mut Episode,
+    act: &Act,
+    reward: f64,
+    next_obs: &[f64],
+) -> Result<(), TrainError> {
+    if next_obs.len() != ep.obs_dim {
+        return Err(TrainError::config(
+            "env.observation",
+            "observation length changed",
+        ));
+    }
+    if !reward.is_finite() {
+        return Err(TrainError::config(
+            "env.reward",
+            format!("non-finite reward {reward}"),
+        ));
+    }
+    ep.actions.extend_from_slice(&act.u);
+    ep.mu_mean.extend_from_slice(&act.mean);
+    ep.mu_std.extend_from_slice(&act.std);
+    ep.values.push(act.value);
+    ep.rewards.push(reward);
+    ep.states.extend_from_slice(next_obs);
+    Ok(())
+}
+
+/// V-RACER's acting half, detached from the learner: a frozen copy of the policy (parameters and
+/// state normalisation as they were when [`Vracer::actor`] made it) with its own sampling stream,
+/// recording one episode. It owns no tensor it shares, so it can act on a collector thread while
+/// the learner's gradient steps change the learner's parameters.
+pub struct Actor {
+    net: PolicyNet,
+    norm: Normaliser,
+    action_map: ActionMap,
+    bptt_window: usize,
+    rng: ChaCha8Rng,
+    current: Option<Episode>,
+    finished: Option<Episode>,
+}
+
+impl Actor {
+    fn view(&self) -> InputView<'_> {
+        InputView {
+            net: &self.net,
+            norm: &self.norm,
+            bptt_window: self.bptt_window,
+        }
+    }
+
+    /// Start recording at observation `obs`.
+    pub fn begin_episode(&mut self, obs: &[f64]) -> Result<(), TrainError> {
+        let shape = self.net.shape();
+        self.current = Some(new_episode(shape.obs_dim, shape.act_dim, obs)?);
+        self.finished = None;
+        Ok(())
+    }
+
+    /// A stochastic action for the current state.
+    pub fn act(&mut self) -> Act {
+        let history = &self.current.as_ref().expect("begin_episode first").states;
+        let (value, mean, std) = self.view().evaluate(history);
+        let u = policy::sample_pre_tanh(&mut self.rng, &mean, &std);
+        Act {
+            action: self.action_map.to_env(&u),
+            u,
+            mean,
+            std,
+            value,
+        }
+    }
+
+    /// Record the transition taken with `act`; on `end` the episode is finished (its last value
+    /// from this policy) and waits for [`Vracer::store_actor_episode`].
+    pub fn record(
+        &mut self,
+        act: &Act,
+        reward: f64,
+        next_obs: &[f64],
+        end: Option<EpisodeEnd>,
+    ) -> Result<(), TrainError> {
+        let ep = self.current.as_mut().expect("begin_episode first");
+        push_transition(ep, act, reward, next_obs)?;
+        if let Some(end) = end {
+            let mut ep = self.current.take().expect("an episode in progress");
+            ep.terminal = end == EpisodeEnd::Terminal;
+            let last_value = if ep.terminal {
+                0.0
+            } else {
+                self.view().evaluate(&ep.states).0
+            };
+            ep.values.push(last_value);
+            self.finished = Some(ep);
+        }
+        Ok(())
+    }
+}
+
 /// The loss ingredients of one minibatch.
 struct BatchForward {
     v: Tensor,
@@ -690,6 +864,7 @@ impl Vracer {
             adam_steps: self.adam.steps,
             current: self.current.clone(),
             last_stats: self.last_stats,
+            actor_rng: Some(RngState::of(&self.actor_rng)),
         };
         let path = dir.join(STATE_FILE);
         let file = std::fs::File::create(&path).map_err(|e| TrainError::checkpoint(&path, e))?;
@@ -749,8 +924,14 @@ impl Vracer {
                 "Adam moments do not match the network",
             ));
         }
+        let actor_rng = match &state.actor_rng {
+            Some(r) => r.restore()?,
+            // Checkpoints from before collectors never used it: any fixed stream will do.
+            None => actor_stream(state.rng.seed.iter().fold(0u64, |h, &b| h * 31 + b as u64)),
+        };
         Ok(Vracer {
             rng: state.rng.restore()?,
+            actor_rng,
             cfg: state.cfg,
             net,
             adam,
@@ -790,6 +971,55 @@ mod tests {
         }
         assert_eq!(learner.grad_steps(), 0);
         learner
+    }
+
+    #[test]
+    fn the_collector_acts_with_the_policy_before_the_episode_and_trains_what_was_stored() {
+        use crate::env::train_episode_with_collector;
+        let ratio = 0.5;
+        let cfg = VracerConfig {
+            batch_size: 8,
+            buffer_min_steps: 32,
+            buffer_max_steps: 10_000,
+            hidden_sizes: vec![16, 16],
+            grad_steps_per_env_step: ratio,
+            refresh_every_steps: 7,
+            collector_thread: true,
+            ..VracerConfig::default()
+        };
+        let mut env = PointMass::new(5);
+        let mut learner = Vracer::new(
+            cfg,
+            NetworkKind::Mlp,
+            env.obs_dim(),
+            &env.action_bounds(),
+            3,
+        )
+        .unwrap();
+        for _ in 0..8 {
+            let (env_steps, grad_steps) = (learner.env_steps(), learner.grad_steps());
+            let due = learner
+                .learning_started_at
+                .map_or(0, |s| ((env_steps - s) as f64 * ratio).floor() as u64 + 1);
+            let (params, norm) = (learner.net().snapshot(), learner.normaliser().clone());
+            train_episode_with_collector(&mut env, &mut learner).unwrap();
+            // the gradient steps run beside this episode are those the earlier ones made due
+            assert_eq!(learner.grad_steps(), due.max(grad_steps));
+            // the episode was acted by the policy as it was before it began
+            let ep = learner.buffer().episodes().back().unwrap().clone();
+            assert_eq!(learner.env_steps(), env_steps + ep.len() as u64);
+            let (now, now_norm) = (learner.net().snapshot(), learner.normaliser().clone());
+            learner.net_mut().load(&params).unwrap();
+            learner.set_normaliser(norm);
+            for t in [0, ep.len() - 1] {
+                let (_, mean, std) = learner.evaluate_policy(&ep.states[..(t + 1) * ep.obs_dim]);
+                assert_eq!(mean, ep.mu_mean[t * ep.act_dim..(t + 1) * ep.act_dim]);
+                assert_eq!(std, ep.mu_std[t * ep.act_dim..(t + 1) * ep.act_dim]);
+            }
+            learner.net_mut().load(&now).unwrap();
+            learner.set_normaliser(now_norm);
+        }
+        assert!(learner.grad_steps() > 20, "{}", learner.grad_steps());
     }
 
     #[test]

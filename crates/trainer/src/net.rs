@@ -169,6 +169,16 @@ impl PolicyNet {
         self.params.iter().map(|p| p.detach().copy()).collect()
     }
 
+    /// A copy that shares no storage with this network and tracks no gradient: an actor's frozen
+    /// policy, which the learner's in-place updates cannot reach.
+    pub fn detached_copy(&self) -> PolicyNet {
+        PolicyNet {
+            shape: self.shape.clone(),
+            names: self.names.clone(),
+            params: self.snapshot(),
+        }
+    }
+
     /// Overwrite the parameters with `values` (same order and shapes).
     pub fn load(&mut self, values: &[Tensor]) -> Result<(), tch::TchError> {
         tch::no_grad(|| {

@@ -7,7 +7,7 @@
 //! out the kept policy and every baseline with the pattern metrics and naming the controller
 //! with the lowest composite score as the one delivered.
 
-use crate::env::{Environment, evaluate_episode, train_episode};
+use crate::env::{Environment, evaluate_episode, train_episode, train_episode_with_collector};
 use crate::learner::{EpisodeEnd, Vracer};
 use crate::net::NetworkKind;
 use crate::norm::Normaliser;
@@ -369,7 +369,7 @@ impl Task {
         }
     }
 
-    fn environment(&mut self) -> &mut dyn Environment {
+    fn environment(&mut self) -> &mut (dyn Environment + Send) {
         match self {
             Task::Absolute(env) => env.as_mut(),
             Task::Residual(env) => env.as_mut(),
@@ -536,7 +536,11 @@ impl Trainer {
         if let Task::Residual(env) = &mut self.task {
             env.begin_training_episode(self.episodes_done as u64);
         }
-        let summary = train_episode(self.task.environment(), &mut self.learner)?;
+        let summary = if self.cfg.learner.collector_thread {
+            train_episode_with_collector(self.task.environment(), &mut self.learner)?
+        } else {
+            train_episode(self.task.environment(), &mut self.learner)?
+        };
         let printed_length_m = self.task.printing().printed_length_m();
         let episode = self.episodes_done;
         self.episodes_done += 1;

@@ -253,6 +253,44 @@ fn the_default_job_delivers_its_best_controller_and_the_same_seed_gives_the_same
 }
 
 #[test]
+fn a_job_on_the_collector_thread_trains_and_the_same_seed_gives_the_same_result() {
+    let run = |collector_thread| {
+        let mut cfg = short_default_job(3);
+        cfg.base = trainer::BaseKind::FollowTangent;
+        cfg.learner.collector_thread = collector_thread;
+        cfg.learner.buffer_min_steps = 64;
+        let mut trainer = Trainer::new(cfg).unwrap();
+        while !trainer.is_done() {
+            trainer.run_episode().unwrap();
+        }
+        let curve: Vec<(u64, u64)> = trainer
+            .reward_curve()
+            .iter()
+            .map(|r| (r.episode_return.to_bits(), r.grad_steps))
+            .collect();
+        let outcome = trainer.finish().unwrap();
+        (
+            curve,
+            trainer.learner().grad_steps(),
+            outcome.policy.metrics,
+        )
+    };
+    let (threaded, steps, metrics) = run(true);
+    let (again, _, metrics_again) = run(true);
+    assert_eq!(
+        threaded, again,
+        "same seed, same result on the collector thread"
+    );
+    assert_eq!(metrics, metrics_again);
+    assert!(
+        steps > 0,
+        "the learner trained beside the collector: {threaded:?}"
+    );
+    let (single, _, _) = run(false);
+    assert_ne!(threaded, single, "the collector acts with its own stream");
+}
+
+#[test]
 fn delivery_picks_the_lowest_composite_score_and_never_an_unscored_run() {
     let mut env = PrintingEnv::new(bend(Observation::Paper)).unwrap();
     let mut rollouts = Vec::new();

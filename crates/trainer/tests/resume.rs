@@ -1,5 +1,6 @@
 //! Checkpoint and resume: N episodes, a checkpoint, then M more give exactly what N + M episodes
-//! straight give (returns bit for bit), for the MLP and the LSTM.
+//! straight give (returns bit for bit), for the MLP and the LSTM, acting in one thread or on the
+//! collector thread.
 
 use trainer::{EnvConfig, NetworkKind, TrainConfig, TrainError, Trainer, VracerConfig};
 
@@ -47,8 +48,15 @@ fn returns(t: &Trainer) -> Vec<(u64, u64)> {
 
 #[test]
 fn n_plus_checkpoint_plus_m_equals_n_plus_m() {
-    for network in [NetworkKind::Mlp, NetworkKind::Lstm] {
-        let cfg = config(network);
+    let cases = [
+        (NetworkKind::Mlp, false),
+        (NetworkKind::Lstm, false),
+        (NetworkKind::Mlp, true),
+        (NetworkKind::Lstm, true),
+    ];
+    for (network, collector_thread) in cases {
+        let mut cfg = config(network);
+        cfg.learner.collector_thread = collector_thread;
         let mut straight = Trainer::new(cfg.clone()).unwrap();
         for _ in 0..6 {
             straight.run_episode().unwrap();
@@ -73,7 +81,11 @@ fn n_plus_checkpoint_plus_m_equals_n_plus_m() {
         for _ in 0..3 {
             resumed.run_episode().unwrap();
         }
-        assert_eq!(returns(&straight), returns(&resumed), "{network:?}");
+        assert_eq!(
+            returns(&straight),
+            returns(&resumed),
+            "{network:?}, collector thread {collector_thread}"
+        );
         assert_eq!(
             straight.learner().grad_steps(),
             resumed.learner().grad_steps()
