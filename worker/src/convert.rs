@@ -36,6 +36,7 @@ pub fn convert(spec: &JobSpec) -> Result<TrainConfig> {
         grad_steps_per_env_step: training
             .update_to_data
             .ok_or_else(|| resolved("update_to_data"))?,
+        collector_thread: training.collector_thread,
         zero_mean_head: residual_action,
         value_burn_in_steps: if residual_action {
             RESIDUAL_VALUE_BURN_IN_STEPS

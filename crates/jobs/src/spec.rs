@@ -543,6 +543,10 @@ pub struct TrainingSpec {
     /// absolute one.
     #[serde(default)]
     pub update_to_data: Option<f64>,
+    /// Act V-RACER's training episodes on a collector thread beside the gradient steps (the
+    /// acting policy is one episode behind the learner); default `false`, one thread.
+    #[serde(default)]
+    pub collector_thread: bool,
     /// Refine's iterative-learning-control iterations (the first is follow-tangent itself).
     #[serde(default = "default_refine_ilc_iterations")]
     pub refine_ilc_iterations: u32,
@@ -639,6 +643,7 @@ impl Default for TrainingSpec {
             base: Base::Refine,
             decision_period_s: None,
             update_to_data: None,
+            collector_thread: false,
             refine_ilc_iterations: default_refine_ilc_iterations(),
             refine_generations: default_refine_generations(),
             follow_speed_m_s: default_follow_speed_m_s(),
