@@ -539,8 +539,8 @@ pub struct TrainingSpec {
     /// (the 100 Hz servo runs in between), the control period with the absolute one.
     #[serde(default)]
     pub decision_period_s: Option<f64>,
-    /// Gradient steps per decision; `null` = 0.5 with the residual action, 1 with the
-    /// absolute one.
+    /// Gradient steps per decision; `null` = 0.5 for a residual on the refine plan, 1 for a
+    /// residual on follow-tangent and for the absolute action.
     #[serde(default)]
     pub update_to_data: Option<f64>,
     /// Act V-RACER's training episodes on a collector thread beside the gradient steps (the
@@ -920,7 +920,13 @@ impl JobSpec {
                 "the absolute action decides every control period",
             ));
         }
-        let update_to_data = t.update_to_data.unwrap_or(if residual { 0.5 } else { 1.0 });
+        // Measured (BENCHMARKS.md "Update-to-data and the collector thread"): on the refine plan
+        // more gradient steps bought at most 7 %; alone on follow-tangent, 1 step a decision beat
+        // 0.5 on 4 of 5 tasks for 1.5x the CPU.
+        let update_to_data = t.update_to_data.unwrap_or(match (residual, t.base) {
+            (true, Base::Refine) => 0.5,
+            _ => 1.0,
+        });
         check_positive("training.update_to_data", update_to_data, 64.0, "")?;
         let gamma = t.gamma.unwrap_or(if residual { 0.98 } else { 0.995 });
         if !(gamma.is_finite() && gamma > 0.0 && gamma <= 1.0) {

@@ -37,6 +37,25 @@ fn minimal_spec_gets_every_default_written_out() {
 }
 
 #[test]
+fn the_update_to_data_default_follows_the_action_and_the_base() {
+    let ratio = |training: &str| {
+        let json = format!(r#"{{"target": {{"preset": "line"}}, "training": {training}}}"#);
+        let spec = JobSpec::from_json(&json).unwrap().normalised().unwrap();
+        (
+            spec.training.update_to_data.unwrap(),
+            spec.training.collector_thread,
+        )
+    };
+    assert_eq!(ratio("{}"), (0.5, false));
+    assert_eq!(ratio(r#"{"base": "follow-tangent"}"#), (1.0, false));
+    assert_eq!(ratio(r#"{"action": "absolute"}"#), (1.0, false));
+    assert_eq!(
+        ratio(r#"{"base": "follow-tangent", "update_to_data": 2, "collector_thread": true}"#),
+        (2.0, true)
+    );
+}
+
+#[test]
 fn configuration_picks_fluid_and_nozzle_but_explicit_values_win() {
     let spec = JobSpec::from_json(
         r#"{"target": {"points_m": [[0,0],[0.01,0]]}, "configuration": "seed-5pas",

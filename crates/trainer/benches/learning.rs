@@ -519,8 +519,10 @@ fn suite(args: &HashMap<String, String>) {
             cfg.learner.grad_steps_per_env_step =
                 arg(args, "utd", cfg.learner.grad_steps_per_env_step);
             if arg(args, "base", "refine".to_string()) == "follow-tangent" {
-                // V-RACER alone on follow-tangent (no refine row: compare with a default run's)
+                // V-RACER alone on follow-tangent (no refine row: compare with a default run's),
+                // at the job spec's ratio for that base unless --utd says otherwise
                 cfg.base = trainer::BaseKind::FollowTangent;
+                cfg.learner.grad_steps_per_env_step = arg(args, "utd", 1.0);
             }
             let started = Instant::now();
             let mut trainer = Trainer::new(cfg).expect("trainer");
