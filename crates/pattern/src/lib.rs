@@ -7,6 +7,8 @@
 //! - [`join`]: ordering and bridging strokes into one continuous curve.
 //! - [`metrics`]: printed-versus-target metrics (reward, distances, curvature, coherence,
 //!   elastic alignment).
+//! - [`features`]: a target's smallest features at a scale (bend, corner, gap), for
+//!   printability advice.
 //! - [`gcode`]: G-code from a nozzle trajectory.
 //! - [`svg_out`]: an SVG preview of target, deposit and nozzle path.
 //!
@@ -16,6 +18,7 @@
 #![allow(clippy::neg_cmp_op_on_partial_ord)]
 
 mod error;
+pub mod features;
 pub mod gcode;
 mod hershey_font;
 pub mod join;

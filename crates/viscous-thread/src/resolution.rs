@@ -2,7 +2,9 @@
 //! pattern-agnostic measures of a deposit (laying speed, size, turning rate: for a steady coil
 //! they are U_c = ΩR, R and Ω/2π; they also apply to folds and meanders) and the still-nozzle
 //! convergence study of a parameter set against its own 2× finer numerics
-//! ([`SimParams::refined`]), which BENCHMARKS.md's convergence table and the tests use.
+//! ([`SimParams::refined`]), which BENCHMARKS.md's convergence table and the tests use; and the
+//! steady deposit of a still nozzle ([`steady_deposit`]: coil radius, laying speed, frequency),
+//! the thread's own scales that printability advice compares a target with.
 
 use crate::analysis::{CoilMeasurement, measure_coil};
 use crate::sim::turning_angle;
@@ -192,4 +194,68 @@ pub fn convergence_study(
         finer,
         relative_differences,
     }
+}
+
+/// How long the still thread settles before it is measured, s: the coil's centre stops drifting after 6–10 s at 1–10 cm (measured on ribe-2006: the
+/// circle fit's residual falls under 5%), as BENCHMARKS.md's U_c table's 12 s does.
+pub const STEADY_SETTLE_S: f64 = 10.0;
+/// How long the steady deposit is measured, s.
+pub const STEADY_WINDOW_S: f64 = 6.0;
+
+/// What a still nozzle lays once the thread is steady: the scales a target is written at.
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+pub struct SteadyDeposit {
+    /// Nozzle height, m.
+    pub height_m: f64,
+    /// The coil's radius R: the circle fit's when the deposit is a clean coil (fit residual
+    /// under 20%), else the deposit's radius of gyration (a fold or a meander), m.
+    pub coil_radius_m: f64,
+    /// Whether the deposit is a clean coil (the circle fit holds).
+    pub coiling: bool,
+    /// Laying speed U_c: deposited arc length per second, m/s.
+    pub laying_speed_m_s: f64,
+    /// Turning frequency (the coil frequency Ω/2π for a coil), Hz.
+    pub frequency_hz: f64,
+    /// Mean radius of the thread on the plate, m.
+    pub thread_radius_m: f64,
+}
+
+/// Hold the nozzle still at `height_m` (the thread starts at the plate), let it settle for
+/// [`STEADY_SETTLE_S`], and measure what it lays over the next [`STEADY_WINDOW_S`]. The
+/// simulator's own refusals (breakup, under-resolved, not slender) come back as they are.
+pub fn steady_deposit(
+    params: SimParams,
+    height_m: f64,
+) -> Result<SteadyDeposit, SteadyDepositError> {
+    let mut sim = Simulation::new(params, NozzlePose::at_height(height_m))?;
+    sim.advance([0.0; 5], STEADY_SETTLE_S + STEADY_WINDOW_S)?;
+    let deposited = sim.deposited();
+    let measure =
+        measure_deposit(&deposited, STEADY_SETTLE_S).ok_or(SteadyDepositError::TooFewPoints)?;
+    let coil = measure_coil(&deposited, STEADY_SETTLE_S).filter(|c| c.residual_rel < 0.20);
+    let window: Vec<&DepositedPoint> = deposited
+        .iter()
+        .filter(|p| p.t_s >= STEADY_SETTLE_S)
+        .collect();
+    let thread_radius_m = window.iter().map(|p| p.radius_m).sum::<f64>() / window.len() as f64;
+    Ok(SteadyDeposit {
+        height_m,
+        coil_radius_m: coil.map_or(measure.radius_of_gyration_m, |c| c.radius_m),
+        coiling: coil.is_some(),
+        laying_speed_m_s: measure.laying_speed_m_s,
+        frequency_hz: measure.turning_frequency_hz,
+        thread_radius_m,
+    })
+}
+
+/// Why [`steady_deposit`] has no measurement.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum SteadyDepositError {
+    /// The simulator stopped (its typed error).
+    #[error(transparent)]
+    Simulation(#[from] SimError),
+    /// The thread laid fewer than 8 points in the window.
+    #[error("the still thread laid fewer than 8 points in {STEADY_WINDOW_S} s")]
+    TooFewPoints,
 }

@@ -178,3 +178,31 @@ fn the_nozzle_jitter_is_seeded() {
         deposit_after(still_other_seed, 3.0)
     );
 }
+
+#[test]
+fn the_steady_deposit_of_a_still_nozzle_is_a_coil_laid_at_omega_r() {
+    // The reference oil at 2 and 5 cm coils (Ribe 2006); a steady coil lays thread at
+    // U_c = Omega R (kinematics) and, steady, lays the volume it is fed: U_c pi a1^2 = Q
+    // (both within the 5% the measures agree to); the higher nozzle lays faster (the thread
+    // falls further: BENCHMARKS.md's U_c column rises with height).
+    let low = viscous_thread::resolution::steady_deposit(SimParams::ribe_2006(), 0.02)
+        .expect("the oil coils at 2 cm");
+    let high = viscous_thread::resolution::steady_deposit(SimParams::ribe_2006(), 0.05)
+        .expect("the oil coils at 5 cm");
+    for d in [&low, &high] {
+        assert!(d.coiling, "a clean coil: {d:?}");
+        let omega_r = 2.0 * PI * d.frequency_hz * d.coil_radius_m;
+        assert!(
+            (omega_r - d.laying_speed_m_s).abs() <= 0.05 * d.laying_speed_m_s,
+            "U_c {} m/s against Omega R {omega_r} m/s",
+            d.laying_speed_m_s
+        );
+        let q = SimParams::ribe_2006().nozzle.flow_rate_m3_s;
+        let laid = d.laying_speed_m_s * PI * d.thread_radius_m.powi(2);
+        assert!(
+            (laid - q).abs() <= 0.05 * q,
+            "laid {laid} m^3/s against the flow rate {q} m^3/s"
+        );
+    }
+    assert!(high.laying_speed_m_s > low.laying_speed_m_s);
+}
