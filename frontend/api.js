@@ -124,20 +124,23 @@ function normaliseOptions(options) {
 /**
  * Parse and normalise a target without creating a job. `target` is either a File (sent as the
  * multipart `target` part, like job creation) or a TargetSpec object; `fit` is {width_m} or null.
+ * `setup` ({configuration, fluid, nozzle} of a job spec, or null) asks for printability advice
+ * at that set-up: the answer's `printability` (null without a set-up).
  */
-export async function previewTarget({ file, target, fit, signal }) {
+export async function previewTarget({ file, target, fit, setup, signal }) {
   let body;
   if (file) {
     const form = new FormData();
     form.append('target', file, file.name);
     if (fit?.width_m) form.append('fit_width_m', String(fit.width_m));
+    if (setup) form.append('spec', JSON.stringify(setup));
     body = await request('POST', 'api/targets/preview', { form, signal });
   } else {
-    const json = { target };
+    const json = { target, ...(setup ?? {}) };
     if (fit) json.fit = fit;
     body = await request('POST', 'api/targets/preview', { json, signal });
   }
-  return normaliseTarget(body);
+  return { ...normaliseTarget(body), printability: body.printability ?? null };
 }
 
 /** Create a job: multipart (target file + spec JSON) when a file is given, else plain JSON. */

@@ -95,8 +95,11 @@ export async function renderNewJob(main) {
   const previewInfo = h('dl', { class: 'facts', hidden: true });
   const previewWarn = h('ul', { class: 'warnings', hidden: true, 'aria-label': 'Warnings' });
   const scaleNote = h('p', { class: 'help scale-note', hidden: true });
+  // Printability at the nozzle height and fluid below: the coil the thread lays there (measured
+  // by the simulator on the server), the expected print time; its warnings join the list.
+  const printInfo = h('dl', { class: 'facts printability', hidden: true, 'data-testid': 'printability', 'aria-label': 'Printability' });
   const preview = h('section', { class: 'preview panel', 'aria-labelledby': 'preview-title' },
-    h('h2', { id: 'preview-title' }, 'Preview'), previewBox, scaleNote, previewInfo, previewWarn);
+    h('h2', { id: 'preview-title' }, 'Preview'), previewBox, scaleNote, previewInfo, printInfo, previewWarn);
 
   // --- settings -----------------------------------------------------------------------------
   const configSelect = h('select', { id: 'configuration', name: 'configuration' },
@@ -136,6 +139,7 @@ export async function renderNewJob(main) {
       const input = settingInputs.get(field);
       if (input) input.value = fromSI(si, input.dataset.unit);
     }
+    schedulePreview();
   });
 
   const submit = h('button', { type: 'submit', class: 'primary', id: 'submit-job' }, 'Start job');
@@ -238,6 +242,18 @@ export async function renderNewJob(main) {
       h('dt', {}, 'Length'), h('dd', {}, length(t.length_m)),
       h('dt', {}, 'Points'), h('dd', {}, String(t.points.length)),
       h('dt', {}, 'Bridges'), h('dd', {}, String(runs(t.points, t.bridge).filter((r) => r.bridge).length)));
+    const advice = t.printability;
+    printInfo.hidden = !advice;
+    if (advice) {
+      const at = `at ${(advice.height_m * 100).toFixed(1)} cm`;
+      printInfo.replaceChildren(
+        h('dt', {}, `Coil radius ${at}`), h('dd', { 'data-testid': 'coil-radius' }, advice.thread ? `${(advice.thread.coil_radius_m * 1e3).toFixed(2)} mm${advice.thread.coiling ? '' : ' (folds)'}` : 'not measured'),
+        h('dt', {}, `Laying speed ${at}`), h('dd', {}, advice.thread ? `${(advice.thread.laying_speed_m_s * 100).toFixed(2)} cm/s` : '—'),
+        h('dt', {}, 'Smallest feature'), h('dd', {}, advice.features.narrowest_gap_m != null || advice.features.smallest_radius_m != null
+          ? `${(Math.min(advice.features.narrowest_gap_m ?? Infinity, advice.features.smallest_radius_m ?? Infinity) * 1e3).toFixed(2)} mm` : 'none'),
+        h('dt', {}, 'Expected print time'), h('dd', { 'data-testid': 'print-time' }, advice.expected_print_time_s != null ? `${advice.expected_print_time_s.toFixed(0)} s` : '—'),
+        h('dt', {}, 'Printable'), h('dd', { 'data-testid': 'printable' }, advice.warnings.length === 0 ? 'yes, no warning' : `${advice.warnings.length} warning${advice.warnings.length > 1 ? 's' : ''} below (Start still works)`));
+    }
     previewWarn.hidden = t.warnings.length === 0;
     previewWarn.replaceChildren(...t.warnings.map((w) => h('li', {}, w)));
     requestAnimationFrame(() => {
@@ -263,15 +279,26 @@ export async function renderNewJob(main) {
     const useFile = source() === 'file';
     if (useFile && !file) return;
     previewBox.classList.add('busy');
+    const ask = (setup) => (useFile
+      ? previewTarget({ file, fit: fitValue(), setup, signal: previewCtl.signal })
+      : previewTarget({ target: presetTarget(), fit: fitValue(), setup, signal: previewCtl.signal }));
     try {
-      const t = useFile
-        ? await previewTarget({ file, fit: fitValue(), signal: previewCtl.signal })
-        : await previewTarget({ target: presetTarget(), fit: fitValue(), signal: previewCtl.signal });
+      let t;
+      try {
+        t = await ask(adviceSetup());
+      } catch (e) {
+        // A setting the advice cannot use is shown at its field; the target still previews.
+        const setting = e instanceof ApiError && e.fieldErrors().some(({ field }) => /^(spec\.)?(nozzle|fluid|configuration)/.test(field ?? ''));
+        if (!setting) throw e;
+        for (const { field, reason } of e.fieldErrors()) showFieldError(field.replace(/^spec\./, ''), reason);
+        t = await ask(null);
+      }
       drawPreview(t);
     } catch (e) {
       if (e.name === 'AbortError') return;
       previewBox.replaceChildren(h('p', { class: 'muted' }, 'No preview: see the message at the target.'));
       previewInfo.hidden = true;
+      printInfo.hidden = true;
       previewWarn.hidden = true;
       scaleNote.hidden = true;
       showApiError(e, { fileSent: useFile });
@@ -280,6 +307,11 @@ export async function renderNewJob(main) {
     }
   };
   const schedulePreview = () => { clearTimeout(previewTimer); previewTimer = setTimeout(runPreview, 250); };
+  /** The spec's set-up for the printability advice: configuration, fluid and nozzle as entered. */
+  const adviceSetup = () => {
+    const { spec } = buildSpec();
+    return { configuration: spec.configuration, fluid: spec.fluid ?? {}, nozzle: spec.nozzle ?? {} };
+  };
 
   const setFile = (f) => {
     file = f;
@@ -302,12 +334,16 @@ export async function renderNewJob(main) {
     fileBlock.hidden = preset;
     presetBlock.hidden = !preset;
     previewBox.replaceChildren(h('p', { class: 'muted' }, preset ? 'Loading preview…' : 'Choose a file to see it at its real size.'));
-    previewInfo.hidden = true; previewWarn.hidden = true; scaleNote.hidden = true;
+    previewInfo.hidden = true; printInfo.hidden = true; previewWarn.hidden = true; scaleNote.hidden = true;
     if (preset || file) runPreview();
   };
   sourceFile.addEventListener('change', syncSource);
   sourcePreset.addEventListener('change', syncSource);
   fit.input.addEventListener('input', schedulePreview);
+  // The advice depends on the fluid and the nozzle: ask again when they change.
+  for (const [field, input] of settingInputs) {
+    if (field.startsWith('nozzle.') || field.startsWith('fluid.')) input.addEventListener('input', schedulePreview);
+  }
 
   const renderPresetOptions = () => {
     const p = presets.find((x) => x.name === presetSelect.value);

@@ -269,6 +269,38 @@ pub struct PreviewRequest {
     /// Scaling.
     #[serde(default)]
     pub fit: jobs::FitSpec,
+    /// The job spec's simulator configuration. Given this, `fluid` or `nozzle`, the answer
+    /// carries printability advice for that set-up (the fields' defaults fill the rest).
+    #[serde(default)]
+    pub configuration: Option<jobs::Configuration>,
+    /// The job spec's fluid overrides (see `configuration`).
+    #[serde(default)]
+    pub fluid: Option<jobs::FluidSpec>,
+    /// The job spec's nozzle (height, speed bound; see `configuration`).
+    #[serde(default)]
+    pub nozzle: Option<jobs::NozzleSpec>,
+}
+
+/// The set-up printability advice is given for: the job spec's `configuration`, `fluid` and
+/// `nozzle` (the multipart preview's `spec` part).
+#[derive(Debug, Default, Deserialize, ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct AdviceSetup {
+    /// See the job spec.
+    #[serde(default)]
+    pub configuration: Option<jobs::Configuration>,
+    /// See the job spec.
+    #[serde(default)]
+    pub fluid: Option<jobs::FluidSpec>,
+    /// See the job spec.
+    #[serde(default)]
+    pub nozzle: Option<jobs::NozzleSpec>,
+}
+
+impl AdviceSetup {
+    fn wanted(&self) -> bool {
+        self.configuration.is_some() || self.fluid.is_some() || self.nozzle.is_some()
+    }
 }
 
 /// The multipart form of `POST /api/targets/preview`.
@@ -281,6 +313,10 @@ pub struct PreviewForm {
     /// Optional width to fit to, metres.
     #[schema(value_type = Option<f64>)]
     fit_width_m: Option<f64>,
+    /// Optional JSON `{configuration, fluid, nozzle}` (as in a job spec): printability advice
+    /// for that set-up.
+    #[schema(value_type = Option<String>)]
+    spec: Option<String>,
 }
 
 /// A normalised curve (the shape of `pattern::Polyline`).
@@ -307,8 +343,16 @@ pub struct TargetPreview {
     pub bridge_length_m: f64,
     /// Drawn strokes.
     pub strokes: usize,
-    /// What was ignored or changed on the way.
+    /// What was ignored or changed on the way, then the printability advice's warnings.
     pub warnings: Vec<String>,
+    /// Printability advice, when the request gave a set-up (`configuration`, `fluid` or
+    /// `nozzle`): the thread's coil radius and laying speed at the nozzle height (`thread`,
+    /// measured by the simulator), the target's smallest features (`features`), the expected
+    /// print time and the warnings with suggested heights, widths and speeds
+    /// (docs/contracts.md "Printability advice").
+    #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(value_type = Option<Object>)]
+    pub printability: Option<setup::advice::PrintabilityAdvice>,
 }
 
 /// A preset option.
@@ -1258,12 +1302,16 @@ async fn list_presets() -> Json<Vec<PresetOut>> {
     security((), ("bearer" = []))
 )]
 async fn preview_target(req: Request) -> Result<Json<TargetPreview>, ApiError> {
-    let (target, fit) = if is_multipart(req.headers()) {
+    let (target, fit, advice_setup) = if is_multipart(req.headers()) {
         let up = read_multipart(req).await?;
-        if let Some(extra) = up.fields.keys().find(|k| k.as_str() != "fit_width_m") {
+        if let Some(extra) = up
+            .fields
+            .keys()
+            .find(|k| !matches!(k.as_str(), "fit_width_m" | "spec"))
+        {
             return Err(ApiError::invalid(
                 extra.clone(),
-                "unknown part: send `target` and `fit_width_m`",
+                "unknown part: send `target`, `fit_width_m` and `spec`",
             ));
         }
         let (file_name, bytes) = up.target.ok_or_else(|| {
@@ -1277,9 +1325,27 @@ async fn preview_target(req: Request) -> Result<Json<TargetPreview>, ApiError> {
                     .map_err(|_| ApiError::invalid("fit_width_m", "must be a number of metres"))?,
             ),
         };
+        let advice_setup = match up.fields.get("spec") {
+            None => AdviceSetup::default(),
+            Some(text) => {
+                let de = &mut serde_json::Deserializer::from_str(text);
+                serde_path_to_error::deserialize(de).map_err(|e| {
+                    let path = e.path().to_string();
+                    ApiError::invalid(
+                        if path == "." {
+                            "spec".into()
+                        } else {
+                            format!("spec.{path}")
+                        },
+                        e.inner().to_string(),
+                    )
+                })?
+            }
+        };
         (
             target_from_upload(&bytes, &file_name)?,
             jobs::FitSpec { width_m },
+            advice_setup,
         )
     } else {
         check_json_content_type(req.headers())?;
@@ -1292,13 +1358,36 @@ async fn preview_target(req: Request) -> Result<Json<TargetPreview>, ApiError> {
                 e.inner().to_string(),
             )
         })?;
-        (body.target, body.fit)
+        let advice_setup = AdviceSetup {
+            configuration: body.configuration,
+            fluid: body.fluid,
+            nozzle: body.nozzle,
+        };
+        (body.target, body.fit, advice_setup)
     };
     // The same shape and range checks as a job spec.
     let mut probe = JobSpec::new(target);
     probe.fit = fit;
+    let wanted = advice_setup.wanted();
+    if let Some(c) = advice_setup.configuration {
+        probe.configuration = c;
+    }
+    if let Some(f) = advice_setup.fluid {
+        probe.fluid = f;
+    }
+    if let Some(n) = advice_setup.nozzle {
+        probe.nozzle = n;
+    }
     let probe = probe.normalised()?;
     let t = load_target(&probe.target, &probe.fit, &probe.machine)?;
+    let mut warnings = t.warnings.clone();
+    let printability = if wanted {
+        let advice = advise(probe, t.clone()).await?;
+        warnings.extend(advice.warnings.iter().map(|w| w.message.clone()));
+        Some(advice)
+    } else {
+        None
+    };
     Ok(Json(TargetPreview {
         curve: PreviewCurve {
             points_m: t.curve.points_m.clone(),
@@ -1309,8 +1398,28 @@ async fn preview_target(req: Request) -> Result<Json<TargetPreview>, ApiError> {
         length_m: t.length_m,
         bridge_length_m: t.bridge_length_m,
         strokes: t.strokes,
-        warnings: t.warnings,
+        warnings,
+        printability,
     }))
+}
+
+/// Printability advice on a blocking thread, one at a time: a new fluid or height costs a
+/// simulation of up to about a second (then it is cached), and a burst of previews must not
+/// take every core from the API.
+async fn advise(
+    spec: JobSpec,
+    target: pattern::Target,
+) -> Result<setup::advice::PrintabilityAdvice, ApiError> {
+    static ONE_AT_A_TIME: std::sync::OnceLock<tokio::sync::Semaphore> = std::sync::OnceLock::new();
+    let _permit = ONE_AT_A_TIME
+        .get_or_init(|| tokio::sync::Semaphore::new(1))
+        .acquire()
+        .await
+        .map_err(ApiError::internal)?;
+    tokio::task::spawn_blocking(move || setup::advice::printability(&spec, &target))
+        .await
+        .map_err(ApiError::internal)?
+        .map_err(|e| ApiError::invalid(e.field, e.reason))
 }
 
 // ---------------------------------------------------------------------------------------------

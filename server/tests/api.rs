@@ -1211,6 +1211,106 @@ async fn presets_and_preview_answer_from_the_pattern_crate() {
 }
 
 #[tokio::test]
+async fn the_preview_advises_on_printability_for_the_set_up_it_is_given() {
+    let r = start().await;
+    // Without a set-up: no simulation, no advice.
+    let plain: Value = r
+        .http
+        .post(r.url("/api/targets/preview"))
+        .json(&json!({"target": {"preset": "line", "length_m": 0.05}}))
+        .send()
+        .await
+        .unwrap()
+        .json()
+        .await
+        .unwrap();
+    assert!(plain.get("printability").is_none(), "{plain}");
+
+    // A straight line at 1 cm/s from 7 cm: the thread lays faster than the nozzle may move.
+    let resp = r
+        .http
+        .post(r.url("/api/targets/preview"))
+        .json(&json!({
+            "target": {"preset": "line", "length_m": 0.05},
+            "configuration": "ribe-2006",
+            "nozzle": {"height_m": 0.07, "max_speed_m_s": 0.01}
+        }))
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(resp.status(), StatusCode::OK);
+    let t: Value = resp.json().await.unwrap();
+    let advice = &t["printability"];
+    let laying = advice["thread"]["laying_speed_m_s"].as_f64().unwrap();
+    assert!(laying > 0.01, "{advice}");
+    let warning = &advice["warnings"][0];
+    assert_eq!(warning["code"], "speed-below-laying-speed", "{advice}");
+    assert_eq!(warning["field"], "nozzle.max_speed_m_s");
+    assert!(warning["suggested_max_speed_m_s"].as_f64().unwrap() > laying);
+    // The warning is also in the preview's own list, in words.
+    let words = warning["message"].as_str().unwrap();
+    assert!(
+        t["warnings"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .any(|w| w.as_str() == Some(words)),
+        "{t}"
+    );
+
+    // Multipart: the set-up in a `spec` part; a bad one names its field and stores nothing.
+    let form = reqwest::multipart::Form::new()
+        .part(
+            "target",
+            reqwest::multipart::Part::text(SVG).file_name("w.svg"),
+        )
+        .text("spec", r#"{"nozzle": {"height_m": 0.02}}"#);
+    let t: Value = r
+        .http
+        .post(r.url("/api/targets/preview"))
+        .multipart(form)
+        .send()
+        .await
+        .unwrap()
+        .json()
+        .await
+        .unwrap();
+    assert!(
+        (t["printability"]["height_m"].as_f64().unwrap() - 0.02).abs() < 1e-12,
+        "{t}"
+    );
+    let form = reqwest::multipart::Form::new()
+        .part(
+            "target",
+            reqwest::multipart::Part::text(SVG).file_name("w.svg"),
+        )
+        .text("spec", r#"{"nozzle": {"height_mm": 20}}"#);
+    let resp = r
+        .http
+        .post(r.url("/api/targets/preview"))
+        .multipart(form)
+        .send()
+        .await
+        .unwrap();
+    assert_problem(
+        resp,
+        StatusCode::UNPROCESSABLE_ENTITY,
+        "spec.nozzle.height_mm",
+    )
+    .await;
+    let resp = r
+        .http
+        .post(r.url("/api/targets/preview"))
+        .json(&json!({"target": {"preset": "line"}, "nozzle": {"height_m": 2.0}}))
+        .send()
+        .await
+        .unwrap();
+    assert_problem(resp, StatusCode::UNPROCESSABLE_ENTITY, "nozzle.height_m").await;
+    assert_eq!(r.stored_jobs().await, 0, "a preview stores nothing");
+    r.stop().await;
+}
+
+#[tokio::test]
 async fn openapi_health_metrics_and_frontend() {
     let r = start().await;
     let doc: Value = r

@@ -29,6 +29,12 @@ const GOOD_SVG = `<?xml version="1.0"?>
 <svg xmlns="http://www.w3.org/2000/svg" width="14mm" height="6mm" viewBox="0 0 14 6">
   <path d="M 1 3 L 7 4 L 13 3" fill="none" stroke="black"/>
 </svg>`;
+// A plotter-style hatching, 40 mm wide, its rows 1.5 mm apart: finer than the 1.7 mm coil the
+// reference oil lays at 5 cm (issue "Before, around and after the print").
+const HATCH_SVG = `<?xml version="1.0"?>
+<svg xmlns="http://www.w3.org/2000/svg" width="42mm" height="14mm" viewBox="0 0 42 14">
+  <path d="M 1 1 H 41 V 2.5 H 1 V 4 H 41 V 5.5 H 1 V 7 H 41 V 8.5 H 1 V 10 H 41" fill="none" stroke="black"/>
+</svg>`;
 const BAD_SVG = '<svg xmlns="http://www.w3.org/2000/svg" width="10mm"><path d="M 0 0 L 5 5"';
 
 let browser;
@@ -219,6 +225,27 @@ test('a malformed SVG shows the API\'s message at the file field and queues noth
     await p.close();
   }
   assert.equal((await allJobs()).length, before, 'a refused upload queued a job');
+});
+
+test('the new-job page advises on printability: cells finer than the coil are named, with a height that works', async () => {
+  const p = await openPage(DESKTOP);
+  await p.page.goto(`${BASE_URL}#/new`);
+  await p.page.waitForSelector('#target-file');
+  await p.page.setInputFiles('#target-file', { name: 'hatch.svg', mimeType: 'image/svg+xml', buffer: Buffer.from(HATCH_SVG) });
+  await p.page.waitForSelector('[data-testid=printability]:not([hidden])');
+  assert.match(await p.page.textContent('[data-testid=coil-radius]'), /^1\.\d\d mm$/);
+  assert.match(await p.page.textContent('[data-testid=printable]'), /warning/);
+  const warnings = await p.page.textContent('ul.warnings');
+  assert.match(warnings, /1\.5 mm across/, 'names the gap');
+  assert.match(warnings, /lower the nozzle to \d+(\.\d)? mm/, 'suggests a height');
+  await shot(p.page, 'desktop-new-job-printability-warning');
+  // At the height it suggests, the same drawing has no printability warning.
+  const suggested = Number(/lower the nozzle to (\d+(?:\.\d)?) mm/.exec(warnings)[1]);
+  await p.page.fill('#f-nozzle-height_m', String(suggested / 10));
+  await p.page.waitForFunction(() => /no warning/.test(document.querySelector('[data-testid=printable]')?.textContent ?? ''), null, { timeout: 20_000 });
+  await shot(p.page, 'desktop-new-job-printability-ok');
+  p.assertClean();
+  await p.close();
 });
 
 let succeededJobId = null;

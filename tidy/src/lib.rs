@@ -205,9 +205,10 @@ pub const RULES: &[Rule] = &[
         forbid_in_dev: true,
     },
     Rule {
+        // The API: printability advice runs the simulator (setup), never libtorch.
         package: "server",
-        allowed_internal: &["jobs", "pattern"],
-        forbidden: &["tch", "torch-sys", "trainer", "viscous-thread", "worker"],
+        allowed_internal: &["jobs", "pattern", "setup", "printing", "viscous-thread"],
+        forbidden: &["tch", "torch-sys", "trainer", "worker"],
         forbid_in_dev: true,
     },
     Rule {
@@ -227,7 +228,14 @@ pub const RULES: &[Rule] = &[
         // The user-facing binary: `serve` and the non-learning commands never load libtorch;
         // `train` and `worker` hand over to `ropetrick-learn`.
         package: "ropetrick",
-        allowed_internal: &["server", "jobs", "pattern", "viscous-thread"],
+        allowed_internal: &[
+            "server",
+            "jobs",
+            "setup",
+            "printing",
+            "pattern",
+            "viscous-thread",
+        ],
         forbidden: &["tch", "torch-sys", "trainer", "worker"],
         forbid_in_dev: true,
     },

@@ -30,8 +30,8 @@ pub struct TargetFeatures {
     /// The spacing the curve was resampled at, m.
     pub spacing_m: f64,
     /// The smallest radius of curvature away from corners (the circle through three points
-    /// `scale_m` apart along the curve), m; infinite on a straight curve.
-    pub smallest_radius_m: f64,
+    /// `scale_m` apart along the curve), m; `None` on a straight curve.
+    pub smallest_radius_m: Option<f64>,
     /// Where it is: arc length from the start, m.
     pub smallest_radius_at_m: f64,
     /// The sharpest corner's turning angle (0 straight on, π a full reversal), rad.
@@ -41,16 +41,20 @@ pub struct TargetFeatures {
     /// Corners sharper than [`CORNER_TURN_RAD`].
     pub corners: usize,
     /// The narrowest gap between two parts of the curve far apart along it (across a hairpin,
-    /// a loop, two neighbouring strokes), m; infinite when there is none.
-    pub narrowest_gap_m: f64,
+    /// a loop, two neighbouring strokes), m; `None` when there is none.
+    pub narrowest_gap_m: Option<f64>,
     /// Where its two ends are, m along the curve.
     pub narrowest_gap_at_m: [f64; 2],
 }
 
 impl TargetFeatures {
-    /// The smallest feature: the smaller of the tightest smooth bend and the narrowest gap, m.
-    pub fn smallest_feature_m(&self) -> f64 {
-        self.smallest_radius_m.min(self.narrowest_gap_m)
+    /// The smallest feature: the smaller of the tightest smooth bend and the narrowest gap, m
+    /// (`None` when the curve has neither).
+    pub fn smallest_feature_m(&self) -> Option<f64> {
+        match (self.smallest_radius_m, self.narrowest_gap_m) {
+            (Some(r), Some(g)) => Some(r.min(g)),
+            (r, g) => r.or(g),
+        }
     }
 }
 
@@ -161,12 +165,12 @@ pub fn target_features(curve: &Polyline, scale_m: f64) -> TargetFeatures {
     TargetFeatures {
         scale_m,
         spacing_m: spacing,
-        smallest_radius_m,
+        smallest_radius_m: smallest_radius_m.is_finite().then_some(smallest_radius_m),
         smallest_radius_at_m,
         sharpest_corner_rad,
         sharpest_corner_at_m,
         corners: corner_at.len(),
-        narrowest_gap_m,
+        narrowest_gap_m: narrowest_gap_m.is_finite().then_some(narrowest_gap_m),
         narrowest_gap_at_m,
     }
 }

@@ -25,10 +25,10 @@ fn close(a: f64, b: f64, rel: f64) -> bool {
 fn a_circle_has_its_radius_and_no_corner_or_gap() {
     // Sparse input (40 points a turn): the measure resamples, so it sees the circle.
     let f = target_features(&circle(3e-3, 1.0, 40), 1.7e-3);
-    assert!(close(f.smallest_radius_m, 3e-3, 0.02), "{f:?}");
+    assert!(close(f.smallest_radius_m.unwrap(), 3e-3, 0.02), "{f:?}");
     assert_eq!(f.corners, 0, "{f:?}");
     // Opposite sides are a diameter apart but only π r along: a bend, not a gap.
-    assert!(f.narrowest_gap_m.is_infinite(), "{f:?}");
+    assert!(f.narrowest_gap_m.is_none(), "{f:?}");
 }
 
 #[test]
@@ -36,11 +36,14 @@ fn a_square_has_four_right_angle_corners_and_straight_sides() {
     let s = 10e-3;
     let sq = Polyline::new(vec![[0.0, 0.0], [s, 0.0], [s, s], [0.0, s], [0.0, 0.0]]).unwrap();
     let f = target_features(&sq, 1.0e-3);
-    assert_eq!(f.corners, 3, "three corners inside the curve (it starts at the fourth): {f:?}");
+    assert_eq!(
+        f.corners, 3,
+        "three corners inside the curve (it starts at the fourth): {f:?}"
+    );
     assert!(close(f.sharpest_corner_rad, PI / 2.0, 0.01), "{f:?}");
-    assert!(f.smallest_radius_m.is_infinite(), "straight sides: {f:?}");
+    assert!(f.smallest_radius_m.is_none(), "straight sides: {f:?}");
     // Opposite sides are 10 mm apart with at least 10 mm of curve between.
-    assert!(close(f.narrowest_gap_m, s, 0.01), "{f:?}");
+    assert!(close(f.narrowest_gap_m.unwrap(), s, 0.01), "{f:?}");
 }
 
 #[test]
@@ -54,20 +57,24 @@ fn a_hairpin_and_hatching_have_their_widths_as_gaps() {
     }
     pts.push([w, 20e-3]);
     let f = target_features(&Polyline::new(pts).unwrap(), 1.7e-3);
-    assert!(close(f.narrowest_gap_m, w, 0.01), "{f:?}");
-    assert!(f.smallest_feature_m() <= w * 1.01);
+    assert!(close(f.narrowest_gap_m.unwrap(), w, 0.01), "{f:?}");
+    assert!(f.smallest_feature_m().unwrap() <= w * 1.01);
 
     // Hatching: five 10 mm lines 0.8 mm apart, joined at alternate ends.
     let pitch = 0.8e-3;
     let mut hatch = Vec::new();
     for k in 0..5 {
         let y = k as f64 * pitch;
-        let (a, b) = if k % 2 == 0 { (0.0, 10e-3) } else { (10e-3, 0.0) };
+        let (a, b) = if k % 2 == 0 {
+            (0.0, 10e-3)
+        } else {
+            (10e-3, 0.0)
+        };
         hatch.push([a, y]);
         hatch.push([b, y]);
     }
     let f = target_features(&Polyline::new(hatch).unwrap(), 1.0e-3);
-    assert!(close(f.narrowest_gap_m, pitch, 0.01), "{f:?}");
+    assert!(close(f.narrowest_gap_m.unwrap(), pitch, 0.01), "{f:?}");
 }
 
 #[test]
@@ -81,7 +88,7 @@ fn a_figure_eight_crossing_is_not_a_gap() {
         .collect();
     let f = target_features(&Polyline::new(pts).unwrap(), 1.7e-3);
     // Its narrowest double normal is across a lobe (several mm), not the 0 of the crossing.
-    assert!(f.narrowest_gap_m > 3e-3, "{f:?}");
+    assert!(f.narrowest_gap_m.unwrap() > 3e-3, "{f:?}");
     assert_eq!(f.corners, 0, "{f:?}");
 }
 
@@ -89,7 +96,7 @@ fn a_figure_eight_crossing_is_not_a_gap() {
 fn a_straight_line_has_no_feature() {
     let line = Polyline::new(vec![[0.0, 0.0], [0.05, 0.0]]).unwrap();
     let f = target_features(&line, 1.7e-3);
-    assert!(f.smallest_feature_m().is_infinite(), "{f:?}");
+    assert!(f.smallest_feature_m().is_none(), "{f:?}");
     assert_eq!(f.corners, 0);
 }
 
@@ -99,5 +106,5 @@ fn a_long_curve_is_measured_on_a_bounded_number_of_points() {
     // scale, so the quadratic gap search stays bounded, and the radius is still right.
     let f = target_features(&circle(2e-3, 200.0, 200 * 64), 1.0e-3);
     assert!(f.spacing_m > 0.25e-3, "{f:?}");
-    assert!(close(f.smallest_radius_m, 2e-3, 0.05), "{f:?}");
+    assert!(close(f.smallest_radius_m.unwrap(), 2e-3, 0.05), "{f:?}");
 }

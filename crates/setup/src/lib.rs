@@ -7,6 +7,11 @@
 //!
 //! The spec is normalised first, so every default is explicit and every range checked. Every
 //! error names the spec field.
+//!
+//! [`advice`] is the printability advice a user gets before training: the target's smallest
+//! features against the coil the thread lays at the spec's height.
+
+pub mod advice;
 
 use jobs::JobSpec;
 use pattern::gcode::{GcodeError, MachineProfile};

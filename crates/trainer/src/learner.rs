@@ -706,8 +706,7 @@ fn new_episode(obs_dim: usize, act_dim: usize, obs: &[f64]) -> Result<Episode, T
             format!("observation has {} values, expected {obs_dim}", obs.len()),
         ));
     }
-    let mut values = Vec::new();
-    values.reserve(256);
+    let values = Vec::with_capacity(256);
     Ok(Episode {
         id: 0,
         obs_dim,
