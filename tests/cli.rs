@@ -209,6 +209,60 @@ fn target_refuses_bad_files_naming_them() {
 }
 
 #[test]
+fn target_advises_on_printability_at_a_height_and_refuses_a_bad_one() {
+    let dir = tempfile::tempdir().unwrap();
+    // A serpentine 40 mm wide, rows 1.5 mm apart: finer than the 1.7 mm coil at 5 cm.
+    let mut points = Vec::new();
+    for k in 0..6 {
+        let y = k as f64 * 1.5e-3;
+        let (a, b) = if k % 2 == 0 { (0.0, 0.04) } else { (0.04, 0.0) };
+        points.push([a, y]);
+        points.push([b, y]);
+    }
+    let input = write(
+        dir.path(),
+        "hatch.json",
+        &json!({ "points_m": points }).to_string(),
+    );
+    let out = dir.path().join("target.json");
+    let output = ropetrick(&[
+        "target",
+        "--in",
+        &input,
+        "--out",
+        out.to_str().unwrap(),
+        "--height-m",
+        "0.05",
+    ]);
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert!(output.status.success(), "{stderr}");
+    assert!(stderr.contains("1.5 mm across"), "{stderr}");
+    let target = read_json(&out);
+    let advice = &target["printability"];
+    assert_eq!(advice["warnings"][0]["code"], "feature-smaller-than-coil", "{advice}");
+    assert!(advice["thread"]["coil_radius_m"].as_f64().unwrap() > 1.5e-3);
+    assert!(advice["suggested_height_m"].is_null(), "the suggestion is in the warning");
+    assert!(advice["warnings"][0]["suggested_height_m"].as_f64().unwrap() < 0.05);
+    // The curve itself is what it is without the flags.
+    assert!(target["curve"]["points_m"].as_array().unwrap().len() >= 12);
+
+    let bad = dir.path().join("bad.json");
+    assert_refused(
+        &ropetrick(&[
+            "target",
+            "--in",
+            &input,
+            "--out",
+            bad.to_str().unwrap(),
+            "--height-m",
+            "2",
+        ]),
+        &["--height-m", "out of range"],
+    );
+    assert!(!bad.exists());
+}
+
+#[test]
 fn metrics_measure_a_known_offset() {
     let dir = tempfile::tempdir().unwrap();
     // A 2 cm line and the same line 1 mm higher: every deviation is exactly 1 mm.
