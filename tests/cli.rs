@@ -239,10 +239,21 @@ fn target_advises_on_printability_at_a_height_and_refuses_a_bad_one() {
     assert!(stderr.contains("1.5 mm across"), "{stderr}");
     let target = read_json(&out);
     let advice = &target["printability"];
-    assert_eq!(advice["warnings"][0]["code"], "feature-smaller-than-coil", "{advice}");
+    assert_eq!(
+        advice["warnings"][0]["code"], "feature-smaller-than-coil",
+        "{advice}"
+    );
     assert!(advice["thread"]["coil_radius_m"].as_f64().unwrap() > 1.5e-3);
-    assert!(advice["suggested_height_m"].is_null(), "the suggestion is in the warning");
-    assert!(advice["warnings"][0]["suggested_height_m"].as_f64().unwrap() < 0.05);
+    assert!(
+        advice["suggested_height_m"].is_null(),
+        "the suggestion is in the warning"
+    );
+    assert!(
+        advice["warnings"][0]["suggested_height_m"]
+            .as_f64()
+            .unwrap()
+            < 0.05
+    );
     // The curve itself is what it is without the flags.
     assert!(target["curve"]["points_m"].as_array().unwrap().len() >= 12);
 

@@ -237,11 +237,11 @@ test('the new-job page advises on printability: cells finer than the coil are na
   assert.match(await p.page.textContent('[data-testid=printable]'), /warning/);
   const warnings = await p.page.textContent('ul.warnings');
   assert.match(warnings, /1\.5 mm across/, 'names the gap');
-  assert.match(warnings, /lower the nozzle to \d+(\.\d)? mm/, 'suggests a height');
+  assert.match(warnings, /lower the nozzle to \d+(\.\d)? cm/, 'suggests a height');
   await shot(p.page, 'desktop-new-job-printability-warning');
   // At the height it suggests, the same drawing has no printability warning.
-  const suggested = Number(/lower the nozzle to (\d+(?:\.\d)?) mm/.exec(warnings)[1]);
-  await p.page.fill('#f-nozzle-height_m', String(suggested / 10));
+  const suggested = /lower the nozzle to (\d+(?:\.\d)?) cm/.exec(warnings)[1];
+  await p.page.fill('#f-nozzle-height_m', suggested);
   await p.page.waitForFunction(() => /no warning/.test(document.querySelector('[data-testid=printable]')?.textContent ?? ''), null, { timeout: 20_000 });
   await shot(p.page, 'desktop-new-job-printability-ok');
   p.assertClean();

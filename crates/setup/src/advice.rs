@@ -151,8 +151,8 @@ pub fn printability(spec: &JobSpec, target: &Target) -> Result<PrintabilityAdvic
                 code: "thread-not-steady".into(),
                 field: "nozzle.height_m".into(),
                 message: format!(
-                    "the simulator cannot lay a steady thread of this fluid at {}: {reason}",
-                    mm(height_m)
+                    "The simulator cannot lay a steady thread of this fluid at {}: {reason}",
+                    cm(height_m)
                 ),
                 suggested_height_m: best_height(&|_| true),
                 suggested_fit_width_m: None,
@@ -187,10 +187,10 @@ pub fn printability(spec: &JobSpec, target: &Target) -> Result<PrintabilityAdvic
                 code: "feature-smaller-than-coil".into(),
                 field: "target".into(),
                 message: format!(
-                    "the target's smallest feature is {what}, smaller than the coil radius \
+                    "The target's smallest feature is {what}, smaller than the coil radius \
                      R = {} the thread lays at {}: it cannot be written there. {}",
                     mm(r),
-                    mm(height_m),
+                    cm(height_m),
                     suggestion(height, Some(fit))
                 ),
                 suggested_height_m: height,
@@ -203,7 +203,7 @@ pub fn printability(spec: &JobSpec, target: &Target) -> Result<PrintabilityAdvic
                 code: "sharp-corner".into(),
                 field: "target".into(),
                 message: format!(
-                    "the sharpest corner turns {:.0}° (at {} along the curve): the thread lays it \
+                    "The sharpest corner turns {:.0}° (at {} along the curve): the thread lays it \
                      rounded, to about the coil radius R = {}",
                     features.sharpest_corner_rad.to_degrees(),
                     mm(features.sharpest_corner_at_m),
@@ -221,16 +221,16 @@ pub fn printability(spec: &JobSpec, target: &Target) -> Result<PrintabilityAdvic
                 code: "speed-below-laying-speed".into(),
                 field: "nozzle.max_speed_m_s".into(),
                 message: format!(
-                    "the nozzle's speed bound {} is below {SPEED_MARGIN} x the laying speed \
+                    "The nozzle's speed bound {} is below {SPEED_MARGIN} x the laying speed \
                      U_c = {} at {}: the thread piles up in coils instead of laying a straight \
                      line. Raise nozzle.max_speed_m_s to {}{}",
                     speed_text(max_speed_m_s),
                     speed_text(t.laying_speed_m_s),
-                    mm(height_m),
+                    cm(height_m),
                     speed_text(speed),
                     height.map_or(String::new(), |h| format!(
                         ", or lower the nozzle to {}",
-                        mm(h)
+                        cm(h)
                     ))
                 ),
                 suggested_height_m: height,
@@ -254,7 +254,7 @@ pub fn printability(spec: &JobSpec, target: &Target) -> Result<PrintabilityAdvic
 fn suggestion(height_m: Option<f64>, fit_width_m: Option<f64>) -> String {
     let mut parts = Vec::new();
     if let Some(h) = height_m {
-        parts.push(format!("lower the nozzle to {}", mm(h)));
+        parts.push(format!("lower the nozzle to {}", cm(h)));
     }
     if let Some(w) = fit_width_m {
         parts.push(format!("fit the target to {} wide (fit.width_m)", mm(w)));
@@ -272,6 +272,10 @@ fn mm(m: f64) -> String {
     } else {
         format!("{:.1} mm", m * 1e3)
     }
+}
+
+fn cm(m: f64) -> String {
+    format!("{:.1} cm", m * 100.0)
 }
 
 fn speed_text(m_s: f64) -> String {
