@@ -6,7 +6,8 @@
 //! environment and its stabilisation), `baselines` (follow, follow-lagged, follow-tangent),
 //! `reference` (the follow-tangent reference, plans of offsets on it, the servo), `refine` (ILC
 //! then CMA-ES over the path), `cmaes` (separable CMA-ES), `residual` (the residual task: a
-//! policy moves the base's reference point), `error` (the crate's error type).
+//! policy moves the base's reference point), `robustness` (a path replayed open loop with
+//! multiplicative action noise), `error` (the crate's error type).
 
 pub mod baselines;
 pub mod cmaes;
@@ -15,6 +16,7 @@ pub mod error;
 pub mod reference;
 pub mod refine;
 pub mod residual;
+pub mod robustness;
 pub mod task;
 
 pub use env::{Environment, EpisodeEnd, RngState, Step};

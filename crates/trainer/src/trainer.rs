@@ -299,7 +299,17 @@ pub struct TrainOutcome {
     pub lead_in: LeadIn,
     /// Episode after which the kept policy was evaluated (None: the untrained one).
     pub best_episode: Option<usize>,
+    /// The delivered path replayed open loop 20 times with 5% multiplicative noise on every
+    /// velocity command (seeded by the job's seed): how a printer's small speed errors move
+    /// the print (`None` in results written before it existed).
+    #[serde(default)]
+    pub noise_robustness: Option<printing::robustness::NoiseStudy>,
 }
+
+/// Noisy replays of the delivered path in every result.
+pub const NOISE_RUNS: usize = 20;
+/// Their relative noise on each velocity component.
+pub const NOISE_RELATIVE: f64 = 0.05;
 
 fn delivered_policy() -> Delivered {
     Delivered {
@@ -688,6 +698,19 @@ impl Trainer {
         }
         self.task.printing_mut().set_recording(false);
         let delivered = deliver(std::iter::once(&policy).chain(&baselines));
+        let delivered_nozzle = std::iter::once(&policy)
+            .chain(&baselines)
+            .find(|r| r.name == delivered.controller)
+            .unwrap_or(&policy)
+            .nozzle
+            .clone();
+        let noise_robustness = Some(printing::robustness::noise_study(
+            self.task.printing_mut(),
+            &printing::robustness::commands_of(&delivered_nozzle),
+            NOISE_RUNS,
+            NOISE_RELATIVE,
+            self.cfg.seed,
+        ));
         Ok(TrainOutcome {
             policy,
             baselines,
@@ -698,6 +721,7 @@ impl Trainer {
             episodes_done: self.episodes_done,
             lead_in: *self.task.printing().lead_in(),
             best_episode: self.best_episode,
+            noise_robustness,
         })
     }
 

@@ -250,6 +250,18 @@ fn the_default_job_delivers_its_best_controller_and_the_same_seed_gives_the_same
             a.policy.metrics.curvature_error
         )
     );
+    // The delivered path is replayed 20 times with 5% speed noise: the prints spread around
+    // the delivered one (same seed, same study: the outcomes above are equal).
+    let noise = a.noise_robustness.as_ref().expect("a noise study");
+    assert_eq!(noise.runs + noise.failed.len(), trainer::trainer::NOISE_RUNS);
+    assert_eq!(noise.relative_noise, trainer::trainer::NOISE_RELATIVE);
+    assert_eq!(noise.deposits.len(), noise.runs);
+    let spread = noise.mean_deviation_m.expect("scored runs");
+    assert!(spread.sd > 0.0, "{spread:?}");
+    assert!(
+        spread.min <= spread.mean && spread.mean <= spread.max,
+        "{spread:?}"
+    );
 }
 
 #[test]
