@@ -132,6 +132,9 @@ export async function renderJob(main, { id }) {
   const coherenceBox = h('div', { class: 'chart', id: 'coherence-chart' }, h('p', { class: 'muted' }, 'Appears with the result.'));
   const curvatureBox = h('div', { class: 'chart', id: 'curvature-chart' }, h('p', { class: 'muted' }, 'Appears with the result.'));
   const specBox = h('pre', { class: 'spec' });
+  const noiseBox = h('div', { class: 'overlay-box', id: 'noise-overlay' }, h('p', { class: 'muted' }, 'Appears with the result.'));
+  const noiseFacts = h('dl', { class: 'facts', id: 'noise-facts', hidden: true });
+  const directionBox = h('div', { class: 'chart', id: 'direction-chart' }, h('p', { class: 'muted' }, 'Appears with the result.'));
 
   main.append(
     h('div', { class: 'page-head' },
@@ -169,6 +172,14 @@ export async function renderJob(main, { id }) {
         h('h2', { id: 'h-curvature' }, 'Aligned curvature'),
         h('p', { class: 'help' }, 'Curvature along the target\'s arc length, after SRVF (Fisher–Rao) alignment of each print to the target.'),
         curvatureBox),
+      h('section', { class: 'panel', 'aria-labelledby': 'h-noise' },
+        h('h2', { id: 'h-noise' }, 'Robustness to speed noise'),
+        h('p', { class: 'help' }, 'The delivered path replayed open loop, as a printer runs its G-code, with every velocity command multiplied by (1 + 5 % noise): the deposits overlaid on the target, and the spread of their scores.'),
+        noiseFacts, noiseBox),
+      h('section', { class: 'panel', 'aria-labelledby': 'h-direction' },
+        h('h2', { id: 'h-direction' }, 'Nozzle and print direction'),
+        h('p', { class: 'help' }, 'The direction the nozzle moves and the direction the thread is laid in, along the print (the delivered controller): the thread follows the nozzle\'s turns with a lag.'),
+        directionBox),
       h('details', { class: 'panel spec-panel' }, h('summary', {}, 'Job spec (normalised)'), specBox)));
 
   // --- state -----------------------------------------------------------------------------------
@@ -182,6 +193,7 @@ export async function renderJob(main, { id }) {
   let pollTimer = null;
   let stopped = false;
   const plots = [];
+  const directionPlots = [];
   const layerState = { target: true, deposited: true, nozzle: true };
 
   const renderMeta = () => {
@@ -424,6 +436,74 @@ export async function renderJob(main, { id }) {
     else curvatureBox.append(h('p', { class: 'muted' }, 'No aligned-curvature data in the result.'));
   };
 
+  // Noise robustness: target and every noisy deposit to scale, and the spread of the scores.
+  const renderNoise = () => {
+    const study = result?.noise_robustness;
+    if (!study || !target) {
+      noiseBox.replaceChildren(h('p', { class: 'muted' }, 'No noise study in this result.'));
+      noiseFacts.hidden = true;
+      return;
+    }
+    const layers = [
+      { points: target.points, bridge: target.bridge, className: 'target', title: 'target' },
+      ...study.deposits.map((d) => ({ points: toXY(d), className: 'noisy', title: 'noisy replay' })),
+    ].filter((l) => l.points.length > 0);
+    noiseBox.replaceChildren(drawPattern(layers, { physical: false, label: `Job ${job.id}: the target and ${study.deposits.length} noisy replays of the delivered path` }));
+    const delivered = rolloutsOf(result).find((r) => r.name === deliveredOf(result)?.controller)?.metrics ?? {};
+    const spread = (s) => (s ? `${inMm(s.mean)} ± ${inMm(s.sd)} (${inMm(s.min)} – ${inMm(s.max)})` : '—');
+    noiseFacts.hidden = false;
+    noiseFacts.replaceChildren(
+      h('dt', {}, 'Replays'), h('dd', { 'data-testid': 'noise-runs' }, `${study.runs} scored${study.failed?.length ? `, ${study.failed.length} stopped by the simulator` : ''}, σ = ${Math.round(study.relative_noise * 100)} %, seed ${study.seed}`),
+      h('dt', {}, 'Mean deviation'), h('dd', { 'data-testid': 'noise-deviation' }, `${spread(study.mean_deviation_m)}; without noise ${Number.isFinite(delivered.mean_deviation_m) ? inMm(delivered.mean_deviation_m) : '—'}`),
+      h('dt', {}, 'Hausdorff'), h('dd', {}, `${spread(study.hausdorff_m)}; without noise ${Number.isFinite(delivered.hausdorff_m) ? inMm(delivered.hausdorff_m) : '—'}`));
+  };
+
+  // Direction of the nozzle's motion and of the laid thread against the print's arc length.
+  const renderDirection = () => {
+    const ro = rolloutsOf(result).find((r) => r.name === deliveredOf(result)?.controller) ?? rolloutsOf(result)[0];
+    const dep = Array.isArray(ro?.deposited) ? ro.deposited : [];
+    const noz = Array.isArray(ro?.nozzle) ? ro.nozzle : [];
+    for (const p of directionPlots.splice(0)) p.destroy();
+    directionBox.replaceChildren();
+    if (dep.length < 3 || noz.length < 3 || !Array.isArray(dep[0]) || dep[0].length < 3) {
+      directionBox.append(h('p', { class: 'muted' }, 'No deposit with times in the result.'));
+      return;
+    }
+    const unwrap = (angles) => {
+      const out = [];
+      let offset = 0;
+      angles.forEach((a, i) => {
+        if (i > 0) {
+          const d = a + offset - out[i - 1];
+          if (d > Math.PI) offset -= 2 * Math.PI;
+          else if (d < -Math.PI) offset += 2 * Math.PI;
+        }
+        out.push(a + offset);
+      });
+      return out;
+    };
+    // The print's direction between consecutive laid points; the nozzle's between the control
+    // steps around the time each point was laid.
+    const s = [0];
+    const printDir = [];
+    const nozzleDir = [];
+    let j = 1;
+    for (let i = 1; i < dep.length; i++) {
+      const [x0, y0] = dep[i - 1];
+      const [x1, y1, t1] = dep[i];
+      s.push(s[i - 1] + Math.hypot(x1 - x0, y1 - y0));
+      printDir.push(Math.atan2(y1 - y0, x1 - x0));
+      while (j < noz.length - 1 && noz[j][0] < t1) j++;
+      nozzleDir.push(Math.atan2(noz[j][2] - noz[j - 1][2], noz[j][1] - noz[j - 1][1]));
+    }
+    const x = s.slice(1).map((v) => v * 1e3);
+    const deg = (a) => unwrap(a).map((v) => (v * 180) / Math.PI);
+    directionPlots.push(multiChart(directionBox, [
+      { label: 'nozzle', x, y: deg(nozzleDir), colour: '#c2410c', dash: [4, 3] },
+      { label: 'print', x, y: deg(printDir), colour: '#1d4ed8' },
+    ], { xLabel: 'printed arc length (mm)', yLabel: 'direction (°)' }));
+  };
+
   const loadResult = async () => {
     try {
       result = await getResult(job.id);
@@ -448,6 +528,8 @@ export async function renderJob(main, { id }) {
     await loadTarget();
     renderMetrics();
     renderCurvePlots();
+    renderNoise();
+    renderDirection();
   };
 
   // --- live updates ----------------------------------------------------------------------------

@@ -298,6 +298,17 @@ test('an SVG uploaded through the page trains to succeeded; curve, overlay and G
   assert.ok(layerPoints.target >= 2, 'target drawn');
   assert.ok(layerPoints.deposited >= 10, `deposited thread drawn (${layerPoints.deposited} points)`);
   assert.ok(layerPoints.nozzle >= 2, 'nozzle path drawn');
+
+  // Noise robustness: 20 noisy replays of the delivered path overlaid, with their spread;
+  // the direction of the nozzle and of the print along the print.
+  await p.page.waitForSelector('#noise-overlay svg [data-layer="noisy"]', { state: 'attached' });
+  const noisyLayers = await p.page.$$eval('#noise-overlay svg [data-layer="noisy"]', (gs) => gs.length);
+  assert.ok(noisyLayers >= 15, `noisy replays drawn (${noisyLayers})`);
+  assert.match(await p.page.textContent('[data-testid=noise-runs]'), /^\d+ scored.*σ = 5 %/);
+  assert.match(await p.page.textContent('[data-testid=noise-deviation]'), /mm ± .* mm/);
+  await p.page.waitForSelector('#direction-chart canvas');
+  await p.page.$eval('#h-noise', (e) => e.scrollIntoView());
+  await shot(p.page, 'desktop-job-noise-and-direction');
   await p.page.uncheck('#layer-nozzle');
   assert.equal(await p.page.$eval('#overlay svg [data-layer="nozzle"]', (g) => g.hasAttribute('hidden')), true);
   await p.page.check('#layer-nozzle');
