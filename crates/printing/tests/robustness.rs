@@ -34,17 +34,31 @@ fn a_noiseless_replay_lays_the_recorded_print_and_noise_spreads_it() {
     assert_eq!(same.runs, 1, "{:?}", same.failed);
     let d = same.mean_deviation_m.unwrap().mean;
     let h = same.hausdorff_m.unwrap().mean;
-    assert!((d - deviation).abs() <= 1e-3 * deviation, "{d} against {deviation}");
-    assert!((h - hausdorff).abs() <= 1e-3 * hausdorff, "{h} against {hausdorff}");
+    assert!(
+        (d - deviation).abs() <= 1e-3 * deviation,
+        "{d} against {deviation}"
+    );
+    assert!(
+        (h - hausdorff).abs() <= 1e-3 * hausdorff,
+        "{h} against {hausdorff}"
+    );
 
     let noisy = noise_study(&mut env, &commands, 6, 0.05, 7);
     assert_eq!(noisy.runs + noisy.failed.len(), 6);
     assert!(noisy.runs >= 5, "{:?}", noisy.failed);
     let spread = noisy.mean_deviation_m.unwrap();
     assert!(spread.sd > 0.0 && spread.min < spread.max, "{spread:?}");
-    assert!(spread.mean > deviation, "{spread:?} against the noiseless {deviation}");
+    assert!(
+        spread.mean > deviation,
+        "{spread:?} against the noiseless {deviation}"
+    );
     assert_eq!(noisy.deposits.len(), noisy.runs);
-    assert!(noisy.deposits.iter().all(|d| d.len() >= 10 && d.len() <= 600));
+    assert!(
+        noisy
+            .deposits
+            .iter()
+            .all(|d| d.len() >= 10 && d.len() <= 600)
+    );
 
     let again = noise_study(&mut env, &commands, 6, 0.05, 7);
     assert_eq!(again, noisy, "same seed, same study");

@@ -304,6 +304,55 @@ pub struct TrainOutcome {
     /// the print (`None` in results written before it existed).
     #[serde(default)]
     pub noise_robustness: Option<printing::robustness::NoiseStudy>,
+    /// The nozzle velocities' density over sampled training episodes (`None` without V-RACER
+    /// episodes, and in results written before it existed).
+    #[serde(default)]
+    pub action_density: Option<ActionDensity>,
+}
+
+/// How many V-RACER episodes the action density samples (evenly spread, the last included).
+pub const ACTION_DENSITY_EPISODES: usize = 12;
+/// Bins per axis of the action density (odd: zero velocity is a bin's centre).
+pub const ACTION_DENSITY_BINS: usize = 15;
+
+/// The density of the nozzle's planar velocities over training (the seed paper's Fig. 2A-iii):
+/// for sampled V-RACER training episodes, a histogram of (vx, vy) over [−v_max, v_max]² from
+/// the nozzle's motion in each control step (whatever the action space: on the residual task
+/// the velocities the servo commanded).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ActionDensity {
+    /// Bins per axis.
+    pub bins: usize,
+    /// The range's half-width, the nozzle's speed bound, m/s.
+    pub max_speed_m_s: f64,
+    /// The sampled episodes, in order.
+    pub episodes: Vec<ActionDensityEpisode>,
+}
+
+/// One sampled episode's histogram.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ActionDensityEpisode {
+    /// The V-RACER episode (0-based, as `best_episode`).
+    pub episode: usize,
+    /// Counts, row-major: row = vy bin (from −v_max up), column = vx bin (from −v_max).
+    pub counts: Vec<u32>,
+}
+
+/// The histogram of a recorded nozzle path's planar velocities.
+fn velocity_histogram(nozzle: &[[f64; 6]], max_speed_m_s: f64, bins: usize) -> Vec<u32> {
+    let mut counts = vec![0u32; bins * bins];
+    let bin = |v: f64| {
+        let u = ((v / max_speed_m_s + 1.0) / 2.0 * bins as f64).floor();
+        (u.max(0.0) as usize).min(bins - 1)
+    };
+    for w in nozzle.windows(2) {
+        let dt = w[1][0] - w[0][0];
+        if dt > 0.0 {
+            let (vx, vy) = ((w[1][1] - w[0][1]) / dt, (w[1][2] - w[0][2]) / dt);
+            counts[bin(vy) * bins + bin(vx)] += 1;
+        }
+    }
+    counts
 }
 
 /// Noisy replays of the delivered path in every result.
@@ -347,6 +396,8 @@ struct TrainerState {
     /// The kept policy's normalisation (checkpoints from before it was kept: the learner's).
     #[serde(default)]
     best_norm: Option<Normaliser>,
+    #[serde(default)]
+    action_density: Vec<ActionDensityEpisode>,
 }
 
 fn infinite() -> f64 {
@@ -402,6 +453,8 @@ pub struct Trainer {
     best_params: Vec<Tensor>,
     /// The normalisation the kept policy was evaluated with: it acts through both.
     best_norm: Normaliser,
+    /// The sampled episodes' velocity histograms so far.
+    action_density: Vec<ActionDensityEpisode>,
 }
 
 fn apply_threads(cfg: &TrainConfig) {
@@ -466,6 +519,7 @@ impl Trainer {
             refine,
             episodes_done: 0,
             reward_curve: Vec::new(),
+            action_density: Vec::new(),
             best_return: f64::NEG_INFINITY,
             best_score_m: f64::INFINITY,
             best_episode: None,
@@ -546,13 +600,28 @@ impl Trainer {
         if let Task::Residual(env) = &mut self.task {
             env.begin_training_episode(self.episodes_done as u64);
         }
+        let episode = self.episodes_done;
+        let stride = self.cfg.episodes.div_ceil(ACTION_DENSITY_EPISODES).max(1);
+        let sampled = episode.is_multiple_of(stride) || episode + 1 == self.cfg.episodes;
+        // Recording only stores the nozzle's pose after each step: it does not change the run.
+        self.task.printing_mut().set_recording(sampled);
         let summary = if self.cfg.learner.collector_thread {
             train_episode_with_collector(self.task.environment(), &mut self.learner)?
         } else {
             train_episode(self.task.environment(), &mut self.learner)?
         };
+        if sampled {
+            let env = self.task.printing_mut();
+            let counts = velocity_histogram(
+                env.recording().map_or(&[], |r| r.nozzle.as_slice()),
+                env.config().max_speed_m_s,
+                ACTION_DENSITY_BINS,
+            );
+            env.set_recording(false);
+            self.action_density
+                .push(ActionDensityEpisode { episode, counts });
+        }
         let printed_length_m = self.task.printing().printed_length_m();
-        let episode = self.episodes_done;
         self.episodes_done += 1;
         // Every `eval_every` episodes, and always after the last, so the final policy is a
         // candidate too (`eval_every: 0` evaluates only then).
@@ -722,6 +791,11 @@ impl Trainer {
             lead_in: *self.task.printing().lead_in(),
             best_episode: self.best_episode,
             noise_robustness,
+            action_density: (!self.action_density.is_empty()).then(|| ActionDensity {
+                bins: ACTION_DENSITY_BINS,
+                max_speed_m_s: self.task.printing().config().max_speed_m_s,
+                episodes: self.action_density.clone(),
+            }),
         })
     }
 
@@ -761,6 +835,7 @@ impl Trainer {
             best_score_m: self.best_score_m,
             refine: self.refine.clone(),
             best_norm: Some(self.best_norm.clone()),
+            action_density: self.action_density.clone(),
         };
         let path = tmp.join(TRAINER_STATE);
         let json = serde_json::to_vec(&state).map_err(|e| TrainError::checkpoint(&path, e))?;
@@ -855,6 +930,7 @@ impl Trainer {
         trainer.best_return = state.best_return;
         trainer.best_episode = state.best_episode;
         trainer.best_score_m = state.best_score_m;
+        trainer.action_density = state.action_density;
         if trainer.cfg.uses_refine() {
             trainer.refine = state.refine;
         }

@@ -253,9 +253,30 @@ fn the_default_job_delivers_its_best_controller_and_the_same_seed_gives_the_same
     // The delivered path is replayed 20 times with 5% speed noise: the prints spread around
     // the delivered one (same seed, same study: the outcomes above are equal).
     let noise = a.noise_robustness.as_ref().expect("a noise study");
-    assert_eq!(noise.runs + noise.failed.len(), trainer::trainer::NOISE_RUNS);
+    assert_eq!(
+        noise.runs + noise.failed.len(),
+        trainer::trainer::NOISE_RUNS
+    );
     assert_eq!(noise.relative_noise, trainer::trainer::NOISE_RELATIVE);
     assert_eq!(noise.deposits.len(), noise.runs);
+    // The action density samples V-RACER episodes evenly, the last included, and counts one
+    // velocity per control step (a residual decision spans `decision_steps` of them).
+    let density = a.action_density.as_ref().expect("V-RACER episodes ran");
+    let sampled: Vec<usize> = density.episodes.iter().map(|e| e.episode).collect();
+    assert_eq!(sampled.first(), Some(&0));
+    assert_eq!(sampled.last(), Some(&(a.episodes_done - 1)), "{sampled:?}");
+    assert!(sampled.windows(2).all(|w| w[0] < w[1]));
+    let per_decision = short_default_job(3).residual.decision_steps;
+    for e in &density.episodes {
+        assert_eq!(e.counts.len(), density.bins * density.bins);
+        let decisions =
+            a.reward_curve[a.reward_curve.len() - a.episodes_done + e.episode].length_steps;
+        let counted = e.counts.iter().sum::<u32>() as usize;
+        assert!(
+            counted + 1 >= decisions && counted <= decisions * per_decision,
+            "{counted} velocities for {decisions} decisions of {per_decision} steps"
+        );
+    }
     let spread = noise.mean_deviation_m.expect("scored runs");
     assert!(spread.sd > 0.0, "{spread:?}");
     assert!(
