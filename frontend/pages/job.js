@@ -135,6 +135,7 @@ export async function renderJob(main, { id }) {
   const noiseBox = h('div', { class: 'overlay-box', id: 'noise-overlay' }, h('p', { class: 'muted' }, 'Appears with the result.'));
   const noiseFacts = h('dl', { class: 'facts', id: 'noise-facts', hidden: true });
   const directionBox = h('div', { class: 'chart', id: 'direction-chart' }, h('p', { class: 'muted' }, 'Appears with the result.'));
+  const densityBox = h('div', { class: 'density-grid', id: 'action-density' }, h('p', { class: 'muted' }, 'Appears with the result.'));
 
   main.append(
     h('div', { class: 'page-head' },
@@ -180,6 +181,10 @@ export async function renderJob(main, { id }) {
         h('h2', { id: 'h-direction' }, 'Nozzle and print direction'),
         h('p', { class: 'help' }, 'The direction the nozzle moves and the direction the thread is laid in, along the print (the delivered controller): the thread follows the nozzle\'s turns with a lag.'),
         directionBox),
+      h('section', { class: 'panel wide', 'aria-labelledby': 'h-density' },
+        h('h2', { id: 'h-density' }, 'Action density over training'),
+        h('p', { class: 'help' }, 'The nozzle\'s velocity (vx right, vy up, each within ± the speed bound) in every control step of sampled V-RACER training episodes: darker = more often. A straight line is learned as a single spot at vx ≈ the laying speed, vy ≈ 0.'),
+        densityBox),
       h('details', { class: 'panel spec-panel' }, h('summary', {}, 'Job spec (normalised)'), specBox)));
 
   // --- state -----------------------------------------------------------------------------------
@@ -504,6 +509,51 @@ export async function renderJob(main, { id }) {
     ], { xLabel: 'printed arc length (mm)', yLabel: 'direction (°)' }));
   };
 
+  // Action density: one small heat map per sampled episode, to the same scale.
+  const renderDensity = () => {
+    const d = result?.action_density;
+    if (!d || !Array.isArray(d.episodes) || d.episodes.length === 0) {
+      densityBox.replaceChildren(h('p', { class: 'muted' }, 'No V-RACER training episodes in this result.'));
+      return;
+    }
+    const ns = 'http://www.w3.org/2000/svg';
+    const n = d.bins;
+    const cell = 6;
+    const maps = d.episodes.map((e) => {
+      const max = Math.max(1, ...e.counts);
+      const svg = document.createElementNS(ns, 'svg');
+      svg.setAttribute('viewBox', `0 0 ${n * cell} ${n * cell}`);
+      svg.setAttribute('width', String(n * cell));
+      svg.setAttribute('height', String(n * cell));
+      svg.setAttribute('role', 'img');
+      svg.setAttribute('aria-label', `Episode ${e.episode + 1}: nozzle velocity density`);
+      svg.classList.add('density');
+      const frame = document.createElementNS(ns, 'rect');
+      frame.setAttribute('width', String(n * cell)); frame.setAttribute('height', String(n * cell)); frame.setAttribute('class', 'frame');
+      svg.append(frame);
+      e.counts.forEach((c, k) => {
+        if (c === 0) return;
+        const row = Math.floor(k / n);
+        const col = k % n;
+        const r = document.createElementNS(ns, 'rect');
+        r.setAttribute('x', String(col * cell));
+        r.setAttribute('y', String((n - 1 - row) * cell)); // vy up
+        r.setAttribute('width', String(cell)); r.setAttribute('height', String(cell));
+        r.setAttribute('fill-opacity', (0.15 + 0.85 * (c / max)).toFixed(3));
+        r.setAttribute('class', 'cell');
+        svg.append(r);
+      });
+      for (const [x1, y1, x2, y2] of [[n * cell / 2, 0, n * cell / 2, n * cell], [0, n * cell / 2, n * cell, n * cell / 2]]) {
+        const l = document.createElementNS(ns, 'line');
+        l.setAttribute('x1', x1); l.setAttribute('y1', y1); l.setAttribute('x2', x2); l.setAttribute('y2', y2); l.setAttribute('class', 'axis');
+        svg.append(l);
+      }
+      return h('figure', { class: 'density-map' }, svg, h('figcaption', {}, `episode ${e.episode + 1}`));
+    });
+    densityBox.replaceChildren(...maps,
+      h('p', { class: 'help' }, `Each map spans ± ${(d.max_speed_m_s * 100).toFixed(1)} cm/s on both axes; ${n} × ${n} bins.`));
+  };
+
   const loadResult = async () => {
     try {
       result = await getResult(job.id);
@@ -530,6 +580,7 @@ export async function renderJob(main, { id }) {
     renderCurvePlots();
     renderNoise();
     renderDirection();
+    renderDensity();
   };
 
   // --- live updates ----------------------------------------------------------------------------

@@ -307,6 +307,10 @@ test('an SVG uploaded through the page trains to succeeded; curve, overlay and G
   assert.match(await p.page.textContent('[data-testid=noise-runs]'), /^\d+ scored.*σ = 5 %/);
   assert.match(await p.page.textContent('[data-testid=noise-deviation]'), /mm ± .* mm/);
   await p.page.waitForSelector('#direction-chart canvas');
+  // Action density: one heat map per sampled V-RACER episode, each with its counts drawn.
+  const maps = await p.page.$$eval('#action-density svg.density', (svgs) => svgs.map((s) => s.querySelectorAll('rect.cell').length));
+  assert.ok(maps.length >= 2, `density maps (${maps.length})`);
+  assert.ok(maps.every((cells) => cells >= 1), `every map has cells: ${maps}`);
   await p.page.$eval('#h-noise', (e) => e.scrollIntoView());
   await shot(p.page, 'desktop-job-noise-and-direction');
   await p.page.uncheck('#layer-nozzle');
