@@ -249,6 +249,14 @@ pub fn steady_deposit(
     })
 }
 
+/// A few words on why [`steady_deposit`] has no measurement, for a table cell.
+pub fn summary_of(e: &SteadyDepositError) -> String {
+    match e {
+        SteadyDepositError::Simulation(e) => summary(e),
+        other => other.to_string(),
+    }
+}
+
 /// Why [`steady_deposit`] has no measurement.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum SteadyDepositError {
