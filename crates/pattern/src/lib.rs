@@ -7,6 +7,7 @@
 //! - [`join`]: ordering and bridging strokes into one continuous curve.
 //! - [`metrics`]: printed-versus-target metrics (reward, distances, curvature, coherence,
 //!   elastic alignment).
+//! - [`align`]: a rigid fit of one curve onto another (a traced print onto its target).
 //! - [`features`]: a target's smallest features at a scale (bend, corner, gap), for
 //!   printability advice.
 //! - [`gcode`]: G-code from a nozzle trajectory.
@@ -17,6 +18,7 @@
 // `!(x > 0.0)` is used on purpose throughout: it rejects NaN together with the bad range.
 #![allow(clippy::neg_cmp_op_on_partial_ord)]
 
+pub mod align;
 mod error;
 pub mod features;
 pub mod gcode;
