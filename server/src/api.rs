@@ -66,6 +66,7 @@ pub fn router() -> OpenApiRouter<AppState> {
         .routes(routes!(job_gcode))
         .routes(routes!(job_pattern_svg))
         .routes(routes!(job_policy))
+        .routes(routes!(add_print, list_prints))
         .routes(routes!(list_presets))
         .routes(routes!(preview_target))
         .routes(routes!(healthz))
@@ -542,6 +543,8 @@ fn multipart_error(e: axum::extract::multipart::MultipartError) -> ApiError {
 struct Upload {
     target: Option<(String, Bytes)>,
     fields: HashMap<String, String>,
+    /// The file names the other parts came with, if any.
+    file_names: HashMap<String, String>,
 }
 
 async fn read_multipart(req: Request) -> Result<Upload, ApiError> {
@@ -551,6 +554,7 @@ async fn read_multipart(req: Request) -> Result<Upload, ApiError> {
     let mut up = Upload {
         target: None,
         fields: HashMap::new(),
+        file_names: HashMap::new(),
     };
     while let Some(field) = mp.next_field().await.map_err(multipart_error)? {
         let name = field.name().unwrap_or("").to_string();
@@ -567,6 +571,9 @@ async fn read_multipart(req: Request) -> Result<Upload, ApiError> {
         } else {
             let text = String::from_utf8(data.to_vec())
                 .map_err(|_| ApiError::invalid(name.clone(), "must be UTF-8 text"))?;
+            if !file_name.is_empty() {
+                up.file_names.insert(name.clone(), file_name);
+            }
             if up.fields.insert(name.clone(), text).is_some() {
                 return Err(ApiError::invalid(name, "this part is given twice"));
             }
@@ -1420,6 +1427,296 @@ async fn advise(
         .await
         .map_err(ApiError::internal)?
         .map_err(|e| ApiError::invalid(e.field, e.reason))
+}
+
+// ---------------------------------------------------------------------------------------------
+// Physical prints compared
+
+/// Body of `POST /api/jobs/{id}/prints`.
+#[derive(Debug, Deserialize, ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct PrintUpload {
+    /// The traced print, as a target is given: `{"points_m": ...}`, `{"csv": ...}` or
+    /// `{"svg": ...}` (SVG in its physical units).
+    #[schema(schema_with = jobs::openapi::target_schema)]
+    pub trace: TargetSpec,
+    /// Its scale: fit it to this width (m); absent, the trace's own units are kept.
+    #[serde(default)]
+    pub fit: jobs::FitSpec,
+    /// A name for it (at most 200 characters).
+    #[serde(default)]
+    pub label: Option<String>,
+}
+
+/// The multipart form of `POST /api/jobs/{id}/prints`.
+#[derive(ToSchema)]
+#[allow(dead_code)] // documentation only
+pub struct PrintForm {
+    /// The trace file (SVG, CSV or points JSON).
+    #[schema(value_type = String, format = Binary)]
+    trace: Vec<u8>,
+    /// Optional width to fit it to, metres.
+    #[schema(value_type = Option<f64>)]
+    fit_width_m: Option<f64>,
+    /// Optional name.
+    #[schema(value_type = Option<String>)]
+    label: Option<String>,
+}
+
+/// A stored print and its comparison.
+#[derive(Debug, Serialize, ToSchema)]
+pub struct PrintOut {
+    /// Print id.
+    pub id: i64,
+    /// The job.
+    pub job_id: i64,
+    /// Its name.
+    pub label: Option<String>,
+    /// RFC 3339 UTC.
+    pub created_at: String,
+    /// `points_m` and `bridge` (the trace laid over the target by `fit`, in the result's
+    /// simulator frame), `fit` {`rotation_rad`, `translation_m`, `reversed`, `rms_m`},
+    /// `aligned_to` (`"target"`), `vs_target` and `vs_simulation` (the metrics of the print
+    /// against the target and against the delivered controller's simulated deposit),
+    /// `simulated_controller`, `trace_length_m` (docs/contracts.md "Prints").
+    #[schema(value_type = Object)]
+    pub comparison: Value,
+}
+
+impl From<jobs::PrintRecord> for PrintOut {
+    fn from(r: jobs::PrintRecord) -> Self {
+        PrintOut {
+            id: r.id,
+            job_id: r.job_id,
+            label: r.label,
+            created_at: r.created_at,
+            comparison: r.comparison,
+        }
+    }
+}
+
+const MAX_PRINT_LABEL_CHARS: usize = 200;
+
+/// A pattern error about the trace, naming `trace...` instead of `target...`.
+fn trace_error(e: &pattern::PatternError) -> ApiError {
+    let mut err = pattern_error(e);
+    err.field = Some(match err.field.take() {
+        Some(f) if f.starts_with("target") => f.replacen("target", "trace", 1),
+        Some(f) => f,
+        None => "trace".into(),
+    });
+    err
+}
+
+/// Upload the trace of a physical print of a succeeded job: it is laid over the target by a
+/// rigid fit (rotation and translation, no scaling; either direction), compared with the target
+/// and with the delivered controller's simulated deposit by every metric, and stored. A refused
+/// trace stores nothing.
+#[utoipa::path(
+    post,
+    path = "/api/jobs/{id}/prints",
+    tag = "results",
+    params(("id" = i64, Path, description = "Job id")),
+    request_body(
+        content((PrintUpload = "application/json"), (PrintForm = "multipart/form-data"))
+    ),
+    responses(
+        (status = 201, description = "Stored, with its comparison", body = PrintOut),
+        (status = 400, description = "Malformed body", body = Problem, content_type = "application/problem+json"),
+        (status = 401, description = "Token required", body = Problem, content_type = "application/problem+json"),
+        (status = 404, description = "Unknown job", body = Problem, content_type = "application/problem+json"),
+        (status = 409, description = "The job has not succeeded", body = Problem, content_type = "application/problem+json"),
+        (status = 413, description = "Body too large", body = Problem, content_type = "application/problem+json"),
+        (status = 415, description = "Unsupported media type", body = Problem, content_type = "application/problem+json"),
+        (status = 422, description = "Invalid trace, scale or label", body = Problem, content_type = "application/problem+json"),
+    ),
+    security((), ("bearer" = []))
+)]
+async fn add_print(
+    State(state): State<AppState>,
+    Path(id): Path<String>,
+    req: Request,
+) -> Result<Response, ApiError> {
+    let id = parse_id(&id)?;
+    let job = job_or_404(&state, id).await?;
+    let upload =
+        if is_multipart(req.headers()) {
+            let up = read_multipart(req).await?;
+            if up.target.is_some() {
+                return Err(ApiError::invalid(
+                    "target",
+                    "unknown part: the print's file part is `trace`",
+                ));
+            }
+            if let Some(extra) = up
+                .fields
+                .keys()
+                .find(|k| !matches!(k.as_str(), "trace" | "fit_width_m" | "label"))
+            {
+                return Err(ApiError::invalid(
+                    extra.clone(),
+                    "unknown part: send `trace`, `fit_width_m` and `label`",
+                ));
+            }
+            let text = up.fields.get("trace").ok_or_else(|| {
+                ApiError::invalid("trace", "the multipart body needs a `trace` part")
+            })?;
+            let width_m =
+                match up.fields.get("fit_width_m") {
+                    None => None,
+                    Some(w) => Some(w.trim().parse::<f64>().map_err(|_| {
+                        ApiError::invalid("fit_width_m", "must be a number of metres")
+                    })?),
+                };
+            let file_name = up.file_names.get("trace").map_or("", String::as_str);
+            let trace = target_from_upload(text.as_bytes(), file_name).map_err(|mut e| {
+                e.field = Some("trace".into());
+                e
+            })?;
+            PrintUpload {
+                trace,
+                fit: jobs::FitSpec { width_m },
+                label: up.fields.get("label").cloned(),
+            }
+        } else {
+            check_json_content_type(req.headers())?;
+            let bytes = read_body(req).await?;
+            let value = parse_json_body(&bytes)?;
+            serde_path_to_error::deserialize(value).map_err(|e| {
+                let path = e.path().to_string();
+                ApiError::invalid(
+                    if path == "." { "(body)".into() } else { path },
+                    e.inner().to_string(),
+                )
+            })?
+        };
+    if let Some(label) = &upload.label
+        && label.chars().count() > MAX_PRINT_LABEL_CHARS
+    {
+        return Err(ApiError::invalid(
+            "label",
+            format!("at most {MAX_PRINT_LABEL_CHARS} characters"),
+        ));
+    }
+    if let Some(w) = upload.fit.width_m
+        && !(w.is_finite() && w > 0.0)
+    {
+        return Err(ApiError::invalid(
+            "fit.width_m",
+            "must be a positive number of metres",
+        ));
+    }
+    let machine = job.spec["machine"].as_object().cloned().unwrap_or_default();
+    let trace = load_target(&upload.trace, &upload.fit, &machine).map_err(|mut e| {
+        e.field = Some(match e.field.take() {
+            Some(f) if f.starts_with("target") => f.replacen("target", "trace", 1),
+            Some(f) if f.starts_with("fit") => f,
+            _ => "trace".into(),
+        });
+        e
+    })?;
+    let result_path = artifact_file(&state, id, ArtifactKind::Result).await?;
+    let bytes = tokio::fs::read(&result_path).await.map_err(|e| {
+        ApiError::new(
+            StatusCode::NOT_FOUND,
+            "artifact-missing",
+            "Artifact missing",
+            format!("the result file is gone ({e})"),
+        )
+    })?;
+    let result: Value = serde_json::from_slice(&bytes).map_err(ApiError::internal)?;
+    let comparison = tokio::task::spawn_blocking(move || compare_print(&trace.curve, &result))
+        .await
+        .map_err(ApiError::internal)??;
+    let record = state
+        .queue
+        .add_print(id, upload.label.as_deref(), &comparison)
+        .await?;
+    let location = format!("/api/jobs/{id}/prints");
+    Ok((
+        StatusCode::CREATED,
+        [(header::LOCATION, location)],
+        Json(PrintOut::from(record)),
+    )
+        .into_response())
+}
+
+/// The polyline of a result's `{points_m, bridge}` object, or of a rollout's deposit.
+fn result_polyline(value: &Value) -> Option<pattern::Polyline> {
+    let points: Vec<[f64; 2]> = value
+        .as_array()?
+        .iter()
+        .filter_map(|p| Some([p.get(0)?.as_f64()?, p.get(1)?.as_f64()?]))
+        .collect();
+    pattern::Polyline::new(points).ok()
+}
+
+/// The print laid over the result's target and compared with it and with the delivered
+/// controller's deposit.
+fn compare_print(trace: &pattern::Polyline, result: &Value) -> Result<Value, ApiError> {
+    let target = result_polyline(&result["target"]["points_m"]).ok_or_else(|| {
+        ApiError::conflict("the job's result holds no target to compare a print with")
+            .with_field("id")
+    })?;
+    let delivered = result["delivered"]["controller"]
+        .as_str()
+        .unwrap_or("policy");
+    let rollouts = std::iter::once(&result["policy"])
+        .chain(result["baselines"].as_array().into_iter().flatten());
+    let simulated = rollouts
+        .into_iter()
+        .find(|r| r["name"].as_str() == Some(delivered))
+        .and_then(|r| result_polyline(&r["deposited"]));
+    let fit = pattern::align::rigid_fit(trace, &target).ok_or_else(|| {
+        ApiError::invalid("trace", "the trace is too short to be laid over the target")
+    })?;
+    let aligned = fit.apply_to(trace).map_err(|e| trace_error(&e))?;
+    let opts = pattern::metrics::MetricOptions::default();
+    let vs_target = pattern::metrics::evaluate(&target, &aligned, &opts).map_err(|e| {
+        ApiError::invalid("trace", format!("cannot be compared with the target: {e}"))
+    })?;
+    let vs_simulation = match &simulated {
+        Some(sim) => Some(
+            pattern::metrics::evaluate(sim, &aligned, &opts).map_err(|e| {
+                ApiError::invalid(
+                    "trace",
+                    format!("cannot be compared with the simulated deposit: {e}"),
+                )
+            })?,
+        ),
+        None => None,
+    };
+    Ok(serde_json::json!({
+        "points_m": aligned.points_m,
+        "bridge": aligned.bridge,
+        "trace_length_m": trace.length_m(),
+        "fit": fit,
+        "aligned_to": "target",
+        "vs_target": vs_target,
+        "vs_simulation": vs_simulation,
+        "simulated_controller": simulated.as_ref().map(|_| delivered),
+    }))
+}
+
+/// The prints stored with a job, oldest first.
+#[utoipa::path(
+    get,
+    path = "/api/jobs/{id}/prints",
+    tag = "results",
+    params(("id" = i64, Path, description = "Job id")),
+    responses(
+        (status = 200, description = "The stored prints", body = [PrintOut]),
+        (status = 404, description = "Unknown job", body = Problem, content_type = "application/problem+json"),
+    )
+)]
+async fn list_prints(
+    State(state): State<AppState>,
+    Path(id): Path<String>,
+) -> Result<Json<Vec<PrintOut>>, ApiError> {
+    let id = parse_id(&id)?;
+    job_or_404(&state, id).await?;
+    let prints = state.queue.prints(id).await?;
+    Ok(Json(prints.into_iter().map(PrintOut::from).collect()))
 }
 
 // ---------------------------------------------------------------------------------------------

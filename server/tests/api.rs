@@ -880,6 +880,142 @@ async fn succeed_with(
 }
 
 #[tokio::test]
+async fn a_traced_print_is_laid_over_the_target_compared_and_stored_and_a_bad_one_refused() {
+    let r = start().await;
+    let job: Value = post_json(&r, &json!({"target": {"preset": "line"}}))
+        .await
+        .json()
+        .await
+        .unwrap();
+    let id = job["id"].as_i64().unwrap();
+    let prints = format!("/api/jobs/{id}/prints");
+    let wave: Vec<[f64; 2]> = (0..=200)
+        .map(|i| {
+            let x = i as f64 * 1e-4;
+            [x, 0.003 * (x * 300.0).sin()]
+        })
+        .collect();
+    // Not finished yet: nothing to compare with.
+    let resp = r
+        .http
+        .post(r.url(&prints))
+        .json(&json!({"trace": {"points_m": wave}}))
+        .send()
+        .await
+        .unwrap();
+    assert_problem(resp, StatusCode::CONFLICT, "id").await;
+
+    // A result whose delivered deposit runs 0.5 mm above the target.
+    let claimed = r.queue.claim("w").await.unwrap().unwrap();
+    let lease = claimed.lease();
+    let rel = jobs::artifact_rel_dir(id, claimed.attempt);
+    let dir = r.data_dir.path().join(&rel);
+    std::fs::create_dir_all(&dir).unwrap();
+    let deposited: Vec<[f64; 4]> = wave
+        .iter()
+        .map(|p| [p[0], p[1] + 5e-4, 0.0, 1e-4])
+        .collect();
+    let result = json!({
+        "target": {"points_m": wave, "bridge": vec![false; wave.len() - 1]},
+        "delivered": {"controller": "follow-tangent", "composite_score_m": 0.001},
+        "policy": {"name": "policy", "deposited": [[0.0, 0.0, 0.0, 0.0], [0.01, 0.0, 0.1, 0.0]]},
+        "baselines": [{"name": "follow-tangent", "deposited": deposited}],
+    });
+    std::fs::write(dir.join("result.json"), result.to_string()).unwrap();
+    succeed_with(&r, &lease, &rel, &[(ArtifactKind::Result, "result.json")]).await;
+
+    // The trace: the target turned by 0.5 rad and moved, as a photo of the print would give it.
+    let (s, c) = 0.5f64.sin_cos();
+    let trace: Vec<[f64; 2]> = wave
+        .iter()
+        .map(|p| [c * p[0] - s * p[1] + 0.03, s * p[0] + c * p[1] + 0.01])
+        .collect();
+    let resp = r
+        .http
+        .post(r.url(&prints))
+        .json(&json!({"trace": {"points_m": trace}, "label": "first try"}))
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(resp.status(), StatusCode::CREATED);
+    assert_eq!(resp.headers()["location"], prints.as_str());
+    let stored: Value = resp.json().await.unwrap();
+    let cmp = &stored["comparison"];
+    assert_eq!(stored["label"], "first try");
+    // `ropetrick target` moves a trace to start at (0, 0) first; the fit undoes the rest.
+    assert!(cmp["fit"]["rms_m"].as_f64().unwrap() < 1e-6, "{cmp}");
+    assert!(
+        cmp["vs_target"]["mean_deviation_m"].as_f64().unwrap() < 1e-6,
+        "{cmp}"
+    );
+    let vs_sim = cmp["vs_simulation"]["mean_deviation_m"].as_f64().unwrap();
+    assert!((vs_sim - 5e-4).abs() < 5e-5, "{vs_sim}");
+    assert_eq!(cmp["simulated_controller"], "follow-tangent");
+
+    // Multipart: an SVG file as the trace, fitted to a width.
+    let form = reqwest::multipart::Form::new()
+        .part(
+            "trace",
+            reqwest::multipart::Part::text(SVG).file_name("print.svg"),
+        )
+        .text("fit_width_m", "0.02");
+    let resp = r
+        .http
+        .post(r.url(&prints))
+        .multipart(form)
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(resp.status(), StatusCode::CREATED);
+
+    // Bad traces name their field and store nothing.
+    for (body, field) in [
+        (
+            json!({"trace": {"points_m": [[0.0, 0.0]]}}),
+            "trace.points_m",
+        ),
+        (json!({"trace": {"svg": "<svg"}}), "trace.svg"),
+        (
+            json!({"trace": {"points_m": trace}, "fit": {"width_m": -1}}),
+            "fit.width_m",
+        ),
+        (
+            json!({"trace": {"points_m": trace}, "label": "x".repeat(201)}),
+            "label",
+        ),
+        (json!({"trace": {"points_m": trace}, "scale": 2}), "scale"),
+    ] {
+        let resp = r
+            .http
+            .post(r.url(&prints))
+            .json(&body)
+            .send()
+            .await
+            .unwrap();
+        assert_problem(resp, StatusCode::UNPROCESSABLE_ENTITY, field).await;
+    }
+    let list: Value = r
+        .http
+        .get(r.url(&prints))
+        .send()
+        .await
+        .unwrap()
+        .json()
+        .await
+        .unwrap();
+    assert_eq!(list.as_array().unwrap().len(), 2, "{list}");
+    assert_eq!(list[0]["id"], stored["id"]);
+    let resp = r
+        .http
+        .get(r.url(&format!("/api/jobs/{}/prints", id + 100)))
+        .send()
+        .await
+        .unwrap();
+    assert_problem(resp, StatusCode::NOT_FOUND, "id").await;
+    r.stop().await;
+}
+
+#[tokio::test]
 async fn results_are_served_once_the_job_succeeded() {
     let r = start().await;
     let job: Value = post_json(&r, &json!({"target": {"preset": "line"}}))

@@ -15,8 +15,8 @@ pub mod tuning;
 #[cfg(feature = "queue")]
 pub use queue::{
     Artifact, ArtifactKind, ClaimedJob, EnqueueOptions, Enqueued, EventKind, Heartbeat, JobEvent,
-    JobRecord, JobState, Lease, ListQuery, Progress, ProgressSummary, Queue, QueueError,
-    QueueOptions, artifact_dir, artifact_rel_dir, db_path,
+    JobRecord, JobState, Lease, ListQuery, PrintRecord, Progress, ProgressSummary, Queue,
+    QueueError, QueueOptions, artifact_dir, artifact_rel_dir, db_path,
 };
 pub use spec::{
     Action, Algorithm, Base, Configuration, Dof, FitSpec, Fluid, FluidSpec, JobSpec, Network,

@@ -466,6 +466,21 @@ macro_rules! job_columns {
     };
 }
 
+/// A physical print's trace stored with a finished job, and its comparison.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct PrintRecord {
+    /// Row id (later rows are newer).
+    pub id: i64,
+    /// The job.
+    pub job_id: i64,
+    /// The uploader's name for it.
+    pub label: Option<String>,
+    /// The comparison as computed when it was stored (JSON object).
+    pub comparison: serde_json::Value,
+    /// RFC 3339 UTC.
+    pub created_at: String,
+}
+
 macro_rules! artifact_columns {
     () => {
         "id, job_id, attempt, kind, path, strftime('%Y-%m-%dT%H:%M:%fZ', created_at, 'unixepoch') AS at"
@@ -1041,6 +1056,63 @@ impl Queue {
         .fetch_all(&self.pool)
         .await?;
         rows.iter().map(|r| artifact_from_row(job_id, r)).collect()
+    }
+
+    /// Stores a print's trace and comparison with job `job_id`; returns the stored record.
+    /// `NotFound` when there is no such job.
+    pub async fn add_print(
+        &self,
+        job_id: i64,
+        label: Option<&str>,
+        comparison: &serde_json::Value,
+    ) -> Result<PrintRecord> {
+        let text = comparison.to_string();
+        let row = sqlx::query(
+            "INSERT INTO prints (job_id, label, comparison) \
+             SELECT id, ?2, ?3 FROM jobs WHERE id = ?1 \
+             RETURNING id, strftime('%Y-%m-%dT%H:%M:%fZ', created_at, 'unixepoch') AS at",
+        )
+        .bind(job_id)
+        .bind(label)
+        .bind(&text)
+        .fetch_optional(&self.pool)
+        .await?
+        .ok_or(QueueError::NotFound(job_id))?;
+        Ok(PrintRecord {
+            id: row.try_get("id")?,
+            job_id,
+            label: label.map(str::to_string),
+            comparison: comparison.clone(),
+            created_at: row.try_get("at")?,
+        })
+    }
+
+    /// The prints stored with a job, oldest first.
+    pub async fn prints(&self, job_id: i64) -> Result<Vec<PrintRecord>> {
+        let rows = sqlx::query(
+            "SELECT id, label, comparison, \
+                 strftime('%Y-%m-%dT%H:%M:%fZ', created_at, 'unixepoch') AS at \
+             FROM prints WHERE job_id = ?1 ORDER BY id",
+        )
+        .bind(job_id)
+        .fetch_all(&self.pool)
+        .await?;
+        rows.iter()
+            .map(|r| {
+                let text: String = r.try_get("comparison")?;
+                let comparison = serde_json::from_str(&text).map_err(|e| QueueError::Corrupt {
+                    job_id,
+                    reason: format!("a stored print's comparison is not JSON: {e}"),
+                })?;
+                Ok(PrintRecord {
+                    id: r.try_get("id")?,
+                    job_id,
+                    label: r.try_get("label")?,
+                    comparison,
+                    created_at: r.try_get("at")?,
+                })
+            })
+            .collect()
     }
 
     /// The newest artifact of a kind for a job (any attempt), e.g. the latest checkpoint to

@@ -571,3 +571,37 @@ async fn several_processes_never_claim_a_job_twice() {
         assert_eq!(running, 1, "job {id}");
     }
 }
+
+#[tokio::test]
+async fn prints_are_stored_with_their_job_in_order_and_refused_for_an_unknown_one() {
+    let dir = tempfile::tempdir().unwrap();
+    let q = open(&dir, QueueOptions::default()).await;
+    let e = q.enqueue(spec(1), EnqueueOptions::default()).await.unwrap();
+    assert!(q.prints(e.id).await.unwrap().is_empty());
+    let first = q
+        .add_print(
+            e.id,
+            Some("bench print"),
+            &serde_json::json!({"rms_m": 0.001}),
+        )
+        .await
+        .unwrap();
+    let second = q
+        .add_print(e.id, None, &serde_json::json!({"rms_m": 0.002}))
+        .await
+        .unwrap();
+    assert!(second.id > first.id);
+    let stored = q.prints(e.id).await.unwrap();
+    assert_eq!(stored, vec![first.clone(), second]);
+    assert_eq!(stored[0].label.as_deref(), Some("bench print"));
+    assert_eq!(stored[0].comparison["rms_m"], 0.001);
+    assert!(stored[0].created_at.ends_with('Z'));
+    let missing = q
+        .add_print(e.id + 100, None, &serde_json::json!({}))
+        .await
+        .unwrap_err();
+    assert!(
+        matches!(missing, jobs::QueueError::NotFound(_)),
+        "{missing}"
+    );
+}
