@@ -99,6 +99,20 @@ export async function getResult(id, { signal } = {}) {
   return request('GET', `api/jobs/${encodeURIComponent(id)}/result`, { signal });
 }
 
+/** The traced physical prints stored with a job, oldest first. */
+export async function listPrints(id, { signal } = {}) {
+  return request('GET', `api/jobs/${encodeURIComponent(id)}/prints`, { signal });
+}
+
+/** Upload a physical print's trace (a File: SVG, CSV or points JSON), fitted to `fitWidthM` when given. */
+export async function uploadPrint(id, { file, fitWidthM, label }) {
+  const form = new FormData();
+  form.append('trace', file, file.name);
+  if (fitWidthM) form.append('fit_width_m', String(fitWidthM));
+  if (label) form.append('label', label);
+  return request('POST', `api/jobs/${encodeURIComponent(id)}/prints`, { form });
+}
+
 export async function getPresets() {
   const body = await request('GET', 'api/presets');
   const list = Array.isArray(body) ? body : body.items ?? body.presets ?? [];

@@ -3,7 +3,7 @@
 // curvature; the delivered controller (lowest composite score) and each controller's G-code;
 // downloads; Cancel. Live through the job's SSE stream, with a slow poll as backstop.
 
-import { ApiError, cancelJob, followEvents, getJob, getResult, isTerminal, normaliseTarget, previewTarget, toXY } from '../api.js';
+import { ApiError, cancelJob, followEvents, getJob, getResult, isTerminal, listPrints, normaliseTarget, previewTarget, toXY, uploadPrint } from '../api.js';
 import { h, badge } from '../dom.js';
 import { drawPattern } from '../svgview.js';
 import { rewardChart, multiChart, COLOURS } from '../plots.js';
@@ -136,6 +136,26 @@ export async function renderJob(main, { id }) {
   const noiseFacts = h('dl', { class: 'facts', id: 'noise-facts', hidden: true });
   const directionBox = h('div', { class: 'chart', id: 'direction-chart' }, h('p', { class: 'muted' }, 'Appears with the result.'));
   const densityBox = h('div', { class: 'density-grid', id: 'action-density' }, h('p', { class: 'muted' }, 'Appears with the result.'));
+  // The real print: upload a trace, see it over the target and the simulated deposit.
+  const printFile = h('input', { type: 'file', id: 'print-file', accept: '.svg,.csv,.json,image/svg+xml,text/csv,application/json' });
+  const printWidth = h('input', { type: 'number', id: 'print-width', min: 0, step: 'any', placeholder: 'as traced' });
+  const printLabel = h('input', { type: 'text', id: 'print-label', maxlength: 200, placeholder: 'optional' });
+  const printSubmit = h('button', { type: 'submit', id: 'print-upload' }, 'Compare');
+  const printError = h('p', { class: 'form-error', role: 'alert', id: 'print-error', hidden: true });
+  const printForm = h('form', { class: 'print-form', id: 'print-form' },
+    h('div', { class: 'field' }, h('label', { for: 'print-file' }, 'Trace of the print (SVG in mm, CSV x,y in m, or points JSON)'), printFile),
+    h('div', { class: 'field' }, h('label', { for: 'print-width' }, 'Fit to width (mm)'), printWidth),
+    h('div', { class: 'field' }, h('label', { for: 'print-label' }, 'Label'), printLabel),
+    h('div', { class: 'actions' }, printSubmit), printError);
+  const printSelect = h('select', { id: 'print-select', hidden: true, 'aria-label': 'Stored print' });
+  const printBox = h('div', { class: 'overlay-box', id: 'print-overlay' }, h('p', { class: 'muted' }, 'No print uploaded yet.'));
+  const printFacts = h('dl', { class: 'facts', id: 'print-facts', hidden: true });
+  const printMetrics = h('div', { class: 'table-wrap', id: 'print-metrics' });
+  const printCurvature = h('div', { class: 'chart', id: 'print-curvature' });
+  const printPanel = h('section', { class: 'panel wide', 'aria-labelledby': 'h-print', hidden: true },
+    h('h2', { id: 'h-print' }, 'The real print'),
+    h('p', { class: 'help' }, 'Upload a trace of the physical print: it is laid over the target by a rigid fit (rotation and translation, no scaling, either direction) and compared with the target and with the simulated deposit of the delivered controller.'),
+    printForm, printSelect, printFacts, printBox, printMetrics, printCurvature);
 
   main.append(
     h('div', { class: 'page-head' },
@@ -185,6 +205,7 @@ export async function renderJob(main, { id }) {
         h('h2', { id: 'h-density' }, 'Action density over training'),
         h('p', { class: 'help' }, 'The nozzle\'s velocity (vx right, vy up, each within ± the speed bound) in every control step of sampled V-RACER training episodes: darker = more often. A straight line is learned as a single spot at vx ≈ the laying speed, vy ≈ 0.'),
         densityBox),
+      printPanel,
       h('details', { class: 'panel spec-panel' }, h('summary', {}, 'Job spec (normalised)'), specBox)));
 
   // --- state -----------------------------------------------------------------------------------
@@ -554,6 +575,93 @@ export async function renderJob(main, { id }) {
       h('p', { class: 'help' }, `Each map spans ± ${(d.max_speed_m_s * 100).toFixed(1)} cm/s on both axes; ${n} × ${n} bins.`));
   };
 
+  // --- the real print ---------------------------------------------------------------------------
+  let printsStored = [];
+  const printPlots = [];
+  const renderPrint = () => {
+    for (const p of printPlots.splice(0)) p.destroy();
+    const pr = printsStored.find((p) => String(p.id) === printSelect.value) ?? printsStored[printsStored.length - 1];
+    printSelect.hidden = printsStored.length === 0;
+    if (!pr || !target) {
+      printBox.replaceChildren(h('p', { class: 'muted' }, 'No print uploaded yet.'));
+      printFacts.hidden = true;
+      printMetrics.replaceChildren();
+      printCurvature.replaceChildren();
+      return;
+    }
+    const c = pr.comparison;
+    const sim = rolloutsOf(result).find((r) => r.name === c.simulated_controller);
+    const layers = [
+      { points: target.points, bridge: target.bridge, className: 'target', title: 'target' },
+      { points: sim ? toXY(sim.deposited ?? []) : [], className: 'deposited', title: 'simulated deposit' },
+      { points: toXY(c.points_m ?? []), className: 'print', title: 'real print' },
+    ].filter((l) => l.points.length > 0);
+    printBox.replaceChildren(drawPattern(layers, { physical: false, label: `Job ${job.id}: the target, the simulated deposit and the real print ${pr.label ?? pr.id}` }));
+    printFacts.hidden = false;
+    printFacts.replaceChildren(
+      h('dt', {}, 'Rigid fit'), h('dd', { 'data-testid': 'print-fit' }, `turned ${number((c.fit.rotation_rad * 180) / Math.PI, 3)}°, moved ${inMm(Math.hypot(...c.fit.translation_m))}${c.fit.reversed ? ', traced from the other end' : ''}; RMS ${inMm(c.fit.rms_m)} to the target`),
+      h('dt', {}, 'Trace length'), h('dd', {}, inMm(c.trace_length_m)));
+    const rows = [
+      ['mean_deviation_m', 'Mean deviation', inMm], ['hausdorff_m', 'Hausdorff distance', inMm], ['frechet_m', 'Fréchet distance', inMm],
+      ['curvature_error', 'Aligned curvature error ε', (v) => number(v, 3)], ['composite_score_m', 'Composite score', inMm],
+    ];
+    const cols = [['print vs target', c.vs_target], ['print vs simulation', c.vs_simulation], ['simulation vs target', sim?.metrics]];
+    printMetrics.replaceChildren(h('table', { class: 'metrics-table', id: 'print-metrics-table' },
+      h('thead', {}, h('tr', {}, h('th', { scope: 'col' }, 'Metric'), ...cols.map(([name]) => h('th', { scope: 'col', class: 'num' }, name)))),
+      h('tbody', {}, rows.map(([k, label, fmt]) => h('tr', {}, h('th', { scope: 'row' }, label),
+        ...cols.map(([, m]) => h('td', { class: 'num' }, Number.isFinite(m?.[k]) ? fmt(m[k]) : '—')))))));
+    // Curvature along the target's arc length (SRVF-aligned): target, print and simulation;
+    // the gap between the print's and the target's curves is the curvature error (Fig. 5D).
+    const series = [];
+    const add = (metrics, label, colour, withTarget) => {
+      const arrays = numericArrays(metrics?.srvf);
+      const s = pick(arrays, /^s(_m)?$|arc|^s_/i);
+      const tk = pick(arrays, /target/i, /kappa0|reference/i);
+      const ak = pick(arrays, /aligned/i, /printed|warped/i);
+      if (!s) return;
+      const ks = scaleFor(s.key);
+      if (withTarget && tk) series.push({ label: 'target', x: s.values.map((v) => v * ks), y: tk.values.map((v) => v * 1e-3), colour: '#555', dash: [6, 4], width: 2 });
+      if (ak) series.push({ label, x: s.values.map((v) => v * ks), y: ak.values.map((v) => v * 1e-3), colour });
+    };
+    add(c.vs_target, 'real print', '#7c3aed', true);
+    add(sim?.metrics, 'simulation', '#c2410c', false);
+    printCurvature.replaceChildren();
+    if (series.length) printPlots.push(multiChart(printCurvature, series, { xLabel: 'arc length S (mm)', yLabel: 'curvature (1/mm)' }));
+  };
+  const loadPrints = async () => {
+    try {
+      printsStored = await listPrints(job.id);
+    } catch {
+      printsStored = [];
+    }
+    printSelect.replaceChildren(...printsStored.map((p) => h('option', { value: String(p.id) }, `${p.label ?? `print ${p.id}`} (${p.created_at})`)));
+    if (printsStored.length) printSelect.value = String(printsStored[printsStored.length - 1].id);
+    renderPrint();
+  };
+  printSelect.addEventListener('change', renderPrint);
+  printForm.addEventListener('submit', async (e) => {
+    e.preventDefault();
+    printError.hidden = true;
+    const file = printFile.files[0];
+    if (!file) {
+      printError.hidden = false;
+      printError.textContent = 'Choose the trace file first.';
+      return;
+    }
+    printSubmit.disabled = true;
+    try {
+      const mm = printWidth.value === '' ? null : Number(printWidth.value) / 1000;
+      await uploadPrint(job.id, { file, fitWidthM: mm, label: printLabel.value.trim() || null });
+      await loadPrints();
+    } catch (err) {
+      printError.hidden = false;
+      const fields = err instanceof ApiError ? err.fieldErrors() : [];
+      printError.textContent = fields.length ? fields.map((f) => `${f.field}: ${f.reason}`).join(' ') : (err.message ?? String(err));
+    } finally {
+      printSubmit.disabled = false;
+    }
+  });
+
   const loadResult = async () => {
     try {
       result = await getResult(job.id);
@@ -581,6 +689,8 @@ export async function renderJob(main, { id }) {
     renderNoise();
     renderDirection();
     renderDensity();
+    printPanel.hidden = false;
+    await loadPrints();
   };
 
   // --- live updates ----------------------------------------------------------------------------

@@ -372,6 +372,37 @@ test('an SVG uploaded through the page trains to succeeded; curve, overlay and G
   await p.close();
 });
 
+test('a traced print uploaded to the finished job is laid over the target and compared; a broken one is refused', async () => {
+  assert.ok(succeededJobId, 'the upload test made a succeeded job');
+  const p = await openPage(DESKTOP);
+  // The broken trace is answered 422 on purpose.
+  p.allowFailedLoad((r) => /\/prints$/.test(new URL(r.url()).pathname));
+  await p.page.goto(`${BASE_URL}#/jobs/${succeededJobId}`);
+  await p.page.waitForSelector('#print-form');
+  // The same kink as the target, turned by 20° as a photographed print would be.
+  const turned = GOOD_SVG.replace('<path ', '<path transform="rotate(20 7 3)" ');
+  await p.page.setInputFiles('#print-file', { name: 'photo-trace.svg', mimeType: 'image/svg+xml', buffer: Buffer.from(turned) });
+  await p.page.fill('#print-label', 'bench print');
+  await p.page.click('#print-upload');
+  await p.page.waitForSelector('#print-overlay svg [data-layer="print"] polyline', { state: 'attached' });
+  assert.match(await p.page.textContent('[data-testid=print-fit]'), /turned -?\d/);
+  const firstRow = await p.page.$$eval('#print-metrics-table tbody tr:first-child td', (tds) => tds.map((t) => t.textContent));
+  assert.equal(firstRow.length, 3);
+  assert.match(firstRow[0], /mm$/, `print vs target: ${firstRow}`);
+  assert.ok(Number.parseFloat(firstRow[0]) < 0.1, `a copy of the target lies on it after the fit: ${firstRow}`);
+  await p.page.$eval('#h-print', (e) => e.scrollIntoView());
+  await shot(p.page, 'desktop-job-real-print');
+  // A broken trace: the field is named, nothing is stored.
+  await p.page.setInputFiles('#print-file', { name: 'broken.svg', mimeType: 'image/svg+xml', buffer: Buffer.from(BAD_SVG) });
+  await p.page.click('#print-upload');
+  await p.page.waitForSelector('#print-error:not([hidden])');
+  assert.match(await p.page.textContent('#print-error'), /trace/);
+  const stored = await (await fetch(`${BASE_URL}api/jobs/${succeededJobId}/prints`)).json();
+  assert.equal(stored.length, 1, 'the broken trace stored nothing');
+  p.assertClean();
+  await p.close();
+});
+
 test('a running job shows the latest deposit live; Cancel on the job page cancels it', { timeout: 150_000 }, async () => {
   // A job with a budget it will not finish before the click.
   const created = await api('api/jobs', {
