@@ -31,6 +31,10 @@ pub const FEATURE_MARGIN: f64 = 1.1;
 /// The nozzle must be able to move this much faster than the thread lays to lay it straight
 /// (the printing task's lead-in runs at 1.2 U_c).
 pub const SPEED_MARGIN: f64 = 1.2;
+/// Wall time the search for a working height may take, s: a first request for a new fluid
+/// measures up to ten heights (about 2 s for the reference oil); an odd fluid that runs slowly
+/// gets no height suggestion rather than holding the server (later requests hit the cache).
+pub const HEIGHT_SEARCH_BUDGET_S: f64 = 10.0;
 /// A corner sharper than this is laid rounded (its turn, rad: 100°).
 pub const SHARP_CORNER_RAD: f64 = 100.0 * std::f64::consts::PI / 180.0;
 
@@ -135,10 +139,12 @@ pub fn printability(spec: &JobSpec, target: &Target) -> Result<PrintabilityAdvic
         .filter(|h| (nozzle.min_height_m..=nozzle.max_height_m).contains(h) && *h != height_m)
         .collect();
     // The highest measured height (the fastest to print at) where `works` holds.
+    let started = std::time::Instant::now();
     let best_height = |works: &dyn Fn(&ThreadScales) -> bool| {
         ladder
             .iter()
             .rev()
+            .take_while(|_| started.elapsed().as_secs_f64() < HEIGHT_SEARCH_BUDGET_S)
             .filter_map(|&h| thread_scales(&params, h).ok())
             .find(|s| works(s))
             .map(|s| s.height_m)
