@@ -582,6 +582,32 @@ async fn read_multipart(req: Request) -> Result<Upload, ApiError> {
     Ok(up)
 }
 
+/// A multipart text part holding a number of metres (`None` when the part is absent).
+fn metres_part(fields: &HashMap<String, String>, name: &str) -> Result<Option<f64>, ApiError> {
+    fields
+        .get(name)
+        .map(|w| {
+            w.trim()
+                .parse::<f64>()
+                .map_err(|_| ApiError::invalid(name, "must be a number of metres"))
+        })
+        .transpose()
+}
+
+/// A JSON request body as `T`; a refusal names the offending field (`(body)` for the whole).
+async fn json_body<T: serde::de::DeserializeOwned>(req: Request) -> Result<T, ApiError> {
+    check_json_content_type(req.headers())?;
+    let bytes = read_body(req).await?;
+    let value = parse_json_body(&bytes)?;
+    serde_path_to_error::deserialize(value).map_err(|e| {
+        let path = e.path().to_string();
+        ApiError::invalid(
+            if path == "." { "(body)".into() } else { path },
+            e.inner().to_string(),
+        )
+    })
+}
+
 fn normalisation(
     spec_fit: &jobs::FitSpec,
     machine: &serde_json::Map<String, Value>,
@@ -1324,14 +1350,7 @@ async fn preview_target(req: Request) -> Result<Json<TargetPreview>, ApiError> {
         let (file_name, bytes) = up.target.ok_or_else(|| {
             ApiError::invalid("target", "the multipart body needs a `target` file part")
         })?;
-        let width_m = match up.fields.get("fit_width_m") {
-            None => None,
-            Some(w) => Some(
-                w.trim()
-                    .parse::<f64>()
-                    .map_err(|_| ApiError::invalid("fit_width_m", "must be a number of metres"))?,
-            ),
-        };
+        let width_m = metres_part(&up.fields, "fit_width_m")?;
         let advice_setup = match up.fields.get("spec") {
             None => AdviceSetup::default(),
             Some(text) => {
@@ -1355,16 +1374,7 @@ async fn preview_target(req: Request) -> Result<Json<TargetPreview>, ApiError> {
             advice_setup,
         )
     } else {
-        check_json_content_type(req.headers())?;
-        let bytes = read_body(req).await?;
-        let value = parse_json_body(&bytes)?;
-        let body: PreviewRequest = serde_path_to_error::deserialize(value).map_err(|e| {
-            let path = e.path().to_string();
-            ApiError::invalid(
-                if path == "." { "(body)".into() } else { path },
-                e.inner().to_string(),
-            )
-        })?;
+        let body: PreviewRequest = json_body(req).await?;
         let advice_setup = AdviceSetup {
             configuration: body.configuration,
             fluid: body.fluid,
@@ -1497,15 +1507,20 @@ impl From<jobs::PrintRecord> for PrintOut {
 
 const MAX_PRINT_LABEL_CHARS: usize = 200;
 
-/// A pattern error about the trace, naming `trace...` instead of `target...`.
-fn trace_error(e: &pattern::PatternError) -> ApiError {
-    let mut err = pattern_error(e);
+/// An error about a print's trace names `trace...` where target loading says `target...`
+/// (the scale and machine fields keep their names).
+fn as_trace_error(mut err: ApiError) -> ApiError {
     err.field = Some(match err.field.take() {
         Some(f) if f.starts_with("target") => f.replacen("target", "trace", 1),
-        Some(f) => f,
-        None => "trace".into(),
+        Some(f) if f.starts_with("fit") || f.starts_with("machine") => f,
+        _ => "trace".into(),
     });
     err
+}
+
+/// A pattern error about the trace.
+fn trace_error(e: &pattern::PatternError) -> ApiError {
+    as_trace_error(pattern_error(e))
 }
 
 /// Upload the trace of a physical print of a succeeded job: it is laid over the target by a
@@ -1539,57 +1554,39 @@ async fn add_print(
 ) -> Result<Response, ApiError> {
     let id = parse_id(&id)?;
     let job = job_or_404(&state, id).await?;
-    let upload =
-        if is_multipart(req.headers()) {
-            let up = read_multipart(req).await?;
-            if up.target.is_some() {
-                return Err(ApiError::invalid(
-                    "target",
-                    "unknown part: the print's file part is `trace`",
-                ));
-            }
-            if let Some(extra) = up
-                .fields
-                .keys()
-                .find(|k| !matches!(k.as_str(), "trace" | "fit_width_m" | "label"))
-            {
-                return Err(ApiError::invalid(
-                    extra.clone(),
-                    "unknown part: send `trace`, `fit_width_m` and `label`",
-                ));
-            }
-            let text = up.fields.get("trace").ok_or_else(|| {
-                ApiError::invalid("trace", "the multipart body needs a `trace` part")
-            })?;
-            let width_m =
-                match up.fields.get("fit_width_m") {
-                    None => None,
-                    Some(w) => Some(w.trim().parse::<f64>().map_err(|_| {
-                        ApiError::invalid("fit_width_m", "must be a number of metres")
-                    })?),
-                };
-            let file_name = up.file_names.get("trace").map_or("", String::as_str);
-            let trace = target_from_upload(text.as_bytes(), file_name).map_err(|mut e| {
-                e.field = Some("trace".into());
-                e
-            })?;
-            PrintUpload {
-                trace,
-                fit: jobs::FitSpec { width_m },
-                label: up.fields.get("label").cloned(),
-            }
-        } else {
-            check_json_content_type(req.headers())?;
-            let bytes = read_body(req).await?;
-            let value = parse_json_body(&bytes)?;
-            serde_path_to_error::deserialize(value).map_err(|e| {
-                let path = e.path().to_string();
-                ApiError::invalid(
-                    if path == "." { "(body)".into() } else { path },
-                    e.inner().to_string(),
-                )
-            })?
-        };
+    let upload = if is_multipart(req.headers()) {
+        let up = read_multipart(req).await?;
+        if up.target.is_some() {
+            return Err(ApiError::invalid(
+                "target",
+                "unknown part: the print's file part is `trace`",
+            ));
+        }
+        if let Some(extra) = up
+            .fields
+            .keys()
+            .find(|k| !matches!(k.as_str(), "trace" | "fit_width_m" | "label"))
+        {
+            return Err(ApiError::invalid(
+                extra.clone(),
+                "unknown part: send `trace`, `fit_width_m` and `label`",
+            ));
+        }
+        let text = up
+            .fields
+            .get("trace")
+            .ok_or_else(|| ApiError::invalid("trace", "the multipart body needs a `trace` part"))?;
+        let width_m = metres_part(&up.fields, "fit_width_m")?;
+        let file_name = up.file_names.get("trace").map_or("", String::as_str);
+        let trace = target_from_upload(text.as_bytes(), file_name).map_err(as_trace_error)?;
+        PrintUpload {
+            trace,
+            fit: jobs::FitSpec { width_m },
+            label: up.fields.get("label").cloned(),
+        }
+    } else {
+        json_body(req).await?
+    };
     if let Some(label) = &upload.label
         && label.chars().count() > MAX_PRINT_LABEL_CHARS
     {
@@ -1607,14 +1604,7 @@ async fn add_print(
         ));
     }
     let machine = job.spec["machine"].as_object().cloned().unwrap_or_default();
-    let trace = load_target(&upload.trace, &upload.fit, &machine).map_err(|mut e| {
-        e.field = Some(match e.field.take() {
-            Some(f) if f.starts_with("target") => f.replacen("target", "trace", 1),
-            Some(f) if f.starts_with("fit") => f,
-            _ => "trace".into(),
-        });
-        e
-    })?;
+    let trace = load_target(&upload.trace, &upload.fit, &machine).map_err(as_trace_error)?;
     let result_path = artifact_file(&state, id, ArtifactKind::Result).await?;
     let bytes = tokio::fs::read(&result_path).await.map_err(|e| {
         ApiError::new(

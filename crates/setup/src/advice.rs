@@ -16,7 +16,7 @@ use pattern::Target;
 use pattern::features::{TargetFeatures, target_features};
 use serde::{Deserialize, Serialize};
 use viscous_thread::SimParams;
-use viscous_thread::resolution::steady_deposit;
+use viscous_thread::resolution::{SteadyDeposit, steady_deposit};
 
 use crate::{SetupError, sim_params};
 
@@ -38,22 +38,10 @@ pub const HEIGHT_SEARCH_BUDGET_S: f64 = 10.0;
 /// A corner sharper than this is laid rounded (its turn, rad: 100°).
 pub const SHARP_CORNER_RAD: f64 = 100.0 * std::f64::consts::PI / 180.0;
 
-/// What the thread lays at one height with the nozzle held still.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-pub struct ThreadScales {
-    /// Nozzle height, m.
-    pub height_m: f64,
-    /// Steady coil radius R(h) (the deposit's radius of gyration when it folds), m.
-    pub coil_radius_m: f64,
-    /// Whether the still thread lays a clean coil (else a fold or a meander).
-    pub coiling: bool,
-    /// Laying speed U_c(h), m/s.
-    pub laying_speed_m_s: f64,
-    /// Coil (turning) frequency, Hz.
-    pub frequency_hz: f64,
-    /// Radius of the thread on the plate, m.
-    pub thread_radius_m: f64,
-}
+/// What the thread lays at one height with the nozzle held still: the coil radius R(h)
+/// (`coil_radius_m`), the laying speed U_c(h), the frequency, whether it coils, the thread's
+/// radius on the plate.
+pub type ThreadScales = SteadyDeposit;
 
 /// One piece of advice.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -106,16 +94,7 @@ pub fn thread_scales(params: &SimParams, height_m: f64) -> Result<ThreadScales, 
     if let Some(hit) = cache().lock().map(|c| c.get(&key).cloned()).ok().flatten() {
         return hit;
     }
-    let measured = steady_deposit(*params, height_m)
-        .map(|d| ThreadScales {
-            height_m,
-            coil_radius_m: d.coil_radius_m,
-            coiling: d.coiling,
-            laying_speed_m_s: d.laying_speed_m_s,
-            frequency_hz: d.frequency_hz,
-            thread_radius_m: d.thread_radius_m,
-        })
-        .map_err(|e| e.to_string());
+    let measured = steady_deposit(*params, height_m).map_err(|e| e.to_string());
     if let Ok(mut c) = cache().lock() {
         c.insert(key, measured.clone());
     }
