@@ -1468,6 +1468,7 @@ async fn openapi_health_metrics_and_frontend() {
         "/api/jobs/{id}/gcode",
         "/api/jobs/{id}/pattern.svg",
         "/api/jobs/{id}/policy",
+        "/api/jobs/{id}/prints",
         "/api/presets",
         "/api/targets/preview",
         "/api/openapi.json",
