@@ -278,15 +278,8 @@ impl Vracer {
     /// A stochastic action for the current state of the episode being recorded.
     pub fn act(&mut self) -> Act {
         let history = &self.current.as_ref().expect("begin_episode first").states;
-        let (value, mean, std) = self.evaluate_policy(history);
-        let u = policy::sample_pre_tanh(&mut self.rng, &mean, &std);
-        Act {
-            action: self.action_map.to_env(&u),
-            u,
-            mean,
-            std,
-            value,
-        }
+        let evaluated = self.evaluate_policy(history);
+        sample_act(&mut self.rng, &self.action_map, evaluated)
     }
 
     /// Record the transition taken with `act`, then run the gradient steps now due.
@@ -698,6 +691,23 @@ impl InputView<'_> {
     }
 }
 
+/// A stochastic action drawn from an evaluated policy (value, mean, std), the learner's and
+/// the actor's alike.
+fn sample_act(
+    rng: &mut ChaCha8Rng,
+    action_map: &ActionMap,
+    (value, mean, std): (f64, Vec<f64>, Vec<f64>),
+) -> Act {
+    let u = policy::sample_pre_tanh(rng, &mean, &std);
+    Act {
+        action: action_map.to_env(&u),
+        u,
+        mean,
+        std,
+        value,
+    }
+}
+
 /// An empty episode starting at `obs`.
 fn new_episode(obs_dim: usize, act_dim: usize, obs: &[f64]) -> Result<Episode, TrainError> {
     if obs.len() != obs_dim {
@@ -787,15 +797,8 @@ impl Actor {
     /// A stochastic action for the current state.
     pub fn act(&mut self) -> Act {
         let history = &self.current.as_ref().expect("begin_episode first").states;
-        let (value, mean, std) = self.view().evaluate(history);
-        let u = policy::sample_pre_tanh(&mut self.rng, &mean, &std);
-        Act {
-            action: self.action_map.to_env(&u),
-            u,
-            mean,
-            std,
-            value,
-        }
+        let evaluated = self.view().evaluate(history);
+        sample_act(&mut self.rng, &self.action_map, evaluated)
     }
 
     /// Record the transition taken with `act`; on `end` the episode is finished (its last value
