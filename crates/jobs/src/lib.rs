@@ -1,4 +1,5 @@
-//! ropetrick jobs: the versioned job spec ([`JobSpec`]) and the SQLite job queue ([`Queue`]).
+//! ropetrick jobs: the versioned job spec ([`JobSpec`]), studies over one varied field
+//! ([`study`]) and the SQLite job queue ([`Queue`]).
 //!
 //! The server enqueues normalised specs and reads jobs, events and artifacts; workers claim
 //! jobs, heartbeat, report progress, record artifacts and finish, every write fenced by the
@@ -9,16 +10,19 @@ pub mod openapi;
 #[cfg(feature = "queue")]
 pub mod queue;
 pub mod spec;
+pub mod study;
 #[cfg(feature = "cli")]
 pub mod tuning;
 
 #[cfg(feature = "queue")]
 pub use queue::{
     Artifact, ArtifactKind, ClaimedJob, EnqueueOptions, Enqueued, EventKind, Heartbeat, JobEvent,
-    JobRecord, JobState, Lease, ListQuery, PrintRecord, Progress, ProgressSummary, Queue,
-    QueueError, QueueOptions, artifact_dir, artifact_rel_dir, db_path,
+    JobRecord, JobState, Lease, ListQuery, NewStudy, PrintRecord, Progress, ProgressSummary, Queue,
+    QueueError, QueueOptions, StudyCancelled, StudyChild, StudyCreated, StudyRecord, artifact_dir,
+    artifact_rel_dir, db_path,
 };
 pub use spec::{
     Action, Algorithm, Base, Configuration, Dof, FitSpec, Fluid, FluidSpec, JobSpec, Network,
     NozzleSpec, Observation, SPEC_VERSION, SpecError, TargetSpec, TrainingSpec,
 };
+pub use study::{ChildResult, StudyPlan, StudyRequest};

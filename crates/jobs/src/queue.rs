@@ -69,6 +69,22 @@ pub enum QueueError {
         /// The worker.
         worker_id: String,
     },
+    /// No study has this id.
+    #[error("study {0} not found")]
+    StudyNotFound(i64),
+    /// Every child of the study has finished: there is nothing left to cancel.
+    #[error("study {0} has finished: every job of it is succeeded, failed or cancelled")]
+    StudyFinished(i64),
+    /// The idempotency key was already used for a different study.
+    #[error(
+        "idempotency key {key:?} was already used for study {existing_id} with a different request"
+    )]
+    StudyIdempotencyConflict {
+        /// The key.
+        key: String,
+        /// The study created with it.
+        existing_id: i64,
+    },
     /// A bad argument (artifact path outside the data dir, empty worker id, ...).
     #[error("invalid {field}: {reason}")]
     Invalid {
@@ -305,6 +321,8 @@ pub struct JobRecord {
     pub started_at: Option<String>,
     /// RFC 3339 UTC, terminal state reached.
     pub finished_at: Option<String>,
+    /// The study the job belongs to, if any.
+    pub study_id: Option<i64>,
 }
 
 /// Kind of a job event.
@@ -462,9 +480,13 @@ macro_rules! job_columns {
          progress_episode, progress_episodes, best_reward, error, idempotency_key, \
          strftime('%Y-%m-%dT%H:%M:%fZ', created_at, 'unixepoch') AS created_at_s, \
          strftime('%Y-%m-%dT%H:%M:%fZ', started_at, 'unixepoch') AS started_at_s, \
-         strftime('%Y-%m-%dT%H:%M:%fZ', finished_at, 'unixepoch') AS finished_at_s"
+         strftime('%Y-%m-%dT%H:%M:%fZ', finished_at, 'unixepoch') AS finished_at_s, \
+         (SELECT study_jobs.study_id FROM study_jobs WHERE study_jobs.job_id = jobs.id) AS study_id"
     };
 }
+
+mod studies;
+pub use studies::{NewStudy, StudyCancelled, StudyChild, StudyCreated, StudyRecord};
 
 /// A physical print's trace stored with a finished job, and its comparison.
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -1201,6 +1223,7 @@ fn job_from_row(r: &SqliteRow) -> Result<JobRecord> {
         created_at: r.try_get("created_at_s")?,
         started_at: r.try_get("started_at_s")?,
         finished_at: r.try_get("finished_at_s")?,
+        study_id: r.try_get("study_id")?,
     })
 }
 
