@@ -67,6 +67,12 @@ pub fn router() -> OpenApiRouter<AppState> {
         .routes(routes!(job_pattern_svg))
         .routes(routes!(job_policy))
         .routes(routes!(add_print, list_prints))
+        .routes(routes!(
+            crate::studies::create_study,
+            crate::studies::list_studies
+        ))
+        .routes(routes!(crate::studies::get_study))
+        .routes(routes!(crate::studies::cancel_study))
         .routes(routes!(list_presets))
         .routes(routes!(preview_target))
         .routes(routes!(healthz))
@@ -189,6 +195,8 @@ pub struct JobOut {
     pub started_at: Option<String>,
     /// RFC 3339 UTC, terminal state reached.
     pub finished_at: Option<String>,
+    /// The study the job belongs to (`/api/studies/{id}`), or null.
+    pub study_id: Option<i64>,
     /// Related resources.
     pub links: JobLinks,
 }
@@ -227,6 +235,7 @@ impl From<JobRecord> for JobOut {
             created_at: r.created_at,
             started_at: r.started_at,
             finished_at: r.finished_at,
+            study_id: r.study_id,
             links: JobLinks {
                 events: format!("{base}/events"),
                 result: format!("{base}/result"),
@@ -443,14 +452,14 @@ async fn job_or_404(state: &AppState, id: i64) -> Result<JobRecord, ApiError> {
         .ok_or_else(|| ApiError::job_not_found(id))
 }
 
-fn is_multipart(headers: &HeaderMap) -> bool {
+pub(crate) fn is_multipart(headers: &HeaderMap) -> bool {
     headers
         .get(header::CONTENT_TYPE)
         .and_then(|v| v.to_str().ok())
         .is_some_and(|v| v.trim_start().starts_with("multipart/form-data"))
 }
 
-fn check_json_content_type(headers: &HeaderMap) -> Result<(), ApiError> {
+pub(crate) fn check_json_content_type(headers: &HeaderMap) -> Result<(), ApiError> {
     match headers
         .get(header::CONTENT_TYPE)
         .and_then(|v| v.to_str().ok())
@@ -479,7 +488,7 @@ fn check_json_content_type(headers: &HeaderMap) -> Result<(), ApiError> {
 }
 
 /// Reads the body; a body over the limit answers 413.
-async fn read_body(req: Request) -> Result<Bytes, ApiError> {
+pub(crate) async fn read_body(req: Request) -> Result<Bytes, ApiError> {
     Bytes::from_request(req, &()).await.map_err(|e| {
         let status = e.status();
         if status == StatusCode::PAYLOAD_TOO_LARGE {
@@ -500,7 +509,7 @@ fn too_large() -> ApiError {
     .with_field("(body)")
 }
 
-fn parse_json_body(bytes: &[u8]) -> Result<Value, ApiError> {
+pub(crate) fn parse_json_body(bytes: &[u8]) -> Result<Value, ApiError> {
     if bytes.iter().all(u8::is_ascii_whitespace) {
         return Err(ApiError::malformed(
             "the body is empty: send a JSON job spec",
@@ -511,7 +520,7 @@ fn parse_json_body(bytes: &[u8]) -> Result<Value, ApiError> {
 }
 
 /// A target from an uploaded file: SVG or CSV (or target JSON), by name then by content.
-fn target_from_upload(bytes: &[u8], file_name: &str) -> Result<TargetSpec, ApiError> {
+pub(crate) fn target_from_upload(bytes: &[u8], file_name: &str) -> Result<TargetSpec, ApiError> {
     let text = std::str::from_utf8(bytes)
         .map_err(|_| ApiError::invalid("target", "the target file is not UTF-8 text"))?;
     let lower = file_name.to_ascii_lowercase();
@@ -540,14 +549,14 @@ fn multipart_error(e: axum::extract::multipart::MultipartError) -> ApiError {
 }
 
 /// Parts of a multipart upload: the `target` file and the other named text parts.
-struct Upload {
-    target: Option<(String, Bytes)>,
-    fields: HashMap<String, String>,
+pub(crate) struct Upload {
+    pub(crate) target: Option<(String, Bytes)>,
+    pub(crate) fields: HashMap<String, String>,
     /// The file names the other parts came with, if any.
-    file_names: HashMap<String, String>,
+    pub(crate) file_names: HashMap<String, String>,
 }
 
-async fn read_multipart(req: Request) -> Result<Upload, ApiError> {
+pub(crate) async fn read_multipart(req: Request) -> Result<Upload, ApiError> {
     let mut mp = Multipart::from_request(req, &())
         .await
         .map_err(|e| ApiError::malformed(format!("malformed multipart body: {}", e.body_text())))?;
@@ -644,7 +653,7 @@ fn serde_path_to_error_value<T: serde::de::DeserializeOwned>(
 }
 
 /// Validates the target with `pattern` exactly as the worker will load it.
-fn load_target(
+pub(crate) fn load_target(
     target: &TargetSpec,
     fit: &jobs::FitSpec,
     machine: &serde_json::Map<String, Value>,
@@ -654,6 +663,25 @@ fn load_target(
     let spec: pattern::TargetSpec =
         serde_json::from_value(value).map_err(|e| ApiError::invalid("target", e.to_string()))?;
     pattern::load_target(&spec, &norm).map_err(|e| pattern_error(&e))
+}
+
+/// The `Idempotency-Key` header, if given: 1 to 255 visible ASCII characters.
+pub(crate) fn idempotency_key(headers: &HeaderMap) -> Result<Option<String>, ApiError> {
+    let Some(v) = headers.get("idempotency-key") else {
+        return Ok(None);
+    };
+    let key = v
+        .to_str()
+        .map_err(|_| ApiError::invalid("Idempotency-Key", "must be visible ASCII"))?
+        .trim()
+        .to_string();
+    if key.is_empty() || key.len() > 255 {
+        return Err(ApiError::invalid(
+            "Idempotency-Key",
+            "must be 1 to 255 characters",
+        ));
+    }
+    Ok(Some(key))
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -684,23 +712,7 @@ fn load_target(
 )]
 async fn create_job(State(state): State<AppState>, req: Request) -> Result<Response, ApiError> {
     let headers = req.headers().clone();
-    let idempotency_key = match headers.get("idempotency-key") {
-        None => None,
-        Some(v) => {
-            let key = v
-                .to_str()
-                .map_err(|_| ApiError::invalid("Idempotency-Key", "must be visible ASCII"))?
-                .trim()
-                .to_string();
-            if key.is_empty() || key.len() > 255 {
-                return Err(ApiError::invalid(
-                    "Idempotency-Key",
-                    "must be 1 to 255 characters",
-                ));
-            }
-            Some(key)
-        }
-    };
+    let idempotency_key = idempotency_key(&headers)?;
     let spec = if is_multipart(&headers) {
         let up = read_multipart(req).await?;
         if let Some(extra) = up.fields.keys().find(|k| k.as_str() != "spec") {

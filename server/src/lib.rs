@@ -10,6 +10,7 @@
 pub mod api;
 pub mod error;
 pub mod frontend;
+pub mod studies;
 pub mod telemetry;
 
 use std::future::Future;
@@ -86,6 +87,8 @@ pub struct AppState {
     pub shutdown: watch::Receiver<bool>,
     /// Prometheus exposition.
     pub metrics: telemetry::Metrics,
+    /// Summaries of study children's results, by file.
+    pub study_results: studies::ResultCache,
 }
 
 impl AppState {
@@ -109,6 +112,7 @@ impl AppState {
                 sse_poll: config.sse_poll,
                 shutdown: rx,
                 metrics: telemetry::Metrics::global(),
+                study_results: studies::ResultCache::default(),
             },
             tx,
         ))

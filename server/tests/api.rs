@@ -1564,3 +1564,267 @@ async fn openapi_health_metrics_and_frontend() {
     assert_eq!(resp.status(), StatusCode::NOT_FOUND);
     r.stop().await;
 }
+
+/// A result.json as a worker writes it, reduced to what a study reads, for a print `offset_m`
+/// off the target and `print_time_s` long.
+fn study_result(offset_m: f64, print_time_s: f64) -> Value {
+    let target: Vec<[f64; 2]> = (0..=100).map(|i| [i as f64 * 5e-4, 0.0]).collect();
+    let deposit: Vec<[f64; 4]> = target
+        .iter()
+        .map(|p| [p[0], p[1] + offset_m, 0.0, 1e-4])
+        .collect();
+    let metrics = json!({
+        "composite_score_m": 2.0 * offset_m, "mean_deviation_m": offset_m,
+        "hausdorff_m": offset_m, "curvature_error": offset_m * 100.0,
+        "v_star": 0.05 / print_time_s, "printed_length_m": 0.05,
+        "srvf": {"arc_length_m": [0.0, 0.025, 0.05], "target_curvature_per_m": [0.0, 0.0, 0.0],
+                 "printed_curvature_per_m": [1.0, 2.0, 1.0], "aligned_curvature_per_m": [1.0, 1.5, 1.0]}
+    });
+    json!({
+        "target": {"points_m": target, "bridge": vec![false; 100]},
+        "delivered": {"controller": "policy", "composite_score_m": 2.0 * offset_m},
+        "policy": {"name": "policy", "deposited": deposit, "metrics": metrics, "print_time_s": print_time_s},
+        "baselines": [],
+    })
+}
+
+#[tokio::test]
+async fn a_study_queues_one_job_per_value_aggregates_their_results_and_cancels_them() {
+    let r = start().await;
+    let body = json!({
+        "name": "heights",
+        "spec": {"target": {"preset": "line"}, "training": {"episodes": 2}},
+        "vary": {"nozzle.height_m": [0.02, 0.04, 0.07]}
+    });
+    let resp = r
+        .http
+        .post(r.url("/api/studies"))
+        .json(&body)
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(resp.status(), StatusCode::CREATED);
+    let location = resp.headers()["location"].to_str().unwrap().to_string();
+    let study: Value = resp.json().await.unwrap();
+    let id = study["id"].as_i64().unwrap();
+    assert_eq!(location, format!("/api/studies/{id}"));
+    assert_eq!(study["state"], "queued");
+    assert_eq!(study["field"], "nozzle.height_m");
+    assert_eq!(study["values"], json!([0.02, 0.04, 0.07]));
+    assert_eq!(study["counts"]["queued"], 3);
+    let children = study["children"].as_array().unwrap();
+    assert_eq!(children.len(), 3);
+    for (child, h) in children.iter().zip([0.02, 0.04, 0.07]) {
+        assert_eq!(child["job"]["spec"]["nozzle"]["height_m"], h);
+        assert_eq!(child["job"]["study_id"], id);
+        assert!(child["result"].is_null());
+    }
+    // The children are ordinary jobs: listed, and claimed by any worker.
+    assert_eq!(r.stored_jobs().await, 3);
+    let first = r.queue.claim("w1").await.unwrap().unwrap();
+    assert_eq!(first.spec.nozzle.height_m, 0.02);
+    let rel = jobs::artifact_rel_dir(first.id, first.attempt);
+    std::fs::create_dir_all(r.data_dir.path().join(&rel)).unwrap();
+    std::fs::write(
+        r.data_dir.path().join(&rel).join("result.json"),
+        study_result(1e-3, 10.0).to_string(),
+    )
+    .unwrap();
+    succeed_with(
+        &r,
+        &first.lease(),
+        &rel,
+        &[(ArtifactKind::Result, "result.json")],
+    )
+    .await;
+    let second = r.queue.claim("w2").await.unwrap().unwrap();
+    let study: Value = r
+        .http
+        .get(r.url(&location))
+        .send()
+        .await
+        .unwrap()
+        .json()
+        .await
+        .unwrap();
+    assert_eq!(study["state"], "running");
+    let done = &study["children"][0]["result"];
+    assert_eq!(done["delivered"], "policy");
+    assert_eq!(done["mean_deviation_m"], 1e-3);
+    assert_eq!(done["height_m"], 0.02);
+    assert_eq!(done["print_time_s"], 10.0);
+    assert_eq!(done["curvature"]["aligned_per_m"], json!([1.0, 1.5, 1.0]));
+    assert_eq!(done["deposit_m"].as_array().unwrap().len(), 101);
+    assert!(study["children"][1]["result"].is_null());
+
+    // The list shows it with its children's ids.
+    let page: Value = r
+        .http
+        .get(r.url("/api/studies?limit=1"))
+        .send()
+        .await
+        .unwrap()
+        .json()
+        .await
+        .unwrap();
+    assert_eq!(page["items"][0]["id"], id);
+    assert_eq!(page["items"][0]["job_ids"].as_array().unwrap().len(), 3);
+    assert!(page["next"].is_null());
+
+    // Cancel: the queued child at once, the running one at its next heartbeat.
+    let resp = r
+        .http
+        .post(r.url(&format!("/api/studies/{id}/cancel")))
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(resp.status(), StatusCode::ACCEPTED);
+    let study: Value = resp.json().await.unwrap();
+    assert_eq!(study["children"][2]["job"]["state"], "cancelled");
+    assert_eq!(study["children"][1]["job"]["cancel_requested"], true);
+    assert!(
+        r.queue
+            .heartbeat(&second.lease())
+            .await
+            .unwrap()
+            .cancel_requested
+    );
+    r.queue.finish_cancelled(&second.lease()).await.unwrap();
+    let resp = r
+        .http
+        .post(r.url(&format!("/api/studies/{id}/cancel")))
+        .send()
+        .await
+        .unwrap();
+    assert_problem(resp, StatusCode::CONFLICT, "id").await;
+    let study: Value = r
+        .http
+        .get(r.url(&location))
+        .send()
+        .await
+        .unwrap()
+        .json()
+        .await
+        .unwrap();
+    assert_eq!(study["state"], "cancelled");
+    for path in ["/api/studies/999", "/api/studies/x"] {
+        let resp = r.http.get(r.url(path)).send().await.unwrap();
+        let problem = assert_problem(resp, StatusCode::NOT_FOUND, "id").await;
+        assert_eq!(problem["type"], "/problems/study-not-found");
+    }
+    r.stop().await;
+}
+
+#[tokio::test]
+async fn a_bad_study_is_a_problem_naming_the_field_and_stores_nothing() {
+    let r = start().await;
+    let spec = json!({"target": {"preset": "line"}});
+    let cases = [
+        (json!({"spec": spec, "vary": {}}), "vary"),
+        (
+            json!({"spec": spec, "vary": {"nozzle.heigth_m": [0.02, 0.03]}}),
+            "vary",
+        ),
+        (
+            json!({"spec": spec, "vary": {"target.preset": ["line", "circle"]}}),
+            "vary",
+        ),
+        (
+            json!({"spec": spec, "vary": {"nozzle.height_m": [0.02, 0.5]}}),
+            "vary.nozzle.height_m[1]",
+        ),
+        (
+            json!({"spec": spec, "vary": {"nozzle.height_m": [0.02]}}),
+            "vary.nozzle.height_m",
+        ),
+        (
+            json!({"spec": {"target": {"preset": "nope"}}, "vary": {"nozzle.height_m": [0.02, 0.03]}}),
+            "spec.target.preset",
+        ),
+        (
+            json!({"spec": {"target": {"preset": "line"}, "nozzle": {"height_m": 2}}, "vary": {"fluid.viscosity_pa_s": [5, 10]}}),
+            "spec.nozzle.height_m",
+        ),
+        (
+            json!({"spec": {"target": {"svg": SVG}}, "vary": {"fit.width_m": [0.02, 1.9]}}),
+            "vary.fit.width_m[1] (fit.width_m)",
+        ),
+        (
+            json!({"spec": spec, "vary": {"nozzle.height_m": [0.02, 0.03]}, "extra": 1}),
+            "extra",
+        ),
+        (
+            json!({"spec": spec, "vary": {"nozzle.height_m": [0.02, 0.03]}, "name": "x".repeat(201)}),
+            "name",
+        ),
+        (json!({"vary": {"nozzle.height_m": [0.02, 0.03]}}), "(body)"),
+    ];
+    for (body, field) in cases {
+        let resp = r
+            .http
+            .post(r.url("/api/studies"))
+            .json(&body)
+            .send()
+            .await
+            .unwrap();
+        assert_problem(resp, StatusCode::UNPROCESSABLE_ENTITY, field).await;
+    }
+    assert_eq!(r.stored_jobs().await, 0);
+    assert!(r.queue.studies(None, 10).await.unwrap().is_empty());
+
+    // Multipart: a target file with the varied field as a JSON part; a missing `vary` is named.
+    let form = || {
+        reqwest::multipart::Form::new().part(
+            "target",
+            reqwest::multipart::Part::text(SVG).file_name("wave.svg"),
+        )
+    };
+    let resp = r
+        .http
+        .post(r.url("/api/studies"))
+        .multipart(form().text("spec", r#"{"fit": {"width_m": 0.03}}"#))
+        .send()
+        .await
+        .unwrap();
+    assert_problem(resp, StatusCode::UNPROCESSABLE_ENTITY, "vary").await;
+    let resp = r
+        .http
+        .post(r.url("/api/studies"))
+        .multipart(
+            form()
+                .text("spec", r#"{"fit": {"width_m": 0.03}}"#)
+                .text("vary", r#"{"nozzle.max_speed_m_s": [0.02, 0.05]}"#)
+                .text("name", "speeds"),
+        )
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(resp.status(), StatusCode::CREATED);
+    let study: Value = resp.json().await.unwrap();
+    assert_eq!(study["name"], "speeds");
+    assert_eq!(
+        study["children"][1]["job"]["spec"]["nozzle"]["max_speed_m_s"],
+        0.05
+    );
+    assert!(study["spec"]["target"]["svg"].is_string());
+
+    // A retry with the same Idempotency-Key returns the first study; another request is refused.
+    let body = json!({"spec": spec, "vary": {"nozzle.height_m": [0.02, 0.03]}});
+    let post = |body: Value| {
+        r.http
+            .post(r.url("/api/studies"))
+            .header("Idempotency-Key", "study-1")
+            .json(&body)
+            .send()
+    };
+    let first: Value = post(body.clone()).await.unwrap().json().await.unwrap();
+    let again = post(body).await.unwrap();
+    assert_eq!(again.status(), StatusCode::OK);
+    assert_eq!(again.json::<Value>().await.unwrap()["id"], first["id"]);
+    let other = post(json!({"spec": spec, "vary": {"nozzle.height_m": [0.02, 0.04]}}))
+        .await
+        .unwrap();
+    assert_problem(other, StatusCode::CONFLICT, "Idempotency-Key").await;
+    assert_eq!(r.stored_jobs().await, 4);
+    r.stop().await;
+}
