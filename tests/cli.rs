@@ -404,3 +404,86 @@ fn metrics_refuse_bad_input_naming_the_problem() {
     );
     assert!(!Path::new(out).exists());
 }
+
+#[test]
+fn study_trains_each_value_and_summarises_them_and_refuses_a_bad_field() {
+    let _serial = ropetrick_e2e::serial();
+    let dir = tempfile::tempdir().unwrap();
+    let spec = write(
+        dir.path(),
+        "spec.json",
+        &ropetrick_e2e::short_spec(2, 5).to_string(),
+    );
+    let out = dir.path().join("study");
+    let out_s = out.to_string_lossy().into_owned();
+    let run = |extra: &[&str]| {
+        let mut args = vec![
+            "study",
+            "--spec",
+            &spec,
+            "--vary",
+            "nozzle.max_speed_m_s=0.02,0.04",
+            "--out",
+            &out_s,
+            "--name",
+            "speeds",
+        ];
+        args.extend_from_slice(extra);
+        ropetrick(&args)
+    };
+    let output = run(&[]);
+    assert!(
+        output.status.success(),
+        "{}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    let study = read_json(&out.join("study.json"));
+    assert_eq!(study["field"], "nozzle.max_speed_m_s");
+    assert_eq!(study["name"], "speeds");
+    let children = study["children"].as_array().unwrap();
+    assert_eq!(children.len(), 2);
+    for (child, speed) in children.iter().zip([0.02, 0.04]) {
+        assert_eq!(child["state"], "succeeded", "{child}");
+        let dir = out.join(child["dir"].as_str().unwrap());
+        assert_eq!(
+            read_json(&dir.join("spec.json"))["nozzle"]["max_speed_m_s"],
+            speed
+        );
+        assert!(dir.join("path.gcode").is_file());
+        assert!(child["result"]["curvature_error"].is_number(), "{child}");
+    }
+    let csv = std::fs::read_to_string(out.join("study.csv")).unwrap();
+    assert_eq!(csv.lines().count(), 3, "{csv}");
+    assert!(csv.starts_with("position,nozzle.max_speed_m_s,state,delivered"));
+    let svg = std::fs::read_to_string(out.join("study.svg")).unwrap();
+    assert_eq!(svg.matches("class=\"panel\"").count(), 2);
+    // The table on stdout has a row per value.
+    let stdout = String::from_utf8_lossy(&output.stdout);
+    assert!(
+        stdout.contains("0.02") && stdout.contains("0.04"),
+        "{stdout}"
+    );
+
+    // Again into the same directory: refused without --resume, kept with it.
+    assert_refused(&run(&[]), &["not empty", "--resume"]);
+    let again = run(&["--resume"]);
+    assert!(again.status.success());
+    let stderr = String::from_utf8_lossy(&again.stderr);
+    assert_eq!(
+        stderr.matches("already finished, kept").count(),
+        2,
+        "{stderr}"
+    );
+
+    // Bad requests name the problem and train nothing.
+    let fresh = dir.path().join("bad").to_string_lossy().into_owned();
+    for (vary, needles) in [
+        ("nozzle.heigth_m=0.02,0.03", &["--vary", "not a field"][..]),
+        ("nozzle.height_m=0.02,0.5", &["vary.nozzle.height_m[1]"][..]),
+        ("nozzle.height_m", &["FIELD=V1,V2"][..]),
+    ] {
+        let output = ropetrick(&["study", "--spec", &spec, "--vary", vary, "--out", &fresh]);
+        assert_refused(&output, needles);
+    }
+    assert!(!Path::new(&fresh).exists(), "nothing was written");
+}

@@ -271,3 +271,84 @@ fn the_default_line_preset_job_succeeds_with_gcode_on_the_bed() {
     assert!(score("policy") <= score("refine") && score("refine") <= score("follow-tangent"));
     check_every_gcode(&service, &id, &result);
 }
+
+#[test]
+fn a_study_runs_its_children_through_the_queue_on_two_workers() {
+    let _serial = serial();
+    let service = Service::start(2).expect("service starts");
+    let body = serde_json::json!({
+        "name": "two heights",
+        "spec": short_spec(2, 3),
+        "vary": {"nozzle.height_m": [0.015, 0.03]}
+    });
+    let response = service
+        .http
+        .post(service.url("/api/studies"))
+        .json(&body)
+        .send()
+        .expect("POST /api/studies");
+    assert_eq!(response.status().as_u16(), 201);
+    let study: Value = response.json().unwrap();
+    let path = format!("/api/studies/{}", study["id"]);
+    let deadline = std::time::Instant::now() + Duration::from_secs(300);
+    let study = loop {
+        let study = service.get_json(&path).expect("study");
+        if !matches!(study["state"].as_str(), Some("queued" | "running")) {
+            break study;
+        }
+        assert!(
+            std::time::Instant::now() < deadline,
+            "study unfinished: {study}\n{}",
+            service.log_tail()
+        );
+        std::thread::sleep(Duration::from_millis(300));
+    };
+    assert_eq!(
+        study["state"],
+        "succeeded",
+        "{study}\n{}",
+        service.log_tail()
+    );
+    let mut workers = std::collections::BTreeSet::new();
+    let mut times = Vec::new();
+    for (child, height) in study["children"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .zip([0.015, 0.03])
+    {
+        let result = &child["result"];
+        assert_eq!(result["height_m"], height, "{child}");
+        // v* is the printing speed over √(g h): the metrics of the delivered controller carry it.
+        let v_star = result["v_star"].as_f64().expect("v*");
+        let (length, time) = (
+            result["printed_length_m"].as_f64().unwrap(),
+            result["print_time_s"].as_f64().unwrap(),
+        );
+        assert!(
+            (v_star - length / time / (9.81f64 * height).sqrt()).abs() < 1e-9,
+            "{result}"
+        );
+        times.push(time);
+        let curvature = &result["curvature"];
+        assert_eq!(
+            curvature["arc_length_m"].as_array().unwrap().len(),
+            curvature["aligned_per_m"].as_array().unwrap().len()
+        );
+        assert!(result["deposit_m"].as_array().unwrap().len() >= 2);
+        let id = child["job"]["id"].as_i64().unwrap();
+        let claims: Vec<String> = stored_events(service.data_dir(), id)
+            .unwrap()
+            .iter()
+            .filter(|e| e.payload["state"] == "running")
+            .filter_map(|e| e.payload["worker_id"].as_str().map(str::to_string))
+            .collect();
+        workers.extend(claims);
+    }
+    assert_eq!(
+        workers.len(),
+        2,
+        "the two children ran on the two workers: {workers:?}"
+    );
+    assert!(times.iter().all(|t| *t > 0.0));
+}

@@ -1,13 +1,15 @@
 //! `ropetrick`: the one user-facing command. Each subcommand lives in its own module; this file
 //! parses the command line, sets up logging, runs the subcommand and turns any error into a
 //! message on stderr and a non-zero exit status (never a panic). `train` and `worker` hand over
-//! to `ropetrick-learn` ([`learn`]), so this binary links no libtorch.
+//! to `ropetrick-learn` ([`learn`]), and `study` runs it once per child, so this binary links no
+//! libtorch.
 
 mod io;
 mod learn;
 mod metrics_cmd;
 mod serve;
 mod simulate;
+mod study_cmd;
 mod target_cmd;
 
 use std::ffi::OsString;
@@ -44,6 +46,9 @@ enum Command {
         #[arg(trailing_var_arg = true, allow_hyphen_values = true, num_args = 0..)]
         args: Vec<OsString>,
     },
+    /// Train one base spec with one field varied (one child per value, through
+    /// `ropetrick-learn`); write each child's artifacts and the study's summary.
+    Study(study_cmd::StudyArgs),
     /// Compare a printed curve with a target; write the metrics JSON.
     Metrics(metrics_cmd::MetricsArgs),
     /// Read a target (SVG, points, preset); write it normalised with its size and warnings.
@@ -58,6 +63,7 @@ fn main() -> ExitCode {
         Command::Worker { args } => learn::hand_over("worker", args),
         Command::Simulate(args) => simulate::run(args),
         Command::Train { args } => learn::hand_over("train", args),
+        Command::Study(args) => study_cmd::run(args),
         Command::Metrics(args) => metrics_cmd::run(args),
         Command::Target(args) => target_cmd::run(args),
     };

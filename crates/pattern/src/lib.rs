@@ -11,7 +11,7 @@
 //! - [`features`]: a target's smallest features at a scale (bend, corner, gap), for
 //!   printability advice.
 //! - [`gcode`]: G-code from a nozzle trajectory.
-//! - [`svg_out`]: an SVG preview of target, deposit and nozzle path.
+//! - [`svg_out`]: an SVG preview of target, deposit and nozzle path; panels side by side at one scale.
 //!
 //! It knows nothing of the simulator or learning: it scores any polyline.
 
