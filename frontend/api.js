@@ -269,3 +269,41 @@ export function followEvents(id, { after, onEvent, onError }) {
   };
   return close;
 }
+
+/**
+ * Create a study: one base spec, one varied field (`vary` = {field: [values]}). Multipart (the
+ * target file, `spec` without the target, `vary`, `name`) when a file is given, else JSON.
+ */
+export async function createStudy({ file, spec, vary, name }) {
+  if (file) {
+    const form = new FormData();
+    form.append('target', file, file.name);
+    form.append('spec', new Blob([JSON.stringify(spec)], { type: 'application/json' }), 'spec.json');
+    form.append('vary', JSON.stringify(vary));
+    if (name) form.append('name', name);
+    return request('POST', 'api/studies', { form });
+  }
+  return request('POST', 'api/studies', { json: { spec, vary, ...(name ? { name } : {}) } });
+}
+
+/** A study with its children (each with `job` normalised like a job, and `result` or null). */
+export async function getStudy(id, { signal } = {}) {
+  const body = await request('GET', `api/studies/${encodeURIComponent(id)}`, { signal });
+  return { ...body, id: String(body.id), children: (body.children ?? []).map((c) => ({ ...c, job: normaliseJob(c.job) })) };
+}
+
+/** The studies, newest first: {items, next}. */
+export async function listStudies({ after, limit = 50, signal } = {}) {
+  const q = new URLSearchParams();
+  q.set('limit', String(limit));
+  if (after) q.set('after', after);
+  const body = await request('GET', `api/studies?${q}`, { signal });
+  let next = body.next ?? null;
+  if (typeof next === 'string' && next.includes('after=')) next = new URL(next, location.href).searchParams.get('after');
+  return { items: body.items ?? [], next };
+}
+
+/** Cancel every unfinished child of a study; the study after the call. */
+export async function cancelStudy(id) {
+  return request('POST', `api/studies/${encodeURIComponent(id)}/cancel`);
+}

@@ -1,9 +1,11 @@
-// Hash router: #/jobs (list), #/new (new job), #/jobs/<id> (one job). Each page module exports
+// Hash router: #/jobs (list), #/new (new job or study), #/jobs/<id> (one job), #/studies (list),
+// #/studies/<id> (one study). Each page module exports
 // render(main, params) and returns a cleanup function that stops its timers and streams.
 
 import { renderJobs } from './pages/jobs.js';
 import { renderNewJob } from './pages/new.js';
 import { renderJob } from './pages/job.js';
+import { renderStudies, renderStudy } from './pages/study.js';
 import { h } from './dom.js';
 
 const main = document.getElementById('main');
@@ -17,6 +19,8 @@ function parseRoute() {
   if (parts.length === 0 || (parts[0] === 'jobs' && parts.length === 1)) return { page: 'jobs', params };
   if (parts[0] === 'new') return { page: 'new', params };
   if (parts[0] === 'jobs' && parts.length === 2) return { page: 'job', params: { ...params, id: parts[1] } };
+  if (parts[0] === 'studies' && parts.length === 1) return { page: 'studies', params };
+  if (parts[0] === 'studies' && parts.length === 2) return { page: 'study', params: { ...params, id: parts[1] } };
   return { page: 'missing', params };
 }
 
@@ -27,12 +31,13 @@ async function route() {
   }
   const { page, params } = parseRoute();
   for (const a of document.querySelectorAll('[data-nav]')) {
-    if (a.dataset.nav === (page === 'job' ? 'jobs' : page)) a.setAttribute('aria-current', 'page');
+    const section = { job: 'jobs', study: 'studies' }[page] ?? page;
+    if (a.dataset.nav === section) a.setAttribute('aria-current', 'page');
     else a.removeAttribute('aria-current');
   }
   main.replaceChildren();
   main.dataset.page = page;
-  const pages = { jobs: renderJobs, new: renderNewJob, job: renderJob };
+  const pages = { jobs: renderJobs, new: renderNewJob, job: renderJob, studies: renderStudies, study: renderStudy };
   if (!pages[page]) {
     document.title = 'Not found — ropetrick';
     main.append(h('h1', {}, 'Not found'), h('p', {}, 'No such page. ', h('a', { href: '#/jobs' }, 'See the jobs.')));

@@ -233,6 +233,7 @@ export async function renderJob(main, { id }) {
       ['Best reward', job.progress.best_reward === null ? '—' : `${number(job.progress.best_reward * 1e6, 4)} mm²`],
     ];
     if (job.worker_id || job.worker) rows.push(['Worker', String(job.worker_id ?? job.worker)]);
+    if (job.study_id !== null && job.study_id !== undefined) rows.push(['Study', h('a', { href: `#/studies/${job.study_id}` }, `study #${job.study_id}`)]);
     meta.replaceChildren(...rows.flatMap(([k, v]) => [h('dt', {}, k), h('dd', { 'data-meta': k.toLowerCase() }, v)]));
     // A failure's reason is an error; on other states (a cancel, a lost attempt that was
     // retried) the same field is only a note.

@@ -1,8 +1,9 @@
 // New job: a target (dropped or chosen SVG/CSV file, or a preset), its preview at physical scale
-// with size and warnings, the fluid/nozzle/training settings in human units, and submission.
-// API errors are shown at the field they name.
+// with size and warnings, the fluid/nozzle/training settings in human units, and submission as
+// one job or, with one setting varied, as a study (one job per value). API errors are shown at
+// the field they name.
 
-import { ApiError, createJob, getPresets, previewTarget } from '../api.js';
+import { ApiError, createJob, createStudy, getPresets, previewTarget } from '../api.js';
 import { h, nextId } from '../dom.js';
 import { drawPattern, runs } from '../svgview.js';
 import { UNITS, toSI, fromSI, length } from '../units.js';
@@ -49,7 +50,7 @@ function optionLabel(name) {
   return words.charAt(0).toUpperCase() + words.slice(1);
 }
 
-export async function renderNewJob(main) {
+export async function renderNewJob(main, params = {}) {
   document.title = 'New job — ropetrick';
   const form = h('form', { class: 'new-job', novalidate: true });
   const formError = h('div', { class: 'form-error', role: 'alert', hidden: true });
@@ -142,11 +143,44 @@ export async function renderNewJob(main) {
     schedulePreview();
   });
 
-  const submit = h('button', { type: 'submit', class: 'primary', id: 'submit-job' }, 'Start job');
+  // --- study: one setting varied, one job per value ---------------------------------------------
+  const studyOn = h('input', { type: 'checkbox', id: 'study-on', checked: params.study === '1' });
+  const studyField = h('select', { id: 'study-field', 'data-field': 'vary' },
+    [...SECTIONS.flatMap((sec) => sec.fields), ...ADVANCED].map(([field, label, unit]) => h('option', { value: field, 'data-unit': unit, selected: field === 'nozzle.height_m' },
+      `${label}${UNITS[unit]?.label ? ` (${UNITS[unit].label})` : ''}`)),
+    [...CHOICES.map(([field, label]) => [field, label]), ['configuration', 'Configuration']].map(([field, label]) => h('option', { value: field, 'data-unit': 'choice' }, `${label} (names)`)));
+  const studyValues = h('input', { type: 'text', id: 'study-values', placeholder: 'e.g. 2, 4, 7, 10', 'aria-describedby': 'help-study-values err-vary', 'data-field': 'vary' });
+  const studyName = h('input', { type: 'text', id: 'study-name', maxlength: 200, placeholder: 'optional' });
+  const studyHelp = h('p', { class: 'help', id: 'help-study-values' });
+  const studyBody = h('div', { class: 'grid', hidden: !studyOn.checked },
+    fieldRow('vary.field', 'Setting to vary', studyField, 'The rest of the form is the same for every job.'),
+    h('div', { class: 'field', 'data-field-row': 'vary' },
+      h('label', { for: 'study-values' }, 'Values'), studyValues, studyHelp,
+      h('p', { class: 'field-error', id: 'err-vary', 'data-error-for': 'vary', role: 'alert', hidden: true })),
+    fieldRow('name', 'Study name', studyName, ''));
+  const studySection = h('fieldset', { class: 'section', id: 'study-section' },
+    h('legend', {}, 'Study'),
+    h('p', { class: 'check' }, studyOn, h('label', { for: 'study-on' }, 'Vary one setting: one job per value, compared side by side (the paper\'s Fig. 3)')),
+    studyBody);
+  const describeStudy = () => {
+    const opt = studyField.selectedOptions[0];
+    const unit = opt?.dataset.unit;
+    studyHelp.textContent = unit === 'choice'
+      ? 'Comma-separated names, e.g. vracer, refine.'
+      : `Comma-separated numbers${UNITS[unit]?.label ? ` in ${UNITS[unit].label}` : ''}; 2 to 24 values. This field's own input above is ignored.`;
+  };
+  describeStudy();
+
+  const submit = h('button', { type: 'submit', class: 'primary', id: 'submit-job' }, studyOn.checked ? 'Start study' : 'Start job');
+  studyField.addEventListener('change', describeStudy);
+  studyOn.addEventListener('change', () => {
+    studyBody.hidden = !studyOn.checked;
+    submit.textContent = studyOn.checked ? 'Start study' : 'Start job';
+  });
   const submitStatus = h('span', { class: 'muted', 'aria-live': 'polite' });
   // The preview follows the target in the document (so it sits under it at phone width); on a
   // wide screen the grid puts it in its own column beside the settings.
-  form.append(formError, targetSection, preview, ...settingSections, h('div', { class: 'actions' }, submit, submitStatus));
+  form.append(formError, targetSection, preview, ...settingSections, studySection, h('div', { class: 'actions' }, submit, submitStatus));
 
   main.append(h('div', { class: 'page-head' }, h('h1', {}, 'New job')), form);
 
@@ -405,6 +439,22 @@ export async function renderNewJob(main) {
     return { spec, problems };
   };
 
+  /** {vary: {field: [SI values]}} from the study inputs, or {problem}. */
+  const studyVary = () => {
+    const field = studyField.value;
+    const unit = studyField.selectedOptions[0]?.dataset.unit;
+    const parts = studyValues.value.split(',').map((v) => v.trim()).filter(Boolean);
+    if (parts.length < 2) return { problem: 'Enter at least two values, separated by commas.' };
+    if (unit === 'choice') return { vary: { [field]: parts } };
+    const values = [];
+    for (const p of parts) {
+      const v = Number(p);
+      if (!Number.isFinite(v)) return { problem: `${p} is not a number.` };
+      values.push(INTEGER_FIELDS.has(field) ? Math.round(v) : toSI(v, unit));
+    }
+    return { vary: { [field]: values } };
+  };
+
   form.addEventListener('submit', async (e) => {
     e.preventDefault();
     clearErrors();
@@ -415,10 +465,21 @@ export async function renderNewJob(main) {
       first?.focus();
       return;
     }
+    const vary = studyOn.checked ? studyVary() : null;
+    if (vary?.problem) {
+      showFieldError('vary', vary.problem)?.focus();
+      return;
+    }
     submit.disabled = true;
     submitStatus.textContent = 'Submitting…';
     const useFile = source() === 'file';
     try {
+      if (vary) {
+        const study = await createStudy({ file: useFile ? file : null, spec, vary: vary.vary, name: studyName.value.trim() });
+        submitStatus.textContent = `Study ${study.id} queued.`;
+        location.hash = `#/studies/${encodeURIComponent(study.id)}`;
+        return;
+      }
       const job = await createJob({ file: useFile ? file : null, spec });
       submitStatus.textContent = `Job ${job.id} queued.`;
       location.hash = `#/jobs/${encodeURIComponent(job.id)}`;

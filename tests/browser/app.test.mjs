@@ -467,3 +467,104 @@ test('the jobs list shows each job with thumbnail, state, progress, best reward 
     await p.close();
   }
 });
+
+test('a study started from the new-job page runs a job per value; its page shows the deposits, ε against v* and the curvatures; Cancel stops one', { timeout: 2 * JOB_TIMEOUT_MS + 120_000 }, async () => {
+  const p = await openPage(DESKTOP);
+  p.allowFailedLoad((r) => /api\/studies$/.test(new URL(r.url()).pathname));
+  await p.page.goto(`${BASE_URL}#/new?study=1`);
+  await p.page.waitForSelector('#target-file');
+  assert.equal(await p.page.isChecked('#study-on'), true, '?study=1 opens the study section');
+  assert.equal(await p.page.textContent('#submit-job'), 'Start study');
+  await p.page.setInputFiles('#target-file', { name: 'kink.svg', mimeType: 'image/svg+xml', buffer: Buffer.from(GOOD_SVG) });
+  await p.page.waitForSelector('.preview-box svg.pattern');
+  await p.page.fill('#f-training-episodes', '2');
+  await p.page.click('details.advanced summary');
+  await p.page.fill('#f-training-refine_generations', '2');
+  await p.page.selectOption('#study-field', 'nozzle.height_m');
+  // One value is not a study (checked in the page); a height above the highest allowed is
+  // refused by the server at the values, naming the one at fault.
+  await p.page.fill('#study-values', '2');
+  await p.page.click('#submit-job');
+  await p.page.waitForSelector('#err-vary:not([hidden])');
+  assert.match(await p.page.textContent('#err-vary'), /at least two values/);
+  await p.page.fill('#study-values', '1.5, 30');
+  await p.page.click('#submit-job');
+  await p.page.waitForFunction(() => /nozzle\.height_m/.test(document.querySelector('#err-vary')?.textContent ?? ''));
+  assert.match(await p.page.textContent('#err-vary'), /0\.3/);
+  const before = (await api('api/studies')).body.items.length;
+  assert.equal(before, 0, 'a refused study stores nothing');
+  await shot(p.page, 'desktop-new-study-refused');
+  await p.page.fill('#study-values', '1.5, 3');
+  await p.page.fill('#study-name', 'two heights');
+  await p.page.click('#submit-job');
+  await p.page.waitForFunction(() => /^#\/studies\/[^/]+$/.test(location.hash));
+  const id = decodeURIComponent((await p.page.evaluate(() => location.hash)).split('/')[2]);
+  const { body: created } = await api(`api/studies/${encodeURIComponent(id)}`);
+  assert.equal(created.field, 'nozzle.height_m');
+  assert.deepEqual(created.values, [0.015, 0.03], 'the values typed in cm, sent in m');
+  assert.equal(created.children[1].job.spec.training.episodes, 2, 'the rest of the form is every child\'s');
+
+  const state = await waitForState(p.page, ['succeeded', 'failed', 'cancelled'], 2 * JOB_TIMEOUT_MS);
+  assert.equal(state, 'succeeded');
+  // Deposits side by side: one drawing (one scale), a target and a deposit per child, captioned.
+  await p.page.waitForSelector('#study-deposits svg.pattern [data-layer^="deposited"] polyline', { state: 'attached' });
+  const layers = await p.page.$$eval('#study-deposits svg.pattern', (svgs) => svgs.map((s) => ({
+    targets: s.querySelectorAll('[data-layer="target"]').length,
+    deposits: s.querySelectorAll('[data-layer^="deposited"]').length,
+    captions: [...s.querySelectorAll('.panel-caption')].map((t) => t.textContent),
+    width: s.getAttribute('width'),
+  })));
+  assert.equal(layers.length, 1, 'one drawing, so one scale');
+  assert.equal(layers[0].targets, 2);
+  assert.equal(layers[0].deposits, 2);
+  assert.match(layers[0].captions[0], /^1\.5 cm · ε /);
+  assert.match(layers[0].width, /mm$/, 'drawn at real size');
+  // ε against v*: a labelled point per child, and the print time against the height beside it.
+  const points = await p.page.$$eval('#study-tradeoff svg.scatter .point', (gs) => gs.map((g) => g.dataset.label));
+  assert.equal(points.length, 2);
+  assert.match(points[0], /cm · [\d.]+ s$/);
+  assert.equal(await p.page.$$eval('#study-print-time svg.scatter .point', (gs) => gs.length), 2);
+  // The curvatures, as printed and aligned: uPlot drew both, with the target and both children.
+  for (const box of ['#study-curvature-printed', '#study-curvature-aligned']) {
+    await p.page.waitForSelector(`${box} canvas`);
+    const series = await p.page.$$eval(`${box} .u-legend .u-series`, (rows) => rows.length);
+    assert.equal(series, 4, `${box}: x, the target and two prints`);
+  }
+  const rows = await p.page.$$eval('.study-children tbody tr', (trs) => trs.map((tr) => tr.textContent));
+  assert.equal(rows.length, 2);
+  assert.match(rows[1], /^3 cm/);
+  assert.equal(await p.page.isHidden('#cancel-study'), true, 'nothing to cancel');
+  await shot(p.page, 'desktop-study');
+  // A child's job page links back to its study.
+  await p.page.click('.study-children tbody tr:first-child a');
+  await p.page.waitForSelector('[data-meta="study"] a');
+  assert.equal(await p.page.getAttribute('[data-meta="study"] a', 'href'), `#/studies/${id}`);
+
+  // Cancel from the page: a study whose jobs would run long.
+  const long = await api('api/studies', {
+    method: 'POST',
+    headers: { 'content-type': 'application/json' },
+    body: JSON.stringify({ spec: { target: { preset: 'line', length_m: 0.01 }, training: { episodes: 500 } }, vary: { 'nozzle.max_speed_m_s': [0.02, 0.05] } }),
+  });
+  assert.equal(long.status, 201, JSON.stringify(long.body));
+  await p.page.goto(`${BASE_URL}#/studies/${long.body.id}`);
+  await p.page.waitForSelector('#cancel-study');
+  await p.page.click('#cancel-study');
+  assert.equal(await waitForState(p.page, ['cancelled', 'failed', 'succeeded'], 90_000), 'cancelled');
+  const { body: cancelled } = await api(`api/studies/${long.body.id}`);
+  assert.deepEqual(cancelled.children.map((c) => c.job.state), ['cancelled', 'cancelled']);
+
+  // The list shows both studies, at desktop and phone width.
+  await p.page.goto(`${BASE_URL}#/studies`);
+  await p.page.waitForSelector(`tr[data-study-id="${id}"]`);
+  assert.equal(await p.page.$$eval('.studies-table tbody tr', (trs) => trs.length), 2);
+  await shot(p.page, 'desktop-studies');
+  p.assertClean();
+  await p.close();
+  const phone = await openPage(PHONE);
+  await phone.page.goto(`${BASE_URL}#/studies/${id}`);
+  await phone.page.waitForSelector('#study-tradeoff svg.scatter');
+  await shot(phone.page, 'phone-study');
+  phone.assertClean();
+  await phone.close();
+});
