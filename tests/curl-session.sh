@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # The README's curl session, as a script the e2e tests run against a live `ropetrick serve`:
-# create a job from a preset and one from an SVG file, follow them, download the G-code.
+# create a job from a preset and one from an SVG file, follow them, download the G-code, and run
+# a study of two heights.
 #
 #   tests/curl-session.sh [BASE_URL]        (default http://127.0.0.1:8080)
 #
@@ -56,3 +57,21 @@ for JOB in "$PRESET_JOB" "$SVG_JOB"; do
     curl -fsS -o "job-$JOB.gcode" "$BASE/api/jobs/$JOB/gcode"
     echo "job $JOB: $(grep -c '^G1' "job-$JOB.gcode") G1 moves in $OUT/job-$JOB.gcode"
 done
+
+# 5. A study: a 1 cm line from two heights, one job per value shared by the workers; poll it
+#    until every child has finished (the study's own "state" comes before its children's).
+curl -fsS -D study.headers -o study-created.json -X POST "$BASE/api/studies" \
+    -H 'Content-Type: application/json' \
+    -d '{"name": "heights", "spec": {"target": {"preset": "line", "length_m": 0.01}, "training": {"episodes": '"$EPISODES"'}}, "vary": {"nozzle.height_m": [0.03, 0.05]}}'
+STUDY="$(tr -d '\r' < study.headers | sed -n 's|^[Ll]ocation: .*/api/studies/\([^/]*\)$|\1|p')"
+echo "created study $STUDY"
+while :; do
+    curl -fsS -o study.json "$BASE/api/studies/$STUDY"
+    STATE="$(grep -o '"state": *"[a-z]*"' study.json | head -n 1 | sed 's/.*"\([a-z]*\)"$/\1/')"
+    case "$STATE" in
+        succeeded) echo "study $STUDY succeeded"; break ;;
+        failed|cancelled) echo "study $STUDY $STATE" >&2; cat study.json >&2; exit 1 ;;
+        *) sleep 2 ;;
+    esac
+done
+echo "study $STUDY: $(grep -o '"v_star": *[0-9.e-]*' study.json | tr '\n' ' ')"

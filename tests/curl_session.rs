@@ -1,5 +1,6 @@
 //! README's curl session (tests/curl-session.sh) against a live `ropetrick serve`: it creates
-//! a job from a preset and one from an SVG file, follows them and downloads the G-code.
+//! a job from a preset and one from an SVG file, follows them, downloads the G-code and runs a
+//! study of two heights to `succeeded`.
 
 use std::process::Command;
 
@@ -24,6 +25,12 @@ fn the_readme_curl_session_runs() {
         "stdout:\n{stdout}\nstderr:\n{}\nservice log:\n{}",
         String::from_utf8_lossy(&output.stderr),
         service.log_tail()
+    );
+    assert!(
+        stdout
+            .lines()
+            .any(|l| l.starts_with("study ") && l.ends_with(" succeeded")),
+        "the study succeeded; stdout:\n{stdout}"
     );
     let gcode_files: Vec<_> = std::fs::read_dir(out.path())
         .unwrap()

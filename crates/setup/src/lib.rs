@@ -203,3 +203,25 @@ fn dof(d: jobs::Dof) -> Dof {
         jobs::Dof::Vtheta => Dof::Vtheta,
     }
 }
+
+#[cfg(test)]
+mod tests {
+    /// The job specs under `examples/` (the README runs them) set up as a worker would.
+    #[test]
+    fn the_example_job_specs_set_up() {
+        let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../examples");
+        let mut seen = 0;
+        for entry in std::fs::read_dir(&dir).unwrap() {
+            let path = entry.unwrap().path();
+            let name = path.file_name().unwrap().to_string_lossy().into_owned();
+            if !name.ends_with("-job.json") {
+                continue;
+            }
+            let spec = jobs::JobSpec::from_json(&std::fs::read_to_string(&path).unwrap())
+                .unwrap_or_else(|e| panic!("{name}: {e}"));
+            super::task_setup(&spec).unwrap_or_else(|e| panic!("{name}: {e}"));
+            seen += 1;
+        }
+        assert!(seen >= 2, "found {seen} example job specs");
+    }
+}
