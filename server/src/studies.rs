@@ -85,7 +85,7 @@ pub struct StudyChildOut {
     /// 0-based position (the order of the values).
     pub position: u32,
     /// The varied field's value.
-    #[schema(value_type = Object)]
+    #[schema(value_type = serde_json::Value)]
     pub value: Value,
     /// The child job.
     pub job: JobOut,
@@ -105,7 +105,7 @@ pub struct StudyOut {
     /// The varied field (dotted path in the job spec).
     pub field: String,
     /// Its values, in order.
-    #[schema(value_type = Vec<Object>)]
+    #[schema(value_type = Vec<serde_json::Value>)]
     pub values: Vec<Value>,
     /// queued (no child started), running (any unfinished), succeeded (all), failed (all
     /// finished, any failed), cancelled (all finished, any cancelled, none failed).
@@ -135,7 +135,7 @@ pub struct StudyListItem {
     /// The varied field.
     pub field: String,
     /// Its values, in order.
-    #[schema(value_type = Vec<Object>)]
+    #[schema(value_type = Vec<serde_json::Value>)]
     pub values: Vec<Value>,
     /// The children's job ids, in order.
     pub job_ids: Vec<i64>,
