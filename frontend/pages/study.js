@@ -189,6 +189,7 @@ export async function renderStudy(main, { id }) {
   const stateSlot = h('span', { class: 'state-slot', 'aria-live': 'polite' });
   const cancelBtn = h('button', { type: 'button', class: 'danger', id: 'cancel-study' }, 'Cancel study');
   const cancelMsg = h('span', { class: 'muted small', 'aria-live': 'polite' });
+  const csvLink = h('a', { class: 'button secondary', id: 'study-csv', download: `ropetrick-study-${study.id}.csv`, href: '#' }, 'Download table (CSV)');
   const facts = h('dl', { class: 'facts meta' });
   const tbody = h('tbody');
   const depositsBox = h('div', { class: 'overlay-box', id: 'study-deposits' }, h('p', { class: 'muted' }, 'Appears as the children finish.'));
@@ -203,7 +204,7 @@ export async function renderStudy(main, { id }) {
     h('div', { class: 'job-grid' },
       h('section', { class: 'panel summary', 'aria-labelledby': 'h-study' }, h('h2', { id: 'h-study' }, 'Study'), facts),
       h('section', { class: 'panel wide', 'aria-labelledby': 'h-children' },
-        h('h2', { id: 'h-children' }, 'Jobs'),
+        h('h2', { id: 'h-children' }, 'Jobs'), csvLink,
         h('p', { class: 'help' }, 'One job per value, each delivering its best controller (lowest composite score); the numbers are that controller\'s.'),
         h('div', { class: 'table-wrap' }, h('table', { class: 'study-children' },
           h('thead', {}, h('tr', {}, ['Value', 'Job', 'State', 'Delivered', 'Mean dev.', 'Hausdorff', 'ε', 'Composite', 'v*', 'Print time'].map((c) => h('th', { scope: 'col' }, c)))),
@@ -253,6 +254,25 @@ export async function renderStudy(main, { id }) {
         h('td', { class: 'num' }, plain(r?.v_star, 4)),
         h('td', { class: 'num' }, r?.print_time_s === null || r?.print_time_s === undefined ? '—' : `${number(r.print_time_s, 3)} s`));
     }));
+  };
+
+  /** The table as CSV, SI units in the header as `ropetrick study` writes study.csv. */
+  const tableCsv = () => {
+    const cell = (v) => (v === null || v === undefined ? '' : String(v));
+    const quote = (t) => (/[",\n]/.test(t) ? `"${t.replaceAll('"', '""')}"` : t);
+    const rows = [['position', study.field, 'state', 'job', 'delivered', 'mean_deviation_m', 'hausdorff_m', 'curvature_error', 'composite_score_m', 'v_star', 'print_time_s', 'printed_length_m']];
+    for (const c of study.children) {
+      const r = c.result ?? {};
+      rows.push([c.position, typeof c.value === 'string' ? c.value : JSON.stringify(c.value), c.job.state, c.job.id, r.delivered,
+        r.mean_deviation_m, r.hausdorff_m, r.curvature_error, r.composite_score_m, r.v_star, r.print_time_s, r.printed_length_m].map(cell));
+    }
+    return `${rows.map((row) => row.map(quote).join(',')).join('\n')}\n`;
+  };
+  let csvUrl = null;
+  const renderCsv = () => {
+    if (csvUrl) URL.revokeObjectURL(csvUrl);
+    csvUrl = URL.createObjectURL(new Blob([tableCsv()], { type: 'text/csv' }));
+    csvLink.href = csvUrl;
   };
 
   const renderPlots = () => {
@@ -310,6 +330,7 @@ export async function renderStudy(main, { id }) {
     }
     if (stopped) return;
     renderHead();
+    renderCsv();
     renderPlots();
     if (!TERMINAL.has(study.state)) timer = setTimeout(refresh, POLL_MS);
   };
@@ -329,7 +350,8 @@ export async function renderStudy(main, { id }) {
   });
 
   renderHead();
+  renderCsv();
   renderPlots();
   if (!TERMINAL.has(study.state)) timer = setTimeout(refresh, POLL_MS);
-  return () => { stopped = true; clearTimeout(timer); for (const p of plots) p.destroy(); };
+  return () => { stopped = true; clearTimeout(timer); for (const p of plots) p.destroy(); if (csvUrl) URL.revokeObjectURL(csvUrl); };
 }

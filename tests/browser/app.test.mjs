@@ -533,6 +533,12 @@ test('a study started from the new-job page runs a job per value; its page shows
   const rows = await p.page.$$eval('.study-children tbody tr', (trs) => trs.map((tr) => tr.textContent));
   assert.equal(rows.length, 2);
   assert.match(rows[1], /^3 cm/);
+  // The table downloads as CSV, SI units in its header.
+  const [download] = await Promise.all([p.page.waitForEvent('download'), p.page.click('#study-csv')]);
+  const csv = fs.readFileSync(await download.path(), 'utf8').trim().split('\n');
+  assert.equal(csv.length, 3, csv.join('\n'));
+  assert.match(csv[0], /^position,nozzle\.height_m,state,job,delivered,mean_deviation_m,/);
+  assert.match(csv[2], /^1,0\.03,succeeded,/);
   assert.equal(await p.page.isHidden('#cancel-study'), true, 'nothing to cancel');
   await shot(p.page, 'desktop-study');
   // A child's job page links back to its study.
