@@ -451,6 +451,9 @@ fn study_trains_each_value_and_summarises_them_and_refuses_a_bad_field() {
         );
         assert!(dir.join("path.gcode").is_file());
         assert!(child["result"]["curvature_error"].is_number(), "{child}");
+        // Drawn as the target was given: a 1 cm line from (0, 0) along +x.
+        assert_eq!(child["result"]["frame"], "target", "{child}");
+        assert_eq!(child["result"]["target_m"][0], json!([0.0, 0.0]), "{child}");
     }
     let csv = std::fs::read_to_string(out.join("study.csv")).unwrap();
     assert_eq!(csv.lines().count(), 3, "{csv}");

@@ -336,6 +336,7 @@ fn a_study_runs_its_children_through_the_queue_on_two_workers() {
             curvature["aligned_per_m"].as_array().unwrap().len()
         );
         assert!(result["deposit_m"].as_array().unwrap().len() >= 2);
+        assert_eq!(result["frame"], "target", "{result}");
         let id = child["job"]["id"].as_i64().unwrap();
         let claims: Vec<String> = stored_events(service.data_dir(), id)
             .unwrap()

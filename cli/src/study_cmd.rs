@@ -261,7 +261,8 @@ fn summarise(dir: &Path, spec: &JobSpec) -> Result<ChildResult> {
     let path = dir.join("result.json");
     let value: Value = serde_json::from_str(&read_text(&path)?)
         .with_context(|| format!("{}: malformed JSON", path.display()))?;
-    ChildResult::from_result(&value, Some(spec.nozzle.height_m))
+    let own = setup::load_spec_target(spec).ok().map(|t| t.curve.points_m);
+    ChildResult::from_result(&value, Some(spec.nozzle.height_m), own.as_deref())
         .with_context(|| path.display().to_string())
 }
 

@@ -130,10 +130,19 @@ function scatter(points, { xLabel, yLabel, width = 520, height = 320, fromZero =
   if (sorted.length > 1) {
     svg.append(svgEl('polyline', { class: 'trend', points: sorted.map((p) => `${px(p.x)},${py(p.y)}`).join(' ') }));
   }
+  // Labels go beside their point, on the first side where they overlap no label placed yet
+  // (at 12 px, about 7 px per character).
+  const placed = [];
+  const overlaps = (b) => placed.some((o) => b.x < o.x + o.w && o.x < b.x + b.w && b.y < o.y + o.h && o.y < b.y + b.h);
   for (const p of points) {
     const g = svgEl('g', { class: 'point', 'data-label': p.label });
     g.append(svgEl('circle', { cx: px(p.x), cy: py(p.y), r: 5, fill: p.colour }));
-    const text = svgEl('text', { x: px(p.x) + 8, y: py(p.y) - 6 });
+    const w = 7 * p.label.length, hgt = 14;
+    const sides = [[8, -6, 'start'], [8, 16, 'start'], [-8, -6, 'end'], [-8, 16, 'end']];
+    const box = ([dx, dy, anchor]) => ({ x: anchor === 'start' ? px(p.x) + dx : px(p.x) + dx - w, y: py(p.y) + dy - 11, w, h: hgt });
+    const side = sides.find((sd) => !overlaps(box(sd))) ?? sides[0];
+    placed.push(box(side));
+    const text = svgEl('text', { x: px(p.x) + side[0], y: py(p.y) + side[1], 'text-anchor': side[2] });
     text.textContent = p.label;
     g.append(svgEl('title', {}, [document.createTextNode(`${p.label}: ${xLabel} ${number(p.x, 4)}, ${yLabel} ${number(p.y, 4)}`)]), text);
     svg.append(g);

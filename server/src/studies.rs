@@ -241,12 +241,19 @@ async fn child_result(
         return Ok(Some(hit));
     }
     let height_m = job.spec.pointer("/nozzle/height_m").and_then(Value::as_f64);
+    let spec = job.spec.clone();
     let file = path.clone();
     let summary = tokio::task::spawn_blocking(move || -> Result<ChildResult, String> {
         let bytes = std::fs::read(&file).map_err(|e| format!("reading result.json: {e}"))?;
         let value: Value =
             serde_json::from_slice(&bytes).map_err(|e| format!("result.json: {e}"))?;
-        ChildResult::from_result(&value, height_m).map_err(|e| e.to_string())
+        // The target in its own frame, as the worker loaded it, so the drawings read as the
+        // user gave them; without it they stay in the simulator's frame.
+        let own = JobSpec::from_value(spec)
+            .ok()
+            .and_then(|s| load_target(&s.target, &s.fit, &s.machine).ok())
+            .map(|t| t.curve.points_m);
+        ChildResult::from_result(&value, height_m, own.as_deref()).map_err(|e| e.to_string())
     })
     .await
     .map_err(|e| e.to_string())??;

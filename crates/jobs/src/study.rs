@@ -16,8 +16,14 @@ pub const MAX_STUDY_VALUES: usize = 24;
 pub const MIN_STUDY_VALUES: usize = 2;
 /// Longest study name, in characters.
 pub const MAX_STUDY_NAME_CHARS: usize = 200;
-/// Most points of a child's deposit or target in its summary.
-pub const SUMMARY_POINTS: usize = 400;
+/// Most points of a child's target in its summary.
+pub const SUMMARY_POINTS: usize = 600;
+/// Most points of a child's deposit in its summary: a coiled deposit needs several points per
+/// coil (1500 over the 40 cm of a cursive word at 10 cm is 0.27 mm apart, against a 2 mm coil).
+pub const SUMMARY_DEPOSIT_POINTS: usize = 1500;
+/// Summary coordinates are rounded to this (m): far below a thread's width, and it keeps the
+/// answer short.
+const SUMMARY_RESOLUTION_M: f64 = 1e-7;
 
 /// A study as submitted: `{"name": ..., "spec": {job spec}, "vary": {"nozzle.height_m": [...]}}`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -250,18 +256,22 @@ pub struct ChildResult {
     pub height_m: Option<f64>,
     /// Every controller of the result with its composite score.
     pub controllers: Vec<ControllerScore>,
-    /// The target as used (simulator frame), at most 400 points, m.
+    /// The target as used, at most 600 points, m (frame: `frame`).
     pub target_m: Vec<[f64; 2]>,
     /// Which target segments are bridges (pen up between strokes), one per segment of the full
     /// target; `null` when the result has none. Thinned with the points: segment i joins
     /// `target_m[i]` and `target_m[i+1]`.
     pub target_bridge: Vec<bool>,
-    /// The delivered deposit (simulator frame), at most 400 points, m.
+    /// The delivered deposit, at most 1500 points, m (frame: `frame`).
     pub deposit_m: Vec<[f64; 2]>,
     /// The delivered print's curvatures along arc length; `null` when they were not computed.
     pub curvature: Option<CurvatureProfile>,
     /// Mean composite score of the delivered path replayed with 5 % velocity noise, m.
     pub noisy_composite_score_mean_m: Option<f64>,
+    /// The frame of `target_m` and `deposit_m`: `"target"`, the target's own (as the user gave
+    /// it, normalised: the word reads as written), or `"simulator"` (the result's, where the
+    /// target leaves along +x; used when the target's own points were not given or do not match).
+    pub frame: String,
 }
 
 /// Why a `result.json` could not be summarised.
@@ -271,8 +281,14 @@ pub struct ResultShapeError(pub String);
 
 impl ChildResult {
     /// The summary of one `result.json` (section 5 of the contracts), `height_m` being the
-    /// job's nozzle height.
-    pub fn from_result(result: &Value, height_m: Option<f64>) -> Result<Self, ResultShapeError> {
+    /// job's nozzle height. With `own_target`, the target's points in its own frame (as `pattern`
+    /// loads the spec's target), the drawings are moved back into that frame by the rigid motion
+    /// that placed it in the simulator (a result holds the placed copy, vertex for vertex).
+    pub fn from_result(
+        result: &Value,
+        height_m: Option<f64>,
+        own_target: Option<&[[f64; 2]]>,
+    ) -> Result<Self, ResultShapeError> {
         let delivered = result
             .pointer("/delivered/controller")
             .and_then(Value::as_str)
@@ -306,14 +322,25 @@ impl ChildResult {
                 })
             })
             .collect();
-        let target: Vec<[f64; 2]> = points(result.pointer("/target/points_m"));
+        let mut target: Vec<[f64; 2]> = points(result.pointer("/target/points_m"));
         let bridge: Vec<bool> = result
             .pointer("/target/bridge")
             .and_then(Value::as_array)
             .map(|b| b.iter().map(|x| x.as_bool().unwrap_or(false)).collect())
             .unwrap_or_default();
+        let mut deposit: Vec<[f64; 2]> = points(rollout.get("deposited"));
+        let motion = own_target.and_then(|own| RigidMotion::between(&target, own));
+        let frame = match &motion {
+            Some(m) => {
+                for p in target.iter_mut().chain(deposit.iter_mut()) {
+                    *p = m.apply(*p);
+                }
+                "target"
+            }
+            None => "simulator",
+        };
         let (target_m, target_bridge) = thin_with_bridges(&target, &bridge, SUMMARY_POINTS);
-        let deposit: Vec<[f64; 2]> = points(rollout.get("deposited"));
+        let target_m = rounded(target_m);
         let curvature = metrics.get("srvf").and_then(|s| {
             let floats = |key: &str| -> Option<Vec<Option<f64>>> {
                 Some(s.get(key)?.as_array()?.iter().map(Value::as_f64).collect())
@@ -338,12 +365,76 @@ impl ChildResult {
             controllers,
             target_m,
             target_bridge,
-            deposit_m: thin(&deposit, SUMMARY_POINTS),
+            deposit_m: rounded(thin(&deposit, SUMMARY_DEPOSIT_POINTS)),
             curvature,
             noisy_composite_score_mean_m: result
                 .pointer("/noise_robustness/composite_score_m/mean")
                 .and_then(Value::as_f64),
+            frame: frame.to_string(),
         })
+    }
+}
+
+/// A rotation and translation of the plane: x ↦ R(θ)(x − from) + to.
+#[derive(Debug, Clone, Copy)]
+struct RigidMotion {
+    cos: f64,
+    sin: f64,
+    from: [f64; 2],
+    to: [f64; 2],
+}
+
+/// Farther than this (RMS, m) from a rigid copy, two point lists are not one placed curve.
+const RIGID_COPY_TOLERANCE_M: f64 = 1e-7;
+
+impl RigidMotion {
+    /// The least-squares rigid motion taking `a[i]` to `b[i]` (2-D Procrustes), when the two
+    /// lists are the same curve moved rigidly; `None` otherwise.
+    fn between(a: &[[f64; 2]], b: &[[f64; 2]]) -> Option<Self> {
+        if a.len() != b.len() || a.len() < 2 {
+            return None;
+        }
+        let n = a.len() as f64;
+        let centroid = |ps: &[[f64; 2]]| {
+            let s = ps
+                .iter()
+                .fold([0.0, 0.0], |s, p| [s[0] + p[0], s[1] + p[1]]);
+            [s[0] / n, s[1] / n]
+        };
+        let (ca, cb) = (centroid(a), centroid(b));
+        let (mut dot, mut cross) = (0.0, 0.0);
+        for (p, q) in a.iter().zip(b) {
+            let (px, py) = (p[0] - ca[0], p[1] - ca[1]);
+            let (qx, qy) = (q[0] - cb[0], q[1] - cb[1]);
+            dot += px * qx + py * qy;
+            cross += px * qy - py * qx;
+        }
+        let theta = cross.atan2(dot);
+        let motion = Self {
+            cos: theta.cos(),
+            sin: theta.sin(),
+            from: ca,
+            to: cb,
+        };
+        let rms = (a
+            .iter()
+            .zip(b)
+            .map(|(p, q)| {
+                let m = motion.apply(*p);
+                (m[0] - q[0]).powi(2) + (m[1] - q[1]).powi(2)
+            })
+            .sum::<f64>()
+            / n)
+            .sqrt();
+        (rms <= RIGID_COPY_TOLERANCE_M).then_some(motion)
+    }
+
+    fn apply(&self, p: [f64; 2]) -> [f64; 2] {
+        let (x, y) = (p[0] - self.from[0], p[1] - self.from[1]);
+        [
+            self.cos * x - self.sin * y + self.to[0],
+            self.sin * x + self.cos * y + self.to[1],
+        ]
     }
 }
 
@@ -359,6 +450,11 @@ fn points(v: Option<&Value>) -> Vec<[f64; 2]> {
                 .collect()
         })
         .unwrap_or_default()
+}
+
+fn rounded(points: Vec<[f64; 2]>) -> Vec<[f64; 2]> {
+    let r = |v: f64| (v / SUMMARY_RESOLUTION_M).round() * SUMMARY_RESOLUTION_M;
+    points.into_iter().map(|p| [r(p[0]), r(p[1])]).collect()
 }
 
 /// Every k-th point, the last always kept, so at most about `max` remain.
@@ -508,18 +604,54 @@ mod tests {
             "target": {"points_m": [[0.0, 0.0], [0.05, 0.0]], "bridge": [false]},
             "noise_robustness": {"composite_score_m": {"mean": 0.003}}
         });
-        let s = ChildResult::from_result(&result, Some(0.04)).unwrap();
+        let s = ChildResult::from_result(&result, Some(0.04), None).unwrap();
+        assert_eq!(s.frame, "simulator");
         assert_eq!(s.delivered, "follow-tangent");
         assert_eq!(s.composite_score_m, Some(0.002));
         assert_eq!(s.print_time_s, Some(8.0));
         assert_eq!(s.controllers.len(), 2);
-        assert!(s.deposit_m.len() <= SUMMARY_POINTS);
-        assert_eq!(s.deposit_m.last(), Some(&[999.0 * 1e-4, 0.0]));
+        assert!(s.deposit_m.len() <= SUMMARY_DEPOSIT_POINTS);
+        let last = s.deposit_m.last().unwrap();
+        assert!(
+            (last[0] - 999.0 * 1e-4).abs() < 1e-7 && last[1] == 0.0,
+            "{last:?}"
+        );
         assert_eq!(s.target_bridge, vec![false]);
         let k = s.curvature.unwrap();
         assert_eq!(k.printed_per_m, vec![Some(1.5), None]);
         assert_eq!(s.noisy_composite_score_mean_m, Some(0.003));
-        assert!(ChildResult::from_result(&json!({}), None).is_err());
+        assert!(ChildResult::from_result(&json!({}), None, None).is_err());
+    }
+
+    #[test]
+    fn drawings_move_back_into_the_targets_own_frame() {
+        // The target as given leaves upwards from (0, 0); the result holds it placed at
+        // (0.01, 0) leaving along +x, and a deposit 1 mm to its left.
+        let own: Vec<[f64; 2]> = vec![[0.0, 0.0], [0.0, 0.02], [0.01, 0.03]];
+        let placed: Vec<[f64; 2]> = own.iter().map(|p| [0.01 + p[1], -p[0]]).collect();
+        let deposit: Vec<Value> = placed
+            .iter()
+            .map(|p| json!([p[0], p[1] + 1e-3, 0.0, 1e-4]))
+            .collect();
+        let result = json!({
+            "policy": {"name": "policy", "metrics": {}, "deposited": deposit},
+            "delivered": {"controller": "policy"},
+            "target": {"points_m": placed, "bridge": [false, false]}
+        });
+        let s = ChildResult::from_result(&result, None, Some(&own)).unwrap();
+        assert_eq!(s.frame, "target");
+        for (got, want) in s.target_m.iter().zip(&own) {
+            assert!(
+                (got[0] - want[0]).abs() < 1e-7 && (got[1] - want[1]).abs() < 1e-7,
+                "{got:?}"
+            );
+        }
+        // 1 mm to the left of the placed start (+y there) is 1 mm to the left of the upward start.
+        assert!((s.deposit_m[0][0] + 1e-3).abs() < 1e-7 && s.deposit_m[0][1].abs() < 1e-7);
+        // Points that are not a rigid copy keep the simulator frame.
+        let other: Vec<[f64; 2]> = vec![[0.0, 0.0], [0.0, 0.03], [0.01, 0.03]];
+        let s = ChildResult::from_result(&result, None, Some(&other)).unwrap();
+        assert_eq!(s.frame, "simulator");
     }
 
     #[test]
