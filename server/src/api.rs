@@ -520,7 +520,7 @@ pub(crate) fn parse_json_body(bytes: &[u8]) -> Result<Value, ApiError> {
 }
 
 /// A target from an uploaded file: SVG or CSV (or target JSON), by name then by content.
-pub(crate) fn target_from_upload(bytes: &[u8], file_name: &str) -> Result<TargetSpec, ApiError> {
+fn target_from_upload(bytes: &[u8], file_name: &str) -> Result<TargetSpec, ApiError> {
     let text = std::str::from_utf8(bytes)
         .map_err(|_| ApiError::invalid("target", "the target file is not UTF-8 text"))?;
     let lower = file_name.to_ascii_lowercase();
@@ -589,6 +589,34 @@ pub(crate) async fn read_multipart(req: Request) -> Result<Upload, ApiError> {
         }
     }
     Ok(up)
+}
+
+/// The `spec` part of a multipart upload (a JSON object without `target`; absent = `{}`) with
+/// the uploaded `target` file put in as its target.
+pub(crate) fn spec_with_uploaded_target(up: &Upload) -> Result<Value, ApiError> {
+    let (file_name, bytes) = up.target.as_ref().ok_or_else(|| {
+        ApiError::invalid("target", "the multipart body needs a `target` file part")
+    })?;
+    let target = target_from_upload(bytes, file_name)?;
+    let mut value = match up.fields.get("spec") {
+        Some(text) => serde_json::from_str::<Value>(text)
+            .map_err(|e| ApiError::invalid("spec", format!("malformed JSON: {e}")))?,
+        None => Value::Object(Default::default()),
+    };
+    let obj = value
+        .as_object_mut()
+        .ok_or_else(|| ApiError::invalid("spec", "must be a JSON object"))?;
+    if obj.contains_key("target") {
+        return Err(ApiError::invalid(
+            "spec.target",
+            "the target comes from the uploaded file; leave it out of `spec`",
+        ));
+    }
+    obj.insert(
+        "target".into(),
+        serde_json::to_value(&target).map_err(ApiError::internal)?,
+    );
+    Ok(value)
 }
 
 /// A multipart text part holding a number of metres (`None` when the part is absent).
@@ -721,29 +749,7 @@ async fn create_job(State(state): State<AppState>, req: Request) -> Result<Respo
                 "unknown part: send `target` (file) and `spec` (JSON)",
             ));
         }
-        let (file_name, bytes) = up.target.ok_or_else(|| {
-            ApiError::invalid("target", "the multipart body needs a `target` file part")
-        })?;
-        let target = target_from_upload(&bytes, &file_name)?;
-        let mut value = match up.fields.get("spec") {
-            Some(text) => serde_json::from_str::<Value>(text)
-                .map_err(|e| ApiError::invalid("spec", format!("malformed JSON: {e}")))?,
-            None => Value::Object(Default::default()),
-        };
-        let obj = value
-            .as_object_mut()
-            .ok_or_else(|| ApiError::invalid("spec", "must be a JSON object"))?;
-        if obj.contains_key("target") {
-            return Err(ApiError::invalid(
-                "spec.target",
-                "the target comes from the uploaded file; leave it out of `spec`",
-            ));
-        }
-        obj.insert(
-            "target".into(),
-            serde_json::to_value(&target).map_err(ApiError::internal)?,
-        );
-        JobSpec::from_value(value)?
+        JobSpec::from_value(spec_with_uploaded_target(&up)?)?
     } else {
         check_json_content_type(&headers)?;
         let bytes = read_body(req).await?;

@@ -22,7 +22,7 @@ use utoipa::{IntoParams, ToSchema};
 use crate::AppState;
 use crate::api::{
     JobOut, check_json_content_type, idempotency_key, is_multipart, load_target, parse_json_body,
-    read_body, read_multipart, target_from_upload,
+    read_body, read_multipart, spec_with_uploaded_target,
 };
 use crate::error::{ApiError, Problem};
 
@@ -319,28 +319,7 @@ async fn request_from_multipart(req: Request) -> Result<StudyRequest, ApiError> 
             "unknown part: send `target` (file), `spec` (JSON), `vary` (JSON) and `name`",
         ));
     }
-    let (file_name, bytes) = up.target.ok_or_else(|| {
-        ApiError::invalid("target", "the multipart body needs a `target` file part")
-    })?;
-    let target = target_from_upload(&bytes, &file_name)?;
-    let mut spec = match up.fields.get("spec") {
-        Some(text) => serde_json::from_str::<Value>(text)
-            .map_err(|e| ApiError::invalid("spec", format!("malformed JSON: {e}")))?,
-        None => Value::Object(Default::default()),
-    };
-    let obj = spec
-        .as_object_mut()
-        .ok_or_else(|| ApiError::invalid("spec", "must be a JSON object"))?;
-    if obj.contains_key("target") {
-        return Err(ApiError::invalid(
-            "spec.target",
-            "the target comes from the uploaded file; leave it out of `spec`",
-        ));
-    }
-    obj.insert(
-        "target".into(),
-        serde_json::to_value(&target).map_err(ApiError::internal)?,
-    );
+    let spec = spec_with_uploaded_target(&up)?;
     let vary = up
         .fields
         .get("vary")

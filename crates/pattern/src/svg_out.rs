@@ -69,13 +69,10 @@ fn render(
     let mut s = String::new();
     let _ = writeln!(
         s,
-        r#"<svg xmlns="http://www.w3.org/2000/svg" width="{:.3}mm" height="{:.3}mm" viewBox="{:.4} {:.4} {:.4} {:.4}">"#,
+        r#"<svg xmlns="http://www.w3.org/2000/svg" width="{:.3}mm" height="{:.3}mm" viewBox="{}">"#,
         drawing.w,
         drawing.h,
-        drawing.x0,
-        -(drawing.y0 + drawing.h),
-        drawing.w,
-        drawing.h
+        drawing.view_box()
     );
     s.push_str(&drawing.body);
     s.push_str("</svg>\n");
@@ -133,13 +130,10 @@ pub fn panels_svg(panels: &[Panel<'_>]) -> String {
     for (panel, d) in panels.iter().zip(&drawings) {
         let _ = writeln!(
             s,
-            r#"<svg class="panel" x="{x:.4}" y="0" width="{:.4}" height="{:.4}" viewBox="{:.4} {:.4} {:.4} {:.4}">"#,
+            r#"<svg class="panel" x="{x:.4}" y="0" width="{:.4}" height="{:.4}" viewBox="{}">"#,
             d.w,
             d.h,
-            d.x0,
-            -(d.y0 + d.h),
-            d.w,
-            d.h
+            d.view_box()
         );
         s.push_str(&d.body);
         s.push_str("</svg>\n");
@@ -170,6 +164,19 @@ struct Drawing {
     y0: f64,
     w: f64,
     h: f64,
+}
+
+impl Drawing {
+    /// The `viewBox` that shows the frame (the elements are drawn with Y flipped).
+    fn view_box(&self) -> String {
+        format!(
+            "{:.4} {:.4} {:.4} {:.4}",
+            self.x0,
+            -(self.y0 + self.h),
+            self.w,
+            self.h
+        )
+    }
 }
 
 /// The elements of one preview; `stroke_scale_mm` fixes the stroke widths (panels share one).
