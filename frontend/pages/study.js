@@ -255,7 +255,7 @@ export async function renderStudy(main, { id }) {
         h('th', { scope: 'row' }, valueText(study.field, c.value)),
         h('td', {}, h('a', { href: `#/jobs/${job.id}` }, `#${job.id}`)),
         h('td', {}, badge(job.state), job.state === 'running' ? h('span', { class: 'muted small' }, progress) : null),
-        h('td', {}, r ? r.delivered : (c.result_error ?? '—')),
+        h('td', { title: job.error ?? '' }, r ? r.delivered : (c.result_error ?? (job.state === 'failed' && job.error ? `failed: ${job.error.slice(0, 80)}` : '—'))),
         h('td', { class: 'num' }, mmText(r?.mean_deviation_m)),
         h('td', { class: 'num' }, mmText(r?.hausdorff_m)),
         h('td', { class: 'num' }, plain(r?.curvature_error)),
