@@ -431,7 +431,8 @@ fn study_trains_each_value_and_summarises_them_and_refuses_a_bad_field() {
         args.extend_from_slice(extra);
         ropetrick(&args)
     };
-    let output = run(&[]);
+    // Both children at once: each training's progress goes to its own log.
+    let output = run(&["--jobs", "2"]);
     assert!(
         output.status.success(),
         "{}",
@@ -450,6 +451,10 @@ fn study_trains_each_value_and_summarises_them_and_refuses_a_bad_field() {
             speed
         );
         assert!(dir.join("path.gcode").is_file());
+        assert!(
+            dir.join("train.log").is_file(),
+            "--jobs 2 logs each training"
+        );
         assert!(child["result"]["curvature_error"].is_number(), "{child}");
         // Drawn as the target was given: a 1 cm line from (0, 0) along +x.
         assert_eq!(child["result"]["frame"], "target", "{child}");

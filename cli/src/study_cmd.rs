@@ -1,12 +1,15 @@
 //! `ropetrick study --spec JOB.json --vary FIELD=V1,V2,... --out DIR`: the offline twin of
 //! `POST /api/studies`. It checks every child spec and target first (the same plan the server
-//! makes, `jobs::study`), then trains the children one after the other with `ropetrick-learn
-//! train` into `DIR/NN-VALUE/`, and aggregates them into `DIR/study.json` (the server's child
-//! summaries), `DIR/study.csv` (the trade-off table) and `DIR/study.svg` (the deposits side by
-//! side to scale). With `--resume`, finished children are kept and checkpointed ones continue.
+//! makes, `jobs::study`), then trains the children with `ropetrick-learn train` into
+//! `DIR/NN-VALUE/`, one after the other or `--jobs N` at a time, and aggregates them into
+//! `DIR/study.json` (the server's child summaries), `DIR/study.csv` (the trade-off table) and
+//! `DIR/study.svg` (the deposits side by side to scale). With `--resume`, finished children are
+//! kept and checkpointed ones continue.
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
+use std::sync::Mutex;
+use std::sync::atomic::{AtomicUsize, Ordering};
 
 use anyhow::{Context, Result, anyhow, bail};
 use clap::Args;
@@ -41,6 +44,10 @@ pub struct StudyArgs {
     /// libtorch intra-op threads of each child's training.
     #[arg(long, env = "ROPETRICK_TORCH_THREADS")]
     torch_threads: Option<usize>,
+    /// Children trained at once (each its own `ropetrick-learn train` process). Above 1, each
+    /// child's progress goes to `DIR/NN-VALUE/train.log` instead of the terminal.
+    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..=64))]
+    jobs: u32,
 }
 
 /// `FIELD=V1,V2,...` as the field and its JSON values.
@@ -148,37 +155,44 @@ pub fn run(args: StudyArgs) -> Result<()> {
         .with_context(|| format!("creating {}", args.out.display()))?;
     let exe = learn::executable()?;
 
-    let mut children = Vec::with_capacity(plan.children.len());
-    for (position, (value, spec)) in plan.values.iter().zip(&plan.children).enumerate() {
-        let name = child_dir_name(position, value);
-        let dir = args.out.join(&name);
-        eprintln!(
-            "ropetrick: study {}/{}: {} = {value} -> {}",
-            position + 1,
-            plan.children.len(),
-            plan.field,
-            dir.display()
-        );
-        let outcome = train_child(&exe, &dir, spec, &args);
-        let (state, error, result) = match outcome {
-            Ok(()) => match summarise(&dir, spec) {
-                Ok(r) => ("succeeded", None, Some(r)),
-                Err(e) => ("failed", Some(format!("{e:#}")), None),
-            },
-            Err(e) => ("failed", Some(format!("{e:#}")), None),
-        };
-        if let Some(e) = &error {
-            eprintln!("ropetrick: study child {name} failed: {e}");
+    // Children are taken in order by `--jobs` threads, each running one training process.
+    let next = AtomicUsize::new(0);
+    let done: Mutex<Vec<Option<ChildOut>>> =
+        Mutex::new((0..plan.children.len()).map(|_| None).collect());
+    let quiet = args.jobs > 1;
+    std::thread::scope(|scope| {
+        for _ in 0..args.jobs.min(plan.children.len() as u32) {
+            scope.spawn(|| {
+                loop {
+                    let position = next.fetch_add(1, Ordering::SeqCst);
+                    let (Some(value), Some(spec)) =
+                        (plan.values.get(position), plan.children.get(position))
+                    else {
+                        break;
+                    };
+                    let child = run_child(
+                        &exe,
+                        &args,
+                        &plan.field,
+                        position,
+                        plan.children.len(),
+                        value,
+                        spec,
+                        quiet,
+                    );
+                    if let Ok(mut slots) = done.lock() {
+                        slots[position] = Some(child);
+                    }
+                }
+            });
         }
-        children.push(ChildOut {
-            position,
-            value: value.clone(),
-            dir: name,
-            state,
-            error,
-            result,
-        });
-    }
+    });
+    let children: Vec<ChildOut> = done
+        .into_inner()
+        .map_err(|_| anyhow!("a study thread panicked"))?
+        .into_iter()
+        .flatten()
+        .collect();
 
     let out = StudyOut {
         name: plan.name,
@@ -216,8 +230,56 @@ fn origin(field: &str, args: &StudyArgs) -> String {
     }
 }
 
-/// Trains one child with `ropetrick-learn train`, unless `--resume` finds it finished.
-fn train_child(exe: &Path, dir: &Path, spec: &JobSpec, args: &StudyArgs) -> Result<()> {
+/// Trains and summarises the child at `position` (of `count`), saying so on stderr.
+#[allow(clippy::too_many_arguments)]
+fn run_child(
+    exe: &Path,
+    args: &StudyArgs,
+    field: &str,
+    position: usize,
+    count: usize,
+    value: &Value,
+    spec: &JobSpec,
+    quiet: bool,
+) -> ChildOut {
+    let name = child_dir_name(position, value);
+    let dir = args.out.join(&name);
+    eprintln!(
+        "ropetrick: study {}/{count}: {field} = {value} -> {}",
+        position + 1,
+        dir.display()
+    );
+    let (state, error, result) = match train_child(exe, &dir, spec, args, quiet) {
+        Ok(()) => match summarise(&dir, spec) {
+            Ok(r) => ("succeeded", None, Some(r)),
+            Err(e) => ("failed", Some(format!("{e:#}")), None),
+        },
+        Err(e) => ("failed", Some(format!("{e:#}")), None),
+    };
+    match &error {
+        Some(e) => eprintln!("ropetrick: study child {name} failed: {e}"),
+        None if quiet => eprintln!("ropetrick: study child {name} finished"),
+        None => {}
+    }
+    ChildOut {
+        position,
+        value: value.clone(),
+        dir: name,
+        state,
+        error,
+        result,
+    }
+}
+
+/// Trains one child with `ropetrick-learn train`, unless `--resume` finds it finished. With
+/// `quiet`, the training's stderr (its progress bar) goes to `train.log` in the child's folder.
+fn train_child(
+    exe: &Path,
+    dir: &Path,
+    spec: &JobSpec,
+    args: &StudyArgs,
+    quiet: bool,
+) -> Result<()> {
     let spec_path = dir.join("spec.json");
     let result_path = dir.join("result.json");
     if args.resume && result_path.is_file() {
@@ -248,10 +310,22 @@ fn train_child(exe: &Path, dir: &Path, spec: &JobSpec, args: &StudyArgs) -> Resu
     if let Some(n) = args.torch_threads {
         command.arg("--torch-threads").arg(n.to_string());
     }
+    if quiet {
+        let log = dir.join("train.log");
+        let file =
+            std::fs::File::create(&log).with_context(|| format!("creating {}", log.display()))?;
+        command.stderr(file).stdout(std::process::Stdio::null());
+    }
     let status = command
         .status()
         .with_context(|| format!("starting {}", exe.display()))?;
     if !status.success() {
+        if quiet {
+            bail!(
+                "ropetrick train exited with {status} (its output: {})",
+                dir.join("train.log").display()
+            );
+        }
         bail!("ropetrick train exited with {status}");
     }
     Ok(())

@@ -47,7 +47,10 @@ function row(job) {
   const name = t.preset ? `preset ${t.preset}` : t.svg ? 'SVG' : t.points_m ? 'points' : '';
   const tr = h('tr', { 'data-job-id': job.id },
     h('td', { class: 'col-thumb' }, thumbFor(job)),
-    h('th', { scope: 'row', class: 'col-id' }, link, name ? h('span', { class: 'muted small' }, ` ${name}`) : null),
+    h('th', { scope: 'row', class: 'col-id' }, link, name ? h('span', { class: 'muted small' }, ` ${name}`) : null,
+      job.study_id !== null && job.study_id !== undefined
+        ? h('a', { class: 'small study-link', href: `#/studies/${job.study_id}`, title: 'part of a study' }, ` study #${job.study_id}`)
+        : null),
     h('td', { class: 'col-state' }),
     h('td', { class: 'col-progress' }),
     h('td', { class: 'col-reward num' }),

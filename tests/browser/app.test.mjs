@@ -565,6 +565,10 @@ test('a study started from the new-job page runs a job per value; its page shows
   await p.page.waitForSelector(`tr[data-study-id="${id}"]`);
   assert.equal(await p.page.$$eval('.studies-table tbody tr', (trs) => trs.length), 2);
   await shot(p.page, 'desktop-studies');
+  // In the jobs list, a study's children link to it.
+  await p.page.goto(BASE_URL);
+  await p.page.waitForSelector(`.jobs-table a.study-link[href="#/studies/${id}"]`);
+  assert.equal(await p.page.$$eval(`.jobs-table a.study-link[href="#/studies/${id}"]`, (as) => as.length), 2);
   p.assertClean();
   await p.close();
   const phone = await openPage(PHONE);
