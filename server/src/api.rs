@@ -632,7 +632,7 @@ fn metres_part(fields: &HashMap<String, String>, name: &str) -> Result<Option<f6
 }
 
 /// A JSON request body as `T`; a refusal names the offending field (`(body)` for the whole).
-async fn json_body<T: serde::de::DeserializeOwned>(req: Request) -> Result<T, ApiError> {
+pub(crate) async fn json_body<T: serde::de::DeserializeOwned>(req: Request) -> Result<T, ApiError> {
     check_json_content_type(req.headers())?;
     let bytes = read_body(req).await?;
     let value = parse_json_body(&bytes)?;
@@ -691,6 +691,31 @@ pub(crate) fn load_target(
     let spec: pattern::TargetSpec =
         serde_json::from_value(value).map_err(|e| ApiError::invalid("target", e.to_string()))?;
     pattern::load_target(&spec, &norm).map_err(|e| pattern_error(&e))
+}
+
+/// A list's `limit` query parameter: 1 to 100, default 20.
+pub(crate) fn page_limit(raw: Option<&str>) -> Result<u32, ApiError> {
+    match raw {
+        None => Ok(20),
+        Some(l) => match l.parse::<u32>() {
+            Ok(n) if (1..=100).contains(&n) => Ok(n),
+            _ => Err(ApiError::invalid(
+                "limit",
+                format!("{l:?} is not an integer in [1, 100]"),
+            )),
+        },
+    }
+}
+
+/// A list's `after` cursor (`PREFIX<id>`, from a previous page's `next`) as the id to list below.
+pub(crate) fn page_cursor(raw: Option<&str>, prefix: char) -> Result<Option<i64>, ApiError> {
+    raw.map(|c| {
+        c.strip_prefix(prefix)
+            .and_then(|n| n.parse::<i64>().ok())
+            .filter(|n| *n > 0)
+            .ok_or_else(|| ApiError::invalid("after", "not a cursor from a previous page"))
+    })
+    .transpose()
 }
 
 /// The `Idempotency-Key` header, if given: 1 to 255 visible ASCII characters.
@@ -813,27 +838,8 @@ async fn list_jobs(
                 .map_err(|reason| ApiError::invalid("state", reason))?,
         ),
     };
-    let limit = match params.limit.as_deref() {
-        None => 20,
-        Some(l) => match l.parse::<u32>() {
-            Ok(n) if (1..=100).contains(&n) => n,
-            _ => {
-                return Err(ApiError::invalid(
-                    "limit",
-                    format!("{l:?} is not an integer in [1, 100]"),
-                ));
-            }
-        },
-    };
-    let before_id = match params.after.as_deref() {
-        None => None,
-        Some(c) => Some(
-            c.strip_prefix('j')
-                .and_then(|n| n.parse::<i64>().ok())
-                .filter(|n| *n > 0)
-                .ok_or_else(|| ApiError::invalid("after", "not a cursor from a previous page"))?,
-        ),
-    };
+    let limit = page_limit(params.limit.as_deref())?;
+    let before_id = page_cursor(params.after.as_deref(), 'j')?;
     let rows = state
         .queue
         .list(&ListQuery {

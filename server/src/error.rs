@@ -110,6 +110,17 @@ impl ApiError {
         .with_field("id")
     }
 
+    /// 404: no such study (`id` as given: a number, or the raw text that is not one).
+    pub fn study_not_found(id: impl std::fmt::Display) -> Self {
+        Self::new(
+            StatusCode::NOT_FOUND,
+            "study-not-found",
+            "Study not found",
+            format!("no study has id {id}"),
+        )
+        .with_field("id")
+    }
+
     /// 409: the job's state forbids the action.
     pub fn conflict(detail: impl Into<String>) -> Self {
         Self::new(
@@ -190,6 +201,20 @@ impl From<jobs::QueueError> for ApiError {
             )
             .with_field("Idempotency-Key"),
             Q::Invalid { field, reason } => ApiError::invalid(field, reason),
+            Q::StudyNotFound(id) => ApiError::study_not_found(id),
+            Q::StudyFinished(id) => ApiError::conflict(format!(
+                "study {id} has finished: every job of it is succeeded, failed or cancelled"
+            ))
+            .with_field("id"),
+            Q::StudyIdempotencyConflict { key, existing_id } => ApiError::new(
+                StatusCode::CONFLICT,
+                "idempotency-key-reused",
+                "Idempotency key reused",
+                format!(
+                    "Idempotency-Key {key:?} was already used for study {existing_id} with a different request"
+                ),
+            )
+            .with_field("Idempotency-Key"),
             other => ApiError::internal(other),
         }
     }

@@ -21,8 +21,8 @@ use utoipa::{IntoParams, ToSchema};
 
 use crate::AppState;
 use crate::api::{
-    JobOut, check_json_content_type, idempotency_key, is_multipart, load_target, parse_json_body,
-    read_body, read_multipart, spec_with_uploaded_target,
+    JobOut, idempotency_key, is_multipart, json_body, load_target, page_cursor, page_limit,
+    read_multipart, spec_with_uploaded_target,
 };
 use crate::error::{ApiError, Problem};
 
@@ -207,19 +207,9 @@ fn counts(study: &StudyRecord) -> StudyCounts {
     }
 }
 
-fn study_not_found(id: impl std::fmt::Display) -> ApiError {
-    ApiError::new(
-        StatusCode::NOT_FOUND,
-        "study-not-found",
-        "Study not found",
-        format!("no study has id {id}"),
-    )
-    .with_field("id")
-}
-
 fn parse_study_id(raw: &str) -> Result<i64, ApiError> {
     raw.parse::<i64>()
-        .map_err(|_| study_not_found(format!("{raw:?} (ids are integers)")))
+        .map_err(|_| ApiError::study_not_found(format!("{raw:?} (ids are integers)")))
 }
 
 /// The summary of a succeeded child's result (from the cache, or read and summarised now).
@@ -300,7 +290,7 @@ async fn study_or_404(state: &AppState, id: i64) -> Result<StudyRecord, ApiError
         .queue
         .study(id)
         .await?
-        .ok_or_else(|| study_not_found(id))
+        .ok_or_else(|| ApiError::study_not_found(id))
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -384,22 +374,7 @@ pub async fn create_study(
     let request: StudyRequest = if is_multipart(&headers) {
         request_from_multipart(req).await?
     } else {
-        check_json_content_type(&headers)?;
-        let bytes = read_body(req).await?;
-        let value = parse_json_body(&bytes)?;
-        if !value.is_object() {
-            return Err(ApiError::invalid(
-                "(body)",
-                "a study must be a JSON object {name, spec, vary}",
-            ));
-        }
-        serde_path_to_error::deserialize(value).map_err(|e| {
-            let path = e.path().to_string();
-            ApiError::invalid(
-                if path == "." { "(body)".into() } else { path },
-                e.inner().to_string(),
-            )
-        })?
+        json_body(req).await?
     };
     let plan = request.plan()?;
     check_target(&plan.base, |f| format!("spec.{f}"))?;
@@ -417,19 +392,7 @@ pub async fn create_study(
             children: plan.values.into_iter().zip(plan.children).collect(),
             idempotency_key: key,
         })
-        .await
-        .map_err(|e| match e {
-            jobs::QueueError::StudyIdempotencyConflict { key, existing_id } => ApiError::new(
-                StatusCode::CONFLICT,
-                "idempotency-key-reused",
-                "Idempotency key reused",
-                format!(
-                    "Idempotency-Key {key:?} was already used for study {existing_id} with a different request"
-                ),
-            )
-            .with_field("Idempotency-Key"),
-            other => other.into(),
-        })?;
+        .await?;
     let study = study_or_404(&state, created.id).await?;
     if created.created {
         metrics::counter!("ropetrick_jobs_created_total").increment(study.children.len() as u64);
@@ -464,27 +427,8 @@ pub async fn list_studies(
     State(state): State<AppState>,
     Query(params): Query<StudyListParams>,
 ) -> Result<Json<StudyPage>, ApiError> {
-    let limit = match params.limit.as_deref() {
-        None => 20,
-        Some(l) => match l.parse::<u32>() {
-            Ok(n) if (1..=100).contains(&n) => n,
-            _ => {
-                return Err(ApiError::invalid(
-                    "limit",
-                    format!("{l:?} is not an integer in [1, 100]"),
-                ));
-            }
-        },
-    };
-    let before_id = match params.after.as_deref() {
-        None => None,
-        Some(c) => Some(
-            c.strip_prefix('s')
-                .and_then(|n| n.parse::<i64>().ok())
-                .filter(|n| *n > 0)
-                .ok_or_else(|| ApiError::invalid("after", "not a cursor from a previous page"))?,
-        ),
-    };
+    let limit = page_limit(params.limit.as_deref())?;
+    let before_id = page_cursor(params.after.as_deref(), 's')?;
     let rows = state.queue.studies(before_id, limit + 1).await?;
     let has_more = rows.len() > limit as usize;
     let items: Vec<StudyListItem> = rows
@@ -551,14 +495,7 @@ pub async fn cancel_study(
     Path(id): Path<String>,
 ) -> Result<Response, ApiError> {
     let id = parse_study_id(&id)?;
-    let done = state.queue.cancel_study(id).await.map_err(|e| match e {
-        jobs::QueueError::StudyNotFound(id) => study_not_found(id),
-        jobs::QueueError::StudyFinished(id) => ApiError::conflict(format!(
-            "study {id} has finished: every job of it is succeeded, failed or cancelled"
-        ))
-        .with_field("id"),
-        other => other.into(),
-    })?;
+    let done = state.queue.cancel_study(id).await?;
     let study = study_or_404(&state, id).await?;
     let status = if done.stopping == 0 {
         StatusCode::OK
