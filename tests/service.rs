@@ -276,6 +276,22 @@ fn the_default_line_preset_job_succeeds_with_gcode_on_the_bed() {
 fn a_study_runs_its_children_through_the_queue_on_two_workers() {
     let _serial = serial();
     let service = Service::start(2).expect("service starts");
+    // Both workers polling before the study exists, so that neither can take both children
+    // while the other is still loading libtorch.
+    let deadline = std::time::Instant::now() + Duration::from_secs(60);
+    while std::fs::read_to_string(service.log_path())
+        .unwrap_or_default()
+        .matches("worker started")
+        .count()
+        < 2
+    {
+        assert!(
+            std::time::Instant::now() < deadline,
+            "two workers did not start:\n{}",
+            service.log_tail()
+        );
+        std::thread::sleep(Duration::from_millis(100));
+    }
     let body = serde_json::json!({
         "name": "two heights",
         "spec": short_spec(2, 3),
