@@ -1,5 +1,5 @@
 //! ropetrick jobs: the versioned job spec ([`JobSpec`]), studies over one varied field
-//! ([`study`]) and the SQLite job queue ([`Queue`]).
+//! ([`study`]) and the job queue ([`Queue`]) on SQLite or PostgreSQL.
 //!
 //! The server enqueues normalised specs and reads jobs, events and artifacts; workers claim
 //! jobs, heartbeat, report progress, record artifacts and finish, every write fenced by the
@@ -16,10 +16,10 @@ pub mod tuning;
 
 #[cfg(feature = "queue")]
 pub use queue::{
-    Artifact, ArtifactKind, ClaimedJob, EnqueueOptions, Enqueued, EventKind, Heartbeat, JobEvent,
-    JobRecord, JobState, Lease, ListQuery, NewStudy, PrintRecord, Progress, ProgressSummary, Queue,
-    QueueError, QueueOptions, StudyCancelled, StudyChild, StudyCreated, StudyRecord, artifact_dir,
-    artifact_rel_dir, db_path,
+    Artifact, ArtifactKind, Backend, ClaimedJob, DatabaseUrl, EnqueueOptions, Enqueued, EventKind,
+    Heartbeat, JobEvent, JobRecord, JobState, Lease, ListQuery, NewStudy, PrintRecord, Progress,
+    ProgressSummary, Queue, QueueError, QueueOptions, StudyCancelled, StudyChild, StudyCreated,
+    StudyRecord, WakeTopic, WakeUps, artifact_dir, artifact_rel_dir, db_path,
 };
 pub use spec::{
     Action, Algorithm, Base, Configuration, Dof, FitSpec, Fluid, FluidSpec, JobSpec, Network,

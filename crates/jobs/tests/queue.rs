@@ -1,15 +1,20 @@
-//! Queue behaviour on real SQLite files: lifecycle, fencing, lease expiry, cancel, artifacts,
+//! Queue behaviour on real databases, every test on both backends (a SQLite file and a
+//! PostgreSQL schema, `support::TestDb`): lifecycle, fencing, lease expiry, cancel, artifacts,
 //! pagination, and concurrent claims from several tasks and several OS processes.
+
+#[macro_use]
+mod support;
 
 use std::collections::{HashMap, HashSet};
 use std::process::Command;
 use std::time::Duration;
 
 use jobs::{
-    ArtifactKind, EnqueueOptions, EventKind, JobSpec, JobState, ListQuery, Progress, Queue,
-    QueueError, QueueOptions, TargetSpec,
+    ArtifactKind, DatabaseUrl, EnqueueOptions, EventKind, JobSpec, JobState, ListQuery, Progress,
+    Queue, QueueError, QueueOptions, TargetSpec,
 };
 use serde_json::json;
+use support::TestDb;
 
 fn spec(tag: u64) -> JobSpec {
     let mut s = JobSpec::new(TargetSpec::Preset {
@@ -20,16 +25,8 @@ fn spec(tag: u64) -> JobSpec {
     s
 }
 
-async fn open(dir: &tempfile::TempDir, opts: QueueOptions) -> Queue {
-    Queue::open_with(dir.path().join("jobs.db"), opts)
-        .await
-        .unwrap()
-}
-
-#[tokio::test]
-async fn a_job_runs_through_its_states_and_emits_events() {
-    let dir = tempfile::tempdir().unwrap();
-    let q = open(&dir, QueueOptions::default()).await;
+async fn a_job_runs_through_its_states_and_emits_events(db: TestDb) {
+    let q = db.open(QueueOptions::default()).await;
     let e = q.enqueue(spec(1), EnqueueOptions::default()).await.unwrap();
     assert!(e.created);
     let rec = q.get(e.id).await.unwrap().unwrap();
@@ -103,10 +100,8 @@ async fn a_job_runs_through_its_states_and_emits_events() {
     ));
 }
 
-#[tokio::test]
-async fn priority_then_age_orders_claims() {
-    let dir = tempfile::tempdir().unwrap();
-    let q = open(&dir, QueueOptions::default()).await;
+async fn priority_then_age_orders_claims(db: TestDb) {
+    let q = db.open(QueueOptions::default()).await;
     let low = q.enqueue(spec(1), EnqueueOptions::default()).await.unwrap();
     let high = q
         .enqueue(
@@ -128,10 +123,8 @@ async fn priority_then_age_orders_claims() {
     assert_eq!(order, vec![high.id, low.id, low2.id]);
 }
 
-#[tokio::test]
-async fn idempotency_key_returns_the_first_job_and_refuses_a_different_spec() {
-    let dir = tempfile::tempdir().unwrap();
-    let q = open(&dir, QueueOptions::default()).await;
+async fn idempotency_key_returns_the_first_job_and_refuses_a_different_spec(db: TestDb) {
+    let q = db.open(QueueOptions::default()).await;
     let opts = EnqueueOptions {
         idempotency_key: Some("abc".into()),
         ..Default::default()
@@ -156,10 +149,8 @@ async fn idempotency_key_returns_the_first_job_and_refuses_a_different_spec() {
     );
 }
 
-#[tokio::test]
-async fn an_invalid_spec_is_not_stored() {
-    let dir = tempfile::tempdir().unwrap();
-    let q = open(&dir, QueueOptions::default()).await;
+async fn an_invalid_spec_is_not_stored(db: TestDb) {
+    let q = db.open(QueueOptions::default()).await;
     let mut s = spec(1);
     s.nozzle.height_m = -1.0;
     let err = q.enqueue(s, EnqueueOptions::default()).await.unwrap_err();
@@ -178,18 +169,14 @@ async fn an_invalid_spec_is_not_stored() {
     );
 }
 
-#[tokio::test]
-async fn an_expired_lease_is_reclaimed_and_the_old_worker_is_fenced_off() {
-    let dir = tempfile::tempdir().unwrap();
-    let q = open(
-        &dir,
-        QueueOptions {
+async fn an_expired_lease_is_reclaimed_and_the_old_worker_is_fenced_off(db: TestDb) {
+    let q = db
+        .open(QueueOptions {
             lease_s: 0.2,
             backoff_base_s: 0.0,
             ..Default::default()
-        },
-    )
-    .await;
+        })
+        .await;
     let e = q.enqueue(spec(1), EnqueueOptions::default()).await.unwrap();
     let first = q.claim("w1").await.unwrap().unwrap();
     tokio::time::sleep(Duration::from_millis(300)).await;
@@ -227,19 +214,15 @@ async fn an_expired_lease_is_reclaimed_and_the_old_worker_is_fenced_off() {
     q.finish_succeeded(&second.lease()).await.unwrap();
 }
 
-#[tokio::test]
-async fn a_job_whose_lease_keeps_expiring_fails_after_max_attempts_with_the_reason() {
-    let dir = tempfile::tempdir().unwrap();
-    let q = open(
-        &dir,
-        QueueOptions {
+async fn a_job_whose_lease_keeps_expiring_fails_after_max_attempts_with_the_reason(db: TestDb) {
+    let q = db
+        .open(QueueOptions {
             lease_s: 0.1,
             backoff_base_s: 0.0,
             max_attempts: 2,
             ..Default::default()
-        },
-    )
-    .await;
+        })
+        .await;
     let e = q.enqueue(spec(1), EnqueueOptions::default()).await.unwrap();
     for attempt in 1..=2 {
         let job = q.claim("crashy").await.unwrap().unwrap();
@@ -256,18 +239,14 @@ async fn a_job_whose_lease_keeps_expiring_fails_after_max_attempts_with_the_reas
     );
 }
 
-#[tokio::test]
-async fn backoff_delays_the_retry_of_an_expired_job() {
-    let dir = tempfile::tempdir().unwrap();
-    let q = open(
-        &dir,
-        QueueOptions {
+async fn backoff_delays_the_retry_of_an_expired_job(db: TestDb) {
+    let q = db
+        .open(QueueOptions {
             lease_s: 0.1,
             backoff_base_s: 3600.0,
             ..Default::default()
-        },
-    )
-    .await;
+        })
+        .await;
     let e = q.enqueue(spec(1), EnqueueOptions::default()).await.unwrap();
     q.claim("w1").await.unwrap().unwrap();
     tokio::time::sleep(Duration::from_millis(150)).await;
@@ -280,10 +259,8 @@ async fn backoff_delays_the_retry_of_an_expired_job() {
     assert!(rec.error.unwrap().contains("lost"));
 }
 
-#[tokio::test]
-async fn cancel_is_immediate_when_queued_and_cooperative_when_running() {
-    let dir = tempfile::tempdir().unwrap();
-    let q = open(&dir, QueueOptions::default()).await;
+async fn cancel_is_immediate_when_queued_and_cooperative_when_running(db: TestDb) {
+    let q = db.open(QueueOptions::default()).await;
     let queued = q.enqueue(spec(1), EnqueueOptions::default()).await.unwrap();
     assert_eq!(q.cancel(queued.id).await.unwrap(), JobState::Cancelled);
     assert_eq!(
@@ -319,10 +296,8 @@ async fn cancel_is_immediate_when_queued_and_cooperative_when_running() {
     );
 }
 
-#[tokio::test]
-async fn release_gives_the_job_back_with_the_same_attempt_number() {
-    let dir = tempfile::tempdir().unwrap();
-    let q = open(&dir, QueueOptions::default()).await;
+async fn release_gives_the_job_back_with_the_same_attempt_number(db: TestDb) {
+    let q = db.open(QueueOptions::default()).await;
     let e = q.enqueue(spec(1), EnqueueOptions::default()).await.unwrap();
     let job = q.claim("w1").await.unwrap().unwrap();
     q.add_artifact(
@@ -339,18 +314,14 @@ async fn release_gives_the_job_back_with_the_same_attempt_number() {
     assert_eq!(ckpt.path, "artifacts/1/1/checkpoint");
 }
 
-#[tokio::test]
-async fn artifacts_are_recorded_per_attempt_and_the_latest_checkpoint_wins() {
-    let dir = tempfile::tempdir().unwrap();
-    let q = open(
-        &dir,
-        QueueOptions {
+async fn artifacts_are_recorded_per_attempt_and_the_latest_checkpoint_wins(db: TestDb) {
+    let q = db
+        .open(QueueOptions {
             lease_s: 0.1,
             backoff_base_s: 0.0,
             ..Default::default()
-        },
-    )
-    .await;
+        })
+        .await;
     let e = q.enqueue(spec(1), EnqueueOptions::default()).await.unwrap();
     let a1 = q.claim("w1").await.unwrap().unwrap();
     q.add_artifact(
@@ -395,10 +366,8 @@ async fn artifacts_are_recorded_per_attempt_and_the_latest_checkpoint_wins() {
     );
 }
 
-#[tokio::test]
-async fn list_pages_newest_first_and_filters_by_state() {
-    let dir = tempfile::tempdir().unwrap();
-    let q = open(&dir, QueueOptions::default()).await;
+async fn list_pages_newest_first_and_filters_by_state(db: TestDb) {
+    let q = db.open(QueueOptions::default()).await;
     let mut ids = vec![];
     for i in 0..7 {
         ids.push(
@@ -450,18 +419,16 @@ async fn list_pages_newest_first_and_filters_by_state() {
     q.ping().await.unwrap();
 }
 
-#[tokio::test(flavor = "multi_thread", worker_threads = 4)]
-async fn concurrent_tasks_with_separate_pools_never_claim_a_job_twice() {
-    let dir = tempfile::tempdir().unwrap();
-    let q = open(&dir, QueueOptions::default()).await;
+async fn concurrent_tasks_with_separate_pools_never_claim_a_job_twice(db: TestDb) {
+    let q = db.open(QueueOptions::default()).await;
     for i in 0..200 {
         q.enqueue(spec(i), EnqueueOptions::default()).await.unwrap();
     }
     let mut handles = vec![];
     for w in 0..6 {
-        let path = dir.path().join("jobs.db");
+        let url = db.url.clone();
         handles.push(tokio::spawn(async move {
-            let q = Queue::open(path).await.unwrap();
+            let q = Queue::connect(&url, QueueOptions::default()).await.unwrap();
             let mut claimed = vec![];
             while let Some(job) = q.claim(&format!("task{w}")).await.unwrap() {
                 claimed.push(job.id);
@@ -491,7 +458,8 @@ async fn child_process_claim_loop() {
     ) else {
         return;
     };
-    let q = Queue::open(&db).await.unwrap();
+    let url: DatabaseUrl = db.parse().unwrap();
+    let q = Queue::connect(&url, QueueOptions::default()).await.unwrap();
     while let Some(job) = q.claim(&worker).await.unwrap() {
         println!("CLAIM {} {}", job.id, job.attempt);
         q.progress(
@@ -509,11 +477,8 @@ async fn child_process_claim_loop() {
     }
 }
 
-#[tokio::test]
-async fn several_processes_never_claim_a_job_twice() {
-    let dir = tempfile::tempdir().unwrap();
-    let db = dir.path().join("jobs.db");
-    let q = Queue::open(&db).await.unwrap();
+async fn several_processes_never_claim_a_job_twice(db: TestDb) {
+    let q = db.open(QueueOptions::default()).await;
     let n_jobs = 300;
     for i in 0..n_jobs {
         q.enqueue(spec(i), EnqueueOptions::default()).await.unwrap();
@@ -528,7 +493,7 @@ async fn several_processes_never_claim_a_job_twice() {
                     "--nocapture",
                     "--test-threads=1",
                 ])
-                .env("JOBS_TEST_DB", &db)
+                .env("JOBS_TEST_DB", db.url_arg())
                 .env("JOBS_TEST_WORKER", format!("proc{w}"))
                 .stdout(std::process::Stdio::piped())
                 .spawn()
@@ -572,10 +537,8 @@ async fn several_processes_never_claim_a_job_twice() {
     }
 }
 
-#[tokio::test]
-async fn prints_are_stored_with_their_job_in_order_and_refused_for_an_unknown_one() {
-    let dir = tempfile::tempdir().unwrap();
-    let q = open(&dir, QueueOptions::default()).await;
+async fn prints_are_stored_with_their_job_in_order_and_refused_for_an_unknown_one(db: TestDb) {
+    let q = db.open(QueueOptions::default()).await;
     let e = q.enqueue(spec(1), EnqueueOptions::default()).await.unwrap();
     assert!(q.prints(e.id).await.unwrap().is_empty());
     let first = q
@@ -604,4 +567,81 @@ async fn prints_are_stored_with_their_job_in_order_and_refused_for_an_unknown_on
         matches!(missing, jobs::QueueError::NotFound(_)),
         "{missing}"
     );
+}
+
+on_both_backends!(
+    a_job_runs_through_its_states_and_emits_events,
+    priority_then_age_orders_claims,
+    idempotency_key_returns_the_first_job_and_refuses_a_different_spec,
+    an_invalid_spec_is_not_stored,
+    an_expired_lease_is_reclaimed_and_the_old_worker_is_fenced_off,
+    a_job_whose_lease_keeps_expiring_fails_after_max_attempts_with_the_reason,
+    backoff_delays_the_retry_of_an_expired_job,
+    cancel_is_immediate_when_queued_and_cooperative_when_running,
+    release_gives_the_job_back_with_the_same_attempt_number,
+    artifacts_are_recorded_per_attempt_and_the_latest_checkpoint_wins,
+    list_pages_newest_first_and_filters_by_state,
+    concurrent_tasks_with_separate_pools_never_claim_a_job_twice,
+    several_processes_never_claim_a_job_twice,
+    prints_are_stored_with_their_job_in_order_and_refused_for_an_unknown_one,
+    an_idle_worker_is_woken_by_an_enqueue_on_postgres_and_polls_on_sqlite,
+    concurrent_enqueues_with_one_idempotency_key_make_one_job,
+);
+
+async fn an_idle_worker_is_woken_by_an_enqueue_on_postgres_and_polls_on_sqlite(db: TestDb) {
+    let q = db.open(QueueOptions::default()).await;
+    let mut wake = q.wake_ups(jobs::WakeTopic::Jobs).await.unwrap();
+    let postgres = db.url.backend() == jobs::Backend::Postgres;
+    assert_eq!(wake.notifies(), postgres);
+    let producer = q.clone();
+    let enqueued = tokio::spawn(async move {
+        tokio::time::sleep(Duration::from_millis(200)).await;
+        producer
+            .enqueue(spec(1), EnqueueOptions::default())
+            .await
+            .unwrap()
+    });
+    let started = std::time::Instant::now();
+    let woken = wake.wait(Duration::from_secs(3)).await;
+    let waited = started.elapsed();
+    let id = enqueued.await.unwrap().id;
+    if postgres {
+        assert_eq!(woken, Some(id), "the notification names the job");
+        assert!(waited < Duration::from_secs(2), "woken after {waited:?}");
+    } else {
+        assert_eq!(woken, None);
+        assert!(waited >= Duration::from_secs(3), "a plain poll: {waited:?}");
+    }
+    // An event tail is woken by the job's events (its state event on the claim here).
+    let mut events = q.wake_ups(jobs::WakeTopic::Events).await.unwrap();
+    let job = q.claim("w1").await.unwrap().unwrap();
+    if postgres {
+        assert_eq!(events.wait(Duration::from_secs(2)).await, Some(job.id));
+    }
+}
+
+async fn concurrent_enqueues_with_one_idempotency_key_make_one_job(db: TestDb) {
+    let mut handles = vec![];
+    for _ in 0..6 {
+        let url = db.url.clone();
+        handles.push(tokio::spawn(async move {
+            let q = Queue::connect(&url, QueueOptions::default()).await.unwrap();
+            q.enqueue(
+                spec(5),
+                EnqueueOptions {
+                    idempotency_key: Some("same".into()),
+                    ..Default::default()
+                },
+            )
+            .await
+            .unwrap()
+        }));
+    }
+    let mut results = vec![];
+    for h in handles {
+        results.push(h.await.unwrap());
+    }
+    let ids: HashSet<i64> = results.iter().map(|e| e.id).collect();
+    assert_eq!(ids.len(), 1, "one job for one key: {results:?}");
+    assert_eq!(results.iter().filter(|e| e.created).count(), 1);
 }

@@ -1,9 +1,13 @@
-//! Studies on a real SQLite file: a study and its children are stored together, the children
+//! Studies on real databases (every test on SQLite and on PostgreSQL, `support::TestDb`): a study and its children are stored together, the children
 //! are ordinary jobs any worker claims, the study's state follows its children's, cancelling
 //! cascades, and an idempotent retry returns the first study.
 
-use jobs::{JobState, NewStudy, Queue, QueueError, QueueOptions, StudyRequest};
+#[macro_use]
+mod support;
+
+use jobs::{JobState, NewStudy, QueueError, QueueOptions, StudyRequest};
 use serde_json::{Value, json};
+use support::TestDb;
 
 fn request(values: Value) -> StudyRequest {
     StudyRequest {
@@ -27,16 +31,8 @@ fn new_study(values: Value, key: Option<&str>) -> NewStudy {
     }
 }
 
-async fn open(dir: &tempfile::TempDir) -> Queue {
-    Queue::open_with(dir.path().join("jobs.db"), QueueOptions::default())
-        .await
-        .unwrap()
-}
-
-#[tokio::test]
-async fn a_study_enqueues_one_job_per_value_that_workers_claim() {
-    let dir = tempfile::tempdir().unwrap();
-    let q = open(&dir).await;
+async fn a_study_enqueues_one_job_per_value_that_workers_claim(db: TestDb) {
+    let q = db.open(QueueOptions::default()).await;
     let created = q
         .create_study(new_study(json!([0.02, 0.04, 0.07]), None))
         .await
@@ -87,10 +83,8 @@ async fn a_study_enqueues_one_job_per_value_that_workers_claim() {
     assert!(q.study(created.id + 1).await.unwrap().is_none());
 }
 
-#[tokio::test]
-async fn cancelling_a_study_cancels_queued_children_and_stops_running_ones() {
-    let dir = tempfile::tempdir().unwrap();
-    let q = open(&dir).await;
+async fn cancelling_a_study_cancels_queued_children_and_stops_running_ones(db: TestDb) {
+    let q = db.open(QueueOptions::default()).await;
     let id = q
         .create_study(new_study(json!([0.02, 0.04, 0.07]), None))
         .await
@@ -135,10 +129,8 @@ async fn cancelling_a_study_cancels_queued_children_and_stops_running_ones() {
     ));
 }
 
-#[tokio::test]
-async fn an_idempotent_retry_returns_the_first_study_and_a_different_one_is_refused() {
-    let dir = tempfile::tempdir().unwrap();
-    let q = open(&dir).await;
+async fn an_idempotent_retry_returns_the_first_study_and_a_different_one_is_refused(db: TestDb) {
+    let q = db.open(QueueOptions::default()).await;
     let first = q
         .create_study(new_study(json!([0.02, 0.04]), Some("k1")))
         .await
@@ -168,10 +160,8 @@ async fn an_idempotent_retry_returns_the_first_study_and_a_different_one_is_refu
     assert_eq!(all.len(), 2);
 }
 
-#[tokio::test]
-async fn studies_page_newest_first() {
-    let dir = tempfile::tempdir().unwrap();
-    let q = open(&dir).await;
+async fn studies_page_newest_first(db: TestDb) {
+    let q = db.open(QueueOptions::default()).await;
     let mut ids = Vec::new();
     for top in [0.03, 0.04, 0.05] {
         ids.push(
@@ -190,3 +180,10 @@ async fn studies_page_newest_first() {
     let rest = q.studies(Some(ids[1]), 2).await.unwrap();
     assert_eq!(rest.iter().map(|s| s.id).collect::<Vec<_>>(), vec![ids[0]]);
 }
+
+on_both_backends!(
+    a_study_enqueues_one_job_per_value_that_workers_claim,
+    cancelling_a_study_cancels_queued_children_and_stops_running_ones,
+    an_idempotent_retry_returns_the_first_study_and_a_different_one_is_refused,
+    studies_page_newest_first,
+);

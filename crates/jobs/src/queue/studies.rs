@@ -4,10 +4,11 @@
 //! child at once (queued ones) or asks their workers to stop (running ones).
 
 use serde_json::Value;
-use sqlx::Row;
-use sqlx::sqlite::SqliteRow;
 
-use super::{JobRecord, JobState, Queue, QueueError, Result, job_from_row};
+use super::{
+    JobRecord, JobState, Pool, Queue, QueueError, QueueRow, Result, begin_write, job_from_row,
+    on_pool, sql,
+};
 use crate::spec::JobSpec;
 
 /// A study to store: its checked plan and how to enqueue it.
@@ -107,19 +108,19 @@ pub struct StudyCancelled {
     pub stopping: u64,
 }
 
-fn study_from_row(r: &SqliteRow) -> Result<StudyRecord> {
-    let id: i64 = r.try_get("id")?;
-    let spec: String = r.try_get("spec")?;
+fn study_from_row(r: &impl QueueRow) -> Result<StudyRecord> {
+    let id = r.int("id")?;
+    let spec = r.text("spec")?;
     Ok(StudyRecord {
         id,
-        name: r.try_get("name")?,
-        field: r.try_get("field")?,
+        name: r.opt_text("name")?,
+        field: r.text("field")?,
         spec: serde_json::from_str(&spec).map_err(|e| QueueError::Corrupt {
             job_id: id,
             reason: format!("study spec: {e}"),
         })?,
-        cancel_requested: r.try_get::<i64, _>("cancel_requested")? != 0,
-        created_at: r.try_get("created_at_s")?,
+        cancel_requested: r.int("cancel_requested")? != 0,
+        created_at: r.time("created_at_s")?,
         children: Vec::new(),
     })
 }
@@ -127,7 +128,7 @@ fn study_from_row(r: &SqliteRow) -> Result<StudyRecord> {
 macro_rules! study_columns {
     () => {
         "id, name, field, spec, cancel_requested, \
-         strftime('%Y-%m-%dT%H:%M:%fZ', created_at, 'unixepoch') AS created_at_s"
+         created_at AS created_at_s"
     };
 }
 
@@ -156,82 +157,98 @@ impl Queue {
             let spec = spec.clone().normalised()?;
             children.push((value.to_string(), to_json(&spec)?, spec.spec_version));
         }
-        let mut tx = self.begin_immediate().await?;
-        if let Some(key) = &study.idempotency_key {
-            let existing: Option<(i64, String, String)> =
-                sqlx::query_as("SELECT id, field, spec FROM studies WHERE idempotency_key = ?1")
-                    .bind(key)
-                    .fetch_optional(&mut *tx)
-                    .await?;
-            if let Some((id, field, spec)) = existing {
-                let values: Vec<String> = sqlx::query_scalar(
-                    "SELECT value FROM study_jobs WHERE study_id = ?1 ORDER BY position",
-                )
-                .bind(id)
-                .fetch_all(&mut *tx)
-                .await?;
-                let same_values = values
-                    == children
-                        .iter()
-                        .map(|(v, _, _)| v.clone())
-                        .collect::<Vec<_>>();
-                let same_spec = serde_json::from_str::<Value>(&spec).ok()
-                    == serde_json::from_str::<Value>(&base_json).ok();
-                if field != study.field || !same_values || !same_spec {
-                    return Err(QueueError::StudyIdempotencyConflict {
-                        key: key.clone(),
-                        existing_id: id,
-                    });
+        let max_attempts = i64::from(self.opts.max_attempts);
+        let (id, created) = on_pool!(self, pool, pg => {
+            let mut tx = begin_write!(pool, pg);
+            if let Some(key) = &study.idempotency_key {
+                if pg {
+                    // Two requests with one key: the second waits here until the first
+                    // commits, then finds its study (SQLite's BEGIN IMMEDIATE does the same).
+                    sqlx::query("SELECT pg_advisory_xact_lock(hashtextextended($1, 4))")
+                        .bind(key)
+                        .execute(&mut *tx)
+                        .await?;
                 }
-                return Ok(StudyCreated { id, created: false });
+                let existing: Option<(i64, String, String)> =
+                    sqlx::query_as("SELECT id, field, spec FROM studies WHERE idempotency_key = $1")
+                        .bind(key)
+                        .fetch_optional(&mut *tx)
+                        .await?;
+                if let Some((id, field, spec)) = existing {
+                    let values: Vec<String> = sqlx::query_scalar(
+                        "SELECT value FROM study_jobs WHERE study_id = $1 ORDER BY position",
+                    )
+                    .bind(id)
+                    .fetch_all(&mut *tx)
+                    .await?;
+                    let same_values = values
+                        == children
+                            .iter()
+                            .map(|(v, _, _)| v.clone())
+                            .collect::<Vec<_>>();
+                    let same_spec = serde_json::from_str::<Value>(&spec).ok()
+                        == serde_json::from_str::<Value>(&base_json).ok();
+                    if field != study.field || !same_values || !same_spec {
+                        return Err(QueueError::StudyIdempotencyConflict {
+                            key: key.clone(),
+                            existing_id: id,
+                        });
+                    }
+                    return Ok(StudyCreated { id, created: false });
+                }
             }
-        }
-        let id: i64 = sqlx::query_scalar(
-            "INSERT INTO studies (name, field, spec, idempotency_key) VALUES (?1, ?2, ?3, ?4) \
-             RETURNING id",
-        )
-        .bind(&study.name)
-        .bind(&study.field)
-        .bind(&base_json)
-        .bind(&study.idempotency_key)
-        .fetch_one(&mut *tx)
-        .await?;
-        for (position, (value, spec_json, version)) in children.iter().enumerate() {
-            let job_id: i64 = sqlx::query_scalar(
-                "INSERT INTO jobs (spec, spec_version, priority, max_attempts) \
-                 VALUES (?1, ?2, 0, ?3) RETURNING id",
+            let id: i64 = sqlx::query_scalar(
+                "INSERT INTO studies (name, field, spec, idempotency_key) VALUES ($1, $2, $3, $4) \
+                 RETURNING id",
             )
-            .bind(spec_json)
-            .bind(i64::from(*version))
-            .bind(i64::from(self.opts.max_attempts))
+            .bind(&study.name)
+            .bind(&study.field)
+            .bind(&base_json)
+            .bind(&study.idempotency_key)
             .fetch_one(&mut *tx)
             .await?;
-            sqlx::query(
-                "INSERT INTO study_jobs (study_id, position, value, job_id) VALUES (?1, ?2, ?3, ?4)",
-            )
-            .bind(id)
-            .bind(position as i64)
-            .bind(value)
-            .bind(job_id)
-            .execute(&mut *tx)
-            .await?;
-        }
-        tx.commit().await?;
-        Ok(StudyCreated { id, created: true })
+            for (position, (value, spec_json, version)) in children.iter().enumerate() {
+                let job_id: i64 = sqlx::query_scalar(
+                    "INSERT INTO jobs (spec, spec_version, priority, max_attempts) \
+                     VALUES ($1, $2, 0, $3) RETURNING id",
+                )
+                .bind(spec_json)
+                .bind(i64::from(*version))
+                .bind(max_attempts)
+                .fetch_one(&mut *tx)
+                .await?;
+                sqlx::query(
+                    "INSERT INTO study_jobs (study_id, position, value, job_id) VALUES ($1, $2, $3, $4)",
+                )
+                .bind(id)
+                .bind(position as i64)
+                .bind(value)
+                .bind(job_id)
+                .execute(&mut *tx)
+                .await?;
+            }
+            tx.commit().await?;
+            (id, true)
+        });
+        Ok(StudyCreated { id, created })
     }
 
     /// One study with its children, or `None`.
     pub async fn study(&self, id: i64) -> Result<Option<StudyRecord>> {
-        let row = sqlx::query(concat!(
-            "SELECT ",
-            study_columns!(),
-            " FROM studies WHERE id = ?1"
-        ))
-        .bind(id)
-        .fetch_optional(&self.pool)
-        .await?;
-        let Some(row) = row else { return Ok(None) };
-        let mut study = study_from_row(&row)?;
+        let study = on_pool!(self, pool, _pg => {
+            let row = sqlx::query(concat!(
+                "SELECT ",
+                study_columns!(),
+                " FROM studies WHERE id = $1"
+            ))
+            .bind(id)
+            .fetch_optional(pool)
+            .await?;
+            row.map(|r| study_from_row(&r)).transpose()?
+        });
+        let Some(mut study) = study else {
+            return Ok(None);
+        };
         study.children = self.study_children(id).await?;
         Ok(Some(study))
     }
@@ -239,18 +256,20 @@ impl Queue {
     /// A page of studies with their children, newest first; pass the last id of a page as
     /// `before_id` for the next. `limit` is clamped to 1..=100.
     pub async fn studies(&self, before_id: Option<i64>, limit: u32) -> Result<Vec<StudyRecord>> {
-        let rows = sqlx::query(concat!(
-            "SELECT ",
-            study_columns!(),
-            " FROM studies WHERE (?1 IS NULL OR id < ?1) ORDER BY id DESC LIMIT ?2"
-        ))
-        .bind(before_id)
-        .bind(i64::from(limit.clamp(1, 100)))
-        .fetch_all(&self.pool)
-        .await?;
-        let mut out = Vec::with_capacity(rows.len());
-        for row in &rows {
-            let mut study = study_from_row(row)?;
+        let studies: Vec<StudyRecord> = on_pool!(self, pool, _pg => {
+            let rows = sqlx::query(concat!(
+                "SELECT ",
+                study_columns!(),
+                " FROM studies WHERE ($1 IS NULL OR id < $1) ORDER BY id DESC LIMIT $2"
+            ))
+            .bind(before_id)
+            .bind(i64::from(limit.clamp(1, 100)))
+            .fetch_all(pool)
+            .await?;
+            rows.iter().map(study_from_row).collect::<Result<_>>()?
+        });
+        let mut out = Vec::with_capacity(studies.len());
+        for mut study in studies {
             study.children = self.study_children(study.id).await?;
             out.push(study);
         }
@@ -258,71 +277,80 @@ impl Queue {
     }
 
     async fn study_children(&self, study_id: i64) -> Result<Vec<StudyChild>> {
-        let rows = sqlx::query(concat!(
-            "SELECT study_jobs.position AS study_position, study_jobs.value AS study_value, ",
-            job_columns!(),
-            " FROM study_jobs JOIN jobs ON jobs.id = study_jobs.job_id \
-             WHERE study_jobs.study_id = ?1 ORDER BY study_jobs.position"
-        ))
-        .bind(study_id)
-        .fetch_all(&self.pool)
-        .await?;
-        rows.iter()
-            .map(|r| {
-                let job = job_from_row(r)?;
-                let value: String = r.try_get("study_value")?;
-                Ok(StudyChild {
-                    position: r.try_get::<i64, _>("study_position")? as u32,
-                    value: serde_json::from_str(&value).map_err(|e| QueueError::Corrupt {
-                        job_id: job.id,
-                        reason: format!("study value: {e}"),
-                    })?,
-                    job,
-                })
-            })
-            .collect()
+        on_pool!(self, pool, _pg => {
+            let rows = sqlx::query(concat!(
+                "SELECT study_jobs.position AS study_position, study_jobs.value AS study_value, ",
+                job_columns!(),
+                " FROM study_jobs JOIN jobs ON jobs.id = study_jobs.job_id \
+                 WHERE study_jobs.study_id = $1 ORDER BY study_jobs.position"
+            ))
+            .bind(study_id)
+            .fetch_all(pool)
+            .await?;
+            rows.iter().map(child_from_row).collect()
+        })
     }
 
     /// Cancels a study: its queued children become cancelled at once, its running ones are
     /// asked to stop after their current step (as [`Queue::cancel`] does for one job).
     /// `StudyNotFound` for an unknown id, `StudyFinished` when no child is left unfinished.
     pub async fn cancel_study(&self, id: i64) -> Result<StudyCancelled> {
-        let mut tx = self.begin_immediate().await?;
-        let exists: Option<i64> = sqlx::query_scalar("SELECT id FROM studies WHERE id = ?1")
+        on_pool!(self, pool, pg => {
+            let mut tx = begin_write!(pool, pg);
+            // Locked on PostgreSQL, so that two cancels of one study count each child once.
+            let exists: Option<i64> = sqlx::query_scalar(sql!(
+                pg,
+                "SELECT id FROM studies WHERE id = $1",
+                "SELECT id FROM studies WHERE id = $1 FOR UPDATE"
+            ))
             .bind(id)
             .fetch_optional(&mut *tx)
             .await?;
-        if exists.is_none() {
-            return Err(QueueError::StudyNotFound(id));
-        }
-        let cancelled = sqlx::query(
-            "UPDATE jobs SET state = 'cancelled', cancel_requested = 1, \
-                 error = 'cancelled with its study', finished_at = unixepoch('subsec') \
-             WHERE state = 'queued' AND id IN (SELECT job_id FROM study_jobs WHERE study_id = ?1)",
-        )
-        .bind(id)
-        .execute(&mut *tx)
-        .await?
-        .rows_affected();
-        let stopping = sqlx::query(
-            "UPDATE jobs SET cancel_requested = 1 \
-             WHERE state = 'running' AND id IN (SELECT job_id FROM study_jobs WHERE study_id = ?1)",
-        )
-        .bind(id)
-        .execute(&mut *tx)
-        .await?
-        .rows_affected();
-        if cancelled + stopping == 0 {
-            return Err(QueueError::StudyFinished(id));
-        }
-        sqlx::query("UPDATE studies SET cancel_requested = 1 WHERE id = ?1")
+            if exists.is_none() {
+                return Err(QueueError::StudyNotFound(id));
+            }
+            let cancelled = sqlx::query(
+                "UPDATE jobs SET state = 'cancelled', cancel_requested = 1, \
+                     error = 'cancelled with its study', finished_at = unixepoch('subsec') \
+                 WHERE state = 'queued' AND id IN (SELECT job_id FROM study_jobs WHERE study_id = $1)",
+            )
             .bind(id)
             .execute(&mut *tx)
-            .await?;
-        tx.commit().await?;
-        Ok(StudyCancelled {
-            cancelled,
-            stopping,
+            .await?
+            .rows_affected();
+            let stopping = sqlx::query(
+                "UPDATE jobs SET cancel_requested = 1 \
+                 WHERE state = 'running' AND id IN (SELECT job_id FROM study_jobs WHERE study_id = $1)",
+            )
+            .bind(id)
+            .execute(&mut *tx)
+            .await?
+            .rows_affected();
+            if cancelled + stopping == 0 {
+                return Err(QueueError::StudyFinished(id));
+            }
+            sqlx::query("UPDATE studies SET cancel_requested = 1 WHERE id = $1")
+                .bind(id)
+                .execute(&mut *tx)
+                .await?;
+            tx.commit().await?;
+            Ok(StudyCancelled {
+                cancelled,
+                stopping,
+            })
         })
     }
+}
+
+fn child_from_row(r: &impl QueueRow) -> Result<StudyChild> {
+    let job = job_from_row(r)?;
+    let value = r.text("study_value")?;
+    Ok(StudyChild {
+        position: r.int("study_position")? as u32,
+        value: serde_json::from_str(&value).map_err(|e| QueueError::Corrupt {
+            job_id: job.id,
+            reason: format!("study value: {e}"),
+        })?,
+        job,
+    })
 }

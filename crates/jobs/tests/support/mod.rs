@@ -1,0 +1,137 @@
+//! Real databases for the queue tests, on both backends: a SQLite file in a temporary folder, or
+//! a schema of its own on a throw-away PostgreSQL server (`scripts/pg-throwaway`, started once per
+//! test process unless `ROPETRICK_TEST_PG` names a running one, as `./scripts/test` does). A
+//! missing PostgreSQL is a failure with a message, never a skip. Shared by the `jobs`, `server`
+//! and end-to-end tests (`#[path]`).
+#![allow(dead_code)]
+
+use std::process::Command;
+use std::sync::OnceLock;
+use std::sync::atomic::{AtomicU32, Ordering};
+
+use jobs::{DatabaseUrl, Queue, QueueOptions};
+use sqlx::Connection;
+
+/// A fresh, empty queue database of one backend.
+pub struct TestDb {
+    /// Where it is.
+    pub url: DatabaseUrl,
+    /// The folder of a SQLite file (deleted on drop).
+    pub dir: Option<tempfile::TempDir>,
+}
+
+impl TestDb {
+    /// A SQLite file in a new temporary folder.
+    pub fn sqlite() -> Self {
+        let dir = tempfile::tempdir().expect("a temporary folder");
+        Self {
+            url: DatabaseUrl::Sqlite(dir.path().join("jobs.db")),
+            dir: Some(dir),
+        }
+    }
+
+    /// A new schema on the test PostgreSQL server (its `search_path` in the URL, so every
+    /// connection of every process given the URL sees only it).
+    pub async fn postgres() -> Self {
+        static NEXT: AtomicU32 = AtomicU32::new(0);
+        let schema = format!(
+            "t{}_{}_{}",
+            std::process::id(),
+            NEXT.fetch_add(1, Ordering::Relaxed),
+            std::time::SystemTime::now()
+                .duration_since(std::time::UNIX_EPOCH)
+                .map_or(0, |d| d.subsec_nanos())
+        );
+        let server = pg_server_url();
+        let mut conn = sqlx::PgConnection::connect(server)
+            .await
+            .unwrap_or_else(|e| panic!("connecting to the test PostgreSQL at {server}: {e}"));
+        sqlx::raw_sql(sqlx::AssertSqlSafe(format!("CREATE SCHEMA {schema}")))
+            .execute(&mut conn)
+            .await
+            .expect("creating the test schema");
+        conn.close().await.ok();
+        let sep = if server.contains('?') { '&' } else { '?' };
+        Self {
+            url: DatabaseUrl::Postgres(format!("{server}{sep}options[search_path]={schema}")),
+            dir: None,
+        }
+    }
+
+    /// Opens the queue (applying the migrations).
+    pub async fn open(&self, opts: QueueOptions) -> Queue {
+        Queue::connect(&self.url, opts)
+            .await
+            .unwrap_or_else(|e| panic!("opening {}: {e}", self.url.redacted()))
+    }
+
+    /// The URL as `--database-url` takes it.
+    pub fn url_arg(&self) -> String {
+        match &self.url {
+            DatabaseUrl::Sqlite(path) => format!("sqlite://{}", path.display()),
+            DatabaseUrl::Postgres(url) => url.clone(),
+        }
+    }
+}
+
+/// The test PostgreSQL server: `ROPETRICK_TEST_PG`, or one started for this process.
+pub fn pg_server_url() -> &'static str {
+    static URL: OnceLock<String> = OnceLock::new();
+    URL.get_or_init(|| {
+        if let Ok(url) = std::env::var("ROPETRICK_TEST_PG")
+            && !url.is_empty()
+        {
+            return url;
+        }
+        start_pg_server(false).0
+    })
+}
+
+/// Starts a throw-away PostgreSQL server that lives as long as this process; returns its URL
+/// and data directory. `durable` keeps PostgreSQL's default fsync settings.
+pub fn start_pg_server(durable: bool) -> (String, String) {
+    let script = concat!(env!("CARGO_MANIFEST_DIR"), "/../../scripts/pg-throwaway");
+    let mut cmd = Command::new("bash");
+    cmd.arg(script).arg(std::process::id().to_string());
+    if durable {
+        cmd.arg("--durable");
+    }
+    let out = cmd
+        .output()
+        .unwrap_or_else(|e| panic!("running {script}: {e}"));
+    assert!(
+        out.status.success(),
+        "the PostgreSQL tests need a PostgreSQL server, and starting one failed ({script}):\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    let mut lines = stdout.lines();
+    let url = lines.next().expect("the server URL").to_string();
+    let data = lines.next().expect("the data directory").to_string();
+    (url, data)
+}
+
+/// Writes each listed test twice, `sqlite::NAME` and `postgres::NAME`, each calling
+/// `NAME(TestDb)` with a fresh database of its backend: one body, both backends.
+macro_rules! on_both_backends {
+    ($($(#[$attr:meta])* $name:ident),* $(,)?) => {
+        mod sqlite {
+            $(
+                #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+                $(#[$attr])*
+                async fn $name() {
+                    super::$name(crate::support::TestDb::sqlite()).await
+                }
+            )*
+        }
+        mod postgres {
+            $(
+                #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+                $(#[$attr])*
+                async fn $name() {
+                    super::$name(crate::support::TestDb::postgres().await).await
+                }
+            )*
+        }
+    };
+}
