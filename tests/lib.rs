@@ -1,5 +1,7 @@
 //! End-to-end test helpers: the real `ropetrick` binary (built once by cargo), a real server
-//! with real worker processes on a real SQLite file in a temporary directory, and real HTTP.
+//! with real worker processes on a real queue database (a SQLite file in a temporary
+//! directory, or a schema of its own on a throw-away PostgreSQL server: [`Service::start_on`]),
+//! and real HTTP.
 //! Every process a test starts is stopped when its handle drops, so a failing test leaves
 //! nothing running.
 
@@ -13,6 +15,36 @@ use anyhow::{Context, Result, anyhow, bail};
 use nix::sys::signal::{Signal, kill};
 use nix::unistd::Pid;
 use serde_json::{Value, json};
+
+pub use jobs::{Backend, DatabaseUrl};
+
+/// The real databases of the queue tests (shared with `crates/jobs/tests`).
+#[path = "../crates/jobs/tests/support/mod.rs"]
+pub mod databases;
+
+/// Writes each listed scenario twice, `sqlite::NAME` and `postgres::NAME`, each calling
+/// `NAME(Backend)`: one body, both queue backends.
+#[macro_export]
+macro_rules! on_both_backends {
+    ($($name:ident),* $(,)?) => {
+        mod sqlite {
+            $(
+                #[test]
+                fn $name() {
+                    super::$name($crate::Backend::Sqlite)
+                }
+            )*
+        }
+        mod postgres {
+            $(
+                #[test]
+                fn $name() {
+                    super::$name($crate::Backend::Postgres)
+                }
+            )*
+        }
+    };
+}
 
 /// The `ropetrick` executable, built by cargo once per test binary together with the
 /// `ropetrick-learn` beside it that `train`, `worker` and `serve --workers` run
@@ -162,12 +194,30 @@ pub struct Service {
     pub server: Option<Process>,
     /// A blocking HTTP client.
     pub http: reqwest::blocking::Client,
+    /// The queue database every process of the service is given (`--database-url`).
+    pub database: DatabaseUrl,
 }
 
 impl Service {
-    /// A fresh data directory and a `ropetrick serve --workers N` on a free port.
+    /// A fresh data directory and a `ropetrick serve --workers N` on a free port, on SQLite.
     pub fn start(workers: usize) -> Result<Self> {
+        Self::start_on(Backend::Sqlite, workers)
+    }
+
+    /// The same on either backend: the data directory's SQLite file, or a fresh schema on the
+    /// test PostgreSQL server.
+    pub fn start_on(backend: Backend, workers: usize) -> Result<Self> {
         let dir = tempfile::tempdir()?;
+        let database = match backend {
+            Backend::Sqlite => DatabaseUrl::default_for(dir.path()),
+            Backend::Postgres => {
+                tokio::runtime::Builder::new_current_thread()
+                    .enable_all()
+                    .build()?
+                    .block_on(databases::TestDb::postgres())
+                    .url
+            }
+        };
         let addr: SocketAddr = format!("127.0.0.1:{}", free_port()).parse()?;
         let http = reqwest::blocking::Client::builder()
             .timeout(Duration::from_secs(30))
@@ -177,6 +227,7 @@ impl Service {
             addr,
             server: None,
             http,
+            database,
         };
         service.start_server(workers)?;
         Ok(service)
@@ -206,6 +257,7 @@ impl Service {
             format!("--bind={}", self.addr),
             format!("--data-dir={}", self.data_dir().display()),
             format!("--workers={workers}"),
+            format!("--database-url={}", self.database.to_url()),
         ];
         args.extend(FAST_WORKER_ARGS.iter().map(|s| s.to_string()));
         self.server = Some(Process::start("ropetrick serve", &args, &self.log_path())?);
@@ -218,6 +270,7 @@ impl Service {
             "worker".to_string(),
             format!("--data-dir={}", self.data_dir().display()),
             format!("--worker-id={name}"),
+            format!("--database-url={}", self.database.to_url()),
         ];
         args.extend(FAST_WORKER_ARGS.iter().map(|s| s.to_string()));
         Process::start(name, &args, &self.log_path())
@@ -441,19 +494,14 @@ pub const SMALL_SVG: &str = r#"<svg xmlns="http://www.w3.org/2000/svg" width="12
   <path d="M 1 3 C 3 0, 5 0, 6 3 S 9 6, 11 3" fill="none" stroke="black"/>
 </svg>"#;
 
-/// The database file of a data directory (the same path the server and workers open).
-pub fn db_path(data_dir: &Path) -> PathBuf {
-    data_dir.join("ropetrick.db")
-}
-
-/// Every stored event of job `id`, oldest first, read straight from the SQLite file: the
+/// Every stored event of job `id`, oldest first, read straight from the database: the
 /// ground truth the queue checks compare against.
-pub fn stored_events(data_dir: &Path, id: i64) -> Result<Vec<jobs::JobEvent>> {
+pub fn stored_events(database: &DatabaseUrl, id: i64) -> Result<Vec<jobs::JobEvent>> {
     let runtime = tokio::runtime::Builder::new_current_thread()
         .enable_all()
         .build()?;
     runtime.block_on(async {
-        let queue = jobs::Queue::open(db_path(data_dir)).await?;
+        let queue = jobs::Queue::connect(database, jobs::QueueOptions::default()).await?;
         let mut all = Vec::new();
         let mut after = 0;
         loop {
@@ -467,13 +515,13 @@ pub fn stored_events(data_dir: &Path, id: i64) -> Result<Vec<jobs::JobEvent>> {
     })
 }
 
-/// Every stored job, read straight from the SQLite file.
-pub fn stored_jobs(data_dir: &Path) -> Result<Vec<jobs::JobRecord>> {
+/// Every stored job, read straight from the database.
+pub fn stored_jobs(database: &DatabaseUrl) -> Result<Vec<jobs::JobRecord>> {
     let runtime = tokio::runtime::Builder::new_current_thread()
         .enable_all()
         .build()?;
     runtime.block_on(async {
-        let queue = jobs::Queue::open(db_path(data_dir)).await?;
+        let queue = jobs::Queue::connect(database, jobs::QueueOptions::default()).await?;
         let mut all = Vec::new();
         let mut before_id = None;
         loop {

@@ -1,19 +1,21 @@
-//! The queue under load: `ropetrick serve --workers 4` and 200 short jobs (one real training
+//! The queue under load, on SQLite and on PostgreSQL: `ropetrick serve --workers 4` and 120 short jobs (one real training
 //! episode each, then the real evaluation and artifacts). Every job reaches exactly one
 //! terminal state, none is lost, none is claimed twice; the work is spread over the workers.
 
 use std::collections::{BTreeMap, BTreeSet};
 use std::time::{Duration, Instant};
 
-use ropetrick_e2e::{Service, serial, short_spec, state_changes, stored_events, stored_jobs};
+use ropetrick_e2e::{
+    Backend, Service, serial, short_spec, state_changes, stored_events, stored_jobs,
+};
 
-const JOBS: usize = 200;
+// 120 rather than 200 since the suite runs on both backends: the CI run stays under 40 min.
+const JOBS: usize = 120;
 const WORKERS: usize = 4;
 
-#[test]
-fn four_workers_run_200_jobs_each_exactly_once() {
+fn four_workers_run_200_jobs_each_exactly_once(backend: Backend) {
     let _serial = serial();
-    let service = Service::start(WORKERS).expect("service starts");
+    let service = Service::start_on(backend, WORKERS).expect("service starts");
     let mut ids = BTreeSet::new();
     for i in 0..JOBS {
         let id = service
@@ -24,7 +26,7 @@ fn four_workers_run_200_jobs_each_exactly_once() {
 
     let deadline = Instant::now() + Duration::from_secs(420);
     loop {
-        let jobs = stored_jobs(service.data_dir()).unwrap();
+        let jobs = stored_jobs(&service.database).unwrap();
         let finished = jobs.iter().filter(|j| j.state.is_terminal()).count();
         if finished == JOBS {
             break;
@@ -37,7 +39,7 @@ fn four_workers_run_200_jobs_each_exactly_once() {
         std::thread::sleep(Duration::from_secs(1));
     }
 
-    let jobs = stored_jobs(service.data_dir()).unwrap();
+    let jobs = stored_jobs(&service.database).unwrap();
     assert_eq!(jobs.len(), JOBS, "no job lost, none added");
     let stored_ids: BTreeSet<String> = jobs.iter().map(|j| j.id.to_string()).collect();
     assert_eq!(stored_ids, ids);
@@ -50,7 +52,7 @@ fn four_workers_run_200_jobs_each_exactly_once() {
             "job {} claimed {} times",
             job.id, job.attempts
         );
-        let events = stored_events(service.data_dir(), job.id).unwrap();
+        let events = stored_events(&service.database, job.id).unwrap();
         let states = state_changes(&events);
         let claims = states.iter().filter(|s| *s == "running").count();
         let terminal = states
@@ -77,3 +79,5 @@ fn four_workers_run_200_jobs_each_exactly_once() {
         not_succeeded.len()
     );
 }
+
+ropetrick_e2e::on_both_backends!(four_workers_run_200_jobs_each_exactly_once,);

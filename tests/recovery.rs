@@ -5,7 +5,7 @@
 use std::time::{Duration, Instant};
 
 use ropetrick_e2e::{
-    Service, child_pids, progress_episodes, serial, short_spec, state, state_changes,
+    Backend, Service, child_pids, progress_episodes, serial, short_spec, state, state_changes,
     stored_events, stored_jobs,
 };
 
@@ -25,11 +25,10 @@ fn episode(job: &serde_json::Value) -> u64 {
     job["progress"]["episode"].as_u64().unwrap_or(0)
 }
 
-#[test]
-fn a_killed_worker_s_job_resumes_from_its_checkpoint_elsewhere() {
+fn a_killed_worker_s_job_resumes_from_its_checkpoint_elsewhere(backend: Backend) {
     let _serial = serial();
     // No supervised workers: this test starts and kills its own.
-    let service = Service::start(0).expect("service starts");
+    let service = Service::start_on(backend, 0).expect("service starts");
     let episodes = 24;
     let id = service.create_job(&short_spec(episodes, 7)).unwrap();
 
@@ -58,7 +57,7 @@ fn a_killed_worker_s_job_resumes_from_its_checkpoint_elsewhere() {
         .unwrap();
     assert_eq!(state(&job), "succeeded", "{job}\n{}", service.log_tail());
 
-    let events = stored_events(service.data_dir(), id.parse().unwrap()).unwrap();
+    let events = stored_events(&service.database, id.parse().unwrap()).unwrap();
     let progress = progress_episodes(&events);
     let first_attempt: Vec<u64> = progress.iter().filter(|p| p.0 == 1).map(|p| p.1).collect();
     let second_attempt: Vec<u64> = progress.iter().filter(|p| p.0 == 2).map(|p| p.1).collect();
@@ -77,7 +76,7 @@ fn a_killed_worker_s_job_resumes_from_its_checkpoint_elsewhere() {
         second_attempt.windows(2).all(|w| w[1] == w[0] + 1),
         "{second_attempt:?}"
     );
-    let record = stored_jobs(service.data_dir())
+    let record = stored_jobs(&service.database)
         .unwrap()
         .into_iter()
         .find(|j| j.id.to_string() == id)
@@ -85,10 +84,9 @@ fn a_killed_worker_s_job_resumes_from_its_checkpoint_elsewhere() {
     assert_eq!(record.attempts, 2);
 }
 
-#[test]
-fn a_server_restart_mid_job_loses_nothing() {
+fn a_server_restart_mid_job_loses_nothing(backend: Backend) {
     let _serial = serial();
-    let mut service = Service::start(1).expect("service starts");
+    let mut service = Service::start_on(backend, 1).expect("service starts");
     let episodes = 16;
     let ids: Vec<String> = (0..3)
         .map(|i| service.create_job(&short_spec(episodes, 20 + i)).unwrap())
@@ -109,7 +107,7 @@ fn a_server_restart_mid_job_loses_nothing() {
         "serve exits cleanly on SIGTERM\n{}",
         service.log_tail()
     );
-    let stopped = stored_jobs(service.data_dir()).unwrap();
+    let stopped = stored_jobs(&service.database).unwrap();
     assert_eq!(stopped.len(), 3);
     for job in &stopped {
         assert_eq!(
@@ -127,16 +125,15 @@ fn a_server_restart_mid_job_loses_nothing() {
     }
     // The interrupted job went on from the checkpoint taken at shutdown: every episode ran
     // exactly once, across the restart.
-    let events = stored_events(service.data_dir(), ids[0].parse().unwrap()).unwrap();
+    let events = stored_events(&service.database, ids[0].parse().unwrap()).unwrap();
     let progress: Vec<u64> = progress_episodes(&events).iter().map(|p| p.1).collect();
     assert_eq!(progress, (1..=episodes as u64).collect::<Vec<_>>());
-    assert_eq!(stored_jobs(service.data_dir()).unwrap().len(), 3);
+    assert_eq!(stored_jobs(&service.database).unwrap().len(), 3);
 }
 
-#[test]
-fn cancelling_a_running_job_takes_seconds() {
+fn cancelling_a_running_job_takes_seconds(backend: Backend) {
     let _serial = serial();
-    let service = Service::start(1).expect("service starts");
+    let service = Service::start_on(backend, 1).expect("service starts");
     let id = service.create_job(&short_spec(100_000, 3)).unwrap();
     service
         .wait_for(&id, Duration::from_secs(180), "training", |job| {
@@ -150,7 +147,7 @@ fn cancelling_a_running_job_takes_seconds() {
     assert_eq!(state(&job), "cancelled", "{job}");
     assert!(took < Duration::from_secs(10), "cancel took {took:?}");
 
-    let events = stored_events(service.data_dir(), id.parse().unwrap()).unwrap();
+    let events = stored_events(&service.database, id.parse().unwrap()).unwrap();
     let states = state_changes(&events);
     assert_eq!(
         states.last().map(String::as_str),
@@ -197,3 +194,9 @@ fn serve_restarts_a_worker_that_dies() {
         .unwrap();
     assert_eq!(state(&job), "succeeded", "{job}");
 }
+
+ropetrick_e2e::on_both_backends!(
+    a_killed_worker_s_job_resumes_from_its_checkpoint_elsewhere,
+    a_server_restart_mid_job_loses_nothing,
+    cancelling_a_running_job_takes_seconds,
+);

@@ -64,7 +64,7 @@ fn json_and_multipart_jobs_train_to_succeeded_with_results_and_gcode() {
         assert!(svg.contains("<svg"), "pattern.svg");
 
         // One progress event per episode, in order, all in the one attempt.
-        let events = stored_events(service.data_dir(), id.parse().unwrap()).unwrap();
+        let events = stored_events(&service.database, id.parse().unwrap()).unwrap();
         let episodes: Vec<u64> = progress_episodes(&events).iter().map(|e| e.1).collect();
         assert_eq!(episodes, (1..=EPISODES as u64).collect::<Vec<_>>());
 
@@ -354,7 +354,7 @@ fn a_study_runs_its_children_through_the_queue_on_two_workers() {
         assert!(result["deposit_m"].as_array().unwrap().len() >= 2);
         assert_eq!(result["frame"], "target", "{result}");
         let id = child["job"]["id"].as_i64().unwrap();
-        let claims: Vec<String> = stored_events(service.data_dir(), id)
+        let claims: Vec<String> = stored_events(&service.database, id)
             .unwrap()
             .iter()
             .filter(|e| e.payload["state"] == "running")

@@ -29,9 +29,14 @@ pub struct ServeArgs {
     /// Address to listen on (port 0 picks a free one; the address is logged).
     #[arg(long, default_value = "127.0.0.1:8080", env = "ROPETRICK_BIND")]
     bind: SocketAddr,
-    /// Data directory: the SQLite database and the artifacts.
+    /// Data directory: the SQLite database (unless --database-url names another) and the artifacts.
     #[arg(long, default_value = "./ropetrick-data", env = "ROPETRICK_DATA_DIR")]
     data_dir: PathBuf,
+    /// The job queue: sqlite://PATH or postgres://USER@HOST:PORT/DATABASE (default:
+    /// sqlite://<data-dir>/ropetrick.db). Several `serve --workers 0` API nodes and workers on
+    /// other hosts may share one PostgreSQL database.
+    #[arg(long, env = "ROPETRICK_DATABASE_URL", value_parser = parse_database_url)]
+    database_url: Option<jobs::DatabaseUrl>,
     /// Number of worker processes to run and supervise (0 = none, e.g. when workers run elsewhere).
     #[arg(long, default_value_t = 1, env = "ROPETRICK_WORKERS")]
     workers: usize,
@@ -68,6 +73,7 @@ async fn serve(args: ServeArgs, exe: PathBuf) -> Result<()> {
     });
 
     let mut config = server::ServerConfig::new(args.bind, args.data_dir.clone());
+    config.database_url = args.database_url.clone();
     // The server recovers expired leases too: with the workers' lease and backoff.
     config.queue.lease_s = args.tuning.lease_s as f64;
     config.queue.backoff_base_s = args.tuning.retry_backoff_s;
@@ -81,6 +87,9 @@ async fn serve(args: ServeArgs, exe: PathBuf) -> Result<()> {
         format!("--data-dir={}", args.data_dir.display()),
         format!("--parent-pid={}", std::process::id()),
     ];
+    if let Some(url) = &args.database_url {
+        worker_args.push(format!("--database-url={}", url.to_url()));
+    }
     worker_args.extend(args.tuning.to_args());
     let supervisors: Vec<_> = (0..args.workers)
         .map(|index| {
@@ -104,6 +113,10 @@ async fn serve(args: ServeArgs, exe: PathBuf) -> Result<()> {
         .context("the server task panicked")?
         .context("the HTTP server failed")?;
     Ok(())
+}
+
+fn parse_database_url(s: &str) -> Result<jobs::DatabaseUrl, String> {
+    s.parse().map_err(|e: jobs::QueueError| e.to_string())
 }
 
 /// Keeps worker number `index` running until `stop`; then stops it with SIGTERM.

@@ -1,4 +1,5 @@
-//! `ropetrick worker --data-dir D`: one worker process against the data directory's database.
+//! `ropetrick worker --data-dir D [--database-url URL]`: one worker process against the data
+//! directory's SQLite database, or against any queue database (PostgreSQL for many hosts).
 //! SIGTERM or Ctrl-C stops it after the current episode: the job is checkpointed and given
 //! back. Started by `ropetrick serve`, it also stops when its parent goes away.
 
@@ -18,6 +19,10 @@ pub struct WorkerArgs {
     /// Data directory shared with the server (database and artifacts).
     #[arg(long, default_value = "./ropetrick-data", env = "ROPETRICK_DATA_DIR")]
     data_dir: PathBuf,
+    /// The job queue: sqlite://PATH or postgres://USER@HOST:PORT/DATABASE (default:
+    /// sqlite://<data-dir>/ropetrick.db).
+    #[arg(long, env = "ROPETRICK_DATABASE_URL", value_parser = parse_database_url)]
+    database_url: Option<jobs::DatabaseUrl>,
     /// Worker id recorded with each claim (default: worker-<pid>-<start ms>).
     #[arg(long)]
     worker_id: Option<String>,
@@ -32,6 +37,7 @@ pub struct WorkerArgs {
 pub fn run(args: WorkerArgs) -> Result<()> {
     args.tuning.validate().map_err(anyhow::Error::msg)?;
     let mut config = WorkerConfig::new(args.data_dir);
+    config.database_url = args.database_url;
     if let Some(id) = args.worker_id {
         config.worker_id = id;
     }
@@ -56,6 +62,10 @@ pub fn run(args: WorkerArgs) -> Result<()> {
         });
         run_worker(config, stop_rx).await
     })
+}
+
+fn parse_database_url(s: &str) -> Result<jobs::DatabaseUrl, String> {
+    s.parse().map_err(|e: jobs::QueueError| e.to_string())
 }
 
 /// Resolves on SIGTERM, Ctrl-C, or (with `parent_pid`) when the parent process is gone.

@@ -395,6 +395,15 @@ pub struct Health {
     pub status: String,
 }
 
+/// Answer of `/readyz`: ready, and on which database.
+#[derive(Debug, Serialize, ToSchema)]
+pub struct Ready {
+    /// `ready`.
+    pub status: String,
+    /// The job queue's backend: `sqlite` or `postgres`.
+    pub database: String,
+}
+
 /// Filter and cursor of `GET /api/jobs`.
 #[derive(Debug, Deserialize, IntoParams)]
 #[into_params(parameter_in = Query)]
@@ -932,6 +941,8 @@ struct EventCursor {
     buf: VecDeque<jobs::JobEvent>,
     done: bool,
     shutdown: tokio::sync::watch::Receiver<bool>,
+    /// Subscribed before the first read, so no notification falls between a read and a wait.
+    wakes: Option<tokio::sync::broadcast::Receiver<i64>>,
 }
 
 fn sse_event(ev: &jobs::JobEvent) -> Event {
@@ -988,9 +999,35 @@ async fn next_event(mut c: EventCursor) -> Option<(Result<Event, Infallible>, Ev
             return Some((Ok(ev), c));
         }
         let poll = c.state.sse_poll;
-        tokio::select! {
-            _ = tokio::time::sleep(poll) => {}
-            _ = c.shutdown.changed() => return None,
+        let id = c.id;
+        match &mut c.wakes {
+            // Woken by this job's next event; the poll stays as a fallback for a lost
+            // notification, ten times slower.
+            Some(wakes) => {
+                let this_job = async {
+                    loop {
+                        match wakes.recv().await {
+                            Ok(job) if job == id => return,
+                            Ok(_) => {}
+                            Err(tokio::sync::broadcast::error::RecvError::Lagged(_)) => return,
+                            Err(tokio::sync::broadcast::error::RecvError::Closed) => {
+                                std::future::pending::<()>().await
+                            }
+                        }
+                    }
+                };
+                tokio::select! {
+                    _ = this_job => {}
+                    _ = tokio::time::sleep(poll * 10) => {}
+                    _ = c.shutdown.changed() => return None,
+                }
+            }
+            None => {
+                tokio::select! {
+                    _ = tokio::time::sleep(poll) => {}
+                    _ = c.shutdown.changed() => return None,
+                }
+            }
         }
     }
 }
@@ -1042,6 +1079,7 @@ async fn job_events(
     };
     let cursor = EventCursor {
         shutdown: state.shutdown.clone(),
+        wakes: state.event_wakes.as_ref().map(|w| w.subscribe()),
         state,
         id,
         last,
@@ -1748,10 +1786,10 @@ async fn healthz() -> Json<Health> {
 /// Readiness: the database answers and its migrations are applied.
 #[utoipa::path(get, path = "/readyz", tag = "service",
     responses(
-        (status = 200, description = "Ready", body = Health),
+        (status = 200, description = "Ready", body = Ready),
         (status = 503, description = "Database not ready", body = Problem, content_type = "application/problem+json"),
     ))]
-async fn readyz(State(state): State<AppState>) -> Result<Json<Health>, ApiError> {
+async fn readyz(State(state): State<AppState>) -> Result<Json<Ready>, ApiError> {
     state.queue.ping().await.map_err(|e| {
         ApiError::new(
             StatusCode::SERVICE_UNAVAILABLE,
@@ -1760,8 +1798,9 @@ async fn readyz(State(state): State<AppState>) -> Result<Json<Health>, ApiError>
             format!("the job database is not ready: {e}"),
         )
     })?;
-    Ok(Json(Health {
+    Ok(Json(Ready {
         status: "ready".into(),
+        database: state.queue.backend().as_str().into(),
     }))
 }
 

@@ -41,8 +41,10 @@ pub fn db_path(data_dir: &Path) -> PathBuf {
 pub struct ServerConfig {
     /// Address to listen on (default 127.0.0.1:8080; port 0 picks a free port).
     pub bind: SocketAddr,
-    /// Data directory: `ropetrick.db` and `artifacts/`.
+    /// Data directory: `ropetrick.db` (unless `database_url` names another) and `artifacts/`.
     pub data_dir: PathBuf,
+    /// The job queue (`--database-url`); `None` = `sqlite://<data_dir>/ropetrick.db`.
+    pub database_url: Option<jobs::DatabaseUrl>,
     /// When set, every write (any method but GET/HEAD/OPTIONS) needs `Authorization: Bearer <token>`.
     pub api_token: Option<String>,
     /// Largest request body accepted (bytes); larger answers 413.
@@ -64,6 +66,7 @@ impl ServerConfig {
                 .ok()
                 .filter(|t| !t.is_empty()),
             max_body_bytes: 10 * 1024 * 1024,
+            database_url: None,
             sse_poll: Duration::from_millis(100),
             queue: jobs::QueueOptions::default(),
         }
@@ -81,8 +84,10 @@ pub struct AppState {
     pub api_token: Option<Arc<str>>,
     /// Largest request body.
     pub max_body_bytes: usize,
-    /// SSE poll interval.
+    /// SSE poll interval (on PostgreSQL a fallback: notifications wake the streams).
     pub sse_poll: Duration,
+    /// Job ids of new events, from the database's notifications (PostgreSQL only).
+    pub event_wakes: Option<tokio::sync::broadcast::Sender<i64>>,
     /// Flips to true when the server shuts down (ends SSE streams).
     pub shutdown: watch::Receiver<bool>,
     /// Prometheus exposition.
@@ -98,11 +103,15 @@ impl AppState {
         std::fs::create_dir_all(&config.data_dir).with_context(|| {
             format!("creating the data directory {}", config.data_dir.display())
         })?;
-        let db = db_path(&config.data_dir);
-        let queue = jobs::Queue::open_with(&db, config.queue.clone())
+        let url = config
+            .database_url
+            .clone()
+            .unwrap_or_else(|| jobs::DatabaseUrl::default_for(&config.data_dir));
+        let queue = jobs::Queue::connect(&url, config.queue.clone())
             .await
-            .with_context(|| format!("opening the job database {}", db.display()))?;
+            .with_context(|| format!("opening the job database {}", url.redacted()))?;
         let (tx, rx) = watch::channel(false);
+        let event_wakes = forward_event_wakes(&queue, rx.clone()).await?;
         Ok((
             Self {
                 queue,
@@ -110,6 +119,7 @@ impl AppState {
                 api_token: config.api_token.as_deref().map(Arc::from),
                 max_body_bytes: config.max_body_bytes,
                 sse_poll: config.sse_poll,
+                event_wakes,
                 shutdown: rx,
                 metrics: telemetry::Metrics::global(),
                 study_results: studies::ResultCache::default(),
@@ -117,6 +127,36 @@ impl AppState {
             tx,
         ))
     }
+}
+
+/// On PostgreSQL: one listening connection whose notifications (the job id of every new event)
+/// are broadcast to the SSE streams, until shutdown. `None` on SQLite, whose streams poll.
+async fn forward_event_wakes(
+    queue: &jobs::Queue,
+    mut shutdown: watch::Receiver<bool>,
+) -> anyhow::Result<Option<tokio::sync::broadcast::Sender<i64>>> {
+    let mut wakes = queue
+        .wake_ups(jobs::WakeTopic::Events)
+        .await
+        .context("listening for the database's event notifications")?;
+    if !wakes.notifies() {
+        return Ok(None);
+    }
+    let (tx, _) = tokio::sync::broadcast::channel(1024);
+    let sender = tx.clone();
+    tokio::spawn(async move {
+        loop {
+            tokio::select! {
+                woken = wakes.wait(Duration::from_secs(30)) => {
+                    if let Some(job_id) = woken {
+                        let _ = sender.send(job_id);
+                    }
+                }
+                _ = shutdown.changed() => return,
+            }
+        }
+    });
+    Ok(Some(tx))
 }
 
 /// The whole application: `/api/...`, health, metrics, OpenAPI and the frontend at `/`.
@@ -193,6 +233,7 @@ impl Server {
     ) -> anyhow::Result<()> {
         let addr = self.local_addr()?;
         tracing::info!(%addr, data_dir = %self.state.data_dir.display(),
+            database = self.state.queue.backend().as_str(),
             auth = self.state.api_token.is_some(), "ropetrick server listening");
         let reaper = tokio::spawn(reap_loop(
             self.state.queue.clone(),

@@ -27,6 +27,8 @@ use crate::convert::convert;
 pub struct WorkerConfig {
     /// The data directory shared with the server: database and artifacts.
     pub data_dir: PathBuf,
+    /// The job queue (`--database-url`); `None` = `sqlite://<data_dir>/ropetrick.db`.
+    pub database_url: Option<jobs::DatabaseUrl>,
     /// This worker's id, written with every claim (fencing).
     pub worker_id: String,
     /// Lease length; the heartbeat renews it every third of it.
@@ -46,6 +48,7 @@ impl WorkerConfig {
     pub fn new(data_dir: PathBuf) -> Self {
         Self {
             data_dir,
+            database_url: None,
             worker_id: default_worker_id(),
             lease: Duration::from_secs(60),
             retry_backoff: Duration::from_secs(5),
@@ -56,13 +59,19 @@ impl WorkerConfig {
     }
 }
 
-/// `worker-<pid>-<start time in ms>`: unique per process on a host, readable in logs.
+/// `worker-<host>-<pid>-<start time in ms>`: unique per process across the hosts sharing one
+/// queue, readable in logs.
 pub fn default_worker_id() -> String {
     let started_ms = std::time::SystemTime::now()
         .duration_since(std::time::UNIX_EPOCH)
         .map(|d| d.as_millis())
         .unwrap_or(0);
-    format!("worker-{}-{started_ms}", std::process::id())
+    let host = std::fs::read_to_string("/proc/sys/kernel/hostname")
+        .ok()
+        .map(|h| h.trim().to_string())
+        .filter(|h| !h.is_empty())
+        .unwrap_or_else(|| "host".into());
+    format!("worker-{host}-{}-{started_ms}", std::process::id())
 }
 
 /// The database file in a data directory (shared by the server and every worker).
@@ -93,17 +102,27 @@ pub async fn open_queue(config: &WorkerConfig) -> Result<Queue> {
         backoff_base_s: config.retry_backoff.as_secs_f64(),
         ..QueueOptions::default()
     };
-    let path = db_path(&config.data_dir);
-    Queue::open_with(&path, options)
+    let url = config
+        .database_url
+        .clone()
+        .unwrap_or_else(|| jobs::DatabaseUrl::default_for(&config.data_dir));
+    Queue::connect(&url, options)
         .await
-        .with_context(|| format!("opening the job queue {}", path.display()))
+        .with_context(|| format!("opening the job queue {}", url.redacted()))
 }
 
 /// Runs the worker until `shutdown` turns true. A job in progress at shutdown is checkpointed
 /// and given back to the queue, so another worker resumes it.
 pub async fn run_worker(config: WorkerConfig, shutdown: watch::Receiver<bool>) -> Result<()> {
     let queue = open_queue(&config).await?;
-    info!(worker = %config.worker_id, data_dir = %config.data_dir.display(), "worker started");
+    // On PostgreSQL an idle worker is woken by the enqueue itself; the poll stays as the
+    // fallback (and is the only way on SQLite).
+    let mut wake_ups = queue
+        .wake_ups(jobs::WakeTopic::Jobs)
+        .await
+        .context("listening for new jobs")?;
+    info!(worker = %config.worker_id, data_dir = %config.data_dir.display(),
+        database = queue.backend().as_str(), "worker started");
     let mut shutdown_wait = shutdown.clone();
     while !*shutdown.borrow() {
         let claimed = match queue.claim(&config.worker_id).await {
@@ -123,7 +142,7 @@ pub async fn run_worker(config: WorkerConfig, shutdown: watch::Receiver<bool>) -
             }
             None => {
                 tokio::select! {
-                    _ = tokio::time::sleep(config.poll_interval) => {}
+                    _ = wake_ups.wait(config.poll_interval) => {}
                     _ = shutdown_wait.changed() => {}
                 }
             }

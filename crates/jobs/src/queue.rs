@@ -562,6 +562,14 @@ impl DatabaseUrl {
         Self::Sqlite(db_path(data_dir))
     }
 
+    /// The URL as `--database-url` takes it (with its password: not for logs).
+    pub fn to_url(&self) -> String {
+        match self {
+            Self::Sqlite(path) => format!("sqlite://{}", path.display()),
+            Self::Postgres(url) => url.clone(),
+        }
+    }
+
     /// The URL for logs and `/readyz`, with any password replaced by `***`.
     pub fn redacted(&self) -> String {
         match self {
@@ -1670,14 +1678,18 @@ mod tests {
     #[test]
     fn database_urls_select_the_backend_and_bad_ones_are_refused_with_the_reason() {
         assert_eq!(
-            "sqlite:///var/lib/r/ropetrick.db".parse::<DatabaseUrl>().unwrap(),
+            "sqlite:///var/lib/r/ropetrick.db"
+                .parse::<DatabaseUrl>()
+                .unwrap(),
             DatabaseUrl::Sqlite("/var/lib/r/ropetrick.db".into())
         );
         assert_eq!(
             "data/ropetrick.db".parse::<DatabaseUrl>().unwrap(),
             DatabaseUrl::Sqlite("data/ropetrick.db".into())
         );
-        let pg: DatabaseUrl = "postgres://rt:secret@db.lab:5432/ropetrick".parse().unwrap();
+        let pg: DatabaseUrl = "postgres://rt:secret@db.lab:5432/ropetrick"
+            .parse()
+            .unwrap();
         assert_eq!(pg.backend(), Backend::Postgres);
         assert_eq!(pg.redacted(), "postgres://rt:***@db.lab:5432/ropetrick");
         assert_eq!(
@@ -1704,6 +1716,6 @@ mod tests {
     #[test]
     fn database_times_are_rfc3339_utc_with_milliseconds() {
         assert_eq!(rfc3339(0.0), "1970-01-01T00:00:00.000Z");
-        assert_eq!(rfc3339(1_797_526_703.1239), "2026-12-17T16:58:23.123Z");
+        assert_eq!(rfc3339(1_797_526_703.123_9), "2026-12-17T16:58:23.123Z");
     }
 }

@@ -3,7 +3,7 @@
 //! test process unless `ROPETRICK_TEST_PG` names a running one, as `./scripts/test` does). A
 //! missing PostgreSQL is a failure with a message, never a skip. Shared by the `jobs`, `server`
 //! and end-to-end tests (`#[path]`).
-#![allow(dead_code)]
+#![allow(dead_code, unused_macros)]
 
 use std::process::Command;
 use std::sync::OnceLock;
@@ -67,10 +67,7 @@ impl TestDb {
 
     /// The URL as `--database-url` takes it.
     pub fn url_arg(&self) -> String {
-        match &self.url {
-            DatabaseUrl::Sqlite(path) => format!("sqlite://{}", path.display()),
-            DatabaseUrl::Postgres(url) => url.clone(),
-        }
+        self.url.to_url()
     }
 }
 
@@ -90,9 +87,16 @@ pub fn pg_server_url() -> &'static str {
 /// Starts a throw-away PostgreSQL server that lives as long as this process; returns its URL
 /// and data directory. `durable` keeps PostgreSQL's default fsync settings.
 pub fn start_pg_server(durable: bool) -> (String, String) {
-    let script = concat!(env!("CARGO_MANIFEST_DIR"), "/../../scripts/pg-throwaway");
+    // The repository root is an ancestor of every crate using this file.
+    let script = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .ancestors()
+        .map(|dir| dir.join("scripts/pg-throwaway"))
+        .find(|path| path.is_file())
+        .expect("scripts/pg-throwaway in an ancestor of the crate");
+    let script = script.display();
     let mut cmd = Command::new("bash");
-    cmd.arg(script).arg(std::process::id().to_string());
+    cmd.arg(script.to_string())
+        .arg(std::process::id().to_string());
     if durable {
         cmd.arg("--durable");
     }
