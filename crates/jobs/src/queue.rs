@@ -655,7 +655,14 @@ enum Pool {
 pub struct Queue {
     pool: Pool,
     opts: QueueOptions,
+    /// When this process last recovered expired leases from `claim` (shared by clones).
+    last_reap: std::sync::Arc<std::sync::Mutex<Option<std::time::Instant>>>,
 }
+
+/// `claim` recovers expired leases at most this often per process: often enough that a lost
+/// job comes back within half a second of its lease running out, rarely enough that eight
+/// busy workers do not spend most of their claims reaping.
+const CLAIM_REAP_EVERY: Duration = Duration::from_millis(500);
 
 /// Runs `$body` with `$pool` bound to the backend's pool and `$pg` telling which it is: the body
 /// is compiled once per backend, so one text serves both wherever the SQL is the same.
@@ -773,7 +780,11 @@ impl Queue {
                 Pool::Postgres(pool)
             }
         };
-        Ok(Self { pool, opts })
+        Ok(Self {
+            pool,
+            opts,
+            last_reap: Default::default(),
+        })
     }
 
     /// The backend in use.
@@ -897,7 +908,8 @@ impl Queue {
     }
 
     /// Takes the next runnable job (highest priority, then oldest), marks it running for
-    /// `worker_id` with a fresh lease, and returns it. Expired leases are recovered first.
+    /// `worker_id` with a fresh lease, and returns it. Expired leases are recovered first (at
+    /// most every half second, or a quarter lease if that is shorter, per process).
     pub async fn claim(&self, worker_id: &str) -> Result<Option<ClaimedJob>> {
         if worker_id.is_empty() {
             return Err(QueueError::Invalid {
@@ -905,7 +917,9 @@ impl Queue {
                 reason: "must not be empty".into(),
             });
         }
-        self.reap_expired().await?;
+        if self.reap_due() {
+            self.reap_expired().await?;
+        }
         let claimed: Option<(i64, i64, String, i64)> = on_pool!(self, pool, pg => {
             sqlx::query_as(sql!(
                 pg,
@@ -946,6 +960,17 @@ impl Queue {
             worker_id: worker_id.to_string(),
             max_attempts: max_attempts as u32,
         }))
+    }
+
+    fn reap_due(&self) -> bool {
+        let every = CLAIM_REAP_EVERY.min(Duration::from_secs_f64(self.opts.lease_s / 4.0));
+        let mut last = self.last_reap.lock().unwrap_or_else(|p| p.into_inner());
+        let now = std::time::Instant::now();
+        if last.is_some_and(|at| now.duration_since(at) < every) {
+            return false;
+        }
+        *last = Some(now);
+        true
     }
 
     fn lease_lost(lease: &Lease) -> QueueError {
