@@ -196,6 +196,8 @@ pub struct Service {
     pub http: reqwest::blocking::Client,
     /// The queue database every process of the service is given (`--database-url`).
     pub database: DatabaseUrl,
+    /// The worker settings given to `serve` and every worker ([`FAST_WORKER_ARGS`] by default).
+    pub worker_args: Vec<String>,
 }
 
 impl Service {
@@ -207,17 +209,31 @@ impl Service {
     /// The same on either backend: the data directory's SQLite file, or a fresh schema on the
     /// test PostgreSQL server.
     pub fn start_on(backend: Backend, workers: usize) -> Result<Self> {
-        let dir = tempfile::tempdir()?;
         let database = match backend {
-            Backend::Sqlite => DatabaseUrl::default_for(dir.path()),
-            Backend::Postgres => {
+            Backend::Sqlite => None,
+            Backend::Postgres => Some(
                 tokio::runtime::Builder::new_current_thread()
                     .enable_all()
                     .build()?
                     .block_on(databases::TestDb::postgres())
-                    .url
-            }
+                    .url,
+            ),
         };
+        Self::start_with(
+            database,
+            workers,
+            FAST_WORKER_ARGS.map(String::from).to_vec(),
+        )
+    }
+
+    /// On `database` (`None`: the data directory's SQLite file) with these worker settings.
+    pub fn start_with(
+        database: Option<DatabaseUrl>,
+        workers: usize,
+        worker_args: Vec<String>,
+    ) -> Result<Self> {
+        let dir = tempfile::tempdir()?;
+        let database = database.unwrap_or_else(|| DatabaseUrl::default_for(dir.path()));
         let addr: SocketAddr = format!("127.0.0.1:{}", free_port()).parse()?;
         let http = reqwest::blocking::Client::builder()
             .timeout(Duration::from_secs(30))
@@ -228,6 +244,7 @@ impl Service {
             server: None,
             http,
             database,
+            worker_args,
         };
         service.start_server(workers)?;
         Ok(service)
@@ -259,7 +276,7 @@ impl Service {
             format!("--workers={workers}"),
             format!("--database-url={}", self.database.to_url()),
         ];
-        args.extend(FAST_WORKER_ARGS.iter().map(|s| s.to_string()));
+        args.extend(self.worker_args.iter().cloned());
         self.server = Some(Process::start("ropetrick serve", &args, &self.log_path())?);
         self.wait_ready(Duration::from_secs(60))
     }
@@ -272,7 +289,7 @@ impl Service {
             format!("--worker-id={name}"),
             format!("--database-url={}", self.database.to_url()),
         ];
-        args.extend(FAST_WORKER_ARGS.iter().map(|s| s.to_string()));
+        args.extend(self.worker_args.iter().cloned());
         Process::start(name, &args, &self.log_path())
     }
 

@@ -200,3 +200,40 @@ ropetrick_e2e::on_both_backends!(
     a_server_restart_mid_job_loses_nothing,
     cancelling_a_running_job_takes_seconds,
 );
+
+/// PostgreSQL restarted mid-job (every connection dropped): the worker's heartbeats and
+/// progress writes fail for a moment and reconnect, the lease holds, and the job ends
+/// succeeded in its first attempt with every episode recorded once.
+#[test]
+fn a_postgres_restart_mid_job_keeps_the_attempt() {
+    let _serial = serial();
+    // A server of its own, so that restarting it disturbs no other test.
+    let (server_url, data_dir) = ropetrick_e2e::databases::start_pg_server(false);
+    let database: ropetrick_e2e::DatabaseUrl = server_url.parse().unwrap();
+    let worker_args = [
+        "--lease-s=15",
+        "--retry-backoff-s=0.5",
+        "--checkpoint-every-s=1",
+        "--poll-ms=100",
+        "--torch-threads=1",
+    ]
+    .map(String::from)
+    .to_vec();
+    let service = Service::start_with(Some(database), 1, worker_args).expect("service starts");
+    let episodes = 16;
+    let id = service.create_job(&short_spec(episodes, 31)).unwrap();
+    service
+        .wait_for(&id, Duration::from_secs(180), "a few episodes in", |job| {
+            episode(job) >= 3
+        })
+        .unwrap();
+    ropetrick_e2e::databases::restart_pg_server(&data_dir);
+    let job = service
+        .wait_terminal(&id, Duration::from_secs(300))
+        .unwrap();
+    assert_eq!(state(&job), "succeeded", "{job}\n{}", service.log_tail());
+    assert_eq!(job["attempts"], 1, "{job}");
+    let events = stored_events(&service.database, id.parse().unwrap()).unwrap();
+    let progress: Vec<u64> = progress_episodes(&events).iter().map(|p| p.1).collect();
+    assert_eq!(progress, (1..=episodes as u64).collect::<Vec<_>>());
+}

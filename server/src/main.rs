@@ -18,6 +18,10 @@ struct Args {
     /// Data directory (database and artifacts).
     #[arg(long, default_value = "./ropetrick-data", env = "ROPETRICK_DATA_DIR")]
     data_dir: PathBuf,
+    /// The job queue: sqlite://PATH or postgres://USER@HOST:PORT/DATABASE (default:
+    /// sqlite://<data-dir>/ropetrick.db).
+    #[arg(long, env = "ROPETRICK_DATABASE_URL", value_parser = parse_database_url)]
+    database_url: Option<jobs::DatabaseUrl>,
     /// Largest request body in bytes.
     #[arg(long, default_value_t = 10 * 1024 * 1024, env = "ROPETRICK_MAX_BODY_BYTES")]
     max_body_bytes: usize,
@@ -33,5 +37,10 @@ async fn main() -> Result<()> {
     let args = Args::parse();
     let mut config = server::ServerConfig::new(args.bind, args.data_dir);
     config.max_body_bytes = args.max_body_bytes;
+    config.database_url = args.database_url;
     server::serve(config, server::shutdown_signal()).await
+}
+
+fn parse_database_url(s: &str) -> Result<jobs::DatabaseUrl, String> {
+    s.parse().map_err(|e: jobs::QueueError| e.to_string())
 }

@@ -115,6 +115,45 @@ pub fn start_pg_server(durable: bool) -> (String, String) {
     (url, data)
 }
 
+/// Restarts the throw-away server whose data directory is `data_dir` (`pg_ctl restart -m fast`,
+/// which disconnects every client), waiting until it accepts connections again.
+pub fn restart_pg_server(data_dir: &str) {
+    let bin = std::fs::read_dir("/usr/lib/postgresql")
+        .ok()
+        .and_then(|dirs| {
+            let mut versions: Vec<_> = dirs.flatten().map(|d| d.path().join("bin")).collect();
+            versions.sort();
+            versions.pop()
+        })
+        .map(|bin| bin.join("pg_ctl"))
+        .expect("PostgreSQL's pg_ctl under /usr/lib/postgresql");
+    let root = nix_is_root();
+    let mut cmd = if root {
+        let mut c = Command::new("runuser");
+        c.args(["-u", "postgres", "--"]).arg(&bin);
+        c
+    } else {
+        Command::new(&bin)
+    };
+    // The server's log stays in its folder (without -l the new server would log to our stderr).
+    let log = std::path::Path::new(data_dir).with_file_name("server.log");
+    let status = cmd
+        .args(["-D", data_dir, "-m", "fast", "-w", "-s", "-l"])
+        .arg(&log)
+        .arg("restart")
+        .status()
+        .expect("running pg_ctl restart");
+    assert!(status.success(), "pg_ctl restart failed");
+}
+
+fn nix_is_root() -> bool {
+    Command::new("id")
+        .arg("-u")
+        .output()
+        .map(|o| String::from_utf8_lossy(&o.stdout).trim() == "0")
+        .unwrap_or(false)
+}
+
 /// Writes each listed test twice, `sqlite::NAME` and `postgres::NAME`, each calling
 /// `NAME(TestDb)` with a fresh database of its backend: one body, both backends.
 macro_rules! on_both_backends {
