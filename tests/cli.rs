@@ -495,3 +495,39 @@ fn study_trains_each_value_and_summarises_them_and_refuses_a_bad_field() {
     }
     assert!(!Path::new(&fresh).exists(), "nothing was written");
 }
+
+#[test]
+fn serve_and_worker_refuse_a_bad_database_url_by_name() {
+    let dir = tempfile::tempdir().unwrap();
+    let data_dir = format!("--data-dir={}", dir.path().display());
+    for (url, says) in [
+        ("mysql://db/ropetrick", "unknown scheme \"mysql\""),
+        ("sqlite://", "needs a file path"),
+        (
+            "postgres://db:notaport/ropetrick",
+            "postgres://db:notaport/ropetrick",
+        ),
+    ] {
+        let flag = format!("--database-url={url}");
+        let serve = ropetrick(&[
+            "serve",
+            "--workers=0",
+            "--bind=127.0.0.1:0",
+            &data_dir,
+            &flag,
+        ]);
+        assert_refused(&serve, &["database_url", says]);
+        let worker = ropetrick(&["worker", &data_dir, &flag]);
+        assert_refused(&worker, &["database_url", says]);
+    }
+    // An unreachable PostgreSQL fails at start, saying which database (password hidden).
+    let serve = ropetrick(&[
+        "serve",
+        "--workers=0",
+        "--bind=127.0.0.1:0",
+        &data_dir,
+        "--database-url=postgres://rt:hunter2@127.0.0.1:1/ropetrick",
+    ]);
+    assert_refused(&serve, &["postgres://rt:***@127.0.0.1:1/ropetrick"]);
+    assert!(!String::from_utf8_lossy(&serve.stderr).contains("hunter2"));
+}

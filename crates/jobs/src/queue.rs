@@ -771,6 +771,13 @@ impl Queue {
             }
             DatabaseUrl::Postgres(url) => {
                 let connect: PgConnectOptions = url.parse()?;
+                // One plain connection first: an unreachable server or a refused login then
+                // says why at once, instead of the pool's "timed out" after busy_timeout.
+                use sqlx::Connection;
+                sqlx::PgConnection::connect_with(&connect)
+                    .await?
+                    .close()
+                    .await?;
                 let pool = PgPoolOptions::new()
                     .max_connections(opts.max_connections.max(1))
                     .acquire_timeout(opts.busy_timeout)
