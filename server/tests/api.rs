@@ -1,6 +1,10 @@
 //! The HTTP API over real HTTP (127.0.0.1:0, reqwest) on a real SQLite file: job creation
 //! (JSON, multipart), every refused input as problem+json with nothing stored, pagination,
-//! SSE with resume, cancel, token auth, 413, results, OpenAPI, metrics and the frontend.
+//! SSE with resume, cancel, token auth, 413, results, OpenAPI, metrics and the frontend; and on
+//! PostgreSQL, SSE streams woken by the database's notifications and `/readyz` naming it.
+
+#[path = "../../crates/jobs/tests/support/mod.rs"]
+mod support;
 
 use std::time::Duration;
 
@@ -1826,5 +1830,71 @@ async fn a_bad_study_is_a_problem_naming_the_field_and_stores_nothing() {
         .unwrap();
     assert_problem(other, StatusCode::CONFLICT, "Idempotency-Key").await;
     assert_eq!(r.stored_jobs().await, 4);
+    r.stop().await;
+}
+
+/// On PostgreSQL an open event stream is woken by the event's notification: with a 2 s poll
+/// (a 20 s fallback) a progress event still arrives within a fraction of a second.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn sse_on_postgres_is_woken_by_the_database_not_by_polling() {
+    let db = support::TestDb::postgres().await;
+    let url = db.url.clone();
+    let r = start_with(move |config| {
+        config.database_url = Some(url);
+        config.sse_poll = Duration::from_secs(2);
+    })
+    .await;
+    let ready: Value = r
+        .http
+        .get(r.url("/readyz"))
+        .send()
+        .await
+        .unwrap()
+        .json()
+        .await
+        .unwrap();
+    assert_eq!(ready, json!({"status": "ready", "database": "postgres"}));
+    let job: Value = post_json(&r, &json!({"target": {"preset": "line"}}))
+        .await
+        .json()
+        .await
+        .unwrap();
+    let id = job["id"].as_i64().unwrap();
+    let mut resp = r
+        .http
+        .get(r.url(&format!("/api/jobs/{id}/events")))
+        .send()
+        .await
+        .unwrap();
+    let first = read_sse(&mut resp, 1).await;
+    assert_eq!(first[0].2["payload"]["state"], "queued");
+    let claimed = r.queue.claim("w").await.unwrap().unwrap();
+    let mut latencies = Vec::new();
+    for episode in 1..=5 {
+        tokio::time::sleep(Duration::from_millis(50)).await;
+        let written = std::time::Instant::now();
+        r.queue
+            .progress(
+                &claimed.lease(),
+                &Progress {
+                    episode,
+                    episodes: 5,
+                    best_reward: None,
+                    payload: json!({}),
+                },
+            )
+            .await
+            .unwrap();
+        // The claim's state event comes first.
+        let want = if episode == 1 { 2 } else { 1 };
+        let got = read_sse(&mut resp, want).await;
+        assert_eq!(got.last().unwrap().2["payload"]["episode"], episode);
+        latencies.push(written.elapsed());
+    }
+    let slowest = latencies.iter().max().unwrap();
+    assert!(
+        *slowest < Duration::from_millis(1000),
+        "events arrive by notification, not by the 2 s poll: {latencies:?}"
+    );
     r.stop().await;
 }

@@ -217,14 +217,17 @@ async fn process_job(
         Ok(Ok(JobEnd::Cancelled)) => {
             info!("cancelled");
             report(
-                queue.finish_cancelled(&lease).await,
+                retry_transient(|| queue.finish_cancelled(&lease)).await,
                 "mark the job cancelled",
             );
             return;
         }
         Ok(Ok(JobEnd::ShutDown)) => {
             info!("shutting down: checkpointed, job given back");
-            report(queue.release(&lease).await, "give the job back");
+            report(
+                retry_transient(|| queue.release(&lease)).await,
+                "give the job back",
+            );
             return;
         }
         Ok(Ok(JobEnd::LeaseLost)) => {
@@ -259,7 +262,9 @@ async fn process_job(
             .await;
             return;
         };
-        if let Err(error) = queue.add_artifact(&lease, artifact.kind, relative).await {
+        if let Err(error) =
+            retry_transient(|| queue.add_artifact(&lease, artifact.kind, relative)).await
+        {
             fail(
                 queue,
                 &lease,
@@ -269,7 +274,7 @@ async fn process_job(
             return;
         }
     }
-    match queue.finish_succeeded(&lease).await {
+    match retry_transient(|| queue.finish_succeeded(&lease)).await {
         Ok(()) => info!("succeeded"),
         Err(error) => warn!(%error, "could not mark the job succeeded"),
     }
@@ -278,10 +283,36 @@ async fn process_job(
 async fn fail(queue: &Queue, lease: &Lease, message: &str) {
     warn!(%message, "job failed");
     report(
-        queue.finish_failed(lease, message).await,
+        retry_transient(|| queue.finish_failed(lease, message)).await,
         "mark the job failed",
     );
 }
+
+/// Runs a final write of a job (its artifact rows, its end state) again while the database is
+/// unreachable (a restart, a network blip), for up to [`TRANSIENT_RETRY_FOR`]: losing a finished
+/// training to a two-second outage would cost the whole job. Fencing and refusals (`LeaseLost`,
+/// `Invalid`, ...) are answers, not outages, and return at once.
+async fn retry_transient<F, Fut>(mut write: F) -> Result<(), QueueError>
+where
+    F: FnMut() -> Fut,
+    Fut: std::future::Future<Output = Result<(), QueueError>>,
+{
+    let started = Instant::now();
+    let mut pause = Duration::from_millis(250);
+    loop {
+        match write().await {
+            Err(QueueError::Db(error)) if started.elapsed() < TRANSIENT_RETRY_FOR => {
+                warn!(%error, ?pause, "database unavailable; retrying");
+                tokio::time::sleep(pause).await;
+                pause = (pause * 2).min(Duration::from_secs(4));
+            }
+            outcome => return outcome,
+        }
+    }
+}
+
+/// How long [`retry_transient`] keeps trying.
+const TRANSIENT_RETRY_FOR: Duration = Duration::from_secs(30);
 
 fn report(outcome: Result<(), QueueError>, what: &str) {
     match outcome {
