@@ -532,6 +532,19 @@ pub fn stored_events(database: &DatabaseUrl, id: i64) -> Result<Vec<jobs::JobEve
     })
 }
 
+/// Every artifact row of job `id`, oldest first, read straight from the database.
+pub fn stored_artifacts(database: &DatabaseUrl, id: i64) -> Result<Vec<jobs::Artifact>> {
+    let runtime = tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()?;
+    runtime.block_on(async {
+        let queue = jobs::Queue::connect(database, jobs::QueueOptions::default()).await?;
+        let artifacts = queue.artifacts(id).await?;
+        queue.close().await;
+        Ok(artifacts)
+    })
+}
+
 /// Every stored job, read straight from the database.
 pub fn stored_jobs(database: &DatabaseUrl) -> Result<Vec<jobs::JobRecord>> {
     let runtime = tokio::runtime::Builder::new_current_thread()

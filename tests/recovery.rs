@@ -6,7 +6,7 @@ use std::time::{Duration, Instant};
 
 use ropetrick_e2e::{
     Backend, Service, child_pids, progress_episodes, serial, short_spec, state, state_changes,
-    stored_events, stored_jobs,
+    stored_artifacts, stored_events, stored_jobs,
 };
 
 fn has_checkpoint(service: &Service, id: &str, attempt: u32) -> bool {
@@ -38,11 +38,18 @@ fn a_killed_worker_s_job_resumes_from_its_checkpoint_elsewhere(backend: Backend)
             episode(job) >= 4
         })
         .unwrap();
+    // The checkpoint is on disk and recorded in the database: the row is what the next worker
+    // resumes from.
     let deadline = Instant::now() + Duration::from_secs(60);
-    while !has_checkpoint(&service, &id, 1) {
+    while !(has_checkpoint(&service, &id, 1)
+        && stored_artifacts(&service.database, id.parse().unwrap())
+            .unwrap()
+            .iter()
+            .any(|a| a.kind == jobs::ArtifactKind::Checkpoint && a.attempt == 1))
+    {
         assert!(
             Instant::now() < deadline,
-            "no checkpoint written\n{}",
+            "no checkpoint written and recorded\n{}",
             service.log_tail()
         );
         std::thread::sleep(Duration::from_millis(100));

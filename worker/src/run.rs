@@ -93,6 +93,55 @@ pub fn latest_checkpoint(data_dir: &Path, job_id: i64, attempt: u32) -> Option<P
     })
 }
 
+/// The checkpoint a claimed job resumes from: the newest one the database records (its row is
+/// written, fenced, after every save, so a worker that lost its lease never adds one), else the
+/// newest one found in this worker's data directory (checkpoints saved before rows were kept).
+fn checkpoint_to_resume(
+    queue: &Queue,
+    handle: &Handle,
+    data_dir: &Path,
+    lease: &Lease,
+) -> Option<PathBuf> {
+    let recorded = match handle.block_on(queue.latest_checkpoint(lease.job_id)) {
+        Ok(row) => row.map(|artifact| data_dir.join(artifact.path)),
+        Err(error) => {
+            warn!(%error, "could not read the job's checkpoint row; looking on disk");
+            None
+        }
+    };
+    let on_disk = |dir: &Path| {
+        std::fs::read_dir(dir)
+            .map(|mut entries| entries.next().is_some())
+            .unwrap_or(false)
+    };
+    recorded
+        .filter(|dir| on_disk(dir))
+        .or_else(|| latest_checkpoint(data_dir, lease.job_id, lease.attempt))
+}
+
+/// Records a saved checkpoint in the database (the pointer a resuming worker follows). True
+/// when the lease was lost: the caller stops the job.
+fn record_checkpoint(
+    queue: &Queue,
+    handle: &Handle,
+    data_dir: &Path,
+    lease: &Lease,
+    checkpoint_dir: &Path,
+) -> bool {
+    let Ok(relative) = checkpoint_dir.strip_prefix(data_dir) else {
+        warn!(dir = %checkpoint_dir.display(), "checkpoint outside the data directory: not recorded");
+        return false;
+    };
+    match handle.block_on(queue.add_artifact(lease, ArtifactKind::Checkpoint, relative)) {
+        Ok(()) => false,
+        Err(QueueError::LeaseLost { .. }) => true,
+        Err(error) => {
+            warn!(%error, "could not record the checkpoint; the files stay on disk");
+            false
+        }
+    }
+}
+
 /// Opens the queue of a data directory with this worker's lease and backoff.
 pub async fn open_queue(config: &WorkerConfig) -> Result<Queue> {
     std::fs::create_dir_all(&config.data_dir)
@@ -400,7 +449,8 @@ fn train_job(context: JobContext) -> Result<JobEnd> {
     let checkpoint_dir = dir.join(CHECKPOINT_DIR);
     let total_steps = train_config.total_steps();
 
-    let mut trainer = match latest_checkpoint(&data_dir, lease.job_id, lease.attempt) {
+    let resume_from = checkpoint_to_resume(&queue, &handle, &data_dir, &lease);
+    let mut trainer = match resume_from {
         Some(from) => match Trainer::load_checkpoint(train_config.clone(), &from) {
             Ok(trainer) => {
                 info!(from = %from.display(), episodes_done = trainer.episodes_done(), "resumed from checkpoint");
@@ -427,6 +477,9 @@ fn train_job(context: JobContext) -> Result<JobEnd> {
             trainer
                 .save_checkpoint(&checkpoint_dir)
                 .context("saving the checkpoint at shutdown")?;
+            if record_checkpoint(&queue, &handle, &data_dir, &lease, &checkpoint_dir) {
+                return Ok(JobEnd::LeaseLost);
+            }
             return Ok(JobEnd::ShutDown);
         }
         let report = trainer
@@ -475,6 +528,9 @@ fn train_job(context: JobContext) -> Result<JobEnd> {
             trainer
                 .save_checkpoint(&checkpoint_dir)
                 .context("saving a checkpoint")?;
+            if record_checkpoint(&queue, &handle, &data_dir, &lease, &checkpoint_dir) {
+                return Ok(JobEnd::LeaseLost);
+            }
             last_checkpoint = Instant::now();
         }
     }
