@@ -206,6 +206,7 @@ ropetrick_e2e::on_both_backends!(
     a_killed_worker_s_job_resumes_from_its_checkpoint_elsewhere,
     a_server_restart_mid_job_loses_nothing,
     cancelling_a_running_job_takes_seconds,
+    a_frozen_worker_s_late_writes_are_refused,
 );
 
 /// PostgreSQL restarted mid-job (every connection dropped): the worker's heartbeats and
@@ -243,4 +244,75 @@ fn a_postgres_restart_mid_job_keeps_the_attempt() {
     let events = stored_events(&service.database, id.parse().unwrap()).unwrap();
     let progress: Vec<u64> = progress_episodes(&events).iter().map(|p| p.1).collect();
     assert_eq!(progress, (1..=episodes as u64).collect::<Vec<_>>());
+}
+
+/// A worker frozen past its lease (SIGSTOP) loses the job to another; woken again (SIGCONT),
+/// its writes are refused by the attempt fence: it records nothing more, the job ends with the
+/// second worker's attempt, and no artifact row but the checkpoints it saved in time is its.
+fn a_frozen_worker_s_late_writes_are_refused(backend: Backend) {
+    let _serial = serial();
+    let service = Service::start_on(backend, 0).expect("service starts");
+    let id = service.create_job(&short_spec(30, 11)).unwrap();
+    let job_id: i64 = id.parse().unwrap();
+    let first = service.start_worker("first").unwrap();
+    service
+        .wait_for(&id, Duration::from_secs(180), "a few episodes in", |job| {
+            episode(job) >= 2
+        })
+        .unwrap();
+    let frozen = nix::unistd::Pid::from_raw(first.pid());
+    nix::sys::signal::kill(frozen, nix::sys::signal::Signal::SIGSTOP).unwrap();
+    let _second = service.start_worker("second").unwrap();
+    let deadline = Instant::now() + Duration::from_secs(60);
+    loop {
+        let job = stored_jobs(&service.database)
+            .unwrap()
+            .into_iter()
+            .find(|j| j.id == job_id)
+            .unwrap();
+        if job.attempts == 2 && job.worker_id.as_deref() == Some("second") {
+            break;
+        }
+        assert!(
+            Instant::now() < deadline,
+            "not taken over\n{}",
+            service.log_tail()
+        );
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    nix::sys::signal::kill(frozen, nix::sys::signal::Signal::SIGCONT).unwrap();
+    let job = service
+        .wait_terminal(&id, Duration::from_secs(300))
+        .unwrap();
+    assert_eq!(state(&job), "succeeded", "{job}\n{}", service.log_tail());
+    assert_eq!(job["attempts"], 2, "{job}");
+
+    let events = stored_events(&service.database, job_id).unwrap();
+    let taken_over = events
+        .iter()
+        .find(|e| e.attempt == 2)
+        .expect("events of attempt 2")
+        .id;
+    let late: Vec<_> = events
+        .iter()
+        .filter(|e| e.attempt == 1 && e.id > taken_over)
+        .collect();
+    assert!(
+        late.is_empty(),
+        "attempt 1 wrote after the take-over: {late:?}"
+    );
+    for artifact in stored_artifacts(&service.database, job_id).unwrap() {
+        assert!(
+            artifact.attempt == 2 || artifact.kind == jobs::ArtifactKind::Checkpoint,
+            "a result of the frozen attempt was recorded: {artifact:?}"
+        );
+    }
+    assert!(
+        service.log_tail().contains("lease lost") || {
+            let log = std::fs::read_to_string(service.log_path()).unwrap_or_default();
+            log.contains("lease lost") || log.contains("lease was lost")
+        },
+        "the frozen worker noticed it lost the lease\n{}",
+        service.log_tail()
+    );
 }
