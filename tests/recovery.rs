@@ -227,7 +227,25 @@ fn a_postgres_restart_mid_job_keeps_the_attempt() {
     ]
     .map(String::from)
     .to_vec();
-    let service = Service::start_with(Some(database), 1, worker_args).expect("service starts");
+    let mut service = Service::start_with(Some(database), 1, worker_args).expect("service starts");
+    // serve hands the URL to its worker in the environment, never on the command line (which
+    // any user of the host can read).
+    let server_pid = service.server.as_mut().unwrap().pid();
+    let deadline = Instant::now() + Duration::from_secs(30);
+    let worker_pid = loop {
+        if let Some(&pid) = child_pids(server_pid).first() {
+            break pid;
+        }
+        assert!(Instant::now() < deadline, "no worker child of serve");
+        std::thread::sleep(Duration::from_millis(100));
+    };
+    let cmdline = std::fs::read(format!("/proc/{worker_pid}/cmdline")).unwrap();
+    assert!(
+        !String::from_utf8_lossy(&cmdline).contains("postgres://"),
+        "the worker's command line shows the database URL"
+    );
+    let environ = std::fs::read(format!("/proc/{worker_pid}/environ")).unwrap();
+    assert!(String::from_utf8_lossy(&environ).contains("ROPETRICK_DATABASE_URL=postgres://"));
     let episodes = 16;
     let id = service.create_job(&short_spec(episodes, 31)).unwrap();
     service

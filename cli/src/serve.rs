@@ -87,16 +87,21 @@ async fn serve(args: ServeArgs, exe: PathBuf) -> Result<()> {
         format!("--data-dir={}", args.data_dir.display()),
         format!("--parent-pid={}", std::process::id()),
     ];
-    if let Some(url) = &args.database_url {
-        worker_args.push(format!("--database-url={}", url.to_url()));
-    }
     worker_args.extend(args.tuning.to_args());
+    // The queue URL goes to the workers through their environment, not their command line,
+    // which every user of the host can read (`ps`): it may hold a password.
+    let worker_env: Vec<(String, String)> = args
+        .database_url
+        .iter()
+        .map(|url| ("ROPETRICK_DATABASE_URL".to_string(), url.to_url()))
+        .collect();
     let supervisors: Vec<_> = (0..args.workers)
         .map(|index| {
             tokio::spawn(supervise_worker(
                 index,
                 exe.clone(),
                 worker_args.clone(),
+                worker_env.clone(),
                 stop_rx.clone(),
             ))
         })
@@ -124,12 +129,13 @@ async fn supervise_worker(
     index: usize,
     exe: PathBuf,
     args: Vec<String>,
+    env: Vec<(String, String)>,
     mut stop: watch::Receiver<bool>,
 ) {
     let mut pause = Duration::from_secs(1);
     while !*stop.borrow() {
         let started = Instant::now();
-        let mut child = match spawn_worker(&exe, &args) {
+        let mut child = match spawn_worker(&exe, &args, &env) {
             Ok(child) => child,
             Err(error) => {
                 warn!(worker = index, %error, "could not start a worker");
@@ -161,9 +167,10 @@ async fn supervise_worker(
     }
 }
 
-fn spawn_worker(exe: &Path, args: &[String]) -> std::io::Result<Child> {
+fn spawn_worker(exe: &Path, args: &[String], env: &[(String, String)]) -> std::io::Result<Child> {
     Command::new(exe)
         .args(args)
+        .envs(env.iter().map(|(k, v)| (k, v)))
         .stdin(std::process::Stdio::null())
         .kill_on_drop(true)
         .spawn()
