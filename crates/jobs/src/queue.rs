@@ -735,20 +735,11 @@ impl Queue {
         }
         let pool = match url {
             DatabaseUrl::Sqlite(path) => {
-                let connect = SqliteConnectOptions::new()
-                    .filename(path)
-                    .create_if_missing(true)
-                    .journal_mode(SqliteJournalMode::Wal)
-                    .synchronous(SqliteSynchronous::Normal)
-                    .busy_timeout(opts.busy_timeout)
-                    .foreign_keys(true);
-                let pool = SqlitePoolOptions::new()
-                    .max_connections(opts.max_connections.max(1))
-                    .connect_with(connect)
-                    .await?;
-                // sqlx takes no lock while migrating SQLite, so a server and workers starting
-                // together on a fresh file would both apply 0001 ("table jobs already
-                // exists"): an exclusive lock on a file beside the database serialises them.
+                // sqlx takes no lock while migrating SQLite, and switching a new file to WAL
+                // can answer "database is locked" at once without waiting: so processes
+                // opening one file together (a server and its workers on a fresh data
+                // directory) take an exclusive lock on a file beside it while they connect
+                // and migrate, one after the other.
                 let lock_path = PathBuf::from(format!("{}-migrate.lock", path.display()));
                 let lock = std::fs::File::create(&lock_path).map_err(|e| QueueError::Invalid {
                     field: "database_url",
@@ -764,10 +755,24 @@ impl Queue {
                         field: "database_url",
                         reason: format!("locking {}: {e}", lock_path.display()),
                     })?;
-                let migrated = MIGRATOR.run(&pool).await;
+                let connect = SqliteConnectOptions::new()
+                    .filename(path)
+                    .create_if_missing(true)
+                    .journal_mode(SqliteJournalMode::Wal)
+                    .synchronous(SqliteSynchronous::Normal)
+                    .busy_timeout(opts.busy_timeout)
+                    .foreign_keys(true);
+                let opened = async {
+                    let pool = SqlitePoolOptions::new()
+                        .max_connections(opts.max_connections.max(1))
+                        .connect_with(connect)
+                        .await?;
+                    MIGRATOR.run(&pool).await?;
+                    Ok::<_, QueueError>(pool)
+                }
+                .await;
                 drop(lock);
-                migrated?;
-                Pool::Sqlite(pool)
+                Pool::Sqlite(opened?)
             }
             DatabaseUrl::Postgres(url) => {
                 let connect: PgConnectOptions = url.parse()?;
