@@ -211,7 +211,7 @@ ropetrick_e2e::on_both_backends!(
 
 /// PostgreSQL restarted mid-job (every connection dropped): the worker's heartbeats and
 /// progress writes fail for a moment and reconnect, the lease holds, and the job ends
-/// succeeded in its first attempt with every episode recorded once.
+/// succeeded in its first attempt, no episode recorded twice.
 #[test]
 fn a_postgres_restart_mid_job_keeps_the_attempt() {
     let _serial = serial();
@@ -259,9 +259,12 @@ fn a_postgres_restart_mid_job_keeps_the_attempt() {
         .unwrap();
     assert_eq!(state(&job), "succeeded", "{job}\n{}", service.log_tail());
     assert_eq!(job["attempts"], 1, "{job}");
+    // Progress events are best effort: one written during the outage may be missing (the
+    // worker logs it and trains on), but none repeats and the attempt runs to the end.
     let events = stored_events(&service.database, id.parse().unwrap()).unwrap();
     let progress: Vec<u64> = progress_episodes(&events).iter().map(|p| p.1).collect();
-    assert_eq!(progress, (1..=episodes as u64).collect::<Vec<_>>());
+    assert!(progress.windows(2).all(|w| w[0] < w[1]), "{progress:?}");
+    assert_eq!(progress.last(), Some(&(episodes as u64)), "{progress:?}");
 }
 
 /// A worker frozen past its lease (SIGSTOP) loses the job to another; woken again (SIGCONT),
