@@ -202,7 +202,8 @@ pub struct QueueOptions {
     pub backoff_base_s: f64,
     /// Pool size of this process.
     pub max_connections: u32,
-    /// How long a statement waits for the write lock.
+    /// How long a statement waits for the write lock (SQLite), or for a pooled connection
+    /// (PostgreSQL).
     pub busy_timeout: Duration,
 }
 
