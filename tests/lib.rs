@@ -16,7 +16,7 @@ use nix::sys::signal::{Signal, kill};
 use nix::unistd::Pid;
 use serde_json::{Value, json};
 
-pub use jobs::{Backend, DatabaseUrl};
+pub use jobs::{Backend, DatabaseUrl, StoreUrl};
 
 /// The real databases of the queue tests (shared with `crates/jobs/tests`).
 #[path = "../crates/jobs/tests/support/mod.rs"]
@@ -40,6 +40,51 @@ macro_rules! on_both_backends {
                 #[test]
                 fn $name() {
                     super::$name($crate::Backend::Postgres)
+                }
+            )*
+        }
+    };
+}
+
+/// Where a scenario's processes keep what they share.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Setup {
+    /// One data directory: the SQLite file and the artifacts in it.
+    Sqlite,
+    /// One data directory for the artifacts, the queue on PostgreSQL.
+    Postgres,
+    /// Many hosts on one machine: the queue on PostgreSQL, the artifacts in an S3 bucket
+    /// (moto), the API node (`serve --workers 0`) and every worker on a data directory of its
+    /// own, sharing nothing but the two URLs.
+    MultiHost,
+}
+
+/// Writes each listed scenario three times, `sqlite::NAME`, `postgres::NAME` and
+/// `multi_host::NAME`, each calling `NAME(Setup)`.
+#[macro_export]
+macro_rules! on_every_setup {
+    ($($name:ident),* $(,)?) => {
+        mod sqlite {
+            $(
+                #[test]
+                fn $name() {
+                    super::$name($crate::Setup::Sqlite)
+                }
+            )*
+        }
+        mod postgres {
+            $(
+                #[test]
+                fn $name() {
+                    super::$name($crate::Setup::Postgres)
+                }
+            )*
+        }
+        mod multi_host {
+            $(
+                #[test]
+                fn $name() {
+                    super::$name($crate::Setup::MultiHost)
                 }
             )*
         }
@@ -120,6 +165,16 @@ pub struct Process {
 impl Process {
     /// Starts `ropetrick ARGS`, logs to `log` (stdout and stderr).
     pub fn start(name: &str, args: &[String], log: &Path) -> Result<Self> {
+        Self::start_with_env(name, args, &[], log)
+    }
+
+    /// The same with these environment variables added.
+    pub fn start_with_env(
+        name: &str,
+        args: &[String],
+        env: &[(String, String)],
+        log: &Path,
+    ) -> Result<Self> {
         let file = std::fs::OpenOptions::new()
             .create(true)
             .append(true)
@@ -127,6 +182,7 @@ impl Process {
             .with_context(|| format!("opening {}", log.display()))?;
         let child = Command::new(ropetrick_bin())
             .args(args)
+            .envs(env.iter().map(|(k, v)| (k, v)))
             .stdin(Stdio::null())
             .stdout(file.try_clone()?)
             .stderr(file)
@@ -198,6 +254,17 @@ pub struct Service {
     pub database: DatabaseUrl,
     /// The worker settings given to `serve` and every worker ([`FAST_WORKER_ARGS`] by default).
     pub worker_args: Vec<String>,
+    /// The artifact store every process is given (`--artifact-store`); `None`: the data
+    /// directory's `artifacts/`.
+    pub store: Option<StoreUrl>,
+    /// Environment of every process (the S3 endpoint and credentials).
+    pub process_env: Vec<(String, String)>,
+    /// Whether each worker gets a data directory of its own (a host of its own).
+    pub separate_hosts: bool,
+    /// The workers' own data directories, when [`Service::separate_hosts`].
+    pub host_dirs: Mutex<Vec<tempfile::TempDir>>,
+    /// Workers started with the service on hosts of their own ([`Setup::MultiHost`]).
+    pub hosts: Vec<Process>,
 }
 
 impl Service {
@@ -226,6 +293,34 @@ impl Service {
         )
     }
 
+    /// A service in one of the [`Setup`]s with `workers` workers: supervised by `serve` on
+    /// one host, or (multi-host) separate `ropetrick worker` processes on their own data
+    /// directories beside an API node that runs none.
+    pub fn start_setup(setup: Setup, workers: usize) -> Result<Self> {
+        match setup {
+            Setup::Sqlite => Self::start_on(Backend::Sqlite, workers),
+            Setup::Postgres => Self::start_on(Backend::Postgres, workers),
+            Setup::MultiHost => {
+                let database = tokio::runtime::Builder::new_current_thread()
+                    .enable_all()
+                    .build()?
+                    .block_on(databases::TestDb::postgres())
+                    .url;
+                let mut service =
+                    Self::prepare(database, FAST_WORKER_ARGS.map(String::from).to_vec())?;
+                service.store = Some(databases::s3_store_url());
+                service.process_env = databases::s3_settings();
+                service.separate_hosts = true;
+                service.start_server(0)?;
+                for index in 0..workers {
+                    let worker = service.start_worker(&format!("host-{index}"))?;
+                    service.hosts.push(worker);
+                }
+                Ok(service)
+            }
+        }
+    }
+
     /// On `database` (`None`: the data directory's SQLite file) with these worker settings.
     pub fn start_with(
         database: Option<DatabaseUrl>,
@@ -234,20 +329,51 @@ impl Service {
     ) -> Result<Self> {
         let dir = tempfile::tempdir()?;
         let database = database.unwrap_or_else(|| DatabaseUrl::default_for(dir.path()));
+        let mut service = Self::prepare(database, worker_args)?;
+        service.dir = dir;
+        service.start_server(workers)?;
+        Ok(service)
+    }
+
+    /// The service's parts, no process started yet.
+    fn prepare(database: DatabaseUrl, worker_args: Vec<String>) -> Result<Self> {
         let addr: SocketAddr = format!("127.0.0.1:{}", free_port()).parse()?;
         let http = reqwest::blocking::Client::builder()
             .timeout(Duration::from_secs(30))
             .build()?;
-        let mut service = Self {
-            dir,
+        Ok(Self {
+            dir: tempfile::tempdir()?,
             addr,
             server: None,
             http,
             database,
             worker_args,
-        };
-        service.start_server(workers)?;
-        Ok(service)
+            store: None,
+            process_env: Vec::new(),
+            separate_hosts: false,
+            host_dirs: Mutex::new(Vec::new()),
+            hosts: Vec::new(),
+        })
+    }
+
+    /// Every file under the data directory's `artifacts/` (what an API node holds itself).
+    pub fn local_artifact_files(&self) -> Vec<PathBuf> {
+        let mut found = Vec::new();
+        let mut pending = vec![self.data_dir().join("artifacts")];
+        while let Some(dir) = pending.pop() {
+            let Ok(entries) = std::fs::read_dir(&dir) else {
+                continue;
+            };
+            for entry in entries.flatten() {
+                let path = entry.path();
+                if path.is_dir() {
+                    pending.push(path);
+                } else {
+                    found.push(path);
+                }
+            }
+        }
+        found
     }
 
     /// The data directory.
@@ -276,21 +402,44 @@ impl Service {
             format!("--workers={workers}"),
             format!("--database-url={}", self.database.to_url()),
         ];
+        if let Some(store) = &self.store {
+            args.push(format!("--artifact-store={store}"));
+        }
         args.extend(self.worker_args.iter().cloned());
-        self.server = Some(Process::start("ropetrick serve", &args, &self.log_path())?);
+        self.server = Some(Process::start_with_env(
+            "ropetrick serve",
+            &args,
+            &self.process_env,
+            &self.log_path(),
+        )?);
         self.wait_ready(Duration::from_secs(60))
     }
 
-    /// Starts a separate `ropetrick worker` on this data directory.
+    /// Starts a separate `ropetrick worker`: on this data directory, or (with
+    /// [`Service::separate_hosts`]) on a new one of its own.
     pub fn start_worker(&self, name: &str) -> Result<Process> {
+        let data_dir = if self.separate_hosts {
+            let host = tempfile::tempdir()?;
+            let path = host.path().to_path_buf();
+            self.host_dirs
+                .lock()
+                .unwrap_or_else(|p| p.into_inner())
+                .push(host);
+            path
+        } else {
+            self.data_dir().to_path_buf()
+        };
         let mut args = vec![
             "worker".to_string(),
-            format!("--data-dir={}", self.data_dir().display()),
+            format!("--data-dir={}", data_dir.display()),
             format!("--worker-id={name}"),
             format!("--database-url={}", self.database.to_url()),
         ];
+        if let Some(store) = &self.store {
+            args.push(format!("--artifact-store={store}"));
+        }
         args.extend(self.worker_args.iter().cloned());
-        Process::start(name, &args, &self.log_path())
+        Process::start_with_env(name, &args, &self.process_env, &self.log_path())
     }
 
     fn wait_ready(&mut self, timeout: Duration) -> Result<()> {

@@ -1,12 +1,13 @@
 //! Failures during training: a worker SIGKILLed mid-training (another resumes from the
 //! checkpoint and the job succeeds), the server restarted mid-job (nothing lost), a running
-//! job cancelled (cancelled within seconds).
+//! job cancelled (cancelled within seconds), a frozen worker's late writes refused; the kill
+//! and the freeze also on many hosts (workers on data directories of their own, an S3 store).
 
 use std::time::{Duration, Instant};
 
 use ropetrick_e2e::{
-    Backend, Service, child_pids, progress_episodes, serial, short_spec, state, state_changes,
-    stored_artifacts, stored_events, stored_jobs,
+    Backend, Service, Setup, child_pids, progress_episodes, serial, short_spec, state,
+    state_changes, stored_artifacts, stored_events, stored_jobs,
 };
 
 fn has_checkpoint(service: &Service, id: &str, attempt: u32) -> bool {
@@ -25,10 +26,11 @@ fn episode(job: &serde_json::Value) -> u64 {
     job["progress"]["episode"].as_u64().unwrap_or(0)
 }
 
-fn a_killed_worker_s_job_resumes_from_its_checkpoint_elsewhere(backend: Backend) {
+fn a_killed_worker_s_job_resumes_from_its_checkpoint_elsewhere(setup: Setup) {
     let _serial = serial();
-    // No supervised workers: this test starts and kills its own.
-    let service = Service::start_on(backend, 0).expect("service starts");
+    // No supervised workers: this test starts and kills its own (on many hosts, each on a data
+    // directory of its own: the second finds the checkpoint only through the store).
+    let service = Service::start_setup(setup, 0).expect("service starts");
     let episodes = 24;
     let id = service.create_job(&short_spec(episodes, 7)).unwrap();
 
@@ -41,7 +43,7 @@ fn a_killed_worker_s_job_resumes_from_its_checkpoint_elsewhere(backend: Backend)
     // The checkpoint is on disk and recorded in the database: the row is what the next worker
     // resumes from.
     let deadline = Instant::now() + Duration::from_secs(60);
-    while !(has_checkpoint(&service, &id, 1)
+    while !((service.separate_hosts || has_checkpoint(&service, &id, 1))
         && stored_artifacts(&service.database, id.parse().unwrap())
             .unwrap()
             .iter()
@@ -89,6 +91,19 @@ fn a_killed_worker_s_job_resumes_from_its_checkpoint_elsewhere(backend: Backend)
         .find(|j| j.id.to_string() == id)
         .unwrap();
     assert_eq!(record.attempts, 2);
+    if service.separate_hosts {
+        let log = std::fs::read_to_string(service.log_path()).unwrap_or_default();
+        assert!(
+            log.contains("downloaded the recorded checkpoint from the artifact store"),
+            "the second host resumed from the stored checkpoint\n{}",
+            service.log_tail()
+        );
+        let held = service.local_artifact_files();
+        assert!(
+            held.is_empty(),
+            "the API node holds artifact files: {held:?}"
+        );
+    }
 }
 
 fn a_server_restart_mid_job_loses_nothing(backend: Backend) {
@@ -203,11 +218,20 @@ fn serve_restarts_a_worker_that_dies() {
 }
 
 ropetrick_e2e::on_both_backends!(
-    a_killed_worker_s_job_resumes_from_its_checkpoint_elsewhere,
     a_server_restart_mid_job_loses_nothing,
     cancelling_a_running_job_takes_seconds,
-    a_frozen_worker_s_late_writes_are_refused,
 );
+
+mod setups {
+    ropetrick_e2e::on_every_setup!(
+        a_killed_worker_s_job_resumes_from_its_checkpoint_elsewhere,
+        a_frozen_worker_s_late_writes_are_refused,
+    );
+    use super::{
+        a_frozen_worker_s_late_writes_are_refused,
+        a_killed_worker_s_job_resumes_from_its_checkpoint_elsewhere,
+    };
+}
 
 /// PostgreSQL restarted mid-job (every connection dropped): the worker's heartbeats and
 /// progress writes fail for a moment and reconnect, the lease holds, and the job ends
@@ -270,9 +294,9 @@ fn a_postgres_restart_mid_job_keeps_the_attempt() {
 /// A worker frozen past its lease (SIGSTOP) loses the job to another; woken again (SIGCONT),
 /// its writes are refused by the attempt fence: it records nothing more, the job ends with the
 /// second worker's attempt, and no artifact row but the checkpoints it saved in time is its.
-fn a_frozen_worker_s_late_writes_are_refused(backend: Backend) {
+fn a_frozen_worker_s_late_writes_are_refused(setup: Setup) {
     let _serial = serial();
-    let service = Service::start_on(backend, 0).expect("service starts");
+    let service = Service::start_setup(setup, 0).expect("service starts");
     let id = service.create_job(&short_spec(30, 11)).unwrap();
     let job_id: i64 = id.parse().unwrap();
     let first = service.start_worker("first").unwrap();

@@ -37,6 +37,11 @@ pub struct ServeArgs {
     /// other hosts may share one PostgreSQL database.
     #[arg(long, env = "ROPETRICK_DATABASE_URL", value_parser = parse_database_url)]
     database_url: Option<jobs::DatabaseUrl>,
+    /// Where artifacts and checkpoints are published: file:///DIR or s3://BUCKET/PREFIX (S3
+    /// endpoint and credentials from the AWS_* variables, e.g. AWS_ENDPOINT_URL for a local
+    /// server). Default: file://<data-dir>/artifacts.
+    #[arg(long, env = "ROPETRICK_ARTIFACT_STORE", value_parser = parse_artifact_store)]
+    artifact_store: Option<jobs::StoreUrl>,
     /// Number of worker processes to run and supervise (0 = none, e.g. when workers run elsewhere).
     #[arg(long, default_value_t = 1, env = "ROPETRICK_WORKERS")]
     workers: usize,
@@ -74,6 +79,7 @@ async fn serve(args: ServeArgs, exe: PathBuf) -> Result<()> {
 
     let mut config = server::ServerConfig::new(args.bind, args.data_dir.clone());
     config.database_url = args.database_url.clone();
+    config.artifact_store = args.artifact_store.clone();
     // The server recovers expired leases too: with the workers' lease and backoff.
     config.queue.lease_s = args.tuning.lease_s as f64;
     config.queue.backoff_base_s = args.tuning.retry_backoff_s;
@@ -90,11 +96,14 @@ async fn serve(args: ServeArgs, exe: PathBuf) -> Result<()> {
     worker_args.extend(args.tuning.to_args());
     // The queue URL goes to the workers through their environment, not their command line,
     // which every user of the host can read (`ps`): it may hold a password.
-    let worker_env: Vec<(String, String)> = args
+    let mut worker_env: Vec<(String, String)> = args
         .database_url
         .iter()
         .map(|url| ("ROPETRICK_DATABASE_URL".to_string(), url.to_url()))
         .collect();
+    if let Some(store) = &args.artifact_store {
+        worker_env.push(("ROPETRICK_ARTIFACT_STORE".to_string(), store.to_string()));
+    }
     let supervisors: Vec<_> = (0..args.workers)
         .map(|index| {
             tokio::spawn(supervise_worker(
@@ -122,6 +131,10 @@ async fn serve(args: ServeArgs, exe: PathBuf) -> Result<()> {
 
 fn parse_database_url(s: &str) -> Result<jobs::DatabaseUrl, String> {
     s.parse().map_err(|e: jobs::QueueError| e.to_string())
+}
+
+fn parse_artifact_store(s: &str) -> Result<jobs::StoreUrl, String> {
+    s.parse().map_err(|e: jobs::StoreError| e.to_string())
 }
 
 /// Keeps worker number `index` running until `stop`; then stops it with SIGTERM.

@@ -1,5 +1,6 @@
-//! `ropetrick worker --data-dir D [--database-url URL]`: one worker process against the data
-//! directory's SQLite database, or against any queue database (PostgreSQL for many hosts).
+//! `ropetrick worker --data-dir D [--database-url URL] [--artifact-store URL]`: one worker
+//! process against the data directory's SQLite database and artifacts, or against any queue
+//! database (PostgreSQL) and artifact store (S3) for many hosts.
 //! SIGTERM or Ctrl-C stops it after the current episode: the job is checkpointed and given
 //! back. Started by `ropetrick serve`, it also stops when its parent goes away.
 
@@ -23,6 +24,11 @@ pub struct WorkerArgs {
     /// sqlite://<data-dir>/ropetrick.db).
     #[arg(long, env = "ROPETRICK_DATABASE_URL", value_parser = parse_database_url)]
     database_url: Option<jobs::DatabaseUrl>,
+    /// Where artifacts and checkpoints are published: file:///DIR or s3://BUCKET/PREFIX (S3
+    /// endpoint and credentials from the AWS_* variables, e.g. AWS_ENDPOINT_URL for a local
+    /// server). Default: file://<data-dir>/artifacts.
+    #[arg(long, env = "ROPETRICK_ARTIFACT_STORE", value_parser = parse_artifact_store)]
+    artifact_store: Option<jobs::StoreUrl>,
     /// Worker id recorded with each claim (default: worker-<pid>-<start ms>).
     #[arg(long)]
     worker_id: Option<String>,
@@ -38,6 +44,7 @@ pub fn run(args: WorkerArgs) -> Result<()> {
     args.tuning.validate().map_err(anyhow::Error::msg)?;
     let mut config = WorkerConfig::new(args.data_dir);
     config.database_url = args.database_url;
+    config.artifact_store = args.artifact_store;
     if let Some(id) = args.worker_id {
         config.worker_id = id;
     }
@@ -66,6 +73,10 @@ pub fn run(args: WorkerArgs) -> Result<()> {
 
 fn parse_database_url(s: &str) -> Result<jobs::DatabaseUrl, String> {
     s.parse().map_err(|e: jobs::QueueError| e.to_string())
+}
+
+fn parse_artifact_store(s: &str) -> Result<jobs::StoreUrl, String> {
+    s.parse().map_err(|e: jobs::StoreError| e.to_string())
 }
 
 /// Resolves on SIGTERM, Ctrl-C, or (with `parent_pid`) when the parent process is gone.

@@ -402,6 +402,8 @@ pub struct Ready {
     pub status: String,
     /// The job queue's backend: `sqlite` or `postgres`.
     pub database: String,
+    /// The artifact store's kind: `file` or `s3`.
+    pub artifact_store: String,
 }
 
 /// Filter and cursor of `GET /api/jobs`.
@@ -1090,13 +1092,14 @@ async fn job_events(
     Ok(Sse::new(stream).keep_alive(KeepAlive::new().interval(Duration::from_secs(15))))
 }
 
-/// The file of a finished job's artifact, or the reason there is none.
+/// The artifact path (its row's, a key of the artifact store) of a finished job's artifact, or
+/// the reason there is none.
 async fn artifact_file(state: &AppState, id: i64, kind: ArtifactKind) -> Result<PathBuf, ApiError> {
     let job = job_or_404(state, id).await?;
     let artifact = state.queue.latest_artifact(id, kind).await?;
     match (artifact, job.state) {
         (Some(a), _) if kind == ArtifactKind::Checkpoint || job.state == JobState::Succeeded => {
-            Ok(state.data_dir.join(&a.path))
+            Ok(PathBuf::from(a.path))
         }
         (_, JobState::Succeeded) => Err(ApiError::new(
             StatusCode::NOT_FOUND,
@@ -1112,19 +1115,36 @@ async fn artifact_file(state: &AppState, id: i64, kind: ArtifactKind) -> Result<
     }
 }
 
+/// The whole artifact from the store: 404 when it is gone, 503 when the store does not answer.
+async fn read_artifact(state: &AppState, path: &FsPath) -> Result<bytes::Bytes, ApiError> {
+    state.store.read(path).await.map_err(store_error)
+}
+
+fn store_error(error: jobs::StoreError) -> ApiError {
+    match error {
+        jobs::StoreError::NotFound { .. } | jobs::StoreError::Io { .. } => ApiError::new(
+            StatusCode::NOT_FOUND,
+            "artifact-missing",
+            "Artifact missing",
+            format!("the artifact file is gone ({error})"),
+        ),
+        jobs::StoreError::Store(_) => ApiError::new(
+            StatusCode::SERVICE_UNAVAILABLE,
+            "store-unavailable",
+            "Artifact store unavailable",
+            format!("the artifact store did not answer: {error}"),
+        ),
+        jobs::StoreError::Invalid { .. } => ApiError::internal(error),
+    }
+}
+
 async fn send_file(
+    state: &AppState,
     path: &FsPath,
     content_type: &'static str,
     download: Option<String>,
 ) -> Result<Response, ApiError> {
-    let bytes = tokio::fs::read(path).await.map_err(|e| {
-        ApiError::new(
-            StatusCode::NOT_FOUND,
-            "artifact-missing",
-            "Artifact missing",
-            format!("the artifact file is gone ({e})"),
-        )
-    })?;
+    let bytes = read_artifact(state, path).await?;
     let mut resp = bytes.into_response();
     resp.headers_mut()
         .insert(header::CONTENT_TYPE, HeaderValue::from_static(content_type));
@@ -1155,7 +1175,7 @@ async fn job_result(
 ) -> Result<Response, ApiError> {
     let id = parse_id(&id)?;
     let path = artifact_file(&state, id, ArtifactKind::Result).await?;
-    send_file(&path, "application/json", None).await
+    send_file(&state, &path, "application/json", None).await
 }
 
 /// G-code of the delivered nozzle path (attachment): the controller the result names in
@@ -1189,7 +1209,7 @@ async fn job_gcode(
             format!("ropetrick-job-{id}-{name}.gcode"),
         ),
     };
-    send_file(&path, "text/x-gcode; charset=utf-8", Some(download)).await
+    send_file(&state, &path, "text/x-gcode; charset=utf-8", Some(download)).await
 }
 
 /// A controller's name as the result and the `gcode/` directory spell it: a lowercase letter,
@@ -1202,29 +1222,19 @@ fn is_controller_name(name: &str) -> bool {
 }
 
 /// The controllers with a `<name>.gcode` file in a `gcode/` artifact directory, sorted.
-async fn controllers_in(dir: &FsPath) -> Vec<String> {
-    let mut names = Vec::new();
-    let Ok(mut entries) = tokio::fs::read_dir(dir).await else {
-        return names;
-    };
-    while let Ok(Some(entry)) = entries.next_entry().await {
-        let file_name = entry.file_name();
-        let Some(stem) = file_name
-            .to_str()
-            .and_then(|f| f.strip_suffix(".gcode"))
-            .filter(|s| is_controller_name(s))
-        else {
-            continue;
-        };
-        if tokio::fs::metadata(entry.path())
-            .await
-            .is_ok_and(|m| m.is_file())
-        {
-            names.push(stem.to_string());
-        }
-    }
+async fn controllers_in(state: &AppState, dir: &FsPath) -> Result<Vec<String>, ApiError> {
+    let files = state.store.list(dir).await.map_err(store_error)?;
+    let mut names: Vec<String> = files
+        .iter()
+        .filter_map(|(file, _)| {
+            file.to_str()
+                .and_then(|f| f.strip_suffix(".gcode"))
+                .filter(|s| is_controller_name(s))
+                .map(str::to_string)
+        })
+        .collect();
     names.sort();
-    names
+    Ok(names)
 }
 
 /// `gcode/<name>.gcode` of a succeeded job, or 404 naming `controller` with those there are.
@@ -1237,7 +1247,7 @@ async fn controller_gcode(state: &AppState, id: i64, name: &str) -> Result<PathB
         Err(e) => return Err(e),
     };
     let available = match &dir {
-        Some(d) => controllers_in(d).await,
+        Some(d) => controllers_in(state, d).await?,
         None => Vec::new(),
     };
     if let Some(d) = &dir
@@ -1293,7 +1303,7 @@ async fn job_pattern_svg(
 ) -> Result<Response, ApiError> {
     let id = parse_id(&id)?;
     let path = artifact_file(&state, id, ArtifactKind::PatternSvg).await?;
-    send_file(&path, "image/svg+xml", None).await
+    send_file(&state, &path, "image/svg+xml", None).await
 }
 
 /// The newest policy checkpoint (a tar of the checkpoint directory), also while running.
@@ -1315,23 +1325,31 @@ async fn job_policy(
     let id = parse_id(&id)?;
     let path = artifact_file(&state, id, ArtifactKind::Checkpoint).await?;
     let name = format!("ropetrick-job-{id}-policy.tar");
-    if path.is_dir() {
+    let files = state.store.list(&path).await.map_err(store_error)?;
+    if !files.is_empty() {
+        // A checkpoint is a directory: its files, read from the store, become one tar.
+        let mut contents = Vec::with_capacity(files.len());
+        for (file, _) in &files {
+            contents.push((file.clone(), read_artifact(&state, &path.join(file)).await?));
+        }
         let tar = tokio::task::spawn_blocking(move || -> std::io::Result<Vec<u8>> {
             let mut builder = tar::Builder::new(Vec::new());
-            builder.follow_symlinks(false);
-            builder.append_dir_all("checkpoint", &path)?;
+            for (file, bytes) in contents {
+                let mut header = tar::Header::new_gnu();
+                header.set_size(bytes.len() as u64);
+                header.set_mode(0o644);
+                header.set_cksum();
+                builder.append_data(
+                    &mut header,
+                    FsPath::new("checkpoint").join(file),
+                    &bytes[..],
+                )?;
+            }
             builder.into_inner()
         })
         .await
         .map_err(ApiError::internal)?
-        .map_err(|e| {
-            ApiError::new(
-                StatusCode::NOT_FOUND,
-                "artifact-missing",
-                "Artifact missing",
-                format!("the checkpoint could not be read ({e})"),
-            )
-        })?;
+        .map_err(ApiError::internal)?;
         let mut resp = tar.into_response();
         resp.headers_mut().insert(
             header::CONTENT_TYPE,
@@ -1342,7 +1360,7 @@ async fn job_policy(
         }
         Ok(resp)
     } else {
-        send_file(&path, "application/octet-stream", Some(name)).await
+        send_file(&state, &path, "application/octet-stream", Some(name)).await
     }
 }
 
@@ -1668,14 +1686,7 @@ async fn add_print(
     let machine = job.spec["machine"].as_object().cloned().unwrap_or_default();
     let trace = load_target(&upload.trace, &upload.fit, &machine).map_err(as_trace_error)?;
     let result_path = artifact_file(&state, id, ArtifactKind::Result).await?;
-    let bytes = tokio::fs::read(&result_path).await.map_err(|e| {
-        ApiError::new(
-            StatusCode::NOT_FOUND,
-            "artifact-missing",
-            "Artifact missing",
-            format!("the result file is gone ({e})"),
-        )
-    })?;
+    let bytes = read_artifact(&state, &result_path).await?;
     let result: Value = serde_json::from_slice(&bytes).map_err(ApiError::internal)?;
     let comparison = tokio::task::spawn_blocking(move || compare_print(&trace.curve, &result))
         .await
@@ -1783,11 +1794,12 @@ async fn healthz() -> Json<Health> {
     })
 }
 
-/// Readiness: the database answers and its migrations are applied.
+/// Readiness: the database answers and its migrations are applied, and the artifact store
+/// answers a listing.
 #[utoipa::path(get, path = "/readyz", tag = "service",
     responses(
         (status = 200, description = "Ready", body = Ready),
-        (status = 503, description = "Database not ready", body = Problem, content_type = "application/problem+json"),
+        (status = 503, description = "Database or artifact store not ready", body = Problem, content_type = "application/problem+json"),
     ))]
 async fn readyz(State(state): State<AppState>) -> Result<Json<Ready>, ApiError> {
     state.queue.ping().await.map_err(|e| {
@@ -1798,9 +1810,22 @@ async fn readyz(State(state): State<AppState>) -> Result<Json<Ready>, ApiError> 
             format!("the job database is not ready: {e}"),
         )
     })?;
+    state.store.check().await.map_err(|e| {
+        ApiError::new(
+            StatusCode::SERVICE_UNAVAILABLE,
+            "not-ready",
+            "Not ready",
+            format!("the artifact store is not ready: {e}"),
+        )
+    })?;
+    let artifact_store = match state.store.url() {
+        jobs::StoreUrl::File(_) => "file",
+        jobs::StoreUrl::S3 { .. } => "s3",
+    };
     Ok(Json(Ready {
         status: "ready".into(),
         database: state.queue.backend().as_str().into(),
+        artifact_store: artifact_store.into(),
     }))
 }
 

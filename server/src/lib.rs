@@ -45,6 +45,8 @@ pub struct ServerConfig {
     pub data_dir: PathBuf,
     /// The job queue (`--database-url`); `None` = `sqlite://<data_dir>/ropetrick.db`.
     pub database_url: Option<jobs::DatabaseUrl>,
+    /// Where artifacts are read from (`--artifact-store`); `None` = `file://<data_dir>/artifacts`.
+    pub artifact_store: Option<jobs::StoreUrl>,
     /// When set, every write (any method but GET/HEAD/OPTIONS) needs `Authorization: Bearer <token>`.
     pub api_token: Option<String>,
     /// Largest request body accepted (bytes); larger answers 413.
@@ -67,6 +69,7 @@ impl ServerConfig {
                 .filter(|t| !t.is_empty()),
             max_body_bytes: 10 * 1024 * 1024,
             database_url: None,
+            artifact_store: None,
             sse_poll: Duration::from_millis(100),
             queue: jobs::QueueOptions::default(),
         }
@@ -78,8 +81,11 @@ impl ServerConfig {
 pub struct AppState {
     /// The job queue.
     pub queue: jobs::Queue,
-    /// Data directory (artifact paths are relative to it).
+    /// Data directory (the default SQLite database and artifact store live in it).
     pub data_dir: PathBuf,
+    /// The artifact store every download reads from (the data directory's `artifacts/` by
+    /// default, an S3 bucket for many hosts): the API never reads artifact files itself.
+    pub store: jobs::ArtifactStore,
     /// Bearer token required on writes, if any.
     pub api_token: Option<Arc<str>>,
     /// Largest request body.
@@ -110,12 +116,23 @@ impl AppState {
         let queue = jobs::Queue::connect(&url, config.queue.clone())
             .await
             .with_context(|| format!("opening the job database {}", url.redacted()))?;
+        let store_url = config
+            .artifact_store
+            .clone()
+            .unwrap_or_else(|| jobs::StoreUrl::default_for(&config.data_dir));
+        let store = jobs::ArtifactStore::open(&store_url)
+            .with_context(|| format!("opening the artifact store {store_url}"))?;
+        store
+            .check()
+            .await
+            .with_context(|| format!("reaching the artifact store {store_url}"))?;
         let (tx, rx) = watch::channel(false);
         let event_wakes = forward_event_wakes(&queue, rx.clone()).await?;
         Ok((
             Self {
                 queue,
                 data_dir: config.data_dir.clone(),
+                store,
                 api_token: config.api_token.as_deref().map(Arc::from),
                 max_body_bytes: config.max_body_bytes,
                 sse_poll: config.sse_poll,

@@ -22,6 +22,11 @@ struct Args {
     /// sqlite://<data-dir>/ropetrick.db).
     #[arg(long, env = "ROPETRICK_DATABASE_URL", value_parser = parse_database_url)]
     database_url: Option<jobs::DatabaseUrl>,
+    /// Where artifacts and checkpoints are published: file:///DIR or s3://BUCKET/PREFIX (S3
+    /// endpoint and credentials from the AWS_* variables, e.g. AWS_ENDPOINT_URL for a local
+    /// server). Default: file://<data-dir>/artifacts.
+    #[arg(long, env = "ROPETRICK_ARTIFACT_STORE", value_parser = parse_artifact_store)]
+    artifact_store: Option<jobs::StoreUrl>,
     /// Largest request body in bytes.
     #[arg(long, default_value_t = 10 * 1024 * 1024, env = "ROPETRICK_MAX_BODY_BYTES")]
     max_body_bytes: usize,
@@ -38,9 +43,14 @@ async fn main() -> Result<()> {
     let mut config = server::ServerConfig::new(args.bind, args.data_dir);
     config.max_body_bytes = args.max_body_bytes;
     config.database_url = args.database_url;
+    config.artifact_store = args.artifact_store;
     server::serve(config, server::shutdown_signal()).await
 }
 
 fn parse_database_url(s: &str) -> Result<jobs::DatabaseUrl, String> {
     s.parse().map_err(|e: jobs::QueueError| e.to_string())
+}
+
+fn parse_artifact_store(s: &str) -> Result<jobs::StoreUrl, String> {
+    s.parse().map_err(|e: jobs::StoreError| e.to_string())
 }

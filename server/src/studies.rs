@@ -226,15 +226,18 @@ async fn child_result(
         .await
         .map_err(|e| e.to_string())?
         .ok_or("the job recorded no result.json")?;
-    let path = state.data_dir.join(&artifact.path);
+    let path = std::path::PathBuf::from(&artifact.path);
     if let Some(hit) = state.study_results.get(&path) {
         return Ok(Some(hit));
     }
     let height_m = job.spec.pointer("/nozzle/height_m").and_then(Value::as_f64);
     let spec = job.spec.clone();
-    let file = path.clone();
+    let bytes = state
+        .store
+        .read(&path)
+        .await
+        .map_err(|e| format!("reading result.json: {e}"))?;
     let summary = tokio::task::spawn_blocking(move || -> Result<ChildResult, String> {
-        let bytes = std::fs::read(&file).map_err(|e| format!("reading result.json: {e}"))?;
         let value: Value =
             serde_json::from_slice(&bytes).map_err(|e| format!("result.json: {e}"))?;
         // The target in its own frame, as the worker loaded it, so the drawings read as the

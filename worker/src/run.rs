@@ -13,7 +13,9 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result, anyhow};
-use jobs::{ArtifactKind, ClaimedJob, Lease, Progress, Queue, QueueError, QueueOptions};
+use jobs::{
+    ArtifactKind, ArtifactStore, ClaimedJob, Lease, Progress, Queue, QueueError, QueueOptions,
+};
 use tokio::runtime::Handle;
 use tokio::sync::watch;
 use tracing::{Instrument, info, warn};
@@ -29,6 +31,9 @@ pub struct WorkerConfig {
     pub data_dir: PathBuf,
     /// The job queue (`--database-url`); `None` = `sqlite://<data_dir>/ropetrick.db`.
     pub database_url: Option<jobs::DatabaseUrl>,
+    /// Where finished artifacts and checkpoints are published (`--artifact-store`); `None` =
+    /// `file://<data_dir>/artifacts`, where the worker writes them anyway.
+    pub artifact_store: Option<jobs::StoreUrl>,
     /// This worker's id, written with every claim (fencing).
     pub worker_id: String,
     /// Lease length; the heartbeat renews it every third of it.
@@ -49,6 +54,7 @@ impl WorkerConfig {
         Self {
             data_dir,
             database_url: None,
+            artifact_store: None,
             worker_id: default_worker_id(),
             lease: Duration::from_secs(60),
             retry_backoff: Duration::from_secs(5),
@@ -94,45 +100,125 @@ pub fn latest_checkpoint(data_dir: &Path, job_id: i64, attempt: u32) -> Option<P
 }
 
 /// The checkpoint a claimed job resumes from: the newest one the database records (its row is
-/// written, fenced, after every save, so a worker that lost its lease never adds one), else the
-/// newest one found in this worker's data directory (checkpoints saved before rows were kept).
+/// written, fenced, after every save, so a worker that lost its lease never adds one), from
+/// this worker's disk when it saved it itself, else downloaded from the artifact store (a
+/// checkpoint another host saved); failing both, the newest one found in this worker's data
+/// directory (checkpoints saved before rows were kept).
 fn checkpoint_to_resume(
     queue: &Queue,
     handle: &Handle,
+    store: &ArtifactStore,
     data_dir: &Path,
     lease: &Lease,
 ) -> Option<PathBuf> {
-    let recorded = match handle.block_on(queue.latest_checkpoint(lease.job_id)) {
-        Ok(row) => row.map(|artifact| data_dir.join(artifact.path)),
-        Err(error) => {
-            warn!(%error, "could not read the job's checkpoint row; looking on disk");
-            None
-        }
-    };
     let on_disk = |dir: &Path| {
         std::fs::read_dir(dir)
             .map(|mut entries| entries.next().is_some())
             .unwrap_or(false)
     };
-    recorded
-        .filter(|dir| on_disk(dir))
-        .or_else(|| latest_checkpoint(data_dir, lease.job_id, lease.attempt))
+    let recorded = match handle.block_on(queue.latest_checkpoint(lease.job_id)) {
+        Ok(row) => row.map(|artifact| artifact.path),
+        Err(error) => {
+            warn!(%error, "could not read the job's checkpoint row; looking on disk");
+            None
+        }
+    };
+    let fetched = recorded.and_then(|path| {
+        let local = data_dir.join(&path);
+        if on_disk(&local) {
+            return Some(local);
+        }
+        match handle.block_on(store.download_dir(Path::new(&path), &local)) {
+            Ok(files) if files > 0 => {
+                info!(checkpoint = %path, files, "downloaded the recorded checkpoint from the artifact store");
+                Some(local)
+            }
+            Ok(_) => {
+                warn!(checkpoint = %path, "the recorded checkpoint is not in the artifact store");
+                None
+            }
+            Err(error) => {
+                warn!(%error, checkpoint = %path, "could not download the recorded checkpoint");
+                None
+            }
+        }
+    });
+    fetched.or_else(|| latest_checkpoint(data_dir, lease.job_id, lease.attempt))
 }
 
-/// Records a saved checkpoint in the database (the pointer a resuming worker follows). True
-/// when the lease was lost: the caller stops the job.
+/// Publishes a file or directory this attempt wrote under `data_dir` and gives the artifact path
+/// its row records. With the default store (the data directory itself) that is the file where
+/// it lies. Otherwise it is uploaded first; a checkpoint, which is rewritten in place at every
+/// save, goes under a fresh key each time (`checkpoint/<steps>-<ms>/`), so that keys stay
+/// immutable.
+async fn publish(
+    store: &ArtifactStore,
+    data_dir: &Path,
+    kind: ArtifactKind,
+    local: &Path,
+    checkpoint_label: &str,
+) -> Result<PathBuf> {
+    let relative = local
+        .strip_prefix(data_dir)
+        .with_context(|| format!("artifact {} is outside the data directory", local.display()))?;
+    if store.is_in_place(data_dir) {
+        return Ok(relative.to_path_buf());
+    }
+    let key = if kind == ArtifactKind::Checkpoint {
+        let now_ms = std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .map(|d| d.as_millis())
+            .unwrap_or(0);
+        relative.join(format!("{checkpoint_label}-{now_ms}"))
+    } else {
+        relative.to_path_buf()
+    };
+    let mut pause = Duration::from_millis(250);
+    let started = Instant::now();
+    loop {
+        match store.upload(&key, local).await {
+            Ok(()) => return Ok(key),
+            // An unreachable store may be a blip: as with the database, keep a finished
+            // training for a while rather than fail it.
+            Err(jobs::StoreError::Store(error)) if started.elapsed() < TRANSIENT_RETRY_FOR => {
+                warn!(%error, ?pause, "artifact store unavailable; retrying");
+                tokio::time::sleep(pause).await;
+                pause = (pause * 2).min(Duration::from_secs(4));
+            }
+            Err(error) => {
+                return Err(error)
+                    .with_context(|| format!("uploading {} to {}", local.display(), store.url()));
+            }
+        }
+    }
+}
+
+/// Publishes a saved checkpoint and records it in the database (the pointer a resuming worker
+/// follows). True when the lease was lost: the caller stops the job.
 fn record_checkpoint(
     queue: &Queue,
     handle: &Handle,
+    store: &ArtifactStore,
     data_dir: &Path,
     lease: &Lease,
     checkpoint_dir: &Path,
+    steps_done: usize,
 ) -> bool {
-    let Ok(relative) = checkpoint_dir.strip_prefix(data_dir) else {
-        warn!(dir = %checkpoint_dir.display(), "checkpoint outside the data directory: not recorded");
-        return false;
+    let published = handle.block_on(publish(
+        store,
+        data_dir,
+        ArtifactKind::Checkpoint,
+        checkpoint_dir,
+        &steps_done.to_string(),
+    ));
+    let relative = match published {
+        Ok(relative) => relative,
+        Err(error) => {
+            warn!(error = %format!("{error:#}"), "checkpoint not published: not recorded");
+            return false;
+        }
     };
-    match handle.block_on(queue.add_artifact(lease, ArtifactKind::Checkpoint, relative)) {
+    match handle.block_on(queue.add_artifact(lease, ArtifactKind::Checkpoint, &relative)) {
         Ok(()) => false,
         Err(QueueError::LeaseLost { .. }) => true,
         Err(error) => {
@@ -160,10 +246,27 @@ pub async fn open_queue(config: &WorkerConfig) -> Result<Queue> {
         .with_context(|| format!("opening the job queue {}", url.redacted()))
 }
 
+/// Opens the artifact store (`file://<data_dir>/artifacts` by default) and makes one request to
+/// it, so that an unreachable server or a missing bucket stops the worker at start.
+pub async fn open_store(config: &WorkerConfig) -> Result<ArtifactStore> {
+    let url = config
+        .artifact_store
+        .clone()
+        .unwrap_or_else(|| jobs::StoreUrl::default_for(&config.data_dir));
+    let store =
+        ArtifactStore::open(&url).with_context(|| format!("opening the artifact store {url}"))?;
+    store
+        .check()
+        .await
+        .with_context(|| format!("reaching the artifact store {url}"))?;
+    Ok(store)
+}
+
 /// Runs the worker until `shutdown` turns true. A job in progress at shutdown is checkpointed
 /// and given back to the queue, so another worker resumes it.
 pub async fn run_worker(config: WorkerConfig, shutdown: watch::Receiver<bool>) -> Result<()> {
     let queue = open_queue(&config).await?;
+    let store = open_store(&config).await?;
     // On PostgreSQL an idle worker is woken by the enqueue itself; the poll stays as the
     // fallback (and is the only way on SQLite).
     let mut wake_ups = queue
@@ -171,7 +274,7 @@ pub async fn run_worker(config: WorkerConfig, shutdown: watch::Receiver<bool>) -
         .await
         .context("listening for new jobs")?;
     info!(worker = %config.worker_id, data_dir = %config.data_dir.display(),
-        database = queue.backend().as_str(), "worker started");
+        database = queue.backend().as_str(), artifact_store = %store.url(), "worker started");
     let mut shutdown_wait = shutdown.clone();
     while !*shutdown.borrow() {
         let claimed = match queue.claim(&config.worker_id).await {
@@ -185,7 +288,7 @@ pub async fn run_worker(config: WorkerConfig, shutdown: watch::Receiver<bool>) -
         match claimed {
             Some(job) => {
                 let span = tracing::info_span!("job", job = job.id, attempt = job.attempt);
-                process_job(&config, &queue, job, &shutdown)
+                process_job(&config, &queue, &store, job, &shutdown)
                     .instrument(span)
                     .await
             }
@@ -219,6 +322,7 @@ enum JobEnd {
 async fn process_job(
     config: &WorkerConfig,
     queue: &Queue,
+    store: &ArtifactStore,
     job: ClaimedJob,
     shutdown: &watch::Receiver<bool>,
 ) {
@@ -248,6 +352,7 @@ async fn process_job(
 
     let context = JobContext {
         queue: queue.clone(),
+        store: store.clone(),
         handle: Handle::current(),
         data_dir: config.data_dir.clone(),
         lease: lease.clone(),
@@ -297,22 +402,26 @@ async fn process_job(
             return;
         }
     };
-    // Artifact rows first, then the state: a reader that sees `succeeded` finds every file.
+    // Uploads, then artifact rows, then the state: a reader that sees `succeeded` finds every
+    // file, and a row never points at an object that is not there.
     for artifact in &written {
-        let Ok(relative) = artifact.path.strip_prefix(&config.data_dir) else {
-            fail(
-                queue,
-                &lease,
-                &format!(
-                    "artifact {} is outside the data directory",
-                    artifact.path.display()
-                ),
-            )
-            .await;
-            return;
+        let relative = match publish(
+            store,
+            &config.data_dir,
+            artifact.kind,
+            &artifact.path,
+            "final",
+        )
+        .await
+        {
+            Ok(relative) => relative,
+            Err(error) => {
+                fail(queue, &lease, &format!("{error:#}")).await;
+                return;
+            }
         };
         if let Err(error) =
-            retry_transient(|| queue.add_artifact(&lease, artifact.kind, relative)).await
+            retry_transient(|| queue.add_artifact(&lease, artifact.kind, &relative)).await
         {
             fail(
                 queue,
@@ -422,6 +531,7 @@ fn thin_xy(deposited: &[[f64; 4]], max_points: usize) -> Vec<[f64; 2]> {
 /// Everything the training thread needs.
 struct JobContext {
     queue: Queue,
+    store: ArtifactStore,
     handle: Handle,
     data_dir: PathBuf,
     lease: Lease,
@@ -436,6 +546,7 @@ struct JobContext {
 fn train_job(context: JobContext) -> Result<JobEnd> {
     let JobContext {
         queue,
+        store,
         handle,
         data_dir,
         lease,
@@ -449,7 +560,7 @@ fn train_job(context: JobContext) -> Result<JobEnd> {
     let checkpoint_dir = dir.join(CHECKPOINT_DIR);
     let total_steps = train_config.total_steps();
 
-    let resume_from = checkpoint_to_resume(&queue, &handle, &data_dir, &lease);
+    let resume_from = checkpoint_to_resume(&queue, &handle, &store, &data_dir, &lease);
     let mut trainer = match resume_from {
         Some(from) => match Trainer::load_checkpoint(train_config.clone(), &from) {
             Ok(trainer) => {
@@ -477,7 +588,15 @@ fn train_job(context: JobContext) -> Result<JobEnd> {
             trainer
                 .save_checkpoint(&checkpoint_dir)
                 .context("saving the checkpoint at shutdown")?;
-            if record_checkpoint(&queue, &handle, &data_dir, &lease, &checkpoint_dir) {
+            if record_checkpoint(
+                &queue,
+                &handle,
+                &store,
+                &data_dir,
+                &lease,
+                &checkpoint_dir,
+                trainer.steps_done(),
+            ) {
                 return Ok(JobEnd::LeaseLost);
             }
             return Ok(JobEnd::ShutDown);
@@ -528,7 +647,15 @@ fn train_job(context: JobContext) -> Result<JobEnd> {
             trainer
                 .save_checkpoint(&checkpoint_dir)
                 .context("saving a checkpoint")?;
-            if record_checkpoint(&queue, &handle, &data_dir, &lease, &checkpoint_dir) {
+            if record_checkpoint(
+                &queue,
+                &handle,
+                &store,
+                &data_dir,
+                &lease,
+                &checkpoint_dir,
+                trainer.steps_done(),
+            ) {
                 return Ok(JobEnd::LeaseLost);
             }
             last_checkpoint = Instant::now();

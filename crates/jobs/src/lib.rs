@@ -1,5 +1,6 @@
 //! ropetrick jobs: the versioned job spec ([`JobSpec`]), studies over one varied field
-//! ([`study`]) and the job queue ([`Queue`]) on SQLite or PostgreSQL.
+//! ([`study`]), the job queue ([`Queue`]) on SQLite or PostgreSQL, and the artifact store
+//! ([`ArtifactStore`]) on a directory or an S3-compatible bucket.
 //!
 //! The server enqueues normalised specs and reads jobs, events and artifacts; workers claim
 //! jobs, heartbeat, report progress, record artifacts and finish, every write fenced by the
@@ -10,6 +11,8 @@ pub mod openapi;
 #[cfg(feature = "queue")]
 pub mod queue;
 pub mod spec;
+#[cfg(feature = "queue")]
+pub mod store;
 pub mod study;
 #[cfg(feature = "cli")]
 pub mod tuning;
@@ -25,4 +28,6 @@ pub use spec::{
     Action, Algorithm, Base, Configuration, Dof, FitSpec, Fluid, FluidSpec, JobSpec, Network,
     NozzleSpec, Observation, SPEC_VERSION, SpecError, TargetSpec, TrainingSpec,
 };
+#[cfg(feature = "queue")]
+pub use store::{ArtifactStore, StoreError, StoreUrl};
 pub use study::{ChildResult, StudyPlan, StudyRequest};

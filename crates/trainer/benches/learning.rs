@@ -6,7 +6,8 @@
 //! and one PNG per task and seed), `ablate` (V-RACER's choices one at a time on `--task`),
 //! `line` (paper Fig. 2A straight line, h = 7 cm, vx/vy bounded by `--bound`), `sine`
 //! (the decaying sine with vx, vy, vz), `cursive` (the word at `--height`), `throughput`, `utd`
-//! (update-to-data ratios with and without the collector thread).
+//! (update-to-data ratios with and without the collector thread), `equal-cpu` (V-RACER on the ILC
+//! plan against refine at the same process CPU).
 //! Options: `--episodes N`, `--bound M_S`, `--height M`, `--network mlp|lstm`,
 //! `--observation paper|rich`, `--eval-every N`, `--seed N`, `--threads N`, `--length M`,
 //! `--batch N`, `--min-steps N`, `--lr X`, `--grad-ratio X` (gradient steps per environment
@@ -66,6 +67,10 @@ fn main() {
     }
     if case == "utd" {
         update_to_data(&args);
+        return;
+    }
+    if case == "equal-cpu" {
+        equal_cpu(&args);
         return;
     }
     let network = match arg(&args, "network", "mlp".to_string()).as_str() {
@@ -644,6 +649,76 @@ fn update_to_data(args: &HashMap<String, String>) {
                     episodes as f64 / wall
                 );
             }
+        }
+    }
+}
+
+/// `equal-cpu [--tasks a,b] [--seeds N] [--first-seed K] [--ratio X] [--ilc-iterations N]
+/// [--base-generations N]`:
+/// V-RACER against refine with the same process CPU. Refine (the default ILC + CMA-ES) runs
+/// first and sets the budget; then V-RACER runs as a residual on a cheaper refine plan (ILC
+/// alone, or with `--base-generations` CMA-ES generations), training episodes until the run's
+/// CPU reaches refine's, and is scored like refine. ILC alone is reported too, so that V-RACER's
+/// own share shows.
+fn equal_cpu(args: &HashMap<String, String>) {
+    let tasks: String = arg(
+        args,
+        "tasks",
+        "line-7cm,sine-vz-5cm,eight-5cm,staircase-5cm,zigzag-5cm,circle-5cm,spiral-5cm".to_string(),
+    );
+    let first_seed: u64 = arg(args, "first-seed", 0);
+    let seeds: u64 = arg(args, "seeds", 1);
+    let ratio: f64 = arg(args, "ratio", 1.0);
+    let ilc_iterations: usize = arg(args, "ilc-iterations", 20);
+    let base_generations: usize = arg(args, "base-generations", 0);
+    println!(
+        "| task | seed | follow-tangent (mm) | refine (mm) | refine CPU (s) | ILC alone (mm) | ILC CPU (s) | V-RACER on ILC (mm) | V-RACER CPU (s) | episodes | V-RACER / refine | V-RACER vs follow-tangent |"
+    );
+    println!("|---|---|---|---|---|---|---|---|---|---|---|---|");
+    for name in tasks.split(',') {
+        let task = suite_tasks()
+            .into_iter()
+            .find(|t| t.name == name)
+            .expect("a suite task");
+        for seed in first_seed..first_seed + seeds {
+            let run = |cfg: TrainConfig, cpu_budget_s: f64| {
+                let cpu0 = process_cpu_s();
+                let mut trainer = Trainer::new(cfg).expect("trainer");
+                while !trainer.is_done() && process_cpu_s() - cpu0 < cpu_budget_s {
+                    trainer.run_episode().expect("step");
+                }
+                let episodes = trainer.episodes_done();
+                let outcome = trainer.finish().expect("finish");
+                let tangent_mm = outcome
+                    .baselines
+                    .iter()
+                    .find(|b| b.name == "follow-tangent")
+                    .map_or(f64::NAN, |b| b.metrics.composite_score_m * 1e3);
+                (
+                    outcome.policy.metrics.composite_score_m * 1e3,
+                    process_cpu_s() - cpu0,
+                    episodes,
+                    tangent_mm,
+                )
+            };
+            let mut refine_cfg = TrainConfig::job_default(suite_env(&task), seed);
+            refine_cfg.algorithm = trainer::Algorithm::Refine;
+            let (refine_mm, refine_cpu, _, tangent_mm) = run(refine_cfg.clone(), f64::INFINITY);
+            let mut ilc_cfg = refine_cfg.clone();
+            ilc_cfg.refine.cma_generations = 0;
+            ilc_cfg.refine.ilc_iterations = ilc_iterations;
+            let (ilc_mm, ilc_cpu, _, _) = run(ilc_cfg, f64::INFINITY);
+            let mut cfg = TrainConfig::job_default(suite_env(&task), seed);
+            cfg.refine.cma_generations = base_generations;
+            cfg.refine.ilc_iterations = ilc_iterations;
+            cfg.episodes = 100_000;
+            cfg.learner.grad_steps_per_env_step = ratio;
+            let (vracer_mm, vracer_cpu, episodes, _) = run(cfg, refine_cpu);
+            println!(
+                "| {name} | {seed} | {tangent_mm:.3} | {refine_mm:.3} | {refine_cpu:.1} | {ilc_mm:.3} | {ilc_cpu:.1} | {vracer_mm:.3} | {vracer_cpu:.1} | {episodes} | {:.2} | {:.0} % |",
+                vracer_mm / refine_mm,
+                100.0 * (1.0 - vracer_mm / tangent_mm)
+            );
         }
     }
 }

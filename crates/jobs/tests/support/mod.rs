@@ -154,6 +154,71 @@ fn nix_is_root() -> bool {
         .unwrap_or(false)
 }
 
+/// The test S3-compatible server's endpoint: `ROPETRICK_TEST_S3`, or one started for this
+/// process (`scripts/s3-throwaway`, moto). A missing server is a failure, never a skip.
+pub fn s3_endpoint() -> &'static str {
+    static URL: OnceLock<String> = OnceLock::new();
+    URL.get_or_init(|| {
+        if let Ok(url) = std::env::var("ROPETRICK_TEST_S3")
+            && !url.is_empty()
+        {
+            return url;
+        }
+        let script = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+            .ancestors()
+            .map(|dir| dir.join("scripts/s3-throwaway"))
+            .find(|path| path.is_file())
+            .expect("scripts/s3-throwaway in an ancestor of the crate");
+        let out = Command::new("bash")
+            .arg(&script)
+            .arg(std::process::id().to_string())
+            .output()
+            .unwrap_or_else(|e| panic!("running {}: {e}", script.display()));
+        assert!(
+            out.status.success(),
+            "the object-store tests need an S3-compatible server, and starting one failed ({}):\n{}",
+            script.display(),
+            String::from_utf8_lossy(&out.stderr)
+        );
+        String::from_utf8_lossy(&out.stdout)
+            .lines()
+            .next()
+            .expect("the server URL")
+            .to_string()
+    })
+}
+
+/// The `AWS_*` settings that reach the test S3 server (for `ArtifactStore::open_with`, and as
+/// the environment of a server or worker process).
+pub fn s3_settings() -> Vec<(String, String)> {
+    [
+        ("AWS_ENDPOINT_URL", s3_endpoint()),
+        ("AWS_ALLOW_HTTP", "true"),
+        ("AWS_ACCESS_KEY_ID", "ropetrick-test"),
+        ("AWS_SECRET_ACCESS_KEY", "ropetrick-test-secret"),
+        ("AWS_DEFAULT_REGION", "us-east-1"),
+    ]
+    .into_iter()
+    .map(|(k, v)| (k.to_string(), v.to_string()))
+    .collect()
+}
+
+/// A fresh, empty prefix of the test bucket (`s3://ropetrick-test/<unique>`).
+pub fn s3_store_url() -> jobs::StoreUrl {
+    static NEXT: AtomicU32 = AtomicU32::new(0);
+    jobs::StoreUrl::S3 {
+        bucket: "ropetrick-test".into(),
+        prefix: format!(
+            "t{}-{}-{}",
+            std::process::id(),
+            NEXT.fetch_add(1, Ordering::Relaxed),
+            std::time::SystemTime::now()
+                .duration_since(std::time::UNIX_EPOCH)
+                .map_or(0, |d| d.subsec_nanos())
+        ),
+    }
+}
+
 /// Writes each listed test twice, `sqlite::NAME` and `postgres::NAME`, each calling
 /// `NAME(TestDb)` with a fresh database of its backend: one body, both backends.
 macro_rules! on_both_backends {
