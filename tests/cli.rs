@@ -531,3 +531,45 @@ fn serve_and_worker_refuse_a_bad_database_url_by_name() {
     assert_refused(&serve, &["postgres://rt:***@127.0.0.1:1/ropetrick"]);
     assert!(!String::from_utf8_lossy(&serve.stderr).contains("hunter2"));
 }
+
+#[test]
+fn serve_and_worker_refuse_a_bad_or_unreachable_artifact_store_by_name() {
+    let dir = tempfile::tempdir().unwrap();
+    let data_dir = format!("--data-dir={}", dir.path().display());
+    for (url, says) in [
+        ("gs://bucket/x", "unknown scheme \"gs\""),
+        ("file://relative", "absolute"),
+        ("s3://x/prefix", "bucket \"x\""),
+        ("/srv/artifacts", "not a URL"),
+    ] {
+        let flag = format!("--artifact-store={url}");
+        let serve = ropetrick(&[
+            "serve",
+            "--workers=0",
+            "--bind=127.0.0.1:0",
+            &data_dir,
+            &flag,
+        ]);
+        assert_refused(&serve, &["artifact_store", says]);
+        let worker = ropetrick(&["worker", &data_dir, &flag]);
+        assert_refused(&worker, &["artifact_store", says]);
+    }
+    // A store that does not answer fails the start, naming it (a port nothing listens on).
+    let port = ropetrick_e2e::free_port();
+    let unreachable = std::process::Command::new(ropetrick_e2e::ropetrick_bin())
+        .args([
+            "serve",
+            "--workers=0",
+            "--bind=127.0.0.1:0",
+            &data_dir,
+            "--artifact-store=s3://ropetrick-nowhere/p",
+        ])
+        .env("AWS_ENDPOINT_URL", format!("http://127.0.0.1:{port}"))
+        .env("AWS_ALLOW_HTTP", "true")
+        .env("AWS_ACCESS_KEY_ID", "k")
+        .env("AWS_SECRET_ACCESS_KEY", "s")
+        .env("AWS_DEFAULT_REGION", "us-east-1")
+        .output()
+        .unwrap();
+    assert_refused(&unreachable, &["reaching the artifact store s3://ropetrick-nowhere/p"]);
+}

@@ -1853,7 +1853,10 @@ async fn sse_on_postgres_is_woken_by_the_database_not_by_polling() {
         .json()
         .await
         .unwrap();
-    assert_eq!(ready, json!({"status": "ready", "database": "postgres"}));
+    assert_eq!(
+        ready,
+        json!({"status": "ready", "database": "postgres", "artifact_store": "file"})
+    );
     let job: Value = post_json(&r, &json!({"target": {"preset": "line"}}))
         .await
         .json()
