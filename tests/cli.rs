@@ -571,5 +571,8 @@ fn serve_and_worker_refuse_a_bad_or_unreachable_artifact_store_by_name() {
         .env("AWS_DEFAULT_REGION", "us-east-1")
         .output()
         .unwrap();
-    assert_refused(&unreachable, &["reaching the artifact store s3://ropetrick-nowhere/p"]);
+    assert_refused(
+        &unreachable,
+        &["reaching the artifact store s3://ropetrick-nowhere/p"],
+    );
 }

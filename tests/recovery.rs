@@ -361,3 +361,98 @@ fn a_frozen_worker_s_late_writes_are_refused(setup: Setup) {
         service.log_tail()
     );
 }
+
+/// Many hosts: the API node restarts while a worker on another host trains on. An event-stream
+/// client reconnects with `Last-Event-ID` and, over its two connections, receives every event
+/// the database holds for the job exactly once and in order, ending with the final state.
+#[test]
+fn an_api_node_restart_mid_job_resumes_the_event_stream_exactly_once() {
+    use std::io::BufRead;
+    let _serial = serial();
+    let mut service = Service::start_setup(Setup::MultiHost, 1).expect("service starts");
+    let id = service.create_job(&short_spec(16, 31)).unwrap();
+    let job_id: i64 = id.parse().unwrap();
+    let client = reqwest::blocking::Client::builder()
+        .timeout(None)
+        .build()
+        .unwrap();
+    let events_url = service.url(&format!("/api/jobs/{id}/events"));
+    // Reads one connection's events (their data JSON) until the server closes it.
+    let read_stream = |last_event_id: Option<i64>, stop_after_episode: Option<u64>| {
+        let mut request = client
+            .get(&events_url)
+            .header("Accept", "text/event-stream");
+        if let Some(last) = last_event_id {
+            request = request.header("Last-Event-ID", last.to_string());
+        }
+        let response = request.send().expect("the event stream opens");
+        assert!(response.status().is_success(), "{}", response.status());
+        let mut events: Vec<serde_json::Value> = Vec::new();
+        for line in std::io::BufReader::new(response).lines() {
+            let Ok(line) = line else { break };
+            let Some(data) = line.strip_prefix("data:") else {
+                continue;
+            };
+            let Ok(event) = serde_json::from_str::<serde_json::Value>(data.trim()) else {
+                continue;
+            };
+            if event.get("id").is_none() {
+                continue; // the closing `done` event carries the state, not a row
+            }
+            let episode = event["payload"]["episode"].as_u64().unwrap_or(0);
+            events.push(event);
+            if stop_after_episode.is_some_and(|stop| episode >= stop) {
+                break;
+            }
+        }
+        events
+    };
+    let first = read_stream(None, Some(3));
+    let mut server = service.server.take().unwrap();
+    assert!(
+        server.terminate(Duration::from_secs(30)),
+        "the API node stops cleanly\n{}",
+        service.log_tail()
+    );
+    // The worker is on another host: the job keeps training while no API node runs.
+    let during = stored_jobs(&service.database)
+        .unwrap()
+        .into_iter()
+        .find(|j| j.id == job_id)
+        .unwrap();
+    assert_eq!(
+        during.state.as_str(),
+        "running",
+        "the job outlives the API node"
+    );
+    std::thread::sleep(Duration::from_secs(2));
+    service.start_server(0).unwrap();
+    let last = first.last().and_then(|e| e["id"].as_i64());
+    let second = read_stream(last, None);
+
+    let received: Vec<i64> = first
+        .iter()
+        .chain(&second)
+        .map(|e| e["id"].as_i64().unwrap())
+        .collect();
+    let stored: Vec<i64> = stored_events(&service.database, job_id)
+        .unwrap()
+        .iter()
+        .map(|e| e.id)
+        .collect();
+    assert_eq!(
+        received, stored,
+        "every stored event exactly once, in order, over the two connections"
+    );
+    let end = second.last().expect("events after the restart");
+    assert_eq!(
+        end["payload"]["state"],
+        "succeeded",
+        "{end}\n{}",
+        service.log_tail()
+    );
+    assert!(
+        second.len() > 1,
+        "the second connection delivered the events written during and after the restart"
+    );
+}
