@@ -1116,7 +1116,7 @@ async fn artifact_file(state: &AppState, id: i64, kind: ArtifactKind) -> Result<
 }
 
 /// The whole artifact from the store: 404 when it is gone, 503 when the store does not answer.
-async fn read_artifact(state: &AppState, path: &FsPath) -> Result<bytes::Bytes, ApiError> {
+async fn read_artifact(state: &AppState, path: &FsPath) -> Result<Bytes, ApiError> {
     state.store.read(path).await.map_err(store_error)
 }
 
@@ -1138,16 +1138,19 @@ fn store_error(error: jobs::StoreError) -> ApiError {
     }
 }
 
+/// Sends an artifact from the store as it arrives (never held whole), with its length.
 async fn send_file(
     state: &AppState,
     path: &FsPath,
     content_type: &'static str,
     download: Option<String>,
 ) -> Result<Response, ApiError> {
-    let bytes = read_artifact(state, path).await?;
-    let mut resp = bytes.into_response();
+    let (size, stream) = state.store.read_stream(path).await.map_err(store_error)?;
+    let mut resp = axum::body::Body::from_stream(stream).into_response();
     resp.headers_mut()
         .insert(header::CONTENT_TYPE, HeaderValue::from_static(content_type));
+    resp.headers_mut()
+        .insert(header::CONTENT_LENGTH, HeaderValue::from(size));
     if let Some(name) = download
         && let Ok(v) = HeaderValue::from_str(&format!("attachment; filename=\"{name}\""))
     {

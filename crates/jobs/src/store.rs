@@ -9,7 +9,8 @@
 //! object part of a job. Uploads are create-only: an existing key is never overwritten.
 
 use bytes::Bytes;
-use futures_util::TryStreamExt;
+use futures_util::stream::BoxStream;
+use futures_util::{StreamExt, TryStreamExt};
 use object_store::path::Path as StorePath;
 use object_store::{ObjectStore, ObjectStoreExt, PutMode, PutOptions, PutPayload};
 use std::fmt;
@@ -317,6 +318,25 @@ impl ArtifactStore {
         let key = self.key(artifact_path)?;
         match self.inner.get(&key).await {
             Ok(got) => Ok(got.bytes().await?),
+            Err(object_store::Error::NotFound { .. }) => Err(StoreError::NotFound {
+                key: key.to_string(),
+            }),
+            Err(e) => Err(e.into()),
+        }
+    }
+
+    /// The object at an artifact path as a stream of chunks, with its size in bytes, for
+    /// sending on without holding it whole.
+    pub async fn read_stream(
+        &self,
+        artifact_path: &Path,
+    ) -> Result<(u64, BoxStream<'static, Result<Bytes>>)> {
+        let key = self.key(artifact_path)?;
+        match self.inner.get(&key).await {
+            Ok(got) => {
+                let size = got.meta.size;
+                Ok((size, got.into_stream().map_err(StoreError::from).boxed()))
+            }
             Err(object_store::Error::NotFound { .. }) => Err(StoreError::NotFound {
                 key: key.to_string(),
             }),
