@@ -659,7 +659,9 @@ fn update_to_data(args: &HashMap<String, String>) {
 /// first and sets the budget; then V-RACER runs as a residual on a cheaper refine plan (ILC
 /// alone, or with `--base-generations` CMA-ES generations), training episodes until the run's
 /// CPU reaches refine's, and is scored like refine. ILC alone is reported too, so that V-RACER's
-/// own share shows.
+/// own share shows. Writes `<task>-seed<S>-{refine,ilc,vracer-on-ilc}.png` under `--out`
+/// (default `target/learning-equal-cpu`): the run's controller red, its base plan blue (for
+/// V-RACER, the ILC plan), follow-tangent green, target grey, 8 px per mm.
 fn equal_cpu(args: &HashMap<String, String>) {
     let tasks: String = arg(
         args,
@@ -681,7 +683,13 @@ fn equal_cpu(args: &HashMap<String, String>) {
             .find(|t| t.name == name)
             .expect("a suite task");
         for seed in first_seed..first_seed + seeds {
-            let run = |cfg: TrainConfig, cpu_budget_s: f64| {
+            let out = std::path::PathBuf::from(arg(
+                args,
+                "out",
+                "target/learning-equal-cpu".to_string(),
+            ));
+            std::fs::create_dir_all(&out).unwrap();
+            let run = |cfg: TrainConfig, cpu_budget_s: f64, png: &str| {
                 let cpu0 = process_cpu_s();
                 let mut trainer = Trainer::new(cfg).expect("trainer");
                 while !trainer.is_done() && process_cpu_s() - cpu0 < cpu_budget_s {
@@ -689,6 +697,13 @@ fn equal_cpu(args: &HashMap<String, String>) {
                 }
                 let episodes = trainer.episodes_done();
                 let outcome = trainer.finish().expect("finish");
+                // Panels: the run's own controller (red), its base plan when it has one (blue),
+                // follow-tangent (green).
+                suite_png(
+                    &outcome,
+                    &["policy", "refine", "follow-tangent"],
+                    &out.join(format!("{name}-seed{seed}-{png}.png")),
+                );
                 let tangent_mm = outcome
                     .baselines
                     .iter()
@@ -703,17 +718,18 @@ fn equal_cpu(args: &HashMap<String, String>) {
             };
             let mut refine_cfg = TrainConfig::job_default(suite_env(&task), seed);
             refine_cfg.algorithm = trainer::Algorithm::Refine;
-            let (refine_mm, refine_cpu, _, tangent_mm) = run(refine_cfg.clone(), f64::INFINITY);
+            let (refine_mm, refine_cpu, _, tangent_mm) =
+                run(refine_cfg.clone(), f64::INFINITY, "refine");
             let mut ilc_cfg = refine_cfg.clone();
             ilc_cfg.refine.cma_generations = 0;
             ilc_cfg.refine.ilc_iterations = ilc_iterations;
-            let (ilc_mm, ilc_cpu, _, _) = run(ilc_cfg, f64::INFINITY);
+            let (ilc_mm, ilc_cpu, _, _) = run(ilc_cfg, f64::INFINITY, "ilc");
             let mut cfg = TrainConfig::job_default(suite_env(&task), seed);
             cfg.refine.cma_generations = base_generations;
             cfg.refine.ilc_iterations = ilc_iterations;
             cfg.episodes = 100_000;
             cfg.learner.grad_steps_per_env_step = ratio;
-            let (vracer_mm, vracer_cpu, episodes, _) = run(cfg, refine_cpu);
+            let (vracer_mm, vracer_cpu, episodes, _) = run(cfg, refine_cpu, "vracer-on-ilc");
             println!(
                 "| {name} | {seed} | {tangent_mm:.3} | {refine_mm:.3} | {refine_cpu:.1} | {ilc_mm:.3} | {ilc_cpu:.1} | {vracer_mm:.3} | {vracer_cpu:.1} | {episodes} | {:.2} | {:.0} % |",
                 vracer_mm / refine_mm,
