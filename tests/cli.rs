@@ -496,6 +496,14 @@ fn study_trains_each_value_and_summarises_them_and_refuses_a_bad_field() {
     assert!(!Path::new(&fresh).exists(), "nothing was written");
 }
 
+/// `serve --workers=0` and `worker` given `flag` both exit refusing it with `needles`.
+fn assert_serve_and_worker_refuse(data_dir: &str, flag: &str, needles: &[&str]) {
+    let serve = ropetrick(&["serve", "--workers=0", "--bind=127.0.0.1:0", data_dir, flag]);
+    assert_refused(&serve, needles);
+    let worker = ropetrick(&["worker", data_dir, flag]);
+    assert_refused(&worker, needles);
+}
+
 #[test]
 fn serve_and_worker_refuse_a_bad_database_url_by_name() {
     let dir = tempfile::tempdir().unwrap();
@@ -508,17 +516,11 @@ fn serve_and_worker_refuse_a_bad_database_url_by_name() {
             "postgres://db:notaport/ropetrick",
         ),
     ] {
-        let flag = format!("--database-url={url}");
-        let serve = ropetrick(&[
-            "serve",
-            "--workers=0",
-            "--bind=127.0.0.1:0",
+        assert_serve_and_worker_refuse(
             &data_dir,
-            &flag,
-        ]);
-        assert_refused(&serve, &["database_url", says]);
-        let worker = ropetrick(&["worker", &data_dir, &flag]);
-        assert_refused(&worker, &["database_url", says]);
+            &format!("--database-url={url}"),
+            &["database_url", says],
+        );
     }
     // An unreachable PostgreSQL fails at start, saying which database (password hidden).
     let serve = ropetrick(&[
@@ -542,17 +544,11 @@ fn serve_and_worker_refuse_a_bad_or_unreachable_artifact_store_by_name() {
         ("s3://x/prefix", "bucket \"x\""),
         ("/srv/artifacts", "not a URL"),
     ] {
-        let flag = format!("--artifact-store={url}");
-        let serve = ropetrick(&[
-            "serve",
-            "--workers=0",
-            "--bind=127.0.0.1:0",
+        assert_serve_and_worker_refuse(
             &data_dir,
-            &flag,
-        ]);
-        assert_refused(&serve, &["artifact_store", says]);
-        let worker = ropetrick(&["worker", &data_dir, &flag]);
-        assert_refused(&worker, &["artifact_store", says]);
+            &format!("--artifact-store={url}"),
+            &["artifact_store", says],
+        );
     }
     // A store that does not answer fails the start, naming it (a port nothing listens on).
     let port = ropetrick_e2e::free_port();

@@ -575,6 +575,19 @@ fn train_job(context: JobContext) -> Result<JobEnd> {
         None => Trainer::new(train_config).context("setting up the training")?,
     };
 
+    // Saves a checkpoint and publishes and records it; true when the lease was lost.
+    let save_and_record = |trainer: &Trainer, what: &'static str| -> Result<bool> {
+        trainer.save_checkpoint(&checkpoint_dir).context(what)?;
+        Ok(record_checkpoint(
+            &queue,
+            &handle,
+            &store,
+            &data_dir,
+            &lease,
+            &checkpoint_dir,
+            trainer.steps_done(),
+        ))
+    };
     let mut last_checkpoint = Instant::now();
     let mut last_deposit_sent: Option<Instant> = None;
     while !trainer.is_done() {
@@ -585,18 +598,7 @@ fn train_job(context: JobContext) -> Result<JobEnd> {
             return Ok(JobEnd::Cancelled);
         }
         if *shutdown.borrow() {
-            trainer
-                .save_checkpoint(&checkpoint_dir)
-                .context("saving the checkpoint at shutdown")?;
-            if record_checkpoint(
-                &queue,
-                &handle,
-                &store,
-                &data_dir,
-                &lease,
-                &checkpoint_dir,
-                trainer.steps_done(),
-            ) {
+            if save_and_record(&trainer, "saving the checkpoint at shutdown")? {
                 return Ok(JobEnd::LeaseLost);
             }
             return Ok(JobEnd::ShutDown);
@@ -644,18 +646,7 @@ fn train_job(context: JobContext) -> Result<JobEnd> {
             Err(error) => warn!(%error, "could not record progress"),
         }
         if last_checkpoint.elapsed() >= checkpoint_every {
-            trainer
-                .save_checkpoint(&checkpoint_dir)
-                .context("saving a checkpoint")?;
-            if record_checkpoint(
-                &queue,
-                &handle,
-                &store,
-                &data_dir,
-                &lease,
-                &checkpoint_dir,
-                trainer.steps_done(),
-            ) {
+            if save_and_record(&trainer, "saving a checkpoint")? {
                 return Ok(JobEnd::LeaseLost);
             }
             last_checkpoint = Instant::now();
