@@ -327,10 +327,24 @@ impl Service {
         workers: usize,
         worker_args: Vec<String>,
     ) -> Result<Self> {
+        Self::start_with_store(database, None, workers, worker_args)
+    }
+
+    /// The same with the artifacts in `store` (`Some`: a fresh prefix of the test S3 bucket).
+    pub fn start_with_store(
+        database: Option<DatabaseUrl>,
+        store: Option<StoreUrl>,
+        workers: usize,
+        worker_args: Vec<String>,
+    ) -> Result<Self> {
         let dir = tempfile::tempdir()?;
         let database = database.unwrap_or_else(|| DatabaseUrl::default_for(dir.path()));
         let mut service = Self::prepare(database, worker_args)?;
         service.dir = dir;
+        if store.is_some() {
+            service.process_env = databases::s3_settings();
+        }
+        service.store = store;
         service.start_server(workers)?;
         Ok(service)
     }

@@ -233,9 +233,10 @@ mod setups {
     };
 }
 
-/// PostgreSQL restarted mid-job (every connection dropped): the worker's heartbeats and
-/// progress writes fail for a moment and reconnect, the lease holds, and the job ends
-/// succeeded in its first attempt, no episode recorded twice.
+/// PostgreSQL restarted mid-job (every connection dropped), the artifacts in the S3 store: the
+/// worker's heartbeats and progress writes fail for a moment and reconnect, the lease holds, and
+/// the job ends succeeded in its first attempt, no episode recorded twice, its result served
+/// from the store.
 #[test]
 fn a_postgres_restart_mid_job_keeps_the_attempt() {
     let _serial = serial();
@@ -251,7 +252,14 @@ fn a_postgres_restart_mid_job_keeps_the_attempt() {
     ]
     .map(String::from)
     .to_vec();
-    let mut service = Service::start_with(Some(database), 1, worker_args).expect("service starts");
+    // The artifacts go to the S3 store: its uploads, too, must survive the outage.
+    let mut service = Service::start_with_store(
+        Some(database),
+        Some(ropetrick_e2e::databases::s3_store_url()),
+        1,
+        worker_args,
+    )
+    .expect("service starts");
     // serve hands the URL to its worker in the environment, never on the command line (which
     // any user of the host can read).
     let server_pid = service.server.as_mut().unwrap().pid();
@@ -270,6 +278,7 @@ fn a_postgres_restart_mid_job_keeps_the_attempt() {
     );
     let environ = std::fs::read(format!("/proc/{worker_pid}/environ")).unwrap();
     assert!(String::from_utf8_lossy(&environ).contains("ROPETRICK_DATABASE_URL=postgres://"));
+    assert!(String::from_utf8_lossy(&environ).contains("ROPETRICK_ARTIFACT_STORE=s3://"));
     let episodes = 16;
     let id = service.create_job(&short_spec(episodes, 31)).unwrap();
     service
@@ -289,6 +298,11 @@ fn a_postgres_restart_mid_job_keeps_the_attempt() {
     let progress: Vec<u64> = progress_episodes(&events).iter().map(|p| p.1).collect();
     assert!(progress.windows(2).all(|w| w[0] < w[1]), "{progress:?}");
     assert_eq!(progress.last(), Some(&(episodes as u64)), "{progress:?}");
+    let result = service.get_text(&format!("/api/jobs/{id}/result")).unwrap();
+    assert!(
+        result.contains("\"delivered\""),
+        "the result comes from the store"
+    );
 }
 
 /// A worker frozen past its lease (SIGSTOP) loses the job to another; woken again (SIGCONT),
