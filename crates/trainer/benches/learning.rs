@@ -683,8 +683,9 @@ fn equal_cpu(args: &HashMap<String, String>) {
             .find(|t| t.name == name)
             .expect("a suite task");
         for seed in first_seed..first_seed + seeds {
-            let out =
-                std::path::PathBuf::from(arg(args, "out", "target/learning-equal-cpu".to_string()));
+            let default_out = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+                .join("../../target/learning-equal-cpu");
+            let out = std::path::PathBuf::from(arg(args, "out", default_out.display().to_string()));
             std::fs::create_dir_all(&out).unwrap();
             let run = |cfg: TrainConfig, cpu_budget_s: f64, png: &str| {
                 let cpu0 = process_cpu_s();
