@@ -25,7 +25,7 @@ pub fn executable() -> Result<PathBuf> {
     let beside = me.with_file_name(LEARN_EXE);
     if !beside.is_file() {
         bail!(
-            "the learning commands (train, worker) are in `{LEARN_EXE}`, which is not beside {}: \
+            "the learning commands (train, pretrain, worker) are in `{LEARN_EXE}`, which is not beside {}: \
              build it with `cargo build --release -p {LEARN_EXE}` (./scripts/ropetrick builds both), \
              or set ROPETRICK_LEARN to its path",
             me.display()

@@ -46,6 +46,14 @@ enum Command {
         #[arg(trailing_var_arg = true, allow_hyphen_values = true, num_args = 0..)]
         args: Vec<OsString>,
     },
+    /// Train the pretrained generalist writer on the curve distribution and write its weights
+    /// (runs `ropetrick-learn`).
+    #[command(disable_help_flag = true, disable_version_flag = true)]
+    Pretrain {
+        /// The arguments of `ropetrick-learn pretrain` (`ropetrick pretrain --help` lists them).
+        #[arg(trailing_var_arg = true, allow_hyphen_values = true, num_args = 0..)]
+        args: Vec<OsString>,
+    },
     /// Train one base spec with one field varied (one child per value, through
     /// `ropetrick-learn`); write each child's artifacts and the study's summary.
     Study(study_cmd::StudyArgs),
@@ -63,6 +71,7 @@ fn main() -> ExitCode {
         Command::Worker { args } => learn::hand_over("worker", args),
         Command::Simulate(args) => simulate::run(args),
         Command::Train { args } => learn::hand_over("train", args),
+        Command::Pretrain { args } => learn::hand_over("pretrain", args),
         Command::Study(args) => study_cmd::run(args),
         Command::Metrics(args) => metrics_cmd::run(args),
         Command::Target(args) => target_cmd::run(args),

@@ -79,6 +79,7 @@ const CONTROLLER_LABELS = {
   'follow-lagged': 'Lagged follow baseline',
   'follow-tangent': 'Tangent-lag follow baseline',
   refine: 'Refined plan (ILC + CMA-ES)',
+  pretrained: 'Pretrained writer, zero-shot',
 };
 const controllerLabel = (name) => CONTROLLER_LABELS[name] ?? name;
 
@@ -157,6 +158,35 @@ export async function renderJob(main, { id }) {
     h('p', { class: 'help' }, 'Upload a trace of the physical print: it is laid over the target by a rigid fit (rotation and translation, no scaling, either direction) and compared with the target and with the simulated deposit of the delivered controller.'),
     printForm, printSelect, printFacts, printBox, printMetrics, printCurvature);
 
+  // The pretrained writer's zero-shot path: the first progress event of a pretrained job.
+  const zeroShotFacts = h('dl', { class: 'facts', id: 'zero-shot-facts' });
+  const zeroShotDownload = h('p', { id: 'zero-shot-download' });
+  const zeroShotPanel = h('section', { class: 'panel', 'aria-labelledby': 'h-zero-shot', id: 'zero-shot', hidden: true },
+    h('h2', { id: 'h-zero-shot' }, 'Zero-shot path'),
+    h('p', { class: 'help' }, 'The pretrained writer (one policy trained across many curves) printing this target before any training on it. Usable at once; the job then fine-tunes and delivers the best path it finds.'),
+    zeroShotFacts, zeroShotDownload);
+  let zeroShotUrl = null;
+  const showZeroShot = (r) => {
+    const mm = (v) => (Number.isFinite(v) ? `${number(v * 1e3, 3)} mm` : '—');
+    const rows = [
+      ['Composite score', mm(r.eval_composite_score_m)],
+      ['Mean deviation', mm(r.eval_mean_deviation_m)],
+      ['Hausdorff', mm(r.hausdorff_m)],
+      ['Curvature error ε', Number.isFinite(r.curvature_error) ? number(r.curvature_error, 3) : '—'],
+      ['Print time', Number.isFinite(r.print_time_s) ? `${number(r.print_time_s, 3)} s` : '—'],
+    ];
+    if (r.init?.reason) rows.push(['Fine-tuning', r.init.reason]);
+    zeroShotFacts.replaceChildren(...rows.flatMap(([k, v]) => [h('dt', {}, k), h('dd', {}, v)]));
+    if (typeof r.gcode === 'string' && r.gcode.length > 0) {
+      if (zeroShotUrl) URL.revokeObjectURL(zeroShotUrl);
+      zeroShotUrl = URL.createObjectURL(new Blob([r.gcode], { type: 'text/x-gcode' }));
+      zeroShotDownload.replaceChildren(h('a', { href: zeroShotUrl, download: `job-${job.id}-zero-shot.gcode`, id: 'zero-shot-gcode' }, 'Download the zero-shot G-code'));
+    } else {
+      zeroShotDownload.replaceChildren(h('span', { class: 'muted' }, 'No G-code for this path (it does not fit the machine profile).'));
+    }
+    zeroShotPanel.hidden = false;
+  };
+
   main.append(
     h('div', { class: 'page-head' },
       h('h1', {}, `Job #${job.id} `, stateSlot),
@@ -176,6 +206,7 @@ export async function renderJob(main, { id }) {
         h('h2', { id: 'h-pattern' }, 'Pattern'),
         h('div', { class: 'control-row' }, h('label', { for: 'rollout-select' }, 'Rollout'), rolloutSelect),
         layerToggles, overlayBox, overlayNote),
+      zeroShotPanel,
       h('section', { class: 'panel metrics', 'aria-labelledby': 'h-metrics' },
         h('h2', { id: 'h-metrics' }, 'Policy against baselines'),
         h('p', { class: 'help', id: 'controllers-help' },
@@ -365,7 +396,8 @@ export async function renderJob(main, { id }) {
       : latestDeposit
         ? `Latest deposit, live: ${latestDepositInfo?.phase === 'ilc' || latestDepositInfo?.phase === 'cma-es'
           ? (latestDepositInfo.from === 'evaluation' ? `refine's best plan so far, after step ${latestDepositInfo.episode}` : `refine's roll-out at step ${latestDepositInfo.episode}`)
-          : latestDepositInfo?.from === 'evaluation' ? `the policy's evaluation after step ${latestDepositInfo.episode}` : `training step ${latestDepositInfo?.episode}`} (${latestDeposit.length} points). The nozzle path appears with the result.`
+          : latestDepositInfo?.from === 'zero-shot' ? 'the pretrained writer\'s zero-shot path, before any training on this target'
+            : latestDepositInfo?.from === 'evaluation' ? `the policy's evaluation after step ${latestDepositInfo.episode}` : `training step ${latestDepositInfo?.episode}`} (${latestDeposit.length} points). The nozzle path appears with the result.`
         : 'The deposited thread appears after the first episodes; the nozzle path with the result.';
   };
   rolloutSelect.addEventListener('change', renderOverlay);
@@ -737,7 +769,11 @@ export async function renderJob(main, { id }) {
       if (type === 'progress' || type === 'episode' || type === 'metric' || type === 'message') {
         // The server wraps each event: {id, job_id, attempt, kind, created_at, payload}.
         const r = data?.payload ?? data?.report ?? data;
-        addReport(r);
+        if (r?.phase === 'zero-shot') {
+          showZeroShot(r);
+        } else {
+          addReport(r);
+        }
         if (r?.best_return !== undefined || r?.best_reward !== undefined) job.progress.best_reward = r.best_reward ?? r.best_return;
         if (Number.isFinite(r?.episodes)) job.progress.episodes = r.episodes;
         const live = r?.deposited_m ?? r?.deposited;
@@ -779,6 +815,7 @@ export async function renderJob(main, { id }) {
 
   return () => {
     stopped = true;
+    if (zeroShotUrl) URL.revokeObjectURL(zeroShotUrl);
     stopLive();
     chart?.destroy();
     for (const p of plots) p.destroy();

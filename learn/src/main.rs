@@ -1,8 +1,9 @@
-//! `ropetrick-learn`: the learning commands, `train` and `worker`, in the only executable that
+//! `ropetrick-learn`: the learning commands, `train`, `pretrain` and `worker`, in the only executable that
 //! links libtorch. Users run them as `ropetrick train` and `ropetrick worker`, which hand over
 //! to this binary (it sits beside `ropetrick`), so the HTTP server and the other commands start
 //! without loading libtorch (ARCHITECTURE.md, "Two executables").
 
+mod pretrain;
 mod train;
 mod worker_cmd;
 
@@ -24,6 +25,8 @@ enum Command {
     Worker(worker_cmd::WorkerArgs),
     /// Train one job spec offline, writing the same artifacts a job writes.
     Train(train::TrainArgs),
+    /// Train the pretrained generalist on the curve distribution; write its weights.
+    Pretrain(pretrain::PretrainArgs),
 }
 
 fn main() -> ExitCode {
@@ -32,6 +35,7 @@ fn main() -> ExitCode {
     let outcome = match cli.command {
         Command::Worker(args) => worker_cmd::run(args),
         Command::Train(args) => train::run(args),
+        Command::Pretrain(args) => pretrain::run(args),
     };
     match outcome {
         Ok(()) => ExitCode::SUCCESS,

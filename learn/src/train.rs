@@ -30,6 +30,10 @@ pub struct TrainArgs {
     /// Continue from DIR/checkpoint if it exists.
     #[arg(long)]
     resume: bool,
+    /// Pretrained weights for `training.init: "pretrained"`: a directory written by
+    /// `ropetrick pretrain` (default: the weights shipped in this binary).
+    #[arg(long, value_name = "DIR", env = "ROPETRICK_PRETRAINED")]
+    pretrained: Option<PathBuf>,
 }
 
 /// Runs `ropetrick train`.
@@ -44,16 +48,36 @@ pub fn run(args: TrainArgs) -> Result<()> {
     let total_steps = config.total_steps();
     let checkpoint_dir = args.out.join(CHECKPOINT_DIR);
 
+    let pretrained = worker::load_pretrained(args.pretrained.as_deref())?;
     let started = Instant::now();
     eprintln!("ropetrick: stabilising the thread and building the learner...");
     let mut trainer = if args.resume && checkpoint_dir.is_dir() {
-        let trainer = Trainer::load_checkpoint(config, &checkpoint_dir)
-            .with_context(|| format!("resuming from {}", checkpoint_dir.display()))?;
+        let trainer = Trainer::load_checkpoint_with_pretrained(
+            config,
+            &checkpoint_dir,
+            pretrained.as_deref(),
+        )
+        .with_context(|| format!("resuming from {}", checkpoint_dir.display()))?;
         eprintln!("ropetrick: resumed at step {}", trainer.steps_done());
         trainer
     } else {
-        Trainer::new(config).context("setting up the training")?
+        Trainer::with_pretrained(config, pretrained.as_deref())
+            .context("setting up the training")?
     };
+    if let Some(zero_shot) = trainer.zero_shot() {
+        let m = &zero_shot.metrics;
+        eprintln!(
+            "ropetrick: zero-shot (pretrained writer) in {:.1} s: composite {:.3} mm (mean deviation {:.3} mm, Hausdorff {:.3} mm, curvature error {:.3})",
+            started.elapsed().as_secs_f64(),
+            m.composite_score_m * 1e3,
+            m.mean_deviation_m * 1e3,
+            m.hausdorff_m * 1e3,
+            m.curvature_error
+        );
+    }
+    if let Some(reason) = &trainer.init().reason {
+        eprintln!("ropetrick: init: {reason}");
+    }
 
     let bar = ProgressBar::new(total_steps as u64);
     bar.set_style(

@@ -29,6 +29,10 @@ pub struct WorkerArgs {
     /// server). Default: file://<data-dir>/artifacts.
     #[arg(long, env = "ROPETRICK_ARTIFACT_STORE", value_parser = parse_artifact_store)]
     artifact_store: Option<jobs::StoreUrl>,
+    /// Pretrained weights for `training.init: "pretrained"` jobs: a directory written by
+    /// `ropetrick pretrain` (default: the weights shipped in this binary).
+    #[arg(long, value_name = "DIR", env = "ROPETRICK_PRETRAINED")]
+    pretrained: Option<PathBuf>,
     /// Worker id recorded with each claim (default: worker-<pid>-<start ms>).
     #[arg(long)]
     worker_id: Option<String>,
@@ -53,6 +57,7 @@ pub fn run(args: WorkerArgs) -> Result<()> {
     config.retry_backoff = Duration::from_secs_f64(args.tuning.retry_backoff_s);
     config.poll_interval = Duration::from_millis(args.tuning.poll_ms.max(10));
     config.torch_threads = args.tuning.torch_threads;
+    config.pretrained = worker::load_pretrained(args.pretrained.as_deref())?;
     let parent_pid = args.parent_pid;
 
     let runtime = tokio::runtime::Builder::new_multi_thread()

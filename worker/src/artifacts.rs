@@ -54,7 +54,7 @@ pub fn write_artifacts(
         &reward_csv(outcome)?,
     )?);
     let delivered = outcome.delivered_rollout();
-    let gcode = gcode_for(outcome, &delivered.nozzle, context)
+    let gcode = gcode_for(&outcome.lead_in, &delivered.nozzle, context)
         .with_context(|| format!("the delivered controller `{}`", delivered.name))?;
     written.push(write_atomic(dir, ArtifactKind::Gcode, gcode.as_bytes())?);
     written.push(write_controller_gcodes(outcome, context, dir)?);
@@ -104,12 +104,12 @@ const REWARD_CSV_HEADER: [&str; 16] = [
 /// ([`centred_trajectory`]), so the profile's `origin_m` (the bed centre by default) is where
 /// the middle of the print goes.
 pub fn gcode_for(
-    outcome: &TrainOutcome,
+    lead_in: &LeadIn,
     nozzle: &[[f64; 6]],
     context: &ArtifactContext<'_>,
 ) -> Result<String> {
     let profile = crate::convert::machine_profile(context.spec)?;
-    let trajectory = centred_trajectory(&with_stabilisation(&outcome.lead_in, nozzle));
+    let trajectory = centred_trajectory(&with_stabilisation(lead_in, nozzle));
     let meta = GcodeMeta {
         job_id: context.job_id.clone(),
         settings_json: serde_json::to_string(context.spec).context("serialising the spec")?,
@@ -132,7 +132,7 @@ fn write_controller_gcodes(
     let _ = fs::remove_dir_all(&temporary);
     fs::create_dir_all(&temporary).with_context(|| format!("creating {}", temporary.display()))?;
     for rollout in outcome.rollouts() {
-        match gcode_for(outcome, &rollout.nozzle, context) {
+        match gcode_for(&outcome.lead_in, &rollout.nozzle, context) {
             Ok(gcode) => {
                 let file = temporary.join(format!("{}.gcode", rollout.name));
                 fs::write(&file, gcode).with_context(|| format!("writing {}", file.display()))?;

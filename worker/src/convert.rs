@@ -5,8 +5,8 @@
 use anyhow::{Result, anyhow};
 use jobs::JobSpec;
 use trainer::{
-    ActionKind, Algorithm, BaseKind, NetworkKind, RESIDUAL_VALUE_BURN_IN_STEPS, TrainConfig,
-    VracerConfig,
+    ActionKind, Algorithm, BaseKind, InitKind, NetworkKind, RESIDUAL_VALUE_BURN_IN_STEPS,
+    TrainConfig, VracerConfig,
 };
 
 /// Converts a job spec into a training configuration. Errors name the spec field.
@@ -69,12 +69,18 @@ pub fn convert(spec: &JobSpec) -> Result<TrainConfig> {
         } else {
             ActionKind::Absolute
         },
+        // Zero episodes is the pretrained writer's zero-shot path alone: no refine either.
         base: match training.base {
+            _ if training.episodes == 0 => BaseKind::FollowTangent,
             jobs::Base::Refine => BaseKind::Refine,
             jobs::Base::FollowTangent => BaseKind::FollowTangent,
         },
         refine,
         residual,
+        init: match training.init {
+            jobs::Init::Pretrained => InitKind::Pretrained,
+            jobs::Init::Scratch => InitKind::Scratch,
+        },
     };
     config
         .validate()

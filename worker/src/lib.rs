@@ -12,4 +12,4 @@ pub mod run;
 
 pub use artifacts::{ArtifactContext, WrittenArtifact, write_artifacts};
 pub use convert::convert;
-pub use run::{WorkerConfig, run_worker};
+pub use run::{WorkerConfig, load_pretrained, run_worker};

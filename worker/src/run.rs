@@ -19,9 +19,12 @@ use jobs::{
 use tokio::runtime::Handle;
 use tokio::sync::watch;
 use tracing::{Instrument, info, warn};
+use trainer::pretrained::Pretrained;
 use trainer::{TrainConfig, Trainer};
 
-use crate::artifacts::{ArtifactContext, CHECKPOINT_DIR, WrittenArtifact, write_artifacts};
+use crate::artifacts::{
+    ArtifactContext, CHECKPOINT_DIR, WrittenArtifact, gcode_for, write_artifacts,
+};
 use crate::convert::convert;
 
 /// How one worker process behaves.
@@ -46,6 +49,9 @@ pub struct WorkerConfig {
     pub checkpoint_every: Duration,
     /// libtorch intra-op threads (`None` = the trainer's default).
     pub torch_threads: Option<usize>,
+    /// The pretrained writer `training.init: "pretrained"` jobs start from (`None`: every job
+    /// trains from scratch, and its result says so).
+    pub pretrained: Option<Arc<Pretrained>>,
 }
 
 impl WorkerConfig {
@@ -61,7 +67,29 @@ impl WorkerConfig {
             poll_interval: Duration::from_secs(1),
             checkpoint_every: Duration::from_secs(180),
             torch_threads: None,
+            pretrained: None,
         }
+    }
+}
+
+/// The pretrained writer jobs start from: the weights in `dir` when given (a refusal is an
+/// error: the operator asked for them), else the ones shipped in the binary (a refusal is
+/// logged and jobs train from scratch, saying so in their results).
+pub fn load_pretrained(dir: Option<&Path>) -> Result<Option<Arc<Pretrained>>> {
+    match dir {
+        Some(dir) => {
+            let weights = Pretrained::load_dir(dir)
+                .with_context(|| format!("loading the pretrained weights in {}", dir.display()))?;
+            info!(from = %dir.display(), sha256 = %weights.manifest().weights_sha256, "pretrained weights loaded");
+            Ok(Some(Arc::new(weights)))
+        }
+        None => match Pretrained::shipped() {
+            Ok(weights) => Ok(Some(Arc::new(weights))),
+            Err(error) => {
+                warn!(%error, "the shipped pretrained weights are unusable: jobs train from scratch");
+                Ok(None)
+            }
+        },
     }
 }
 
@@ -361,6 +389,7 @@ async fn process_job(
         flags: flags.clone(),
         shutdown: shutdown.clone(),
         checkpoint_every: config.checkpoint_every,
+        pretrained: config.pretrained.clone(),
     };
     let ended = tokio::task::spawn_blocking(move || train_job(context)).await;
     let _ = done_tx.send(true);
@@ -540,6 +569,7 @@ struct JobContext {
     flags: Arc<JobFlags>,
     shutdown: watch::Receiver<bool>,
     checkpoint_every: Duration,
+    pretrained: Option<Arc<Pretrained>>,
 }
 
 /// The training itself, on a blocking thread.
@@ -555,24 +585,32 @@ fn train_job(context: JobContext) -> Result<JobEnd> {
         flags,
         shutdown,
         checkpoint_every,
+        pretrained,
     } = context;
+    let pretrained = pretrained.as_deref();
     let dir = jobs::artifact_dir(&data_dir, lease.job_id, lease.attempt);
     let checkpoint_dir = dir.join(CHECKPOINT_DIR);
     let total_steps = train_config.total_steps();
 
     let resume_from = checkpoint_to_resume(&queue, &handle, &store, &data_dir, &lease);
     let mut trainer = match resume_from {
-        Some(from) => match Trainer::load_checkpoint(train_config.clone(), &from) {
-            Ok(trainer) => {
-                info!(from = %from.display(), episodes_done = trainer.episodes_done(), "resumed from checkpoint");
-                trainer
+        Some(from) => {
+            match Trainer::load_checkpoint_with_pretrained(train_config.clone(), &from, pretrained)
+            {
+                Ok(trainer) => {
+                    info!(from = %from.display(), episodes_done = trainer.episodes_done(), "resumed from checkpoint");
+                    trainer
+                }
+                Err(error) => {
+                    warn!(%error, from = %from.display(), "checkpoint unusable; training from the start");
+                    Trainer::with_pretrained(train_config, pretrained)
+                        .context("setting up the training")?
+                }
             }
-            Err(error) => {
-                warn!(%error, from = %from.display(), "checkpoint unusable; training from the start");
-                Trainer::new(train_config).context("setting up the training")?
-            }
-        },
-        None => Trainer::new(train_config).context("setting up the training")?,
+        }
+        None => {
+            Trainer::with_pretrained(train_config, pretrained).context("setting up the training")?
+        }
     };
 
     // Saves a checkpoint and publishes and records it; true when the lease was lost.
@@ -588,6 +626,63 @@ fn train_job(context: JobContext) -> Result<JobEnd> {
             trainer.steps_done(),
         ))
     };
+    // The pretrained writer's zero-shot path, seconds after the claim: the first event the
+    // job page shows, with its metrics, deposit and G-code (a resumed run sent it already).
+    if trainer.steps_done() == 0
+        && let Some(zero_shot) = trainer.zero_shot()
+    {
+        let normalised = spec
+            .clone()
+            .normalised()
+            .map_err(|e| anyhow!("job spec field `{}`: {}", e.field, e.reason))?;
+        let context = ArtifactContext {
+            spec: &normalised,
+            job_id: Some(lease.job_id.to_string()),
+        };
+        let gcode = match gcode_for(trainer.env().lead_in(), &zero_shot.nozzle, &context) {
+            Ok(g) => Some(g),
+            Err(error) => {
+                warn!(error = %format!("{error:#}"), "no G-code for the zero-shot path");
+                None
+            }
+        };
+        let given = &trainer.config().env.target;
+        let start = trainer.env().target().point_at_m(0.0);
+        let deposited: Vec<[f64; 2]> = thin_xy(&zero_shot.deposited, LIVE_DEPOSIT_POINTS)
+            .into_iter()
+            .map(|p| trainer::unplace_point(given, start, p))
+            .collect();
+        let m = &zero_shot.metrics;
+        let payload = serde_json::json!({
+            "episode": 0,
+            "phase": "zero-shot",
+            "controller": zero_shot.name,
+            "eval_composite_score_m": m.composite_score_m,
+            "eval_mean_deviation_m": m.mean_deviation_m,
+            "hausdorff_m": m.hausdorff_m,
+            "curvature_error": m.curvature_error,
+            "metrics": m,
+            "print_time_s": zero_shot.print_time_s,
+            "deposited_m": deposited,
+            "deposited_from": "zero-shot",
+            "gcode": gcode,
+            "init": trainer.init(),
+        });
+        let progress = Progress {
+            episode: 0,
+            episodes: total_steps as u32,
+            best_reward: None,
+            payload,
+        };
+        match handle.block_on(queue.progress(&lease, &progress)) {
+            Ok(_) => info!(
+                composite_mm = m.composite_score_m * 1e3,
+                "zero-shot path of the pretrained writer sent"
+            ),
+            Err(QueueError::LeaseLost { .. }) => return Ok(JobEnd::LeaseLost),
+            Err(error) => warn!(%error, "could not record the zero-shot progress"),
+        }
+    }
     let mut last_checkpoint = Instant::now();
     let mut last_deposit_sent: Option<Instant> = None;
     while !trainer.is_done() {

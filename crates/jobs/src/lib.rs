@@ -25,7 +25,7 @@ pub use queue::{
     StudyRecord, WakeTopic, WakeUps, artifact_dir, artifact_rel_dir, db_path,
 };
 pub use spec::{
-    Action, Algorithm, Base, Configuration, Dof, FitSpec, Fluid, FluidSpec, JobSpec, Network,
+    Action, Algorithm, Base, Configuration, Dof, FitSpec, Fluid, FluidSpec, Init, JobSpec, Network,
     NozzleSpec, Observation, SPEC_VERSION, SpecError, TargetSpec, TrainingSpec,
 };
 #[cfg(feature = "queue")]

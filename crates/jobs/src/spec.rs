@@ -480,6 +480,20 @@ pub enum Base {
     FollowTangent,
 }
 
+/// Where the policy's network starts.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
+#[serde(rename_all = "lowercase")]
+pub enum Init {
+    /// The pretrained generalist shipped with ropetrick, where its weights fit the job (degrees
+    /// of freedom, observation, network, fluid, nozzle, height): its zero-shot path comes first,
+    /// then it is fine-tuned on a follow-tangent base; otherwise scratch, and the result says why.
+    #[default]
+    Pretrained,
+    /// Fresh weights (zero mean head: the base exactly).
+    Scratch,
+}
+
 /// Policy/value network architecture.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
 #[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
@@ -516,9 +530,13 @@ pub struct TrainingSpec {
     /// Learning algorithm.
     #[serde(default)]
     pub algorithm: Algorithm,
-    /// Number of training episodes.
+    /// Number of training episodes; 0 = the pretrained writer's zero-shot path only (needs
+    /// `init: "pretrained"`).
     #[serde(default = "default_episodes")]
     pub episodes: u32,
+    /// Where the policy's network starts.
+    #[serde(default)]
+    pub init: Init,
     /// Seed of every random stream of the run.
     #[serde(default)]
     pub seed: u64,
@@ -636,6 +654,7 @@ impl Default for TrainingSpec {
         Self {
             algorithm: Algorithm::Vracer,
             episodes: default_episodes(),
+            init: Init::Pretrained,
             seed: 0,
             network: Network::Mlp,
             observation: None,
@@ -851,7 +870,13 @@ impl JobSpec {
             self.training.follow_speed_m_s = default_follow_speed_m_s();
         }
         let t = &self.training;
-        check_int("training.episodes", t.episodes.into(), 1, 100_000)?;
+        check_int("training.episodes", t.episodes.into(), 0, 100_000)?;
+        if t.episodes == 0 && t.init != Init::Pretrained {
+            return Err(SpecError::new(
+                "training.episodes",
+                "0 means the pretrained writer's zero-shot path only: it needs `training.init: \"pretrained\"`",
+            ));
+        }
         if let Some(v) = t.follow_speed_m_s {
             check_positive("training.follow_speed_m_s", v, 1.0, "m/s")?;
         }

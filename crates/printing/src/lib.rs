@@ -2,7 +2,8 @@
 //! metrics, and every controller of it that needs no neural network. It links no libtorch, so
 //! the server, the non-learning commands and other languages' bindings can drive it.
 //!
-//! Modules: `env` (the environment interface every learner trains on), `task` (the printing
+//! Modules: `env` (the environment interface every learner trains on), `curves` (the seeded
+//! curve distribution a generalist policy trains on), `task` (the printing
 //! environment and its stabilisation), `baselines` (follow, follow-lagged, follow-tangent),
 //! `reference` (the follow-tangent reference, plans of offsets on it, the servo), `refine` (ILC
 //! then CMA-ES over the path), `cmaes` (separable CMA-ES), `residual` (the residual task: a
@@ -11,6 +12,7 @@
 
 pub mod baselines;
 pub mod cmaes;
+pub mod curves;
 pub mod env;
 pub mod error;
 pub mod reference;

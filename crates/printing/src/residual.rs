@@ -15,7 +15,7 @@
 //! lengths divided by the lag: 8 target points ahead of the printed arc length S, the nozzle's
 //! offset from the contact, the target's and the laid curvature, the contact's along/across error
 //! from target(S), S over the target length, the progress error against the carrot, n, the last
-//! action (and the height change with vz). With `paper` or `rich` the printing environment's
+//! action (and the height change with vz), and the nozzle height over 5 cm. With `paper` or `rich` the printing environment's
 //! own observation is used instead.
 //!
 //! Reward per decision: the paper's arc-length term plus `contouring_weight` × the mean
@@ -36,6 +36,13 @@ use crate::task::{Dof, EpisodeState, Observation, PrintingEnv};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
+
+/// The contact observation's layout version: a policy trained on another layout cannot read
+/// this one (pretrained weights record it and loading checks it). 2: the height was appended.
+pub const CONTACT_OBSERVATION_LAYOUT: u32 = 2;
+
+/// The unit of the observation's height term, m.
+const HEIGHT_SCALE_M: f64 = 0.05;
 
 /// Settings of the residual task.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -362,6 +369,8 @@ impl ResidualEnv {
         if self.has_vz() {
             obs.push((nozzle.z_m - self.env.config().height_m) / lag);
         }
+        // The height sets the thread's scales: a policy trained over several heights needs it.
+        obs.push(self.env.config().height_m / HEIGHT_SCALE_M);
         obs
     }
 
@@ -443,6 +452,7 @@ impl Environment for ResidualEnv {
                     + 3
                     + self.last_action.len()
                     + usize::from(self.has_vz())
+                    + 1
             }
             Observation::Paper | Observation::Rich => self.env.observation_dim() + 1,
         }

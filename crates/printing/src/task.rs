@@ -445,6 +445,43 @@ impl PrintingEnv {
         Ok(env)
     }
 
+    /// The same stabilised thread with another target: the snapshot is reused, so this costs
+    /// no simulation (`cfg.target` and `max_steps` change; the height, fluid and nozzle stay).
+    pub fn with_target(&self, target: Polyline, max_steps: usize) -> PrintingEnv {
+        let contact = self.snapshot.contact().expect("checked in stabilise");
+        let mut cfg = self.cfg.clone();
+        cfg.target = target;
+        cfg.max_steps = max_steps.max(1);
+        let placed = place_target(&cfg.target, [contact.x_m, contact.y_m]);
+        let mut env = PrintingEnv {
+            target_length_m: placed.length_m(),
+            target: placed,
+            cfg,
+            snapshot: self.snapshot.clone(),
+            lead_in: self.lead_in,
+            start_pose: self.start_pose,
+            snapshot_deposited: self.snapshot_deposited,
+            ep: self.ep.clone(),
+            sim_failure: None,
+            recording: None,
+        };
+        env.restart();
+        env
+    }
+
+    /// The steady coil the still nozzle laid before the lead-in (`None` when the stabilisation
+    /// was given a lead-in speed, so had no still phase).
+    pub fn still_coil(&self) -> Option<viscous_thread::analysis::CoilMeasurement> {
+        let start = self.lead_in.motion_start_s;
+        let still: Vec<_> = self
+            .snapshot
+            .deposited()
+            .into_iter()
+            .filter(|p| p.t_s < start)
+            .collect();
+        viscous_thread::analysis::measure_coil(&still, start - 1.5)
+    }
+
     fn restart(&mut self) {
         self.ep.sim = self.snapshot.clone();
         let contact = self.ep.sim.contact().expect("snapshot has a contact");

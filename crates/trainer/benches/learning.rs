@@ -120,6 +120,7 @@ fn main() {
         base: trainer::BaseKind::FollowTangent,
         refine: trainer::RefineConfig::default(),
         residual: trainer::ResidualConfig::default(),
+        init: trainer::InitKind::Scratch,
     };
     if case == "throughput" {
         throughput(cfg);

@@ -19,6 +19,14 @@ pub enum TrainError {
     /// libtorch reported an error.
     #[error("torch error: {0}")]
     Torch(#[from] tch::TchError),
+    /// Pretrained weights were refused (damaged, of another layout, or unreadable).
+    #[error("pretrained weights {location}: {reason}")]
+    Pretrained {
+        /// Where they were read from.
+        location: String,
+        /// Why they were refused, and what to do.
+        reason: String,
+    },
     /// Reading or writing a checkpoint failed.
     #[error("checkpoint {path}: {message}")]
     Checkpoint {

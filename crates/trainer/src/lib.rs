@@ -6,7 +6,9 @@
 //! (MLP/LSTM with V and mean heads), `adam` (optimizer with saveable state), `learner` (the
 //! V-RACER step), `env` (the episode loops over `printing::Environment`), `point_mass` (a cheap check
 //! task), `config` (hyperparameters and their sources), `trainer` (the job's training run:
-//! refine and/or V-RACER, checkpoints, the outcome and the delivered controller).
+//! refine and/or V-RACER, checkpoints, the outcome and the delivered controller), `generalist`
+//! (one policy trained across the curve distribution: the curve-set environment and the
+//! pretraining run), `pretrained` (pretrained weights: files, manifest, checksum, fit checks).
 //!
 //! The printing task, the baselines, the reference, refine and the residual task live in the
 //! tch-free `printing` crate; they are re-exported here.
@@ -16,11 +18,13 @@ pub mod buffer;
 pub mod config;
 pub mod env;
 pub mod error;
+pub mod generalist;
 pub mod learner;
 pub mod net;
 pub mod norm;
 pub mod point_mass;
 pub mod policy;
+pub mod pretrained;
 pub mod refer;
 pub mod retrace;
 pub mod trainer;
@@ -35,6 +39,6 @@ pub use printing::{
     baselines, cmaes, place_target, reference, refine, residual, unplace_point,
 };
 pub use trainer::{
-    ActionKind, Algorithm, BaseKind, Delivered, EpisodeReport, RESIDUAL_VALUE_BURN_IN_STEPS,
-    Rollout, TrainConfig, TrainOutcome, Trainer,
+    ActionKind, Algorithm, BaseKind, Delivered, EpisodeReport, InitKind, InitReport,
+    RESIDUAL_VALUE_BURN_IN_STEPS, Rollout, TrainConfig, TrainOutcome, Trainer,
 };

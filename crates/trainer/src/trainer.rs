@@ -11,6 +11,7 @@ use crate::env::{Environment, evaluate_episode, train_episode, train_episode_wit
 use crate::learner::{EpisodeEnd, Vracer};
 use crate::net::NetworkKind;
 use crate::norm::Normaliser;
+use crate::pretrained::Pretrained;
 use crate::{TrainError, VracerConfig};
 use pattern::Polyline;
 use pattern::metrics::Metrics;
@@ -57,6 +58,45 @@ pub enum BaseKind {
     Refine,
 }
 
+/// Where V-RACER's network starts.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum InitKind {
+    /// Fresh weights (the mean head zero: the base exactly).
+    #[default]
+    Scratch,
+    /// The pretrained generalist's weights ([`crate::pretrained`]), where they fit.
+    Pretrained,
+}
+
+/// What a run started from, and why.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct InitReport {
+    /// What the job asked for.
+    pub requested: InitKind,
+    /// What V-RACER's network started from.
+    pub policy_init: InitKind,
+    /// Whether the pretrained writer gave a zero-shot path (the `pretrained` controller).
+    pub zero_shot: bool,
+    /// Why the network did not start from the pretrained weights (`None` when it did, or when
+    /// scratch was asked for).
+    pub reason: Option<String>,
+    /// SHA-256 of the pretrained weights file used.
+    pub weights_sha256: Option<String>,
+}
+
+impl InitReport {
+    fn scratch(requested: InitKind, reason: Option<String>) -> Self {
+        InitReport {
+            requested,
+            policy_init: InitKind::Scratch,
+            zero_shot: false,
+            reason,
+            weights_sha256: None,
+        }
+    }
+}
+
 /// Everything a training run needs.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct TrainConfig {
@@ -91,6 +131,9 @@ pub struct TrainConfig {
     /// Settings of the residual task.
     #[serde(default)]
     pub residual: ResidualConfig,
+    /// Where V-RACER's network starts (scratch in checkpoints written before it existed).
+    #[serde(default)]
+    pub init: InitKind,
 }
 
 /// Episodes of a default job (two-second windows and whole prints of the residual task).
@@ -142,6 +185,7 @@ impl TrainConfig {
                 decision_steps,
                 ..ResidualConfig::default()
             },
+            init: InitKind::Pretrained,
         }
     }
 
@@ -308,6 +352,9 @@ pub struct TrainOutcome {
     /// episodes, and in results written before it existed).
     #[serde(default)]
     pub action_density: Option<ActionDensity>,
+    /// What the run started from (`None` in results written before pretrained weights).
+    #[serde(default)]
+    pub init: Option<InitReport>,
 }
 
 /// How many V-RACER episodes the action density samples (evenly spread, the last included).
@@ -455,6 +502,9 @@ pub struct Trainer {
     best_norm: Normaliser,
     /// The sampled episodes' velocity histograms so far.
     action_density: Vec<ActionDensityEpisode>,
+    /// The pretrained writer's zero-shot print on follow-tangent (its own copy of the task).
+    zero_shot: Option<Rollout>,
+    init: InitReport,
 }
 
 fn apply_threads(cfg: &TrainConfig) {
@@ -475,7 +525,19 @@ impl Trainer {
     /// Validate, stabilise the thread once, build the task and the network, evaluate the
     /// untrained policy (on the residual task: its base, exactly).
     pub fn new(cfg: TrainConfig) -> Result<Self, TrainError> {
+        Self::with_pretrained(cfg, None)
+    }
+
+    /// [`new`](Self::new), with the pretrained weights a `training.init: pretrained` run may
+    /// start from: where they fit, their zero-shot print is rolled out first (the `pretrained`
+    /// controller, [`zero_shot`](Self::zero_shot)) and, on the follow-tangent base, V-RACER
+    /// fine-tunes them; [`init`](Self::init) says what was used and why.
+    pub fn with_pretrained(
+        cfg: TrainConfig,
+        pretrained: Option<&Pretrained>,
+    ) -> Result<Self, TrainError> {
         let mut trainer = Self::build(cfg)?;
+        trainer.attach_pretrained(pretrained, true)?;
         if trainer.refine_pending() {
             // The untrained policy is evaluated once refine has given the base.
             return Ok(trainer);
@@ -523,7 +585,85 @@ impl Trainer {
             best_return: f64::NEG_INFINITY,
             best_score_m: f64::INFINITY,
             best_episode: None,
+            zero_shot: None,
+            init: InitReport::scratch(InitKind::Scratch, None),
         })
+    }
+
+    /// Decide the run's start (see [`with_pretrained`](Self::with_pretrained)); `fresh`: load
+    /// the weights into the learner too (not when resuming, where the checkpoint has its own).
+    fn attach_pretrained(
+        &mut self,
+        pretrained: Option<&Pretrained>,
+        fresh: bool,
+    ) -> Result<(), TrainError> {
+        let requested = self.cfg.init;
+        if requested == InitKind::Scratch {
+            self.init = InitReport::scratch(requested, None);
+            return Ok(());
+        }
+        let Some(weights) = pretrained else {
+            self.init = InitReport::scratch(
+                requested,
+                Some("no pretrained weights were given to this run".into()),
+            );
+            return Ok(());
+        };
+        // The writer acts on follow-tangent whatever this run's base is.
+        let mut probe = self.cfg.clone();
+        probe.base = BaseKind::FollowTangent;
+        if let Err(reason) = weights.fits(&probe) {
+            self.init = InitReport::scratch(requested, Some(reason));
+            return Ok(());
+        }
+        let mut env = ResidualEnv::new(
+            self.task.printing().clone(),
+            self.cfg.residual.clone(),
+            Plan::default(),
+            self.cfg.seed,
+        )?;
+        let policy = weights.learner(
+            self.cfg.learner.clone(),
+            &env.action_bounds(),
+            self.cfg.seed,
+        )?;
+        env.inner_mut().set_recording(true);
+        env.begin_evaluation();
+        let summary = evaluate_episode(&mut env, &policy)?;
+        let zero_shot = rollout_of(env.inner(), "pretrained", summary.episode_return)?;
+        env.inner_mut().set_recording(false);
+        let on_base =
+            self.cfg.base == BaseKind::FollowTangent && self.cfg.action == ActionKind::Residual;
+        if on_base && fresh {
+            weights.load_into(&mut self.learner)?;
+            self.best_params = self.learner.net().snapshot();
+            self.best_norm = self.learner.normaliser().clone();
+        }
+        self.init = InitReport {
+            requested,
+            policy_init: if on_base {
+                InitKind::Pretrained
+            } else {
+                InitKind::Scratch
+            },
+            zero_shot: true,
+            reason: (!on_base).then(|| {
+                "this run's residual is on the refine plan and the pretrained writer acts on follow-tangent: it gave the zero-shot path (controller `pretrained`) and the policy trains from scratch".to_string()
+            }),
+            weights_sha256: Some(weights.manifest().weights_sha256.clone()),
+        };
+        self.zero_shot = Some(zero_shot);
+        Ok(())
+    }
+
+    /// The pretrained writer's zero-shot print, when the run has one (computed at the start).
+    pub fn zero_shot(&self) -> Option<&Rollout> {
+        self.zero_shot.as_ref()
+    }
+
+    /// What the run started from, and why.
+    pub fn init(&self) -> &InitReport {
+        &self.init
     }
 
     fn refine_pending(&self) -> bool {
@@ -765,6 +905,9 @@ impl Trainer {
             let ret = run_plan(env, &self.reference, plan).episode_return;
             baselines.push(self.rollout("refine", ret)?);
         }
+        if let Some(zero_shot) = &self.zero_shot {
+            baselines.push(zero_shot.clone());
+        }
         self.task.printing_mut().set_recording(false);
         let delivered = deliver(std::iter::once(&policy).chain(&baselines));
         let delivered_nozzle = std::iter::once(&policy)
@@ -796,27 +939,12 @@ impl Trainer {
                 max_speed_m_s: self.task.printing().config().max_speed_m_s,
                 episodes: self.action_density.clone(),
             }),
+            init: Some(self.init.clone()),
         })
     }
 
     fn rollout(&self, name: &str, episode_return: f64) -> Result<Rollout, TrainError> {
-        let env = self.task.printing();
-        let print_time_s = env.episode_time_s();
-        let metrics = env.metrics().map_err(|e| PrintingError::Pattern {
-            during: format!("metrics of {name}"),
-            message: e.to_string(),
-        })?;
-        Ok(Rollout {
-            name: name.to_string(),
-            deposited: env.deposited_since_snapshot(),
-            nozzle: env
-                .recording()
-                .map(|r| r.nozzle.clone())
-                .unwrap_or_default(),
-            metrics,
-            print_time_s,
-            episode_return,
-        })
+        rollout_of(self.task.printing(), name, episode_return)
     }
 
     /// Write a checkpoint into `dir` atomically (a sibling temporary directory renamed over it).
@@ -862,6 +990,17 @@ impl Trainer {
     /// Resume from a checkpoint. `cfg` must match the checkpoint's except `episodes`,
     /// `eval_every` and `torch_threads`; the stabilisation is rerun (it is deterministic).
     pub fn load_checkpoint(cfg: TrainConfig, dir: &Path) -> Result<Self, TrainError> {
+        Self::load_checkpoint_with_pretrained(cfg, dir, None)
+    }
+
+    /// [`load_checkpoint`](Self::load_checkpoint) for a run that was started
+    /// [`with_pretrained`](Self::with_pretrained): the zero-shot path is rolled out again (it is
+    /// deterministic); the network is the checkpoint's.
+    pub fn load_checkpoint_with_pretrained(
+        cfg: TrainConfig,
+        dir: &Path,
+        pretrained: Option<&Pretrained>,
+    ) -> Result<Self, TrainError> {
         cfg.validate()?;
         let path = dir.join(TRAINER_STATE);
         let bytes = std::fs::read(&path).map_err(|e| TrainError::checkpoint(&path, e))?;
@@ -887,6 +1026,7 @@ impl Trainer {
                 ("base", saved.base == cfg.base),
                 ("refine", saved.refine == cfg.refine),
                 ("residual", saved.residual == cfg.residual),
+                ("init", saved.init == cfg.init),
             ]
             .into_iter()
             .find(|(_, same)| !same)
@@ -934,8 +1074,29 @@ impl Trainer {
         if trainer.cfg.uses_refine() {
             trainer.refine = state.refine;
         }
+        trainer.attach_pretrained(pretrained, false)?;
         Ok(trainer)
     }
+}
+
+/// A recorded run of `env`'s last episode, with its metrics.
+fn rollout_of(env: &PrintingEnv, name: &str, episode_return: f64) -> Result<Rollout, TrainError> {
+    let print_time_s = env.episode_time_s();
+    let metrics = env.metrics().map_err(|e| PrintingError::Pattern {
+        during: format!("metrics of {name}"),
+        message: e.to_string(),
+    })?;
+    Ok(Rollout {
+        name: name.to_string(),
+        deposited: env.deposited_since_snapshot(),
+        nozzle: env
+            .recording()
+            .map(|r| r.nozzle.clone())
+            .unwrap_or_default(),
+        metrics,
+        print_time_s,
+        episode_return,
+    })
 }
 
 /// The controller with the lowest composite score; ties go to the earlier one (the policy

@@ -24,6 +24,7 @@ fn vracer_beats_follow_on_the_straight_line() {
         base: trainer::BaseKind::FollowTangent,
         refine: trainer::RefineConfig::default(),
         residual: trainer::ResidualConfig::default(),
+        init: trainer::InitKind::Scratch,
     };
     let mut trainer = Trainer::new(cfg.clone()).unwrap();
     for _ in 0..cfg.episodes {

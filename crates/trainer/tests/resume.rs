@@ -31,6 +31,7 @@ fn config(network: NetworkKind) -> TrainConfig {
         base: trainer::BaseKind::FollowTangent,
         refine: trainer::RefineConfig::default(),
         residual: trainer::ResidualConfig::default(),
+        init: trainer::InitKind::Scratch,
     }
 }
 

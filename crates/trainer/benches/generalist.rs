@@ -1,0 +1,363 @@
+//! The pretrained generalist on curves it never saw (BENCHMARKS.md "The pretrained writer"):
+//! `cargo bench -p trainer --bench generalist -- [--weights DIR] [--curves N] [--heights 2,5,8]
+//! [--finetune-episodes N] [--finetune-cases K] [--out DIR]`.
+//!
+//! Held out: `--curves` curves (default 20) of distribution seed 1000 (training uses seed 0
+//! and its validation seed 1, `ropetrick pretrain`'s defaults) at each height, plus the paper's
+//! presets. For each: the writer zero-shot, follow-lagged and follow-tangent (mean deviation,
+//! Hausdorff, ε, composite); with `--finetune-episodes N > 0`, for the first `--finetune-cases`
+//! cases of each height, a job fine-tuned from the writer and one from scratch (both residuals
+//! on follow-tangent, N episodes each, same seed); and, for the presets, the time from the
+//! start of a job's set-up (the stabilisation included) to its zero-shot result.
+//! Writes `generalist.csv` and one PNG per case (target grey; zero-shot red, follow-tangent
+//! green, follow-lagged orange) under `--out` (default `target/generalist/`).
+
+use printing::baselines::{self, Baseline};
+use printing::curves::sample_curve;
+use printing::reference::Plan;
+use printing::residual::ResidualEnv;
+use std::collections::HashMap;
+use std::time::Instant;
+use trainer::env::evaluate_episode;
+use trainer::generalist::{max_steps_for, min_turn_radius_m, stabilise_heights};
+use trainer::pretrained::Pretrained;
+use trainer::{BaseKind, EnvConfig, InitKind, PrintingEnv, TrainConfig, Trainer};
+
+/// The distribution seed of the held-out curves.
+const HELD_OUT_SEED: u64 = 1000;
+
+fn arg<T: std::str::FromStr>(args: &HashMap<String, String>, key: &str, default: T) -> T {
+    args.get(key)
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(default)
+}
+
+/// A default job's environment (the worker's conversion of a default spec: default fluid,
+/// 5 cm/s bound, heights 1–12.5 cm, 0.01 s control) for `target` at `height_m`.
+fn job_env(target: pattern::Polyline, height_m: f64) -> EnvConfig {
+    let mut env = EnvConfig::straight_line(0.05, 0.05).unwrap();
+    env.max_steps = max_steps_for(target.length_m(), env.control_period_s);
+    env.target = target;
+    env.height_m = height_m;
+    env.min_height_m = 0.01;
+    env.max_height_m = 0.125;
+    env
+}
+
+fn presets() -> Vec<(&'static str, pattern::Polyline)> {
+    use serde_json::json;
+    let load = |v: serde_json::Value| {
+        let spec: pattern::TargetSpec = serde_json::from_value(v).unwrap();
+        pattern::load_target(&spec, &pattern::Normalisation::default())
+            .unwrap()
+            .curve
+    };
+    vec![
+        ("line", load(json!({"preset": "line"}))),
+        ("sine", load(json!({"preset": "sine"}))),
+        ("cambridge", load(json!({"preset": "cursive"}))),
+        ("peano", load(json!({"preset": "peano"}))),
+        ("spiral", load(json!({"preset": "spiral"}))),
+        ("zigzag", load(json!({"preset": "zigzag"}))),
+        ("circle", load(json!({"preset": "circle"}))),
+    ]
+}
+
+struct Scored {
+    name: &'static str,
+    deposit: Vec<[f64; 2]>,
+    metrics: pattern::metrics::Metrics,
+}
+
+fn scored(env: &PrintingEnv, name: &'static str) -> Scored {
+    Scored {
+        name,
+        deposit: env
+            .deposited_since_snapshot()
+            .iter()
+            .map(|p| [p[0], p[1]])
+            .collect(),
+        metrics: env.metrics().expect("scored print"),
+    }
+}
+
+const COLOURS: [&str; 3] = ["#d62728", "#2ca02c", "#ff7f0e"];
+
+/// Target (grey, 1 mm wide) and each run's deposit (0.3 mm), one panel each, to scale, as PNG.
+fn png(target: &pattern::Polyline, runs: &[Scored], path: &std::path::Path) {
+    let [x0, y0, x1, y1] = target.bounds_m();
+    let margin = 0.006;
+    let (w, h) = (x1 - x0 + 2.0 * margin, y1 - y0 + 2.0 * margin);
+    let fmt = |pts: &mut dyn Iterator<Item = [f64; 2]>| {
+        pts.map(|p| format!("{:.6},{:.6}", p[0], p[1]))
+            .collect::<Vec<_>>()
+            .join(" ")
+    };
+    let target_pts = fmt(&mut target.points_m.iter().copied());
+    let mut body = String::new();
+    for (i, run) in runs.iter().enumerate() {
+        let dx = i as f64 * w - x0 + margin;
+        let dy = y1 + margin;
+        body.push_str(&format!(
+            "<clipPath id=\"p{i}\"><rect x=\"{}\" y=\"0\" width=\"{w}\" height=\"{h}\"/></clipPath><g clip-path=\"url(#p{i})\"><g transform=\"translate({dx} {dy}) scale(1 -1)\"><polyline points=\"{target_pts}\" fill=\"none\" stroke=\"#c8c8c8\" stroke-width=\"0.001\" stroke-linejoin=\"round\"/><polyline points=\"{}\" fill=\"none\" stroke=\"{}\" stroke-width=\"0.0003\"/></g></g><rect x=\"{}\" y=\"0\" width=\"{w}\" height=\"{h}\" fill=\"none\" stroke=\"#888\" stroke-width=\"0.0002\"/>",
+            i as f64 * w,
+            fmt(&mut run.deposit.iter().copied()),
+            COLOURS[i % COLOURS.len()],
+            i as f64 * w
+        ));
+    }
+    let total_w = w * runs.len() as f64;
+    let px_per_m = 8000.0;
+    let svg = format!(
+        "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"{}\" height=\"{}\" viewBox=\"0 0 {total_w} {h}\"><rect width=\"{total_w}\" height=\"{h}\" fill=\"white\"/>{body}</svg>",
+        (total_w * px_per_m).round(),
+        (h * px_per_m).round()
+    );
+    let tree = resvg::usvg::Tree::from_str(&svg, &resvg::usvg::Options::default()).unwrap();
+    let size = tree.size().to_int_size();
+    let mut pixmap = resvg::tiny_skia::Pixmap::new(size.width(), size.height()).unwrap();
+    resvg::render(
+        &tree,
+        resvg::tiny_skia::Transform::default(),
+        &mut pixmap.as_mut(),
+    );
+    pixmap.save_png(path).unwrap();
+}
+
+/// A default job (residual on follow-tangent) for `target` at `height_m`, `episodes` long.
+fn job_config(
+    target: &pattern::Polyline,
+    height_m: f64,
+    episodes: usize,
+    init: InitKind,
+) -> TrainConfig {
+    let mut cfg = TrainConfig::job_default(job_env(target.clone(), height_m), 0);
+    cfg.base = BaseKind::FollowTangent;
+    cfg.learner.grad_steps_per_env_step = 1.0;
+    cfg.episodes = episodes;
+    cfg.init = init;
+    cfg
+}
+
+/// The kept policy's composite score after a job of `cfg`.
+fn trained_composite(cfg: TrainConfig, weights: Option<&Pretrained>) -> (f64, f64) {
+    let started = Instant::now();
+    let mut trainer = Trainer::with_pretrained(cfg, weights).expect("trainer");
+    while !trainer.is_done() {
+        trainer.run_episode().expect("episode");
+    }
+    let outcome = trainer.finish().expect("finish");
+    (
+        outcome.policy.metrics.composite_score_m,
+        started.elapsed().as_secs_f64(),
+    )
+}
+
+fn main() {
+    let raw: Vec<String> = std::env::args().skip(1).collect();
+    let mut args = HashMap::new();
+    let mut i = 0;
+    while i < raw.len() {
+        if let Some(key) = raw[i].strip_prefix("--") {
+            let value = raw.get(i + 1).cloned().unwrap_or_default();
+            args.insert(key.to_string(), value);
+            i += 2;
+        } else {
+            i += 1;
+        }
+    }
+    let weights = match args.get("weights") {
+        Some(dir) => Pretrained::load_dir(std::path::Path::new(dir)).expect("weights"),
+        None => Pretrained::shipped().expect("the shipped weights"),
+    };
+    let curves: u64 = arg(&args, "curves", 20);
+    let heights: Vec<f64> = arg(&args, "heights", "2,5,8".to_string())
+        .split(',')
+        .map(|h| h.parse::<f64>().expect("a height in cm") / 100.0)
+        .collect();
+    let finetune_episodes: usize = arg(&args, "finetune-episodes", 0);
+    let finetune_cases: usize = arg(&args, "finetune-cases", 3);
+    let default_out =
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../target/generalist");
+    let out = std::path::PathBuf::from(arg(&args, "out", default_out.display().to_string()));
+    std::fs::create_dir_all(&out).unwrap();
+    println!(
+        "weights sha256 {} ({} episodes, validation {:.4} of follow-tangent)",
+        weights.manifest().weights_sha256,
+        weights.manifest().training.episodes,
+        weights.manifest().training.validation_ratio
+    );
+    let template = job_env(
+        pattern::Polyline::new(vec![[0.0, 0.0], [0.05, 0.0]]).unwrap(),
+        0.05,
+    );
+    let threads = stabilise_heights(&template, &heights).expect("stabilised");
+    let mut csv = String::from(
+        "case,height_m,controller,mean_deviation_m,hausdorff_m,curvature_error,composite_m\n",
+    );
+    println!(
+        "| case | h (cm) | zero-shot dev / H / ε / comp. | follow-tangent | follow-lagged | beats lagged (3/3) | ≤ tangent comp. |"
+    );
+    println!("|---|---|---|---|---|---|---|");
+    // (is a preset, beats follow-lagged on all three, matches-or-beats follow-tangent)
+    let mut tally: Vec<(bool, bool, bool)> = Vec::new();
+    let mut finetune_rows = Vec::new();
+    for (t, thread) in threads.iter().enumerate() {
+        let h = heights[t];
+        let r = min_turn_radius_m(thread);
+        let mut cases: Vec<(String, bool, pattern::Polyline)> = (0..curves)
+            .map(|k| {
+                let c = sample_curve(HELD_OUT_SEED, k, r);
+                (c.name, false, c.curve)
+            })
+            .collect();
+        cases.extend(presets().into_iter().map(|(n, c)| (n.to_string(), true, c)));
+        for (case_index, (name, is_preset, curve)) in cases.iter().enumerate() {
+            let env = thread.with_target(
+                curve.clone(),
+                max_steps_for(curve.length_m(), thread.config().control_period_s),
+            );
+            let probe = job_config(curve, h, 0, InitKind::Pretrained);
+            if let Err(reason) = weights.fits(&probe) {
+                println!("| {name} | {:.0} | refused: {reason} | | | | |", h * 100.0);
+                continue;
+            }
+            let mut residual =
+                ResidualEnv::new(env.clone(), probe.residual.clone(), Plan::default(), 0)
+                    .expect("residual task");
+            let policy = weights
+                .learner(
+                    probe.learner.clone(),
+                    &trainer::env::Environment::action_bounds(&residual),
+                    0,
+                )
+                .expect("policy");
+            residual.begin_evaluation();
+            evaluate_episode(&mut residual, &policy).expect("zero-shot");
+            let zero = scored(residual.inner(), "zero-shot");
+            let mut base = env.clone();
+            baselines::run(&mut base, Baseline::FollowTangent, 0.005);
+            let tangent = scored(&base, "follow-tangent");
+            baselines::run(&mut base, Baseline::FollowLagged, 0.005);
+            let lagged = scored(&base, "follow-lagged");
+            let (z, ft, fl) = (
+                zero.metrics.clone(),
+                tangent.metrics.clone(),
+                lagged.metrics.clone(),
+            );
+            let (z, ft, fl) = (&z, &ft, &fl);
+            let beats_lagged = z.mean_deviation_m < fl.mean_deviation_m
+                && z.hausdorff_m < fl.hausdorff_m
+                && z.curvature_error < fl.curvature_error;
+            // "matches": within 1 % of follow-tangent's composite
+            let matches_tangent = z.composite_score_m <= 1.01 * ft.composite_score_m;
+            tally.push((*is_preset, beats_lagged, matches_tangent));
+            let cell = |m: &pattern::metrics::Metrics| {
+                format!(
+                    "{:.2} / {:.2} / {:.3} / {:.2}",
+                    m.mean_deviation_m * 1e3,
+                    m.hausdorff_m * 1e3,
+                    m.curvature_error,
+                    m.composite_score_m * 1e3
+                )
+            };
+            println!(
+                "| {name} | {:.0} | {} | {} | {} | {} | {} ({:.3}×) |",
+                h * 100.0,
+                cell(z),
+                cell(ft),
+                cell(fl),
+                if beats_lagged { "yes" } else { "no" },
+                if matches_tangent { "yes" } else { "no" },
+                z.composite_score_m / ft.composite_score_m
+            );
+            for s in [&zero, &tangent, &lagged] {
+                let m = &s.metrics;
+                csv.push_str(&format!(
+                    "{name},{h},{},{:.6e},{:.6e},{:.6e},{:.6e}\n",
+                    s.name,
+                    m.mean_deviation_m,
+                    m.hausdorff_m,
+                    m.curvature_error,
+                    m.composite_score_m
+                ));
+            }
+            png(
+                residual.inner().target(),
+                &[zero, tangent, lagged],
+                &out.join(format!("{name}-{:.0}cm.png", h * 100.0)),
+            );
+            if finetune_episodes > 0 && case_index < finetune_cases {
+                let (fine, fine_s) = trained_composite(
+                    job_config(curve, h, finetune_episodes, InitKind::Pretrained),
+                    Some(&weights),
+                );
+                let (scratch, scratch_s) = trained_composite(
+                    job_config(curve, h, finetune_episodes, InitKind::Scratch),
+                    None,
+                );
+                finetune_rows.push(format!(
+                    "| {name} | {:.0} | {:.3} | {:.3} ({fine_s:.0} s) | {:.3} ({scratch_s:.0} s) | {} |",
+                    h * 100.0,
+                    z.composite_score_m * 1e3,
+                    fine * 1e3,
+                    scratch * 1e3,
+                    if fine < scratch { "yes" } else { "no" }
+                ));
+            }
+            std::fs::write(out.join("generalist.csv"), &csv).unwrap();
+        }
+    }
+    let count = |preset: bool, pick: fn(&(bool, bool, bool)) -> bool| {
+        let rows: Vec<_> = tally.iter().filter(|r| r.0 == preset).collect();
+        (rows.iter().filter(|r| pick(r)).count(), rows.len())
+    };
+    let (a, n) = count(false, |r| r.1);
+    let (b, _) = count(false, |r| r.2);
+    let (c, m) = count(true, |r| r.1);
+    let (d, _) = count(true, |r| r.2);
+    println!(
+        "\nheld-out curves: zero-shot beats follow-lagged on mean deviation, Hausdorff and ε on {a} of {n}; composite within 1 % of follow-tangent or better on {b} of {n}"
+    );
+    println!(
+        "presets: beats follow-lagged on all three on {c} of {m}; composite within 1 % of follow-tangent or better on {d} of {m}"
+    );
+    if !finetune_rows.is_empty() {
+        println!(
+            "\n| case | h (cm) | zero-shot comp. (mm) | fine-tuned, {finetune_episodes} episodes | scratch, same | fine-tuned better |"
+        );
+        println!("|---|---|---|---|---|---|");
+        for row in &finetune_rows {
+            println!("{row}");
+        }
+    }
+    // Time to the first result: what a job does before its first event (set-up with the
+    // stabilisation, the zero-shot roll-out), on the presets at each height.
+    let mut times = Vec::new();
+    for &h in &heights {
+        for (name, curve) in presets() {
+            let started = Instant::now();
+            let trainer = Trainer::with_pretrained(
+                job_config(&curve, h, 0, InitKind::Pretrained),
+                Some(&weights),
+            )
+            .expect("trainer");
+            let took = started.elapsed().as_secs_f64();
+            assert!(
+                trainer.zero_shot().is_some(),
+                "{name} at {h} m had no zero-shot path"
+            );
+            times.push((took, format!("{name} at {:.0} cm", h * 100.0)));
+        }
+    }
+    times.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let median = times[times.len() / 2].0;
+    let worst = times.last().unwrap();
+    println!(
+        "\ntime from a job's set-up to its zero-shot result: median {median:.2} s, worst {:.2} s ({}), over {} jobs",
+        worst.0,
+        worst.1,
+        times.len()
+    );
+    println!("pictures and generalist.csv in {}", out.display());
+}

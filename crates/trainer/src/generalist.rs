@@ -1,0 +1,583 @@
+//! The target-conditioned generalist: one residual policy on `follow-tangent`, trained across
+//! the seeded curve distribution ([`printing::curves`]) at several heights, that then writes a
+//! target it has never seen (zero-shot) and is fine-tuned per job.
+//!
+//! - [`CurveSetEnv`]: many residual tasks (one per curve and height, each on its own stabilised
+//!   thread) behind one [`Environment`]. Actions are in [−1, 1] and scaled by the chosen task's
+//!   own bounds (they depend on the laying speed, so on the height); the residual task's own
+//!   observation already measures lengths in lags and its last action in bounds, and carries the
+//!   height, so one network reads every task the same way.
+//! - [`Pretrainer`]: V-RACER episodes over the training curves (two-second windows and whole
+//!   prints of a task picked by a seeded hash of the episode), a deterministic evaluation on the
+//!   validation curves every `eval_every` episodes scored as the mean of policy / base composite
+//!   scores, keeping the best (the untrained, zero-mean policy — follow-tangent exactly — scores
+//!   1 and is the first candidate); checkpoints and exact resume.
+//! - The pretrained weights themselves (their files, manifest, checksum and fit checks) are
+//!   [`crate::pretrained`].
+
+use crate::env::{
+    Environment, Step, evaluate_episode, train_episode, train_episode_with_collector,
+};
+use crate::learner::Vracer;
+use crate::net::NetworkKind;
+use crate::norm::Normaliser;
+use crate::{TrainError, VracerConfig};
+use printing::curves::{SampledCurve, sample_curve};
+use printing::reference::Plan;
+use printing::residual::{ResidualConfig, ResidualEnv};
+use printing::{EnvConfig, PrintingEnv, PrintingError};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+use std::time::Instant;
+use tch::Tensor;
+
+/// One task of a curve set: which curve at which height.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct CurveTask {
+    /// The curve's name.
+    pub name: String,
+    /// Nozzle height, m.
+    pub height_m: f64,
+    /// The curve's length, m.
+    pub length_m: f64,
+}
+
+/// Many residual tasks behind one environment, with actions in [−1, 1].
+pub struct CurveSetEnv {
+    tasks: Vec<ResidualEnv>,
+    info: Vec<CurveTask>,
+    training: Vec<usize>,
+    seed: u64,
+    current: usize,
+}
+
+/// Control steps an episode of `length_m` may last: 3 × its length at 2 mm/s (the worker's cap).
+pub fn max_steps_for(length_m: f64, control_period_s: f64) -> usize {
+    (3.0 * length_m / 0.002 / control_period_s).ceil() as usize
+}
+
+impl CurveSetEnv {
+    /// Residual tasks (on `follow-tangent`) for `curves`, each `(index into threads, curve)`, on
+    /// the stabilised `threads`; `training` lists the tasks training episodes draw from.
+    pub fn new(
+        threads: &[PrintingEnv],
+        curves: &[(usize, SampledCurve)],
+        training: Vec<usize>,
+        residual: &ResidualConfig,
+        seed: u64,
+    ) -> Result<Self, TrainError> {
+        let mut tasks = Vec::with_capacity(curves.len());
+        let mut info = Vec::with_capacity(curves.len());
+        for (i, (thread, curve)) in curves.iter().enumerate() {
+            let base = &threads[*thread];
+            let max_steps = max_steps_for(curve.curve.length_m(), base.config().control_period_s);
+            let env = base.with_target(curve.curve.clone(), max_steps);
+            info.push(CurveTask {
+                name: curve.name.clone(),
+                height_m: env.config().height_m,
+                length_m: curve.curve.length_m(),
+            });
+            tasks.push(ResidualEnv::new(
+                env,
+                residual.clone(),
+                Plan::default(),
+                seed ^ (i as u64).wrapping_mul(0x2545_f491_4f6c_dd1d),
+            )?);
+        }
+        if tasks.is_empty() {
+            return Err(TrainError::config("curves", "no task in the curve set"));
+        }
+        let dim = tasks[0].obs_dim();
+        if tasks.iter().any(|t| t.obs_dim() != dim) {
+            return Err(TrainError::config(
+                "curves",
+                "the tasks' observations differ in size (mixed degrees of freedom?)",
+            ));
+        }
+        if training.iter().any(|&t| t >= tasks.len()) {
+            return Err(TrainError::config(
+                "curves",
+                "a training index is out of range",
+            ));
+        }
+        Ok(CurveSetEnv {
+            tasks,
+            info,
+            training,
+            seed,
+            current: 0,
+        })
+    }
+
+    /// The tasks.
+    pub fn tasks(&self) -> &[CurveTask] {
+        &self.info
+    }
+
+    /// The residual task `index`.
+    pub fn task(&self, index: usize) -> &ResidualEnv {
+        &self.tasks[index]
+    }
+
+    /// The next reset starts training episode `episode` on a training task chosen by a seeded
+    /// hash of the episode.
+    pub fn begin_training_episode(&mut self, episode: u64) {
+        let mut rng =
+            ChaCha8Rng::seed_from_u64(self.seed ^ episode.wrapping_mul(0x9e37_79b9_7f4a_7c15));
+        rng.set_stream(7);
+        self.current = self.training[rng.random_range(0..self.training.len())];
+        self.tasks[self.current].begin_training_episode(episode);
+    }
+
+    /// The next reset starts the whole print of task `index`.
+    pub fn begin_evaluation(&mut self, index: usize) {
+        self.current = index;
+        self.tasks[index].begin_evaluation();
+    }
+
+    /// The printing environment of the current task (its last print).
+    pub fn printing(&self) -> &PrintingEnv {
+        self.tasks[self.current].inner()
+    }
+}
+
+/// Scale actions in [−1, 1] to `bounds` (symmetric about 0 for the residual task).
+fn scale_action(action: &[f64], bounds: &[(f64, f64)]) -> Vec<f64> {
+    action
+        .iter()
+        .zip(bounds)
+        .map(|(a, (lo, hi))| lo + (a.clamp(-1.0, 1.0) + 1.0) * 0.5 * (hi - lo))
+        .collect()
+}
+
+impl Environment for CurveSetEnv {
+    fn obs_dim(&self) -> usize {
+        self.tasks[0].obs_dim()
+    }
+
+    fn action_bounds(&self) -> Vec<(f64, f64)> {
+        vec![(-1.0, 1.0); self.tasks[0].action_bounds().len()]
+    }
+
+    fn reset(&mut self) -> Result<Vec<f64>, PrintingError> {
+        self.tasks[self.current].reset()
+    }
+
+    fn step(&mut self, action: &[f64]) -> Result<Step, PrintingError> {
+        let task = &mut self.tasks[self.current];
+        let scaled = scale_action(action, &task.action_bounds());
+        task.step(&scaled)
+    }
+}
+
+/// Settings of a pretraining run.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PretrainConfig {
+    /// Seed of the training curves (`seed`), the validation curves (`seed + 1`) and the learner.
+    pub seed: u64,
+    /// Heights trained at, m.
+    pub heights_m: Vec<f64>,
+    /// Training curves at each height.
+    pub curves_per_height: usize,
+    /// Validation curves at each height (they choose the kept policy).
+    pub validation_per_height: usize,
+    /// V-RACER episodes.
+    pub episodes: usize,
+    /// Validation every this many episodes.
+    pub eval_every: usize,
+    /// The environment every task starts from (fluid, nozzle, speeds); its target and height
+    /// are replaced per task.
+    pub env: EnvConfig,
+    /// The learner.
+    pub learner: VracerConfig,
+    /// The residual task.
+    pub residual: ResidualConfig,
+}
+
+impl PretrainConfig {
+    /// The defaults the shipped weights were trained with, on `env` (a default job's
+    /// environment): heights 2–10 cm, 8 training and 2 validation curves at each, the job's
+    /// learner on the follow-tangent base (one gradient step a decision, the collector on its
+    /// own thread).
+    pub fn defaults(env: EnvConfig, seed: u64) -> PretrainConfig {
+        let job = crate::TrainConfig::job_default(env, seed);
+        PretrainConfig {
+            seed,
+            heights_m: vec![0.02, 0.035, 0.05, 0.065, 0.08, 0.10],
+            curves_per_height: 8,
+            validation_per_height: 2,
+            episodes: 3000,
+            eval_every: 50,
+            env: job.env,
+            learner: VracerConfig {
+                grad_steps_per_env_step: 1.0,
+                collector_thread: true,
+                ..job.learner
+            },
+            residual: job.residual,
+        }
+    }
+
+    /// Check the ranges.
+    pub fn validate(&self) -> Result<(), TrainError> {
+        if self.heights_m.is_empty() {
+            return Err(TrainError::config("heights_m", "give at least one height"));
+        }
+        for h in &self.heights_m {
+            if !(h.is_finite() && (self.env.min_height_m..=self.env.max_height_m).contains(h)) {
+                return Err(TrainError::config(
+                    "heights_m",
+                    format!(
+                        "{h} m is outside the nozzle's range [{}, {}] m",
+                        self.env.min_height_m, self.env.max_height_m
+                    ),
+                ));
+            }
+        }
+        if self.curves_per_height == 0 {
+            return Err(TrainError::config("curves_per_height", "must be >= 1"));
+        }
+        if self.validation_per_height == 0 {
+            return Err(TrainError::config("validation_per_height", "must be >= 1"));
+        }
+        if self.eval_every == 0 {
+            return Err(TrainError::config("eval_every", "must be >= 1"));
+        }
+        self.env.validate()?;
+        self.learner.validate()?;
+        self.residual.validate()?;
+        Ok(())
+    }
+}
+
+/// The bound on the curves' turning radius at a height: twice the still coil's radius there
+/// (the lag length when the coil could not be measured), so a curve's tightest turn stays a
+/// printable one.
+pub fn min_turn_radius_m(thread: &PrintingEnv) -> f64 {
+    let lag = thread.lead_in().lag_m;
+    thread
+        .still_coil()
+        .map(|c| 2.0 * c.radius_m)
+        .filter(|r| r.is_finite() && *r > 0.0)
+        .unwrap_or(lag[0].hypot(lag[1]))
+        .max(1e-3)
+}
+
+/// The stabilised thread at each height (`env`'s target replaced by a 5 cm line).
+pub fn stabilise_heights(
+    env: &EnvConfig,
+    heights_m: &[f64],
+) -> Result<Vec<PrintingEnv>, TrainError> {
+    heights_m
+        .iter()
+        .map(|&h| {
+            let mut cfg = env.clone();
+            cfg.height_m = h;
+            cfg.target = pattern::Polyline::new(vec![[0.0, 0.0], [0.05, 0.0]])
+                .expect("a line has two points");
+            cfg.max_steps = max_steps_for(0.05, cfg.control_period_s);
+            Ok(PrintingEnv::new(cfg)?)
+        })
+        .collect()
+}
+
+/// `per_height` curves of distribution `seed` at each of `threads`' heights, as
+/// `(thread index, curve)`; curve indices run on across heights so every height sees every
+/// family.
+pub fn curves_at_heights(
+    threads: &[PrintingEnv],
+    seed: u64,
+    per_height: usize,
+) -> Vec<(usize, SampledCurve)> {
+    let mut out = Vec::new();
+    for (t, thread) in threads.iter().enumerate() {
+        let r = min_turn_radius_m(thread);
+        for k in 0..per_height {
+            let index = (t * per_height + k) as u64;
+            out.push((t, sample_curve(seed, index, r)));
+        }
+    }
+    out
+}
+
+/// One validation of a pretraining run.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PretrainReport {
+    /// Episodes trained when it ran.
+    pub episode: usize,
+    /// Mean over the validation tasks of policy / base composite score (1 = the base).
+    pub validation_ratio: f64,
+    /// The best so far.
+    pub best_ratio: f64,
+    /// Wall time of the episodes since the last report and this validation, s.
+    pub wall_time_s: f64,
+}
+
+#[derive(Serialize, Deserialize)]
+struct PretrainState {
+    config: PretrainConfig,
+    episodes_done: usize,
+    reports: Vec<PretrainReport>,
+    best_ratio: f64,
+    best_episode: Option<usize>,
+    best_norm: Normaliser,
+    base_scores_m: Vec<f64>,
+}
+
+const PRETRAIN_STATE: &str = "pretrain_state.json";
+const BEST_POLICY: &str = "best_policy.ot";
+
+/// A pretraining run.
+pub struct Pretrainer {
+    cfg: PretrainConfig,
+    env: CurveSetEnv,
+    validation: Vec<usize>,
+    base_scores_m: Vec<f64>,
+    learner: Vracer,
+    episodes_done: usize,
+    reports: Vec<PretrainReport>,
+    best_ratio: f64,
+    best_episode: Option<usize>,
+    best_params: Vec<Tensor>,
+    best_norm: Normaliser,
+    since_report: Instant,
+}
+
+impl Pretrainer {
+    /// Stabilise every height, draw the curves, record every task's base roll-out and score the
+    /// base on the validation tasks.
+    pub fn new(cfg: PretrainConfig) -> Result<Self, TrainError> {
+        cfg.validate()?;
+        tch::manual_seed(cfg.seed as i64);
+        let threads = stabilise_heights(&cfg.env, &cfg.heights_m)?;
+        let mut curves = curves_at_heights(&threads, cfg.seed, cfg.curves_per_height);
+        let training: Vec<usize> = (0..curves.len()).collect();
+        curves.extend(curves_at_heights(
+            &threads,
+            cfg.seed.wrapping_add(1),
+            cfg.validation_per_height,
+        ));
+        let validation: Vec<usize> = (training.len()..curves.len()).collect();
+        let env = CurveSetEnv::new(&threads, &curves, training, &cfg.residual, cfg.seed)?;
+        let base_scores_m = validation
+            .iter()
+            .map(|&i| {
+                let task = &env.tasks[i];
+                let mut copy = task.inner().clone();
+                printing::reference::run_plan(&mut copy, task.reference(), &Plan::default());
+                copy.composite_score_m()
+            })
+            .collect();
+        let learner = Vracer::new(
+            cfg.learner.clone(),
+            NetworkKind::Mlp,
+            env.obs_dim(),
+            &env.action_bounds(),
+            cfg.seed,
+        )?;
+        Ok(Pretrainer {
+            best_params: learner.net().snapshot(),
+            best_norm: learner.normaliser().clone(),
+            cfg,
+            env,
+            validation,
+            base_scores_m,
+            learner,
+            episodes_done: 0,
+            reports: Vec::new(),
+            best_ratio: 1.0,
+            best_episode: None,
+            since_report: Instant::now(),
+        })
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &PretrainConfig {
+        &self.cfg
+    }
+
+    /// The curve set.
+    pub fn env(&self) -> &CurveSetEnv {
+        &self.env
+    }
+
+    /// Episodes trained.
+    pub fn episodes_done(&self) -> usize {
+        self.episodes_done
+    }
+
+    /// Whether every episode has run.
+    pub fn is_done(&self) -> bool {
+        self.episodes_done >= self.cfg.episodes
+    }
+
+    /// Every validation so far.
+    pub fn reports(&self) -> &[PretrainReport] {
+        &self.reports
+    }
+
+    /// The kept policy's validation ratio (1 = the base).
+    pub fn best_ratio(&self) -> f64 {
+        self.best_ratio
+    }
+
+    /// The learner.
+    pub fn learner(&self) -> &Vracer {
+        &self.learner
+    }
+
+    /// The validation tasks' indices in [`env`](Self::env) and the base's composite scores on
+    /// them, m.
+    pub fn validation(&self) -> (&[usize], &[f64]) {
+        (&self.validation, &self.base_scores_m)
+    }
+
+    /// Mean policy / base composite score over the validation tasks, current policy.
+    pub fn validate(&mut self) -> Result<f64, TrainError> {
+        let mut sum = 0.0;
+        for (k, &i) in self.validation.iter().enumerate() {
+            self.env.begin_evaluation(i);
+            evaluate_episode(&mut self.env, &self.learner)?;
+            let score = self.env.printing().composite_score_m();
+            // an unscorable print counts as 3 × the base
+            sum += (score / self.base_scores_m[k].max(1e-9)).min(3.0);
+        }
+        Ok(sum / self.validation.len() as f64)
+    }
+
+    /// One training episode, and the validation when due (its report).
+    pub fn run_episode(&mut self) -> Result<Option<PretrainReport>, TrainError> {
+        self.env.begin_training_episode(self.episodes_done as u64);
+        if self.cfg.learner.collector_thread {
+            train_episode_with_collector(&mut self.env, &mut self.learner)?;
+        } else {
+            train_episode(&mut self.env, &mut self.learner)?;
+        }
+        self.episodes_done += 1;
+        if !(self.episodes_done.is_multiple_of(self.cfg.eval_every) || self.is_done()) {
+            return Ok(None);
+        }
+        self.validate_and_keep().map(Some)
+    }
+
+    /// Validate the current policy now and keep it if it is the best so far (a run stopped by
+    /// a wall-time budget calls this once at the end).
+    pub fn validate_and_keep(&mut self) -> Result<PretrainReport, TrainError> {
+        let ratio = self.validate()?;
+        if ratio < self.best_ratio {
+            self.best_ratio = ratio;
+            self.best_episode = Some(self.episodes_done);
+            self.best_params = self.learner.net().snapshot();
+            self.best_norm = self.learner.normaliser().clone();
+        }
+        let report = PretrainReport {
+            episode: self.episodes_done,
+            validation_ratio: ratio,
+            best_ratio: self.best_ratio,
+            wall_time_s: self.since_report.elapsed().as_secs_f64(),
+        };
+        self.since_report = Instant::now();
+        self.reports.push(report.clone());
+        Ok(report)
+    }
+
+    /// The kept policy's parameters (names, tensors) and normalisation.
+    pub fn best(&self) -> (Vec<(String, Tensor)>, &Normaliser) {
+        let named = self
+            .learner
+            .net()
+            .names()
+            .iter()
+            .cloned()
+            .zip(self.best_params.iter().map(|t| t.shallow_clone()))
+            .collect();
+        (named, &self.best_norm)
+    }
+
+    /// The episode the kept policy was validated after (`None`: the untrained one).
+    pub fn best_episode(&self) -> Option<usize> {
+        self.best_episode
+    }
+
+    /// Write a checkpoint into `dir` atomically.
+    pub fn save_checkpoint(&self, dir: &Path) -> Result<(), TrainError> {
+        let tmp = dir.with_extension("tmp");
+        let _ = std::fs::remove_dir_all(&tmp);
+        std::fs::create_dir_all(&tmp).map_err(|e| TrainError::checkpoint(&tmp, e))?;
+        self.learner.save(&tmp)?;
+        let state = PretrainState {
+            config: self.cfg.clone(),
+            episodes_done: self.episodes_done,
+            reports: self.reports.clone(),
+            best_ratio: self.best_ratio,
+            best_episode: self.best_episode,
+            best_norm: self.best_norm.clone(),
+            base_scores_m: self.base_scores_m.clone(),
+        };
+        let path = tmp.join(PRETRAIN_STATE);
+        let json = serde_json::to_vec(&state).map_err(|e| TrainError::checkpoint(&path, e))?;
+        std::fs::write(&path, json).map_err(|e| TrainError::checkpoint(&path, e))?;
+        let (named, _) = self.best();
+        let path = tmp.join(BEST_POLICY);
+        Tensor::save_multi(&named, &path).map_err(|e| TrainError::checkpoint(&path, e))?;
+        let _ = std::fs::remove_dir_all(dir);
+        std::fs::rename(&tmp, dir).map_err(|e| TrainError::checkpoint(dir, e))?;
+        Ok(())
+    }
+
+    /// Resume from a checkpoint of the same configuration (`episodes` and `eval_every` may
+    /// differ); the tasks are rebuilt (deterministically).
+    pub fn load_checkpoint(cfg: PretrainConfig, dir: &Path) -> Result<Self, TrainError> {
+        let path = dir.join(PRETRAIN_STATE);
+        let bytes = std::fs::read(&path).map_err(|e| TrainError::checkpoint(&path, e))?;
+        let state: PretrainState =
+            serde_json::from_slice(&bytes).map_err(|e| TrainError::checkpoint(&path, e))?;
+        let mut comparable = cfg.clone();
+        comparable.episodes = state.config.episodes;
+        comparable.eval_every = state.config.eval_every;
+        if comparable != state.config {
+            return Err(TrainError::checkpoint(
+                dir,
+                "the pretraining settings differ from the checkpoint's (only --episodes and the validation period may change)",
+            ));
+        }
+        let mut this = Self::new(cfg)?;
+        let learner = Vracer::load(dir)?;
+        let path = dir.join(BEST_POLICY);
+        let tensors = Tensor::load_multi(&path).map_err(|e| TrainError::checkpoint(&path, e))?;
+        let map: std::collections::HashMap<String, Tensor> = tensors.into_iter().collect();
+        this.best_params = learner
+            .net()
+            .names()
+            .iter()
+            .map(|n| {
+                map.get(n)
+                    .map(|t| t.shallow_clone())
+                    .ok_or_else(|| TrainError::checkpoint(&path, format!("missing tensor {n}")))
+            })
+            .collect::<Result<_, _>>()?;
+        this.learner = learner;
+        this.episodes_done = state.episodes_done;
+        this.reports = state.reports;
+        this.best_ratio = state.best_ratio;
+        this.best_episode = state.best_episode;
+        this.best_norm = state.best_norm;
+        Ok(this)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn actions_in_unit_range_map_onto_each_tasks_bounds() {
+        let bounds = [(-0.03, 0.03), (-0.5, 0.5)];
+        assert_eq!(scale_action(&[0.0, 0.0], &bounds), vec![0.0, 0.0]);
+        assert_eq!(scale_action(&[1.0, -1.0], &bounds), vec![0.03, -0.5]);
+        assert_eq!(scale_action(&[2.0, 0.5], &bounds), vec![0.03, 0.25]);
+    }
+}

@@ -1,0 +1,239 @@
+//! Pretrained weights: they round-trip through their files; loading refuses a damaged weights
+//! file, another observation layout, another manifest version and tensors that do not match
+//! the manifest's network, each with a message that says so; `fits` names why a job cannot use
+//! them; a job started from them rolls out their zero-shot path first and, on follow-tangent,
+//! starts its policy from them; the shipped weights pass every check.
+
+use trainer::generalist::max_steps_for;
+use trainer::pretrained::{
+    FORMAT, FORMAT_VERSION, MANIFEST_FILE, Manifest, Pretrained, TrainingRecord, WEIGHTS_FILE,
+};
+use trainer::{BaseKind, Dof, EnvConfig, InitKind, TrainConfig, TrainError, Trainer, Vracer};
+
+fn job(height_m: f64) -> TrainConfig {
+    let mut env = EnvConfig::straight_line(0.03, 0.05).unwrap();
+    env.height_m = height_m;
+    env.min_height_m = 0.01;
+    env.max_height_m = 0.125;
+    env.max_steps = max_steps_for(0.03, env.control_period_s);
+    let mut cfg = TrainConfig::job_default(env, 3);
+    cfg.base = BaseKind::FollowTangent;
+    cfg.episodes = 0;
+    cfg
+}
+
+/// Weights for `cfg`'s network, from a fresh learner whose mean head is nudged off zero (so a
+/// policy started from them differs from the base).
+fn write_weights(dir: &std::path::Path, cfg: &TrainConfig) -> Pretrained {
+    let obs_dim = 2 * cfg.residual.lookahead_points + 2 + 2 + 2 + 3 + 2 + 1;
+    let bounds = [(-1.0, 1.0), (-1.0, 1.0)];
+    let learner = Vracer::new(cfg.learner.clone(), cfg.network, obs_dim, &bounds, 9).unwrap();
+    let mut named: Vec<(String, tch::Tensor)> = learner
+        .net()
+        .names()
+        .iter()
+        .cloned()
+        .zip(learner.net().snapshot())
+        .collect();
+    for (name, t) in &mut named {
+        if name == "head.bias" {
+            // mean rows 1.. : a small constant normal-offset rate
+            let _ = t.narrow(0, 1, 1).fill_(0.3);
+        }
+    }
+    let manifest = Manifest {
+        format: FORMAT.into(),
+        format_version: FORMAT_VERSION,
+        observation_layout: trainer::residual::CONTACT_OBSERVATION_LAYOUT,
+        dof: cfg.env.dof.clone(),
+        network: learner.net().shape().clone(),
+        base: BaseKind::FollowTangent,
+        residual: cfg.residual.clone(),
+        sim: cfg.env.sim,
+        max_speed_m_s: cfg.env.max_speed_m_s,
+        control_period_s: cfg.env.control_period_s,
+        height_range_m: [0.02, 0.10],
+        weights_sha256: String::new(),
+        training: TrainingRecord {
+            command: "test".into(),
+            seed: 9,
+            episodes: 0,
+            best_episode: None,
+            validation_ratio: 1.0,
+            heights_m: vec![0.02, 0.10],
+            curves_per_height: 1,
+            validation_per_height: 1,
+            wall_s: 0.0,
+            machine: "test".into(),
+            commit: "unknown".into(),
+            date: "unknown".into(),
+        },
+        license: "MIT OR Apache-2.0".into(),
+    };
+    Pretrained::write_dir(dir, manifest, &named, learner.normaliser()).unwrap()
+}
+
+fn refusal(dir: &std::path::Path) -> String {
+    match Pretrained::load_dir(dir) {
+        Err(e @ TrainError::Pretrained { .. }) => e.to_string(),
+        Err(other) => panic!("not a pretrained-weights refusal: {other}"),
+        Ok(_) => panic!("loaded"),
+    }
+}
+
+fn edit_manifest(dir: &std::path::Path, edit: impl FnOnce(&mut serde_json::Value)) {
+    let path = dir.join(MANIFEST_FILE);
+    let mut value: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(&path).unwrap()).unwrap();
+    edit(&mut value);
+    std::fs::write(&path, serde_json::to_vec(&value).unwrap()).unwrap();
+}
+
+#[test]
+fn weights_round_trip_through_their_files() {
+    let dir = tempfile::tempdir().unwrap();
+    let written = write_weights(dir.path(), &job(0.05));
+    let loaded = Pretrained::load_dir(dir.path()).unwrap();
+    assert_eq!(written, loaded);
+    assert_eq!(loaded.manifest().weights_sha256.len(), 64);
+}
+
+#[test]
+fn a_damaged_weights_file_is_refused_by_its_checksum() {
+    let dir = tempfile::tempdir().unwrap();
+    write_weights(dir.path(), &job(0.05));
+    let path = dir.path().join(WEIGHTS_FILE);
+    let mut bytes = std::fs::read(&path).unwrap();
+    // one digit of one value changed: still valid JSON, another network
+    let at = bytes
+        .windows(2)
+        .position(|w| w[0] == b'.' && w[1].is_ascii_digit())
+        .unwrap()
+        + 1;
+    bytes[at] = if bytes[at] == b'1' { b'2' } else { b'1' };
+    std::fs::write(&path, &bytes).unwrap();
+    let message = refusal(dir.path());
+    assert!(message.contains("checksum mismatch"), "{message}");
+    assert!(message.contains("ropetrick pretrain"), "{message}");
+}
+
+#[test]
+fn another_observation_layout_or_manifest_version_is_refused_by_name() {
+    let dir = tempfile::tempdir().unwrap();
+    write_weights(dir.path(), &job(0.05));
+    edit_manifest(dir.path(), |m| m["observation_layout"] = 1.into());
+    let message = refusal(dir.path());
+    assert!(
+        message.contains("observation layout 1") && message.contains("retrain"),
+        "{message}"
+    );
+
+    write_weights(dir.path(), &job(0.05));
+    edit_manifest(dir.path(), |m| m["format_version"] = 99.into());
+    let message = refusal(dir.path());
+    assert!(message.contains("format version 99"), "{message}");
+
+    write_weights(dir.path(), &job(0.05));
+    edit_manifest(dir.path(), |m| m["format"] = "something-else".into());
+    let message = refusal(dir.path());
+    assert!(
+        message.contains("not a ropetrick pretrained-policy manifest"),
+        "{message}"
+    );
+}
+
+#[test]
+fn tensors_that_do_not_match_the_manifests_network_are_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    write_weights(dir.path(), &job(0.05));
+    // the manifest claims a narrower network than the (intact, checksummed) weights hold
+    edit_manifest(dir.path(), |m| {
+        m["network"]["hidden_sizes"] = serde_json::json!([64, 128]);
+    });
+    let message = refusal(dir.path());
+    assert!(
+        message.contains("does not match the manifest's network"),
+        "{message}"
+    );
+}
+
+#[test]
+fn fits_names_why_a_job_cannot_start_from_the_weights() {
+    let dir = tempfile::tempdir().unwrap();
+    let weights = write_weights(dir.path(), &job(0.05));
+    assert_eq!(weights.fits(&job(0.05)), Ok(()));
+    let high = weights.fits(&job(0.12)).unwrap_err();
+    assert!(
+        high.contains("heights 2.0–10.0 cm") && high.contains("12.0 cm"),
+        "{high}"
+    );
+    let mut vz = job(0.05);
+    vz.env.dof = vec![Dof::Vx, Dof::Vy, Dof::Vz];
+    assert!(
+        weights
+            .fits(&vz)
+            .unwrap_err()
+            .contains("degrees of freedom")
+    );
+    let mut fluid = job(0.05);
+    fluid.env.sim.fluid.viscosity_pa_s *= 2.0;
+    assert!(weights.fits(&fluid).unwrap_err().contains("fluid"));
+    let mut wide = job(0.05);
+    wide.learner.hidden_sizes = vec![64, 64];
+    assert!(weights.fits(&wide).unwrap_err().contains("network"));
+}
+
+#[test]
+fn a_pretrained_job_rolls_out_its_zero_shot_path_and_starts_its_policy_there() {
+    let dir = tempfile::tempdir().unwrap();
+    let weights = write_weights(dir.path(), &job(0.05));
+    let mut trainer = Trainer::with_pretrained(job(0.05), Some(&weights)).unwrap();
+    let init = trainer.init().clone();
+    assert_eq!(init.policy_init, InitKind::Pretrained);
+    assert!(init.zero_shot && init.reason.is_none());
+    let zero_shot = trainer.zero_shot().unwrap().clone();
+    let outcome = trainer.finish().unwrap();
+    // zero episodes: the kept policy is the writer itself, so it prints the zero-shot path
+    assert_eq!(outcome.policy.deposited, zero_shot.deposited);
+    let tangent = outcome
+        .baselines
+        .iter()
+        .find(|r| r.name == "follow-tangent")
+        .unwrap();
+    assert_ne!(
+        zero_shot.deposited, tangent.deposited,
+        "the nudged writer is not its base"
+    );
+    assert!(outcome.baselines.iter().any(|r| r.name == "pretrained"));
+
+    // On the refine plan the writer still gives the zero-shot path; the policy starts fresh.
+    let mut refine = job(0.05);
+    refine.base = BaseKind::Refine;
+    refine.refine.ilc_iterations = 1;
+    refine.refine.cma_generations = 0;
+    let trainer = Trainer::with_pretrained(refine, Some(&weights)).unwrap();
+    assert_eq!(trainer.init().policy_init, InitKind::Scratch);
+    assert!(
+        trainer
+            .init()
+            .reason
+            .as_deref()
+            .unwrap()
+            .contains("refine plan")
+    );
+    assert_eq!(trainer.zero_shot().unwrap().deposited, zero_shot.deposited);
+
+    // Scratch asked for: no zero-shot path at all.
+    let mut scratch = job(0.05);
+    scratch.init = InitKind::Scratch;
+    let trainer = Trainer::with_pretrained(scratch, Some(&weights)).unwrap();
+    assert!(trainer.zero_shot().is_none());
+    assert_eq!(trainer.init().policy_init, InitKind::Scratch);
+}
+
+#[test]
+fn the_shipped_weights_pass_every_check_and_fit_a_default_job() {
+    let weights = Pretrained::shipped().expect("the shipped weights load");
+    assert_eq!(weights.fits(&job(0.05)), Ok(()));
+    assert!(weights.manifest().training.episodes > 0);
+}

@@ -1,0 +1,250 @@
+//! `ropetrick pretrain --out DIR [--budget-s S]`: train the target-conditioned generalist
+//! (`trainer::generalist`) on the seeded curve distribution at a default job's fluid and nozzle,
+//! with a progress bar, checkpoints (`DIR/checkpoint/`, `--resume` continues one) and, at the
+//! end, the pretrained weights: `DIR/manifest.json`, `DIR/weights.json` and `DIR/LICENSE`, the
+//! layout of the shipped `models/generalist/`.
+
+use std::path::PathBuf;
+use std::time::{Duration, Instant};
+
+use anyhow::{Context, Result, anyhow};
+use clap::Args;
+use indicatif::{ProgressBar, ProgressStyle};
+use jobs::JobSpec;
+use trainer::generalist::{PretrainConfig, Pretrainer};
+use trainer::pretrained::{FORMAT, FORMAT_VERSION, Manifest, Pretrained, TrainingRecord};
+
+/// Arguments of `ropetrick pretrain`.
+#[derive(Debug, Args)]
+pub struct PretrainArgs {
+    /// Output directory: the weights, their manifest and licence, and `checkpoint/`.
+    #[arg(long, value_name = "DIR")]
+    out: PathBuf,
+    /// Stop after this much wall time (s), before `--episodes` if it comes first; the manifest
+    /// records the episodes actually run, and `--episodes` with that count reproduces them.
+    #[arg(long, value_name = "S")]
+    budget_s: Option<f64>,
+    /// V-RACER episodes (two-second windows and whole prints over the training curves).
+    #[arg(long, default_value_t = 3000)]
+    episodes: usize,
+    /// Seed of the training curves (the validation curves use seed + 1) and of the learner.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Heights to train at, cm, comma separated.
+    #[arg(long, value_delimiter = ',', default_value = "2,3.5,5,6.5,8,10")]
+    heights_cm: Vec<f64>,
+    /// Training curves at each height.
+    #[arg(long, default_value_t = 8)]
+    curves_per_height: usize,
+    /// Validation curves at each height (they choose the kept policy).
+    #[arg(long, default_value_t = 2)]
+    validation_per_height: usize,
+    /// Validate every this many episodes.
+    #[arg(long, default_value_t = 50)]
+    eval_every: usize,
+    /// libtorch intra-op threads (default: libtorch's, one per core).
+    #[arg(long, env = "ROPETRICK_TORCH_THREADS")]
+    torch_threads: Option<usize>,
+    /// Save a checkpoint at least this often (seconds of wall time).
+    #[arg(long, default_value_t = 300)]
+    checkpoint_every_s: u64,
+    /// Continue from DIR/checkpoint if it exists.
+    #[arg(long)]
+    resume: bool,
+}
+
+/// The environment a default job builds (fluid, nozzle, speed bound, control period): the
+/// weights fit exactly the jobs that keep those defaults.
+fn default_job_config(seed: u64) -> Result<PretrainConfig> {
+    let spec = JobSpec::from_json(r#"{"target": {"preset": "line"}}"#)
+        .and_then(JobSpec::normalised)
+        .map_err(|e| anyhow!("the default job spec: field `{}`: {}", e.field, e.reason))?;
+    let job = worker::convert(&spec).context("converting the default job spec")?;
+    Ok(PretrainConfig::defaults(job.env, seed))
+}
+
+fn command_line(args: &PretrainArgs, episodes: usize) -> String {
+    format!(
+        "ropetrick pretrain --out DIR --seed {} --episodes {episodes} --heights-cm {} --curves-per-height {} --validation-per-height {} --eval-every {}",
+        args.seed,
+        args.heights_cm
+            .iter()
+            .map(|h| h.to_string())
+            .collect::<Vec<_>>()
+            .join(","),
+        args.curves_per_height,
+        args.validation_per_height,
+        args.eval_every
+    )
+}
+
+fn output_of(program: &str, args: &[&str]) -> Option<String> {
+    let out = std::process::Command::new(program)
+        .args(args)
+        .output()
+        .ok()?;
+    out.status
+        .success()
+        .then(|| String::from_utf8_lossy(&out.stdout).trim().to_string())
+        .filter(|s| !s.is_empty())
+}
+
+/// Runs `ropetrick pretrain`.
+pub fn run(args: PretrainArgs) -> Result<()> {
+    if let Some(b) = args.budget_s
+        && !(b.is_finite() && b > 0.0)
+    {
+        return Err(anyhow!(
+            "--budget-s must be a positive number of seconds, got {b}"
+        ));
+    }
+    if let Some(n) = args.torch_threads {
+        tch::set_num_threads(n as i32);
+    }
+    let mut config = default_job_config(args.seed)?;
+    config.heights_m = args.heights_cm.iter().map(|h| h / 100.0).collect();
+    config.curves_per_height = args.curves_per_height;
+    config.validation_per_height = args.validation_per_height;
+    config.episodes = args.episodes;
+    config.eval_every = args.eval_every;
+    let checkpoint_dir = args.out.join("checkpoint");
+    std::fs::create_dir_all(&args.out)
+        .with_context(|| format!("creating {}", args.out.display()))?;
+
+    let started = Instant::now();
+    eprintln!(
+        "ropetrick: stabilising {} heights and recording the base on {} curves...",
+        config.heights_m.len(),
+        config.heights_m.len() * (config.curves_per_height + config.validation_per_height)
+    );
+    let mut run = if args.resume && checkpoint_dir.is_dir() {
+        let run = Pretrainer::load_checkpoint(config, &checkpoint_dir)
+            .with_context(|| format!("resuming from {}", checkpoint_dir.display()))?;
+        eprintln!("ropetrick: resumed at episode {}", run.episodes_done());
+        run
+    } else {
+        Pretrainer::new(config).context("setting up the pretraining")?
+    };
+    eprintln!(
+        "ropetrick: {} tasks ready in {:.0} s",
+        run.env().tasks().len(),
+        started.elapsed().as_secs_f64()
+    );
+    let bar = ProgressBar::new(run.config().episodes as u64);
+    bar.set_style(
+        ProgressStyle::with_template(
+            "{spinner} episode {pos}/{len} [{bar:30}] {elapsed} ({eta} left) {msg}",
+        )
+        .expect("a valid progress template")
+        .progress_chars("=> "),
+    );
+    bar.set_position(run.episodes_done() as u64);
+    bar.enable_steady_tick(Duration::from_millis(250));
+    let checkpoint_every = Duration::from_secs(args.checkpoint_every_s);
+    let mut last_checkpoint = Instant::now();
+    let budget = args.budget_s.map(Duration::from_secs_f64);
+    while !run.is_done() && budget.is_none_or(|b| started.elapsed() < b) {
+        let report = run
+            .run_episode()
+            .with_context(|| format!("episode {}", run.episodes_done() + 1))?;
+        bar.set_position(run.episodes_done() as u64);
+        if let Some(r) = report {
+            bar.set_message(format!(
+                "validation {:.3} of the base (best {:.3})",
+                r.validation_ratio, r.best_ratio
+            ));
+            let line = format!(
+                "episode {:>6}: validation {:.4} of follow-tangent, best {:.4} ({:.0} s)",
+                r.episode, r.validation_ratio, r.best_ratio, r.wall_time_s
+            );
+            if bar.is_hidden() {
+                eprintln!("ropetrick: {line}");
+            } else {
+                bar.println(line);
+            }
+        }
+        if last_checkpoint.elapsed() >= checkpoint_every {
+            run.save_checkpoint(&checkpoint_dir)?;
+            last_checkpoint = Instant::now();
+        }
+    }
+    bar.finish_and_clear();
+    // A run stopped by its budget between validations validates once more, so the kept policy
+    // has seen every episode.
+    if !run
+        .reports()
+        .last()
+        .is_some_and(|r| r.episode == run.episodes_done())
+    {
+        run.validate_and_keep()?;
+    }
+    run.save_checkpoint(&checkpoint_dir)?;
+
+    let cfg = run.config();
+    let (named, normaliser) = run.best();
+    let network = run.learner().net().shape().clone();
+    let manifest = Manifest {
+        format: FORMAT.into(),
+        format_version: FORMAT_VERSION,
+        observation_layout: trainer::residual::CONTACT_OBSERVATION_LAYOUT,
+        dof: cfg.env.dof.clone(),
+        network,
+        base: trainer::BaseKind::FollowTangent,
+        residual: cfg.residual.clone(),
+        sim: cfg.env.sim,
+        max_speed_m_s: cfg.env.max_speed_m_s,
+        control_period_s: cfg.env.control_period_s,
+        height_range_m: [
+            cfg.heights_m.iter().copied().fold(f64::INFINITY, f64::min),
+            cfg.heights_m
+                .iter()
+                .copied()
+                .fold(f64::NEG_INFINITY, f64::max),
+        ],
+        weights_sha256: String::new(),
+        training: TrainingRecord {
+            command: command_line(&args, run.episodes_done()),
+            seed: cfg.seed,
+            episodes: run.episodes_done(),
+            best_episode: run.best_episode(),
+            validation_ratio: run.best_ratio(),
+            heights_m: cfg.heights_m.clone(),
+            curves_per_height: cfg.curves_per_height,
+            validation_per_height: cfg.validation_per_height,
+            wall_s: started.elapsed().as_secs_f64(),
+            machine: format!(
+                "{} cores, {}",
+                std::thread::available_parallelism().map_or(0, |n| n.get()),
+                std::env::consts::OS
+            ),
+            commit: output_of("git", &["describe", "--always", "--dirty"])
+                .unwrap_or_else(|| "unknown".into()),
+            date: output_of("date", &["-u", "+%Y-%m-%dT%H:%M:%SZ"])
+                .unwrap_or_else(|| "unknown".into()),
+        },
+        license: "MIT OR Apache-2.0".into(),
+    };
+    let written = Pretrained::write_dir(&args.out, manifest, &named, normaliser)
+        .with_context(|| format!("writing the weights into {}", args.out.display()))?;
+    std::fs::write(
+        args.out.join("LICENSE"),
+        "These weights were trained by `ropetrick pretrain` on ropetrick's own simulator and\n\
+         curve distribution (no outside data). They are licensed like ropetrick itself, under\n\
+         either of the MIT licence or the Apache License 2.0, at your option\n\
+         (SPDX: MIT OR Apache-2.0).\n",
+    )
+    .context("writing the weights' licence")?;
+    eprintln!(
+        "ropetrick: {} episodes in {:.0} s; kept policy at {:.4} of follow-tangent on the validation curves",
+        run.episodes_done(),
+        started.elapsed().as_secs_f64(),
+        run.best_ratio()
+    );
+    eprintln!(
+        "ropetrick: weights {} (sha256 {}) in {}",
+        trainer::pretrained::WEIGHTS_FILE,
+        written.manifest().weights_sha256,
+        args.out.display()
+    );
+    Ok(())
+}
