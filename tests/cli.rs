@@ -572,3 +572,95 @@ fn serve_and_worker_refuse_a_bad_or_unreachable_artifact_store_by_name() {
         &["reaching the artifact store s3://ropetrick-nowhere/p"],
     );
 }
+
+/// `ropetrick pretrain` writes weights, their manifest and licence that load; the same command
+/// twice gives the same validation history and the same weights (one seed, one result); a
+/// damaged weights file is refused by `train --pretrained` with the checksum reason; bad
+/// arguments are refused by name.
+#[test]
+fn pretrain_is_reproducible_and_damaged_weights_are_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let run = |out: &Path| {
+        let output = ropetrick(&[
+            "pretrain",
+            "--out",
+            out.to_str().unwrap(),
+            "--episodes",
+            "60",
+            "--eval-every",
+            "30",
+            "--heights-cm",
+            "5",
+            "--curves-per-height",
+            "2",
+            "--validation-per-height",
+            "1",
+            "--torch-threads",
+            "1",
+        ]);
+        let stderr = String::from_utf8_lossy(&output.stderr);
+        assert!(output.status.success(), "{stderr}");
+        assert!(stderr.contains("sha256"), "{stderr}");
+    };
+    let (a, b) = (dir.path().join("a"), dir.path().join("b"));
+    run(&a);
+    run(&b);
+    let manifest = read_json(&a.join("manifest.json"));
+    assert_eq!(manifest["format"], "ropetrick-pretrained-policy");
+    assert_eq!(manifest["training"]["episodes"], 60);
+    assert!(
+        manifest["training"]["command"]
+            .as_str()
+            .unwrap()
+            .contains("--episodes 60")
+    );
+    assert!(a.join("LICENSE").is_file());
+    let history =
+        |d: &Path| read_json(&d.join("checkpoint/pretrain_state.json"))["reports"].clone();
+    let strip_times = |mut v: Value| {
+        for r in v.as_array_mut().unwrap() {
+            r.as_object_mut().unwrap().remove("wall_time_s");
+        }
+        v
+    };
+    assert_eq!(strip_times(history(&a)), strip_times(history(&b)));
+    assert_eq!(
+        std::fs::read(a.join("weights.json")).unwrap(),
+        std::fs::read(b.join("weights.json")).unwrap()
+    );
+
+    // A damaged weights file: `train` refuses to start from it, naming the checksum.
+    let weights = a.join("weights.json");
+    let mut bytes = std::fs::read(&weights).unwrap();
+    let at = bytes.iter().position(|c| c.is_ascii_digit()).unwrap();
+    bytes[at] = if bytes[at] == b'1' { b'2' } else { b'1' };
+    std::fs::write(&weights, bytes).unwrap();
+    let spec = write(dir.path(), "job.json", r#"{"target": {"preset": "line"}}"#);
+    let output = ropetrick(&[
+        "train",
+        "--spec",
+        &spec,
+        "--out",
+        dir.path().join("out").to_str().unwrap(),
+        "--pretrained",
+        a.to_str().unwrap(),
+    ]);
+    assert_refused(&output, &["checksum mismatch", "ropetrick pretrain"]);
+
+    let output = ropetrick(&[
+        "pretrain",
+        "--out",
+        dir.path().join("c").to_str().unwrap(),
+        "--budget-s",
+        "-1",
+    ]);
+    assert_refused(&output, &["--budget-s"]);
+    let output = ropetrick(&[
+        "pretrain",
+        "--out",
+        dir.path().join("c").to_str().unwrap(),
+        "--heights-cm",
+        "30",
+    ]);
+    assert_refused(&output, &["heights_m"]);
+}

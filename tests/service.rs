@@ -258,7 +258,13 @@ fn the_default_line_preset_job_succeeds_with_gcode_on_the_bed() {
     // candidate is that plan) is never worse than it.
     check_result(
         &result,
-        &["follow", "follow-lagged", "follow-tangent", "refine"],
+        &[
+            "follow",
+            "follow-lagged",
+            "follow-tangent",
+            "pretrained",
+            "refine",
+        ],
     );
     let score = |name: &str| {
         std::iter::once(&result["policy"])
@@ -368,4 +374,111 @@ fn a_study_runs_its_children_through_the_queue_on_two_workers() {
         "the two children ran on the two workers: {workers:?}"
     );
     assert!(times.iter().all(|t| *t > 0.0));
+}
+
+/// A pretrained job (the default `training.init`) on a follow-tangent base: its first progress
+/// event is the shipped writer's zero-shot path, with its metrics, deposit and a G-code that
+/// parses; the result says the policy started from the writer and lists the writer's path as
+/// the `pretrained` controller. With `episodes: 0` the job is that path alone; with
+/// `init: "scratch"` there is no zero-shot event.
+#[test]
+fn a_pretrained_job_sends_the_writers_zero_shot_path_first_then_fine_tunes() {
+    let _serial = serial();
+    let service = Service::start(1).expect("service starts");
+    let spec = |training: Value| {
+        serde_json::json!({
+            "target": {"preset": "sine", "length_m": 0.04},
+            "nozzle": {"height_m": 0.05},
+            "training": training,
+        })
+    };
+    let fine_tuned = service
+        .create_job(&spec(
+            serde_json::json!({"base": "follow-tangent", "episodes": 2, "eval_every": 1}),
+        ))
+        .expect("job created");
+    let zero_only = service
+        .create_job(&spec(serde_json::json!({"episodes": 0})))
+        .expect("job created");
+    let scratch = service
+        .create_job(&spec(
+            serde_json::json!({"base": "follow-tangent", "episodes": 1, "init": "scratch"}),
+        ))
+        .expect("job created");
+    for id in [&fine_tuned, &zero_only, &scratch] {
+        let job = service
+            .wait_terminal(id, Duration::from_secs(300))
+            .expect("job finishes");
+        assert_eq!(state(&job), "succeeded", "{job}\n{}", service.log_tail());
+    }
+
+    let progress = |id: &str| -> Vec<Value> {
+        service
+            .events(id)
+            .expect("events")
+            .into_iter()
+            .filter(|(name, _)| name == "progress")
+            .map(|(_, v)| v["payload"].clone())
+            .collect()
+    };
+    for id in [&fine_tuned, &zero_only] {
+        let events = progress(id);
+        let first = events.first().expect("a progress event");
+        assert_eq!(first["phase"], "zero-shot", "{first}");
+        assert_eq!(first["deposited_from"], "zero-shot");
+        assert!(first["deposited_m"].as_array().unwrap().len() > 10);
+        assert!(
+            first["eval_composite_score_m"]
+                .as_f64()
+                .unwrap()
+                .is_finite()
+        );
+        let gcode = first["gcode"].as_str().expect("the zero-shot G-code");
+        assert!(gcode_moves(gcode).expect("it parses").len() > 10);
+        assert_eq!(
+            events.iter().filter(|e| e["phase"] == "zero-shot").count(),
+            1
+        );
+        let result = service
+            .get_json(&format!("/api/jobs/{id}/result"))
+            .expect("result");
+        assert_eq!(result["init"]["requested"], "pretrained");
+        assert_eq!(result["init"]["zero_shot"], true);
+        assert_eq!(
+            result["init"]["policy_init"], "pretrained",
+            "{}",
+            result["init"]
+        );
+        let pretrained = result["baselines"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|b| b["name"] == "pretrained")
+            .expect("the pretrained controller");
+        // The zero-shot event carried the path the result scores.
+        assert_eq!(
+            pretrained["metrics"]["composite_score_m"].as_f64(),
+            first["eval_composite_score_m"].as_f64()
+        );
+        check_every_gcode(&service, id, &result);
+    }
+    let result = service
+        .get_json(&format!("/api/jobs/{zero_only}/result"))
+        .expect("result");
+    assert_eq!(result["episodes_done"], 0);
+    assert_eq!(result["reward_curve"].as_array().unwrap().len(), 0);
+
+    assert!(progress(&scratch).iter().all(|e| e["phase"] != "zero-shot"));
+    let result = service
+        .get_json(&format!("/api/jobs/{scratch}/result"))
+        .expect("result");
+    assert_eq!(result["init"]["requested"], "scratch");
+    assert_eq!(result["init"]["zero_shot"], false);
+    assert!(
+        result["baselines"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .all(|b| b["name"] != "pretrained")
+    );
 }

@@ -37,8 +37,11 @@ pub struct PretrainArgs {
     #[arg(long, default_value_t = 8)]
     curves_per_height: usize,
     /// Validation curves at each height (they choose the kept policy).
-    #[arg(long, default_value_t = 2)]
+    #[arg(long, default_value_t = 4)]
     validation_per_height: usize,
+    /// Weight of the training reward's curvature term (laid against target curvature).
+    #[arg(long, default_value_t = 1.0)]
+    curvature_weight: f64,
     /// Validate every this many episodes.
     #[arg(long, default_value_t = 50)]
     eval_every: usize,
@@ -65,7 +68,7 @@ fn default_job_config(seed: u64) -> Result<PretrainConfig> {
 
 fn command_line(args: &PretrainArgs, episodes: usize) -> String {
     format!(
-        "ropetrick pretrain --out DIR --seed {} --episodes {episodes} --heights-cm {} --curves-per-height {} --validation-per-height {} --eval-every {}",
+        "ropetrick pretrain --out DIR --seed {} --episodes {episodes} --heights-cm {} --curves-per-height {} --validation-per-height {} --curvature-weight {} --eval-every {}",
         args.seed,
         args.heights_cm
             .iter()
@@ -74,6 +77,7 @@ fn command_line(args: &PretrainArgs, episodes: usize) -> String {
             .join(","),
         args.curves_per_height,
         args.validation_per_height,
+        args.curvature_weight,
         args.eval_every
     )
 }
@@ -107,6 +111,7 @@ pub fn run(args: PretrainArgs) -> Result<()> {
     config.validation_per_height = args.validation_per_height;
     config.episodes = args.episodes;
     config.eval_every = args.eval_every;
+    config.residual.curvature_weight = args.curvature_weight;
     let checkpoint_dir = args.out.join("checkpoint");
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("creating {}", args.out.display()))?;
@@ -171,10 +176,10 @@ pub fn run(args: PretrainArgs) -> Result<()> {
     bar.finish_and_clear();
     // A run stopped by its budget between validations validates once more, so the kept policy
     // has seen every episode.
-    if !run
+    if run
         .reports()
         .last()
-        .is_some_and(|r| r.episode == run.episodes_done())
+        .is_none_or(|r| r.episode != run.episodes_done())
     {
         run.validate_and_keep()?;
     }

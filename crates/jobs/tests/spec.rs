@@ -94,6 +94,20 @@ fn field_of(json: &str) -> String {
 }
 
 #[test]
+fn zero_episodes_is_the_pretrained_writers_zero_shot_path_alone() {
+    let spec = JobSpec::from_json(r#"{"target": {"preset": "line"}, "training": {"episodes": 0}}"#)
+        .unwrap()
+        .normalised()
+        .unwrap();
+    assert_eq!(spec.training.episodes, 0);
+    assert_eq!(spec.training.init, jobs::Init::Pretrained);
+    assert_eq!(
+        field_of(r#"{"target": {"preset": "line"}, "training": {"init": "fresh"}}"#),
+        "training.init"
+    );
+}
+
+#[test]
 fn errors_name_the_field() {
     assert_eq!(field_of(r#"{}"#), "target");
     assert_eq!(
@@ -125,7 +139,9 @@ fn errors_name_the_field() {
         "fluid.viscosity_pa_s"
     );
     assert_eq!(
-        field_of(r#"{"target": {"preset": "line"}, "training": {"episodes": 0}}"#),
+        field_of(
+            r#"{"target": {"preset": "line"}, "training": {"episodes": 0, "init": "scratch"}}"#
+        ),
         "training.episodes"
     );
     assert_eq!(

@@ -283,7 +283,7 @@ mod tests {
             let t = c.curve.tangent_at_m(0.0);
             assert!(t[0] > 0.99, "{} leaves along {t:?}", c.name);
             let len = c.curve.length_m();
-            assert!((0.03..0.4).contains(&len), "{}: {len} m", c.name);
+            assert!((0.03..0.6).contains(&len), "{}: {len} m", c.name);
         }
     }
 

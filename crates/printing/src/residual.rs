@@ -64,6 +64,11 @@ pub struct ResidualConfig {
     pub progress_limit: f64,
     /// Weight of the contouring term.
     pub contouring_weight: f64,
+    /// Weight of the curvature term: 10 mm × |laid − target curvature| × lag × the new arc
+    /// length (m², like the others) per decision; 0 in a job (its kept policy is chosen by the
+    /// composite score, which scores curvature itself), on in pretraining, where one network
+    /// must learn not to wiggle on every curve.
+    pub curvature_weight: f64,
     /// Off-track distance as a multiple of the lag length.
     pub off_track_lags: f64,
     /// Target points in the observation.
@@ -83,6 +88,7 @@ impl Default for ResidualConfig {
             normal_rate_lags: 1.0,
             progress_limit: 0.5,
             contouring_weight: 1.0,
+            curvature_weight: 0.0,
             off_track_lags: 0.6,
             lookahead_points: 8,
             lookahead_spacing_m: 2e-3,
@@ -127,13 +133,27 @@ impl ResidualConfig {
                 "must be < 1 (the carrot may not run backwards)",
             ));
         }
-        if !(self.contouring_weight.is_finite() && self.contouring_weight >= 0.0) {
-            return Err(PrintingError::config(
-                "residual.contouring_weight",
-                "must be finite and >= 0",
-            ));
+        for (field, v) in [
+            ("residual.contouring_weight", self.contouring_weight),
+            ("residual.curvature_weight", self.curvature_weight),
+        ] {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(PrintingError::config(field, "must be finite and >= 0"));
+            }
         }
         Ok(())
+    }
+
+    /// Whether a policy trained with `other` acts the same way here: the same decision period,
+    /// bounds and observation (the reward weights, windows and off-track limit only shape
+    /// training).
+    pub fn acts_like(&self, other: &ResidualConfig) -> bool {
+        self.decision_steps == other.decision_steps
+            && self.normal_limit_lags == other.normal_limit_lags
+            && self.normal_rate_lags == other.normal_rate_lags
+            && self.progress_limit == other.progress_limit
+            && self.lookahead_points == other.lookahead_points
+            && self.lookahead_spacing_m == other.lookahead_spacing_m
     }
 }
 
@@ -541,6 +561,19 @@ impl Environment for ResidualEnv {
             let new_points = &self.env.printed()[printed_before..];
             let d = self.mean_distance_to_target(new_points, s_before - window, s_after + window);
             reward -= self.cfg.contouring_weight * d * (s_after - s_before);
+        }
+        if self.cfg.curvature_weight > 0.0 && s_after > s_before {
+            let s = s_after.min(self.reference.target().length_m());
+            let target = self.reference.target();
+            let (ta, tb) = (
+                target.tangent_at_m((s - 1e-3).max(0.0)),
+                target.tangent_at_m((s + 1e-3).min(target.length_m())),
+            );
+            let kappa_target =
+                (ta[0] * tb[1] - ta[1] * tb[0]).atan2(ta[0] * tb[0] + ta[1] * tb[1]) / 2e-3;
+            // |Δκ|·lag is clipped: a corner's spike must not drown the rest of the print
+            let mismatch = ((self.laid_curvature() - kappa_target).abs() * self.lag()).min(2.0);
+            reward -= self.cfg.curvature_weight * 0.01 * mismatch * (s_after - s_before);
         }
         // Off-track ends training episodes only: an evaluation prints the whole target, so
         // that it is scored on the same footing as every other controller.

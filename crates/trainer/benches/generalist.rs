@@ -41,6 +41,7 @@ fn job_env(target: pattern::Polyline, height_m: f64) -> EnvConfig {
     env.height_m = height_m;
     env.min_height_m = 0.01;
     env.max_height_m = 0.125;
+    env.observation = trainer::Observation::Contact;
     env
 }
 

@@ -199,7 +199,7 @@ pub struct PretrainConfig {
 
 impl PretrainConfig {
     /// The defaults the shipped weights were trained with, on `env` (a default job's
-    /// environment): heights 2–10 cm, 8 training and 2 validation curves at each, the job's
+    /// environment): heights 2–10 cm, 8 training and 4 validation curves at each, the curvature term on, the job's
     /// learner on the follow-tangent base (one gradient step a decision, the collector on its
     /// own thread).
     pub fn defaults(env: EnvConfig, seed: u64) -> PretrainConfig {
@@ -208,7 +208,7 @@ impl PretrainConfig {
             seed,
             heights_m: vec![0.02, 0.035, 0.05, 0.065, 0.08, 0.10],
             curves_per_height: 8,
-            validation_per_height: 2,
+            validation_per_height: 4,
             episodes: 3000,
             eval_every: 50,
             env: job.env,
@@ -217,7 +217,10 @@ impl PretrainConfig {
                 collector_thread: true,
                 ..job.learner
             },
-            residual: job.residual,
+            residual: ResidualConfig {
+                curvature_weight: 1.0,
+                ..job.residual
+            },
         }
     }
 

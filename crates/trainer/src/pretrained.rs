@@ -305,7 +305,7 @@ impl Pretrained {
                 m.network.hidden_sizes
             ));
         }
-        if cfg.residual != m.residual {
+        if !cfg.residual.acts_like(&m.residual) {
             return Err("the residual settings (decision period, bounds, look-ahead) differ from the pretrained writer's".into());
         }
         if cfg.env.sim != m.sim {

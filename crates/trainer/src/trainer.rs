@@ -622,6 +622,17 @@ impl Trainer {
             Plan::default(),
             self.cfg.seed,
         )?;
+        if env.obs_dim() != weights.manifest().network.obs_dim {
+            self.init = InitReport::scratch(
+                requested,
+                Some(format!(
+                    "the pretrained writer reads {} observations; this job's task has {}",
+                    weights.manifest().network.obs_dim,
+                    env.obs_dim()
+                )),
+            );
+            return Ok(());
+        }
         let policy = weights.learner(
             self.cfg.learner.clone(),
             &env.action_bounds(),
