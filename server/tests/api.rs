@@ -203,7 +203,7 @@ async fn every_bad_input_is_a_problem_naming_the_field_and_stores_nothing() {
             "out-of-range episodes",
             r.http
                 .post(r.url("/api/jobs"))
-                .json(&json!({"target": {"preset": "line"}, "training": {"episodes": 0}})),
+                .json(&json!({"target": {"preset": "line"}, "training": {"episodes": 0, "init": "scratch"}})),
             StatusCode::UNPROCESSABLE_ENTITY,
             "training.episodes",
         ),
