@@ -25,7 +25,7 @@ pub struct PretrainArgs {
     #[arg(long, value_name = "S")]
     budget_s: Option<f64>,
     /// V-RACER episodes (two-second windows and whole prints over the training curves).
-    #[arg(long, default_value_t = 3000)]
+    #[arg(long, default_value_t = 5000)]
     episodes: usize,
     /// Seed of the training curves (the validation curves use seed + 1) and of the learner.
     #[arg(long, default_value_t = 0)]
@@ -34,11 +34,18 @@ pub struct PretrainArgs {
     #[arg(long, value_delimiter = ',', default_value = "2,3.5,5,6.5,8,10")]
     heights_cm: Vec<f64>,
     /// Training curves at each height.
-    #[arg(long, default_value_t = 8)]
+    #[arg(long, default_value_t = 12)]
     curves_per_height: usize,
     /// Validation curves at each height (they choose the kept policy).
-    #[arg(long, default_value_t = 4)]
+    #[arg(long, default_value_t = 6)]
     validation_per_height: usize,
+    /// Curve families to draw, cycled in this order (smooth, arc, corners, spiral, word, line).
+    #[arg(
+        long,
+        value_delimiter = ',',
+        default_value = "smooth,arc,corners,spiral,word,line"
+    )]
+    families: Vec<trainer::curves::CurveFamily>,
     /// Weight of the training reward's curvature term (laid against target curvature).
     #[arg(long, default_value_t = 1.0)]
     curvature_weight: f64,
@@ -68,7 +75,7 @@ fn default_job_config(seed: u64) -> Result<PretrainConfig> {
 
 fn command_line(args: &PretrainArgs, episodes: usize) -> String {
     format!(
-        "ropetrick pretrain --out DIR --seed {} --episodes {episodes} --heights-cm {} --curves-per-height {} --validation-per-height {} --curvature-weight {} --eval-every {}",
+        "ropetrick pretrain --out DIR --seed {} --episodes {episodes} --heights-cm {} --curves-per-height {} --validation-per-height {} --families {} --curvature-weight {} --eval-every {}",
         args.seed,
         args.heights_cm
             .iter()
@@ -77,6 +84,11 @@ fn command_line(args: &PretrainArgs, episodes: usize) -> String {
             .join(","),
         args.curves_per_height,
         args.validation_per_height,
+        args.families
+            .iter()
+            .map(|f| f.name())
+            .collect::<Vec<_>>()
+            .join(","),
         args.curvature_weight,
         args.eval_every
     )
@@ -112,6 +124,7 @@ pub fn run(args: PretrainArgs) -> Result<()> {
     config.episodes = args.episodes;
     config.eval_every = args.eval_every;
     config.residual.curvature_weight = args.curvature_weight;
+    config.families = args.families.clone();
     let checkpoint_dir = args.out.join("checkpoint");
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("creating {}", args.out.display()))?;
@@ -216,6 +229,7 @@ pub fn run(args: PretrainArgs) -> Result<()> {
             heights_m: cfg.heights_m.clone(),
             curves_per_height: cfg.curves_per_height,
             validation_per_height: cfg.validation_per_height,
+            families: cfg.families.clone(),
             wall_s: started.elapsed().as_secs_f64(),
             machine: format!(
                 "{} cores, {}",

@@ -1,5 +1,5 @@
 //! The curve distribution a target-conditioned (generalist) policy is trained and evaluated on:
-//! seeded random targets of five families, each one a [`Polyline`] in metres that leaves its
+//! seeded random targets of six families, each one a [`Polyline`] in metres that leaves its
 //! start along +x.
 //!
 //! - `smooth`: a curvature spline. κ(s) is a natural cubic interpolation of random knot values
@@ -9,6 +9,8 @@
 //! - `corners`: 2–4 straight segments joined by rounded turns of 30–120° at radius
 //!   `min_radius_m`, turning either way.
 //! - `spiral`: an Archimedean spiral, inner radius ≥ 2 `min_radius_m`, 1.5–3 turns.
+//! - `line`: a straight line, 4–10 cm (a writer must do no harm where there is nothing to
+//!   correct: its normal offset integrates its actions, so a bias would drift).
 //! - `word`: a random lowercase word of 3–6 letters in the Hershey script font, 14–20 mm a letter
 //!   (its joins and loops are sharper than the bound: words are the hard family).
 //!
@@ -35,16 +37,35 @@ pub enum CurveFamily {
     Spiral,
     /// A random word in the Hershey script font.
     Word,
+    /// A straight line.
+    Line,
+}
+
+impl std::str::FromStr for CurveFamily {
+    type Err = String;
+
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        CurveFamily::ALL
+            .into_iter()
+            .find(|f| f.name() == s)
+            .ok_or_else(|| {
+                format!(
+                    "unknown curve family `{s}` (one of {})",
+                    CurveFamily::ALL.map(|f| f.name()).join(", ")
+                )
+            })
+    }
 }
 
 impl CurveFamily {
     /// Every family, in the order [`sample_curve`] cycles through them.
-    pub const ALL: [CurveFamily; 5] = [
+    pub const ALL: [CurveFamily; 6] = [
         CurveFamily::Smooth,
         CurveFamily::Arc,
         CurveFamily::Corners,
         CurveFamily::Spiral,
         CurveFamily::Word,
+        CurveFamily::Line,
     ];
 
     /// Its name.
@@ -55,6 +76,7 @@ impl CurveFamily {
             CurveFamily::Corners => "corners",
             CurveFamily::Spiral => "spiral",
             CurveFamily::Word => "word",
+            CurveFamily::Line => "line",
         }
     }
 }
@@ -74,18 +96,37 @@ pub struct SampledCurve {
 const SPACING_M: f64 = 2.5e-4;
 
 /// Curve `index` of distribution `seed`, with turns no tighter than `min_radius_m` (except the
-/// word family's). Families cycle with the index, so every five consecutive curves hold one of
+/// word family's). Families cycle with the index, so every six consecutive curves hold one of
 /// each.
 pub fn sample_curve(seed: u64, index: u64, min_radius_m: f64) -> SampledCurve {
+    sample_curve_of(&CurveFamily::ALL, seed, index, min_radius_m)
+}
+
+/// [`sample_curve`] over `families` only (cycling through them in their order; empty: all).
+pub fn sample_curve_of(
+    families: &[CurveFamily],
+    seed: u64,
+    index: u64,
+    min_radius_m: f64,
+) -> SampledCurve {
+    let families = if families.is_empty() {
+        &CurveFamily::ALL[..]
+    } else {
+        families
+    };
     let r = min_radius_m.max(1e-4);
     let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x6375_7276_6573);
     rng.set_stream(index);
-    let family = CurveFamily::ALL[(index % CurveFamily::ALL.len() as u64) as usize];
+    let family = families[(index % families.len() as u64) as usize];
     let (curve, label) = match family {
         CurveFamily::Smooth => (smooth(&mut rng, r), index.to_string()),
         CurveFamily::Arc => (arc(&mut rng, r), index.to_string()),
         CurveFamily::Corners => (corners(&mut rng, r), index.to_string()),
         CurveFamily::Spiral => (spiral(&mut rng, r), index.to_string()),
+        CurveFamily::Line => {
+            let length = rng.random_range(0.04..0.10);
+            (integrate_heading(length, |_| 0.0), index.to_string())
+        }
         CurveFamily::Word => {
             let (curve, text) = word(&mut rng);
             (curve, text)
@@ -277,7 +318,7 @@ mod tests {
     fn families_cycle_and_every_curve_starts_at_the_origin_along_x() {
         for index in 0..15 {
             let c = sample_curve(1, index, 3e-3);
-            assert_eq!(c.family, CurveFamily::ALL[index as usize % 5]);
+            assert_eq!(c.family, CurveFamily::ALL[index as usize % 6]);
             let p = c.curve.point_at_m(0.0);
             assert!(p[0].abs() < 1e-9 && p[1].abs() < 1e-9, "{}: {p:?}", c.name);
             let t = c.curve.tangent_at_m(0.0);

@@ -5,8 +5,8 @@
 //! Held out: `--curves` curves (default 20) of distribution seed 1000 (training uses seed 0
 //! and its validation seed 1, `ropetrick pretrain`'s defaults) at each height, plus the paper's
 //! presets. For each: the writer zero-shot, follow-lagged and follow-tangent (mean deviation,
-//! Hausdorff, ε, composite); with `--finetune-episodes N > 0`, for the first `--finetune-cases`
-//! cases of each height, a job fine-tuned from the writer and one from scratch (both residuals
+//! Hausdorff, ε, composite); with `--finetune-episodes N > 0`, for `--finetune-cases` cases of
+//! each height spread evenly over its list, a job fine-tuned from the writer and one from scratch (both residuals
 //! on follow-tangent, N episodes each, same seed); and, for the presets, the time from the
 //! start of a job's set-up (the stabilisation included) to its zero-shot result.
 //! Writes `generalist.csv` and one PNG per case (target grey; zero-shot red, follow-tangent
@@ -288,7 +288,9 @@ fn main() {
                 &[zero, tangent, lagged],
                 &out.join(format!("{name}-{:.0}cm.png", h * 100.0)),
             );
-            if finetune_episodes > 0 && case_index < finetune_cases {
+            if finetune_episodes > 0
+                && case_index % (cases.len() / finetune_cases.max(1)).max(1) == 0
+            {
                 let (fine, fine_s) = trained_composite(
                     job_config(curve, h, finetune_episodes, InitKind::Pretrained),
                     Some(&weights),

@@ -22,7 +22,7 @@ use crate::learner::Vracer;
 use crate::net::NetworkKind;
 use crate::norm::Normaliser;
 use crate::{TrainError, VracerConfig};
-use printing::curves::{SampledCurve, sample_curve};
+use printing::curves::{CurveFamily, SampledCurve, sample_curve_of};
 use printing::reference::Plan;
 use printing::residual::{ResidualConfig, ResidualEnv};
 use printing::{EnvConfig, PrintingEnv, PrintingError};
@@ -184,6 +184,9 @@ pub struct PretrainConfig {
     pub curves_per_height: usize,
     /// Validation curves at each height (they choose the kept policy).
     pub validation_per_height: usize,
+    /// The curve families drawn, cycled in this order (empty: every family).
+    #[serde(default)]
+    pub families: Vec<CurveFamily>,
     /// V-RACER episodes.
     pub episodes: usize,
     /// Validation every this many episodes.
@@ -199,7 +202,7 @@ pub struct PretrainConfig {
 
 impl PretrainConfig {
     /// The defaults the shipped weights were trained with, on `env` (a default job's
-    /// environment): heights 2–10 cm, 8 training and 4 validation curves at each, the curvature term on, the job's
+    /// environment): heights 2–10 cm, 12 training and 6 validation curves at each (two and one of each family), the curvature term on, the job's
     /// learner on the follow-tangent base (one gradient step a decision, the collector on its
     /// own thread).
     pub fn defaults(env: EnvConfig, seed: u64) -> PretrainConfig {
@@ -207,9 +210,10 @@ impl PretrainConfig {
         PretrainConfig {
             seed,
             heights_m: vec![0.02, 0.035, 0.05, 0.065, 0.08, 0.10],
-            curves_per_height: 8,
-            validation_per_height: 4,
-            episodes: 3000,
+            curves_per_height: 12,
+            validation_per_height: 6,
+            families: CurveFamily::ALL.to_vec(),
+            episodes: 5000,
             eval_every: 50,
             env: job.env,
             learner: VracerConfig {
@@ -292,6 +296,7 @@ pub fn stabilise_heights(
 /// family.
 pub fn curves_at_heights(
     threads: &[PrintingEnv],
+    families: &[CurveFamily],
     seed: u64,
     per_height: usize,
 ) -> Vec<(usize, SampledCurve)> {
@@ -300,7 +305,7 @@ pub fn curves_at_heights(
         let r = min_turn_radius_m(thread);
         for k in 0..per_height {
             let index = (t * per_height + k) as u64;
-            out.push((t, sample_curve(seed, index, r)));
+            out.push((t, sample_curve_of(families, seed, index, r)));
         }
     }
     out
@@ -356,10 +361,12 @@ impl Pretrainer {
         cfg.validate()?;
         tch::manual_seed(cfg.seed as i64);
         let threads = stabilise_heights(&cfg.env, &cfg.heights_m)?;
-        let mut curves = curves_at_heights(&threads, cfg.seed, cfg.curves_per_height);
+        let mut curves =
+            curves_at_heights(&threads, &cfg.families, cfg.seed, cfg.curves_per_height);
         let training: Vec<usize> = (0..curves.len()).collect();
         curves.extend(curves_at_heights(
             &threads,
+            &cfg.families,
             cfg.seed.wrapping_add(1),
             cfg.validation_per_height,
         ));

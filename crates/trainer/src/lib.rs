@@ -36,7 +36,7 @@ pub use net::{Activation, NetworkKind};
 pub use policy::KlDirection;
 pub use printing::{
     Dof, EnvConfig, LeadIn, Observation, PrintingEnv, PrintingError, RefineConfig, ResidualConfig,
-    baselines, cmaes, place_target, reference, refine, residual, unplace_point,
+    baselines, cmaes, curves, place_target, reference, refine, residual, unplace_point,
 };
 pub use trainer::{
     ActionKind, Algorithm, BaseKind, Delivered, EpisodeReport, InitKind, InitReport,

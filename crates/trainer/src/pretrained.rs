@@ -53,6 +53,10 @@ pub struct TrainingRecord {
     pub curves_per_height: usize,
     /// Validation curves at each height.
     pub validation_per_height: usize,
+    /// The curve families drawn (empty in manifests written before families could be chosen:
+    /// the command line then names them).
+    #[serde(default)]
+    pub families: Vec<printing::curves::CurveFamily>,
     /// Wall time, s, and the machine it ran on.
     pub wall_s: f64,
     /// The machine, in words.

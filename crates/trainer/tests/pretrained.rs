@@ -63,6 +63,7 @@ fn write_weights(dir: &std::path::Path, cfg: &TrainConfig) -> Pretrained {
             heights_m: vec![0.02, 0.10],
             curves_per_height: 1,
             validation_per_height: 1,
+            families: Vec::new(),
             wall_s: 0.0,
             machine: "test".into(),
             commit: "unknown".into(),
