@@ -651,8 +651,7 @@ fn pretrain_is_reproducible_and_damaged_weights_are_refused() {
         "pretrain",
         "--out",
         dir.path().join("c").to_str().unwrap(),
-        "--budget-s",
-        "-1",
+        "--budget-s=-1",
     ]);
     assert_refused(&output, &["--budget-s"]);
     let output = ropetrick(&[
