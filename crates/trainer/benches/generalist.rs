@@ -219,7 +219,11 @@ fn main() {
                 max_steps_for(curve.length_m(), thread.config().control_period_s),
             );
             let probe = job_config(curve, h, 0, InitKind::Pretrained);
-            if let Err(reason) = weights.fits(&probe) {
+            // The writer is evaluated at every asked height, also outside the range its
+            // manifest lets jobs use it at: everything else must fit.
+            let mut inside = probe.clone();
+            inside.env.height_m = weights.manifest().height_range_m[0];
+            if let Err(reason) = weights.fits(&inside) {
                 println!("| {name} | {:.0} | refused: {reason} | | | | |", h * 100.0);
                 continue;
             }
@@ -337,7 +341,8 @@ fn main() {
     // Time to the first result: what a job does before its first event (set-up with the
     // stabilisation, the zero-shot roll-out), on the presets at each height.
     let mut times = Vec::new();
-    for &h in &heights {
+    let [lo, hi] = weights.manifest().height_range_m;
+    for &h in heights.iter().filter(|h| (lo..=hi).contains(*h)) {
         for (name, curve) in presets() {
             let started = Instant::now();
             let trainer = Trainer::with_pretrained(
@@ -352,6 +357,10 @@ fn main() {
             );
             times.push((took, format!("{name} at {:.0} cm", h * 100.0)));
         }
+    }
+    if times.is_empty() {
+        println!("\nno asked height is inside the weights' range: no job timed");
+        return;
     }
     times.sort_by(|a, b| a.0.total_cmp(&b.0));
     let median = times[times.len() / 2].0;

@@ -91,7 +91,9 @@ pub struct Manifest {
     pub max_speed_m_s: f64,
     /// The control period, s.
     pub control_period_s: f64,
-    /// Lowest and highest trained height, m.
+    /// The heights jobs may use the weights at, m: `ropetrick pretrain` writes the trained
+    /// range; the shipped manifest narrows it to where the held-out bench found the writer
+    /// better than follow-tangent (BENCHMARKS.md "The pretrained writer").
     pub height_range_m: [f64; 2],
     /// SHA-256 of the weights file, lowercase hex.
     pub weights_sha256: String,
@@ -328,7 +330,7 @@ impl Pretrained {
         let [lo, hi] = m.height_range_m;
         if !(lo..=hi).contains(&cfg.env.height_m) {
             return Err(format!(
-                "the pretrained writer learned heights {:.1}–{:.1} cm; this job prints at {:.1} cm",
+                "the pretrained writer is used at heights {:.1}–{:.1} cm; this job prints at {:.1} cm",
                 lo * 100.0,
                 hi * 100.0,
                 cfg.env.height_m * 100.0
