@@ -12,6 +12,8 @@
 //! Writes `generalist.csv` and one PNG per case (target grey; zero-shot red, follow-tangent
 //! green, follow-lagged orange) under `--out` (default `target/generalist/`).
 
+mod pictures;
+
 use printing::baselines::{self, Baseline};
 use printing::curves::sample_curve;
 use printing::reference::Plan;
@@ -84,45 +86,14 @@ fn scored(env: &PrintingEnv, name: &'static str) -> Scored {
 
 const COLOURS: [&str; 3] = ["#d62728", "#2ca02c", "#ff7f0e"];
 
-/// Target (grey, 1 mm wide) and each run's deposit (0.3 mm), one panel each, to scale, as PNG.
+/// Target and each run's deposit, one panel each, to scale, as PNG.
 fn png(target: &pattern::Polyline, runs: &[Scored], path: &std::path::Path) {
-    let [x0, y0, x1, y1] = target.bounds_m();
-    let margin = 0.006;
-    let (w, h) = (x1 - x0 + 2.0 * margin, y1 - y0 + 2.0 * margin);
-    let fmt = |pts: &mut dyn Iterator<Item = [f64; 2]>| {
-        pts.map(|p| format!("{:.6},{:.6}", p[0], p[1]))
-            .collect::<Vec<_>>()
-            .join(" ")
-    };
-    let target_pts = fmt(&mut target.points_m.iter().copied());
-    let mut body = String::new();
-    for (i, run) in runs.iter().enumerate() {
-        let dx = i as f64 * w - x0 + margin;
-        let dy = y1 + margin;
-        body.push_str(&format!(
-            "<clipPath id=\"p{i}\"><rect x=\"{}\" y=\"0\" width=\"{w}\" height=\"{h}\"/></clipPath><g clip-path=\"url(#p{i})\"><g transform=\"translate({dx} {dy}) scale(1 -1)\"><polyline points=\"{target_pts}\" fill=\"none\" stroke=\"#c8c8c8\" stroke-width=\"0.001\" stroke-linejoin=\"round\"/><polyline points=\"{}\" fill=\"none\" stroke=\"{}\" stroke-width=\"0.0003\"/></g></g><rect x=\"{}\" y=\"0\" width=\"{w}\" height=\"{h}\" fill=\"none\" stroke=\"#888\" stroke-width=\"0.0002\"/>",
-            i as f64 * w,
-            fmt(&mut run.deposit.iter().copied()),
-            COLOURS[i % COLOURS.len()],
-            i as f64 * w
-        ));
-    }
-    let total_w = w * runs.len() as f64;
-    let px_per_m = 8000.0;
-    let svg = format!(
-        "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"{}\" height=\"{}\" viewBox=\"0 0 {total_w} {h}\"><rect width=\"{total_w}\" height=\"{h}\" fill=\"white\"/>{body}</svg>",
-        (total_w * px_per_m).round(),
-        (h * px_per_m).round()
-    );
-    let tree = resvg::usvg::Tree::from_str(&svg, &resvg::usvg::Options::default()).unwrap();
-    let size = tree.size().to_int_size();
-    let mut pixmap = resvg::tiny_skia::Pixmap::new(size.width(), size.height()).unwrap();
-    resvg::render(
-        &tree,
-        resvg::tiny_skia::Transform::default(),
-        &mut pixmap.as_mut(),
-    );
-    pixmap.save_png(path).unwrap();
+    let panels: Vec<(&str, Vec<[f64; 2]>)> = runs
+        .iter()
+        .enumerate()
+        .map(|(i, run)| (COLOURS[i % COLOURS.len()], run.deposit.clone()))
+        .collect();
+    pictures::panels_png(target, &panels, path);
 }
 
 /// A default job (residual on follow-tangent) for `target` at `height_m`, `episodes` long.

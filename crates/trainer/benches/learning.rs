@@ -13,6 +13,8 @@
 //! `--batch N`, `--min-steps N`, `--lr X`, `--grad-ratio X` (gradient steps per environment
 //! step, default 1), `--csv PATH`.
 
+mod pictures;
+
 use std::collections::HashMap;
 use std::time::Instant;
 use trainer::{Dof, EnvConfig, NetworkKind, Observation, TrainConfig, Trainer, VracerConfig};
@@ -434,55 +436,19 @@ const SUITE_COLOURS: [&str; 6] = [
     "#d62728", "#1f77b4", "#2ca02c", "#ff7f0e", "#9467bd", "#8c564b",
 ];
 
-/// Target (grey, drawn 1 mm wide) and each rollout's deposit (coloured, 0.3 mm), one panel per
-/// rollout side by side at the same scale, as a PNG.
+/// Target (grey) and each named rollout's deposit, one panel per rollout side by side at the
+/// same scale, as a PNG.
 fn suite_png(outcome: &trainer::TrainOutcome, names: &[&str], path: &std::path::Path) {
-    let [x0, y0, x1, y1] = outcome.target.bounds_m();
-    let margin = 0.006;
-    let (w, h) = (x1 - x0 + 2.0 * margin, y1 - y0 + 2.0 * margin);
-    let px_per_m = 8000.0; // 8 px per mm
-    let mut body = String::new();
-    let target: Vec<String> = outcome
-        .target
-        .points_m
+    let panels: Vec<(&str, Vec<[f64; 2]>)> = names
         .iter()
-        .map(|p| format!("{:.6},{:.6}", p[0], p[1]))
+        .enumerate()
+        .filter_map(|(i, name)| {
+            let r = outcome.rollouts().find(|r| r.name == *name)?;
+            let deposit = r.deposited.iter().map(|p| [p[0], p[1]]).collect();
+            Some((SUITE_COLOURS[i % SUITE_COLOURS.len()], deposit))
+        })
         .collect();
-    for (i, name) in names.iter().enumerate() {
-        let Some(r) = outcome.rollouts().find(|r| r.name == *name) else {
-            continue;
-        };
-        let dx = i as f64 * w - x0 + margin;
-        let dy = y1 + margin;
-        let deposit: Vec<String> = r
-            .deposited
-            .iter()
-            .map(|p| format!("{:.6},{:.6}", p[0], p[1]))
-            .collect();
-        body.push_str(&format!(
-            "<clipPath id=\"p{i}\"><rect x=\"{}\" y=\"0\" width=\"{w}\" height=\"{h}\"/></clipPath><g clip-path=\"url(#p{i})\"><g transform=\"translate({dx} {dy}) scale(1 -1)\"><polyline points=\"{}\" fill=\"none\" stroke=\"#c8c8c8\" stroke-width=\"0.001\" stroke-linejoin=\"round\"/><polyline points=\"{}\" fill=\"none\" stroke=\"{}\" stroke-width=\"0.0003\"/></g></g><rect x=\"{}\" y=\"0\" width=\"{w}\" height=\"{h}\" fill=\"none\" stroke=\"#888\" stroke-width=\"0.0002\"/>",
-            i as f64 * w,
-            target.join(" "),
-            deposit.join(" "),
-            SUITE_COLOURS[i % SUITE_COLOURS.len()],
-            i as f64 * w
-        ));
-    }
-    let total_w = w * names.len() as f64;
-    let svg = format!(
-        "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"{}\" height=\"{}\" viewBox=\"0 0 {total_w} {h}\"><rect width=\"{total_w}\" height=\"{h}\" fill=\"white\"/>{body}</svg>",
-        (total_w * px_per_m).round(),
-        (h * px_per_m).round()
-    );
-    let tree = resvg::usvg::Tree::from_str(&svg, &resvg::usvg::Options::default()).unwrap();
-    let size = tree.size().to_int_size();
-    let mut pixmap = resvg::tiny_skia::Pixmap::new(size.width(), size.height()).unwrap();
-    resvg::render(
-        &tree,
-        resvg::tiny_skia::Transform::default(),
-        &mut pixmap.as_mut(),
-    );
-    pixmap.save_png(path).unwrap();
+    pictures::panels_png(&outcome.target, &panels, path);
 }
 
 /// `suite [--seeds N] [--first-seed S] [--tasks a,b] [--episodes N] [--generations N] [--base B]

@@ -336,7 +336,6 @@ struct PretrainState {
 }
 
 const PRETRAIN_STATE: &str = "pretrain_state.json";
-const BEST_POLICY: &str = "best_policy.ot";
 
 /// A pretraining run.
 pub struct Pretrainer {
@@ -530,9 +529,7 @@ impl Pretrainer {
         let path = tmp.join(PRETRAIN_STATE);
         let json = serde_json::to_vec(&state).map_err(|e| TrainError::checkpoint(&path, e))?;
         std::fs::write(&path, json).map_err(|e| TrainError::checkpoint(&path, e))?;
-        let (named, _) = self.best();
-        let path = tmp.join(BEST_POLICY);
-        Tensor::save_multi(&named, &path).map_err(|e| TrainError::checkpoint(&path, e))?;
+        crate::trainer::save_kept_policy(&tmp, self.learner.net().names(), &self.best_params)?;
         let _ = std::fs::remove_dir_all(dir);
         std::fs::rename(&tmp, dir).map_err(|e| TrainError::checkpoint(dir, e))?;
         Ok(())
@@ -556,19 +553,7 @@ impl Pretrainer {
         }
         let mut this = Self::new(cfg)?;
         let learner = Vracer::load(dir)?;
-        let path = dir.join(BEST_POLICY);
-        let tensors = Tensor::load_multi(&path).map_err(|e| TrainError::checkpoint(&path, e))?;
-        let map: std::collections::HashMap<String, Tensor> = tensors.into_iter().collect();
-        this.best_params = learner
-            .net()
-            .names()
-            .iter()
-            .map(|n| {
-                map.get(n)
-                    .map(|t| t.shallow_clone())
-                    .ok_or_else(|| TrainError::checkpoint(&path, format!("missing tensor {n}")))
-            })
-            .collect::<Result<_, _>>()?;
+        this.best_params = crate::trainer::load_kept_policy(dir, learner.net().names())?;
         this.learner = learner;
         this.episodes_done = state.episodes_done;
         this.reports = state.reports;

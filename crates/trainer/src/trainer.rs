@@ -979,16 +979,7 @@ impl Trainer {
         let path = tmp.join(TRAINER_STATE);
         let json = serde_json::to_vec(&state).map_err(|e| TrainError::checkpoint(&path, e))?;
         std::fs::write(&path, json).map_err(|e| TrainError::checkpoint(&path, e))?;
-        let named: Vec<(String, Tensor)> = self
-            .learner
-            .net()
-            .names()
-            .iter()
-            .cloned()
-            .zip(self.best_params.iter().map(|t| t.shallow_clone()))
-            .collect();
-        let path = tmp.join(BEST_POLICY);
-        Tensor::save_multi(&named, &path).map_err(|e| TrainError::checkpoint(&path, e))?;
+        save_kept_policy(&tmp, self.learner.net().names(), &self.best_params)?;
         if dir.exists() {
             let _ = std::fs::remove_dir_all(&old);
             std::fs::rename(dir, &old).map_err(|e| TrainError::checkpoint(dir, e))?;
@@ -1052,19 +1043,7 @@ impl Trainer {
         if learner.net().shape().obs_dim != trainer.task.environment().obs_dim() {
             return Err(TrainError::checkpoint(dir, "observation dimension differs"));
         }
-        let path = dir.join(BEST_POLICY);
-        let tensors = Tensor::load_multi(&path).map_err(|e| TrainError::checkpoint(&path, e))?;
-        let map: std::collections::HashMap<String, Tensor> = tensors.into_iter().collect();
-        let best_params = learner
-            .net()
-            .names()
-            .iter()
-            .map(|n| {
-                map.get(n)
-                    .map(|t| t.shallow_clone())
-                    .ok_or_else(|| TrainError::checkpoint(&path, format!("missing tensor {n}")))
-            })
-            .collect::<Result<Vec<_>, _>>()?;
+        let best_params = load_kept_policy(dir, learner.net().names())?;
         if let Some(refine) = &state.refine
             && refine.is_done()
             && let Task::Residual(env) = &mut trainer.task
@@ -1088,6 +1067,36 @@ impl Trainer {
         trainer.attach_pretrained(pretrained, false)?;
         Ok(trainer)
     }
+}
+
+/// Write the kept policy's tensors into checkpoint `dir`, named like the network's parameters.
+pub(crate) fn save_kept_policy(
+    dir: &Path,
+    names: &[String],
+    params: &[Tensor],
+) -> Result<(), TrainError> {
+    let named: Vec<(String, Tensor)> = names
+        .iter()
+        .cloned()
+        .zip(params.iter().map(|t| t.shallow_clone()))
+        .collect();
+    let path = dir.join(BEST_POLICY);
+    Tensor::save_multi(&named, &path).map_err(|e| TrainError::checkpoint(&path, e))
+}
+
+/// Read the kept policy's tensors from checkpoint `dir`, in the order of `names`.
+pub(crate) fn load_kept_policy(dir: &Path, names: &[String]) -> Result<Vec<Tensor>, TrainError> {
+    let path = dir.join(BEST_POLICY);
+    let tensors = Tensor::load_multi(&path).map_err(|e| TrainError::checkpoint(&path, e))?;
+    let map: std::collections::HashMap<String, Tensor> = tensors.into_iter().collect();
+    names
+        .iter()
+        .map(|n| {
+            map.get(n)
+                .map(|t| t.shallow_clone())
+                .ok_or_else(|| TrainError::checkpoint(&path, format!("missing tensor {n}")))
+        })
+        .collect()
 }
 
 /// A recorded run of `env`'s last episode, with its metrics.
