@@ -403,7 +403,7 @@ test('a traced print uploaded to the finished job is laid over the target and co
   await p.close();
 });
 
-test('a running job shows the latest deposit live; Cancel on the job page cancels it', { timeout: 150_000 }, async () => {
+test('a running job shows the latest deposit live and the zero-shot path; Cancel on the job page cancels it', { timeout: 150_000 }, async () => {
   // A job with a budget it will not finish before the click.
   const created = await api('api/jobs', {
     method: 'POST',
@@ -426,6 +426,11 @@ test('a running job shows the latest deposit live; Cancel on the job page cancel
   assert.ok(Math.hypot(t0[0] - d0[0], t0[1] - d0[1]) < 0.5, `live deposit starts at ${d0}, the target at ${t0} (mm)`);
   assert.match(await p.page.textContent('#overlay-note'), /^Latest deposit, live: /);
   assert.equal((await api(`api/jobs/${encodeURIComponent(id)}`)).body.state, 'running', 'drawn while the job runs');
+  // A default job's first event is the pretrained writer's zero-shot path: its panel shows the
+  // path's scores and offers its G-code while the job still runs.
+  await p.page.waitForSelector('#zero-shot:not([hidden]) #zero-shot-gcode', { timeout: 30_000 });
+  assert.match(await p.page.getAttribute('#zero-shot-gcode', 'href'), /^blob:/);
+  assert.match(await p.page.textContent('#zero-shot-facts'), /Composite score\s*[0-9.]+ mm/);
   await shot(p.page, 'desktop-job-running');
   await p.page.click('#cancel-job');
   const state = await waitForState(p.page, ['cancelled', 'failed', 'succeeded'], 90_000);
