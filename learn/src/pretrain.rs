@@ -9,7 +9,6 @@ use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result, anyhow};
 use clap::Args;
-use indicatif::{ProgressBar, ProgressStyle};
 use jobs::JobSpec;
 use trainer::generalist::{PretrainConfig, Pretrainer};
 use trainer::pretrained::{FORMAT, FORMAT_VERSION, Manifest, Pretrained, TrainingRecord};
@@ -148,16 +147,7 @@ pub fn run(args: PretrainArgs) -> Result<()> {
         run.env().tasks().len(),
         started.elapsed().as_secs_f64()
     );
-    let bar = ProgressBar::new(run.config().episodes as u64);
-    bar.set_style(
-        ProgressStyle::with_template(
-            "{spinner} episode {pos}/{len} [{bar:30}] {elapsed} ({eta} left) {msg}",
-        )
-        .expect("a valid progress template")
-        .progress_chars("=> "),
-    );
-    bar.set_position(run.episodes_done() as u64);
-    bar.enable_steady_tick(Duration::from_millis(250));
+    let bar = crate::train::progress_bar("episode", run.config().episodes, run.episodes_done());
     let checkpoint_every = Duration::from_secs(args.checkpoint_every_s);
     let mut last_checkpoint = Instant::now();
     let budget = args.budget_s.map(Duration::from_secs_f64);

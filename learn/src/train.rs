@@ -36,6 +36,21 @@ pub struct TrainArgs {
     pretrained: Option<PathBuf>,
 }
 
+/// A progress bar over `len` `unit`s, at `done` already, ticking while a step runs.
+pub fn progress_bar(unit: &str, len: usize, done: usize) -> ProgressBar {
+    let bar = ProgressBar::new(len as u64);
+    bar.set_style(
+        ProgressStyle::with_template(&format!(
+            "{{spinner}} {unit} {{pos}}/{{len}} [{{bar:30}}] {{elapsed}} ({{eta}} left) {{msg}}"
+        ))
+        .expect("a valid progress template")
+        .progress_chars("=> "),
+    );
+    bar.set_position(done as u64);
+    bar.enable_steady_tick(Duration::from_millis(250));
+    bar
+}
+
 /// Runs `ropetrick train`.
 pub fn run(args: TrainArgs) -> Result<()> {
     let text = std::fs::read_to_string(&args.spec)
@@ -79,16 +94,7 @@ pub fn run(args: TrainArgs) -> Result<()> {
         eprintln!("ropetrick: init: {reason}");
     }
 
-    let bar = ProgressBar::new(total_steps as u64);
-    bar.set_style(
-        ProgressStyle::with_template(
-            "{spinner} step {pos}/{len} [{bar:30}] {elapsed} ({eta} left) {msg}",
-        )
-        .expect("a valid progress template")
-        .progress_chars("=> "),
-    );
-    bar.set_position(trainer.steps_done() as u64);
-    bar.enable_steady_tick(Duration::from_millis(250));
+    let bar = progress_bar("step", total_steps, trainer.steps_done());
     let checkpoint_every = Duration::from_secs(args.checkpoint_every_s);
     let mut last_checkpoint = Instant::now();
     while !trainer.is_done() {
