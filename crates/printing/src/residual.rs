@@ -322,6 +322,16 @@ impl ResidualEnv {
         (n > 1e-9).then(|| [d[0] / n, d[1] / n])
     }
 
+    /// The target's curvature at arc length `s`: the turning of its tangent over ±1 mm.
+    fn target_curvature(&self, s: f64) -> f64 {
+        let target = self.reference.target();
+        let (ta, tb) = (
+            target.tangent_at_m((s - 1e-3).max(0.0)),
+            target.tangent_at_m((s + 1e-3).min(target.length_m())),
+        );
+        (ta[0] * tb[1] - ta[1] * tb[0]).atan2(ta[0] * tb[0] + ta[1] * tb[1]) / 2e-3
+    }
+
     fn laid_curvature(&self) -> f64 {
         let pts = self.env.printed();
         let half = 1.5e-3;
@@ -365,14 +375,7 @@ impl ResidualEnv {
         }
         let nozzle = self.env.simulation().nozzle();
         obs.extend(frame([nozzle.x_m - c[0], nozzle.y_m - c[1]]));
-        // target curvature at S: turning of the tangent over ±1 mm
-        let (ta, tb) = (
-            target.tangent_at_m((s - 1e-3).max(0.0)),
-            target.tangent_at_m((s + 1e-3).min(target.length_m())),
-        );
-        let kappa_target =
-            (ta[0] * tb[1] - ta[1] * tb[0]).atan2(ta[0] * tb[0] + ta[1] * tb[1]) / 2e-3;
-        obs.push(kappa_target * lag);
+        obs.push(self.target_curvature(s) * lag);
         obs.push(self.laid_curvature() * lag);
         let ts = target.tangent_at_m(s.min(target.length_m()));
         let p = extended_point(target, s);
@@ -563,14 +566,8 @@ impl Environment for ResidualEnv {
             reward -= self.cfg.contouring_weight * d * (s_after - s_before);
         }
         if self.cfg.curvature_weight > 0.0 && s_after > s_before {
-            let s = s_after.min(self.reference.target().length_m());
-            let target = self.reference.target();
-            let (ta, tb) = (
-                target.tangent_at_m((s - 1e-3).max(0.0)),
-                target.tangent_at_m((s + 1e-3).min(target.length_m())),
-            );
             let kappa_target =
-                (ta[0] * tb[1] - ta[1] * tb[0]).atan2(ta[0] * tb[0] + ta[1] * tb[1]) / 2e-3;
+                self.target_curvature(s_after.min(self.reference.target().length_m()));
             // |Δκ|·lag is clipped: a corner's spike must not drown the rest of the print
             let mismatch = ((self.laid_curvature() - kappa_target).abs() * self.lag()).min(2.0);
             reward -= self.cfg.curvature_weight * 0.01 * mismatch * (s_after - s_before);

@@ -537,12 +537,17 @@ impl Trainer {
         pretrained: Option<&Pretrained>,
     ) -> Result<Self, TrainError> {
         let mut trainer = Self::build(cfg)?;
-        trainer.attach_pretrained(pretrained, true)?;
+        let started_from_writer = trainer.attach_pretrained(pretrained, true)?;
         if trainer.refine_pending() {
             // The untrained policy is evaluated once refine has given the base.
             return Ok(trainer);
         }
-        let eval = trainer.evaluate()?;
+        // A policy started from the writer prints what the zero-shot run printed: no need to
+        // print it twice.
+        let eval = match started_from_writer {
+            Some(eval) => eval,
+            None => trainer.evaluate()?,
+        };
         trainer.best_return = eval.episode_return;
         trainer.best_score_m = eval.composite_score_m;
         Ok(trainer)
@@ -592,29 +597,31 @@ impl Trainer {
 
     /// Decide the run's start (see [`with_pretrained`](Self::with_pretrained)); `fresh`: load
     /// the weights into the learner too (not when resuming, where the checkpoint has its own).
+    /// Returns the zero-shot print's evaluation when the learner now holds the weights (it is
+    /// then the untrained policy's evaluation too).
     fn attach_pretrained(
         &mut self,
         pretrained: Option<&Pretrained>,
         fresh: bool,
-    ) -> Result<(), TrainError> {
+    ) -> Result<Option<Evaluation>, TrainError> {
         let requested = self.cfg.init;
         if requested == InitKind::Scratch {
             self.init = InitReport::scratch(requested, None);
-            return Ok(());
+            return Ok(None);
         }
         let Some(weights) = pretrained else {
             self.init = InitReport::scratch(
                 requested,
                 Some("no pretrained weights were given to this run".into()),
             );
-            return Ok(());
+            return Ok(None);
         };
         // The writer acts on follow-tangent whatever this run's base is.
         let mut probe = self.cfg.clone();
         probe.base = BaseKind::FollowTangent;
         if let Err(reason) = weights.fits(&probe) {
             self.init = InitReport::scratch(requested, Some(reason));
-            return Ok(());
+            return Ok(None);
         }
         let mut env = ResidualEnv::new(
             self.task.printing().clone(),
@@ -631,7 +638,7 @@ impl Trainer {
                     env.obs_dim()
                 )),
             );
-            return Ok(());
+            return Ok(None);
         }
         let policy = weights.learner(
             self.cfg.learner.clone(),
@@ -642,10 +649,17 @@ impl Trainer {
         env.begin_evaluation();
         let summary = evaluate_episode(&mut env, &policy)?;
         let zero_shot = rollout_of(env.inner(), "pretrained", summary.episode_return)?;
+        let (metrics, composite_score_m) = env.inner().scored();
+        let evaluation = Evaluation {
+            episode_return: summary.episode_return,
+            mean_deviation_m: metrics.map_or(f64::NAN, |m| m.mean_deviation_m),
+            composite_score_m,
+        };
         env.inner_mut().set_recording(false);
         let on_base =
             self.cfg.base == BaseKind::FollowTangent && self.cfg.action == ActionKind::Residual;
-        if on_base && fresh {
+        let loaded = on_base && fresh;
+        if loaded {
             weights.load_into(&mut self.learner)?;
             self.best_params = self.learner.net().snapshot();
             self.best_norm = self.learner.normaliser().clone();
@@ -664,7 +678,7 @@ impl Trainer {
             weights_sha256: Some(weights.manifest().weights_sha256.clone()),
         };
         self.zero_shot = Some(zero_shot);
-        Ok(())
+        Ok(loaded.then_some(evaluation))
     }
 
     /// The pretrained writer's zero-shot print, when the run has one (computed at the start).
