@@ -836,6 +836,21 @@ impl JobSpec {
             n.max_height_m,
             "m",
         )?;
+        // Jobs run the simulator's default numerics, which it refuses above one
+        // gravitational-viscous length (ν²/g)^(1/3) of the fluid (viscous_thread's
+        // `numerics.inertial_height_lengths`, docs/contracts.md §3): say so now, not after
+        // the job is queued.
+        let nu_m2_s = fluid.viscosity_pa_s / fluid.density_kg_m3;
+        let viscous_gravity_length_m = (nu_m2_s * nu_m2_s / 9.81).cbrt();
+        if n.height_m > viscous_gravity_length_m {
+            return Err(SpecError::new(
+                "nozzle.height_m",
+                format!(
+                    "{} m is above one gravitational-viscous length (ν²/g)^(1/3) = {:.4} m of this fluid: there the simulator's default numerics are not converged and it refuses to run; lower the nozzle (or raise the viscosity)",
+                    n.height_m, viscous_gravity_length_m
+                ),
+            ));
+        }
         if n.dof.is_empty() {
             return Err(SpecError::new(
                 "nozzle.dof",

@@ -533,9 +533,11 @@ mod tests {
             .unwrap();
         assert_eq!(plan.children[1].fluid.viscosity_pa_s, Some(200.0));
         // Varying the configuration changes the fluid defaults each child resolves.
-        let plan = request(json!({"configuration": ["ribe-2006", "seed-5pas"]}))
-            .plan()
-            .unwrap();
+        // 1.2 cm: below one gravitational-viscous length of both fluids (1.4 cm for the seed's).
+        let mut by_configuration = request(json!({"configuration": ["ribe-2006", "seed-5pas"]}));
+        by_configuration.spec =
+            json!({"target": {"preset": "line"}, "nozzle": {"height_m": 0.012}});
+        let plan = by_configuration.plan().unwrap();
         assert_eq!(plan.children[0].fluid.viscosity_pa_s, Some(97.0));
         assert_eq!(plan.children[1].fluid.viscosity_pa_s, Some(5.0));
     }

@@ -59,7 +59,7 @@ fn the_update_to_data_default_follows_the_action_and_the_base() {
 fn configuration_picks_fluid_and_nozzle_but_explicit_values_win() {
     let spec = JobSpec::from_json(
         r#"{"target": {"points_m": [[0,0],[0.01,0]]}, "configuration": "seed-5pas",
-            "fluid": {"viscosity_pa_s": 7.5}}"#,
+            "fluid": {"viscosity_pa_s": 7.5}, "nozzle": {"height_m": 0.012}}"#,
     )
     .unwrap()
     .normalised()
@@ -68,6 +68,23 @@ fn configuration_picks_fluid_and_nozzle_but_explicit_values_win() {
     assert_eq!(spec.fluid.density_kg_m3, Some(970.0));
     assert_eq!(spec.nozzle.radius_m, Some(0.5e-3));
     assert_eq!(spec.nozzle.flow_rate_m3_s, Some(1.0e-8));
+}
+
+#[test]
+fn a_nozzle_above_one_gravitational_viscous_length_is_refused_by_name() {
+    // (ν²/g)^(1/3) is 10.06 cm for the reference oil and 1.39 cm for the seed fluid: above
+    // it the simulator refuses its default numerics, which jobs run.
+    let spec = |json: &str| JobSpec::from_json(json).unwrap().normalised();
+    spec(r#"{"target": {"preset": "line"}, "nozzle": {"height_m": 0.10}}"#).unwrap();
+    let err = spec(r#"{"target": {"preset": "line"}, "nozzle": {"height_m": 0.11}}"#).unwrap_err();
+    assert_eq!(err.field, "nozzle.height_m");
+    assert!(err.reason.contains("0.1006 m"), "{err}");
+    let err = spec(r#"{"target": {"preset": "line"}, "configuration": "seed-5pas"}"#).unwrap_err();
+    assert_eq!(err.field, "nozzle.height_m");
+    assert!(err.reason.contains("0.0139 m"), "{err}");
+    // A thicker fluid has a longer length: 200 Pa s is 16.4 cm.
+    spec(r#"{"target": {"preset": "line"}, "fluid": {"viscosity_pa_s": 200}, "nozzle": {"height_m": 0.12}}"#)
+        .unwrap();
 }
 
 #[test]

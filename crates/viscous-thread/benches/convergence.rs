@@ -9,14 +9,26 @@
 //! target/convergence/)? `cargo bench -p viscous-thread --bench convergence` prints Markdown;
 //! `-- --quick` runs 8 s (window 4–8 s) instead of 20 s.
 
-use viscous_thread::SimParams;
 use viscous_thread::analysis::trace_spread_m;
 use viscous_thread::resolution::{
     CONVERGENCE_TOLERANCE, DepositMeasure, StudyRun, convergence_study,
 };
+use viscous_thread::{INERTIAL_FINENESS, SimParams};
 use viscous_thread::{NozzlePose, Simulation};
 
 const HEIGHTS_M: [f64; 5] = [0.005, 0.02, 0.05, 0.10, 0.125];
+
+/// The rows of the main table above one gravitational-viscous length that are affordable at
+/// 4× and 8× the default resolution: (configuration, surface tension, height in m).
+const INERTIAL_ROWS: [(&str, bool, f64); 7] = [
+    ("ribe-2006", true, 0.125),
+    ("ribe-2006", false, 0.125),
+    ("seed-5pas", true, 0.02),
+    ("seed-5pas", false, 0.02),
+    ("seed-5pas", true, 0.05),
+    ("seed-5pas", true, 0.10),
+    ("seed-5pas", true, 0.125),
+];
 
 /// Jitter seeds of every study: the dynamics above a few cm are chaotic or multistable, so a
 /// default run is compared with its 2× finer self in distribution, over these seeds.
@@ -164,6 +176,43 @@ fn shape(params: SimParams, h: f64, duration: f64, from: f64, svg_path: &str) ->
     }
 }
 
+/// The worst relative difference of the means, and whether the runs converge, agree within
+/// their seed-to-seed spread, do not converge, or stop.
+fn verdict(given: &[StudyRun], finer: &[StudyRun]) -> (String, &'static str) {
+    match (measures(given), measures(finer)) {
+        (Some(g), Some(f)) => {
+            let labels = ["U", "R_g", "f"];
+            let mut worst = (0.0, 0);
+            let mut within_spread = true;
+            for k in 0..3 {
+                let ((mg, sg), (mf, sf)) = (mean_sd(&g[k]), mean_sd(&f[k]));
+                let rel = (mg - mf).abs() / mf.abs();
+                if rel > worst.0 {
+                    worst = (rel, k);
+                }
+                let n = SEEDS.len() as f64;
+                let standard_error = (sg * sg / n + sf * sf / n).sqrt();
+                if rel > CONVERGENCE_TOLERANCE && (mg - mf).abs() > 2.0 * standard_error {
+                    within_spread = false;
+                }
+            }
+            let verdict = if worst.0 <= CONVERGENCE_TOLERANCE {
+                "converged"
+            } else if within_spread {
+                "within the seed-to-seed spread"
+            } else {
+                "not converged"
+            };
+            (
+                format!("{:.1}% ({})", worst.0 * 100.0, labels[worst.1]),
+                verdict,
+            )
+        }
+        (None, _) => ("–".to_string(), "refused"),
+        (Some(_), None) => ("–".to_string(), "the finer runs stop"),
+    }
+}
+
 fn main() {
     let quick = std::env::args().any(|a| a == "--quick");
     let (duration, from) = if quick { (8.0, 4.0) } else { (20.0, 12.0) };
@@ -192,39 +241,7 @@ fn main() {
                     given.push(study.given);
                     finer.push(study.finer);
                 }
-                let (diff, verdict) = match (measures(&given), measures(&finer)) {
-                    (Some(g), Some(f)) => {
-                        let labels = ["U", "R_g", "f"];
-                        let mut worst = (0.0, 0);
-                        let mut within_spread = true;
-                        for k in 0..3 {
-                            let ((mg, sg), (mf, sf)) = (mean_sd(&g[k]), mean_sd(&f[k]));
-                            let rel = (mg - mf).abs() / mf.abs();
-                            if rel > worst.0 {
-                                worst = (rel, k);
-                            }
-                            let n = SEEDS.len() as f64;
-                            let standard_error = (sg * sg / n + sf * sf / n).sqrt();
-                            if rel > CONVERGENCE_TOLERANCE && (mg - mf).abs() > 2.0 * standard_error
-                            {
-                                within_spread = false;
-                            }
-                        }
-                        let verdict = if worst.0 <= CONVERGENCE_TOLERANCE {
-                            "converged"
-                        } else if within_spread {
-                            "within the seed-to-seed spread"
-                        } else {
-                            "not converged"
-                        };
-                        (
-                            format!("{:.1}% ({})", worst.0 * 100.0, labels[worst.1]),
-                            verdict,
-                        )
-                    }
-                    (None, _) => ("–".to_string(), "refused"),
-                    (Some(_), None) => ("–".to_string(), "the finer runs stop"),
-                };
+                let (diff, verdict) = verdict(&given, &finer);
                 let label = if deposit_bend {
                     format!("{name}, resolve_deposit_bend")
                 } else {
@@ -241,56 +258,83 @@ fn main() {
         }
     }
     println!();
+    println!(
+        "Above one gravitational-viscous length (ν²/g)^(1/3) (10.06 cm for ribe-2006, 1.39 cm for seed-5pas) the default numerics are refused (`numerics.inertial_height_lengths`); there {INERTIAL_FINENESS}× finer numerics (`SimParams::refined({INERTIAL_FINENESS:.1})`) run, against 2× finer still:"
+    );
+    println!();
+    println!(
+        "| configuration | surface tension | h (cm) | h / (ν²/g)^(1/3) | {INERTIAL_FINENESS}× finer | {}× finer | max difference of the means | verdict |",
+        2.0 * INERTIAL_FINENESS
+    );
+    println!("|---|---|---|---|---|---|---|---|");
+    for (name, surface_tension, h) in INERTIAL_ROWS {
+        let (mut given, mut finer) = (Vec::new(), Vec::new());
+        let mut p = SimParams::named(name).expect("a named configuration");
+        p.surface_tension = surface_tension;
+        for seed in SEEDS {
+            p.numerics.jitter_seed = seed;
+            let study = convergence_study(&p.refined(INERTIAL_FINENESS), h, duration, from);
+            given.push(study.given);
+            finer.push(study.finer);
+        }
+        let (diff, verdict) = verdict(&given, &finer);
+        println!(
+            "| {name} | {} | {:.1} | {:.2} | {} | {} | {diff} | {verdict} |",
+            if surface_tension { "on" } else { "off" },
+            h * 100.0,
+            h / p.viscous_gravity_length_m(),
+            cell(&given),
+            cell(&finer),
+        );
+    }
+    println!();
+    println!(
+        "Not run: seed-5pas without surface tension at 5, 10 and 12.5 cm at {INERTIAL_FINENESS}× and {}× (one 20 s run at {INERTIAL_FINENESS}× takes 36 s at 5 cm and more than 300 s at 10 cm on one core here).",
+        2.0 * INERTIAL_FINENESS
+    );
+    println!();
     let figures = concat!(env!("CARGO_MANIFEST_DIR"), "/../../target/convergence");
     if let Err(e) = std::fs::create_dir_all(figures) {
         eprintln!("{figures}: {e}");
     }
     println!(
-        "seed-5pas without surface tension: coil or fold (default numerics, jitter seed 0; deposits over the window as SVG in target/convergence/):"
+        "seed-5pas without surface tension: coil or fold (jitter seed 0; deposits over the window as SVG in target/convergence/; the default numerics are refused at all three heights, above one gravitational-viscous length, and {INERTIAL_FINENESS}× finer ones run; at 10 cm the {INERTIAL_FINENESS}× runs were not afforded):"
     );
     println!();
     println!(
-        "| h (cm) | default numerics, no jitter | default numerics, jitter 0.05 (the default) | resolve_deposit_bend, jitter 0.05 | 2× finer, jitter 0.05 |"
+        "| h (cm) | default numerics | {INERTIAL_FINENESS}× finer, no jitter | {INERTIAL_FINENESS}× finer, jitter 0.05 (the default) | {INERTIAL_FINENESS}× finer with resolve_deposit_bend, jitter 0.05 |"
     );
     println!("|---|---|---|---|---|");
     for h in [0.02, 0.05, 0.10] {
         let mut p = SimParams::seed_5pas();
         p.surface_tension = false;
-        let mut still = p;
-        still.numerics.nozzle_jitter_rel = 0.0;
-        let mut bend = p;
-        bend.numerics.resolve_deposit_bend = true;
         let cm = h * 100.0;
-        let cells = [
-            shape(
-                still,
-                h,
-                duration,
-                from,
-                &format!("{figures}/seed-5pas-no-st-{cm:.0}cm-no-jitter.svg"),
-            ),
-            shape(
-                p,
-                h,
-                duration,
-                from,
-                &format!("{figures}/seed-5pas-no-st-{cm:.0}cm.svg"),
-            ),
-            shape(
-                bend,
-                h,
-                duration,
-                from,
-                &format!("{figures}/seed-5pas-no-st-{cm:.0}cm-deposit-bend.svg"),
-            ),
-            shape(
-                p.refined(2.0),
-                h,
-                duration,
-                from,
-                &format!("{figures}/seed-5pas-no-st-{cm:.0}cm-finer.svg"),
-            ),
-        ];
+        let default = shape(
+            p,
+            h,
+            duration,
+            from,
+            &format!("{figures}/seed-5pas-no-st-{cm:.0}cm.svg"),
+        );
+        let mut cells = vec![default];
+        if h < 0.08 {
+            let finer = p.refined(INERTIAL_FINENESS);
+            let mut still = finer;
+            still.numerics.nozzle_jitter_rel = 0.0;
+            let mut bend = finer;
+            bend.numerics.resolve_deposit_bend = true;
+            for (params, suffix) in [(still, "-no-jitter"), (finer, ""), (bend, "-deposit-bend")] {
+                cells.push(shape(
+                    params,
+                    h,
+                    duration,
+                    from,
+                    &format!("{figures}/seed-5pas-no-st-{cm:.0}cm-4x{suffix}.svg"),
+                ));
+            }
+        } else {
+            cells.extend(std::iter::repeat_n("not run".to_string(), 3));
+        }
         println!("| {cm:.0} | {} |", cells.join(" | "));
     }
 }

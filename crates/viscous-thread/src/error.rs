@@ -53,7 +53,10 @@ pub enum SimError {
     /// turning angle per point exceeds `numerics.max_deposit_turn_rad`: the pattern on the
     /// plate is aliased), or the thread necked below 2% of the nozzle radius without surface
     /// tension (a viscous thread cannot pinch off in finite time without it: the neck is
-    /// numerical). The message says which numerics to refine.
+    /// numerical), or the nozzle is higher than `numerics.inertial_height_lengths`
+    /// gravitational-viscous lengths with numerics coarser than `INERTIAL_FINENESS` times the
+    /// defaults (checked before the first step and at every `advance`). The message says which
+    /// numerics to refine.
     #[error("under-resolved at t = {t_s} s: {reason}; set smaller {refine}")]
     UnderResolved {
         /// Simulated time in s.

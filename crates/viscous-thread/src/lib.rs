@@ -31,7 +31,7 @@ mod sim;
 mod vec3;
 
 pub use error::SimError;
-pub use params::{Fluid, NozzleParams, Numerics, SimParams};
+pub use params::{Fluid, INERTIAL_FINENESS, NozzleParams, Numerics, SimParams};
 pub use sim::{
     ContactPoint, DEPOSIT_CHECK_POINTS, DepositedPoint, NozzlePose, NozzleVelocity, SimStats,
     Simulation, ThreadSpec, VertexKind, VertexState,

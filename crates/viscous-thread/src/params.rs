@@ -54,6 +54,14 @@ pub struct Numerics {
     /// same coil within 0.5%; 9·a0 moves f by 2%). Longer free edges
     /// are split.
     pub max_edge_m: Option<f64>,
+    /// Away from the plate, free edges longer than this many times their own radius are split,
+    /// besides `max_edge_m`: the mesh follows the thread as it thins on its fall. Default 12:
+    /// no effect where the thread is still thicker than half the nozzle's radius (every
+    /// height up to 5 cm with the default fluid runs exactly as without it). Measured: the
+    /// default fluid 10 cm up without surface tension coils at 8.3 Hz with a fixed 6·a0 edge
+    /// and folds at 6.6 Hz with 2× finer numerics; with this rule both runs fold, within 4%
+    /// (BENCHMARKS.md, "Convergence").
+    pub far_edge_radii: f64,
     /// Length in m of the edges emitted at the nozzle. Default `None` = 2·a0 (1 mm for the
     /// seed nozzle, as physics.md §4 proposes).
     pub emit_edge_m: Option<f64>,
@@ -121,10 +129,23 @@ pub struct Numerics {
     /// run stops with `SimError::UnderResolved`, saying which numerics to refine. A large
     /// number turns the check off.
     pub max_deposit_turn_rad: f64,
+    /// Highest nozzle height, in gravitational-viscous lengths ℓ = (ν²/g)^{1/3}, at which
+    /// numerics coarser than [`INERTIAL_FINENESS`] times the defaults may run. Default 1.
+    /// Above it inertia shapes the whole falling thread, and the default numerics settle into
+    /// another coiling state than finer ones (measured: the default fluid 12.5 cm up, 1.24 ℓ,
+    /// with surface tension: radius of gyration 2.13 mm by default, 1.82 mm at 2×, 1.98 and
+    /// 1.94 mm at 4× and 8×), so such a run stops at once with `SimError::UnderResolved`
+    /// naming the numerics to set. A large number turns the check off.
+    pub inertial_height_lengths: f64,
     /// Seed of the nozzle jitter's random stream. Default 0. The same seed gives the same
     /// run, bit for bit.
     pub jitter_seed: u64,
 }
+
+/// How many times finer than the defaults, in every field that [`SimParams::refined`] divides,
+/// the numerics must be to run above `numerics.inertial_height_lengths`: 4× and 8× agree within
+/// 5% where 1× and 2× do not (BENCHMARKS.md, "Convergence").
+pub const INERTIAL_FINENESS: f64 = 4.0;
 
 impl Default for Numerics {
     fn default() -> Self {
@@ -136,6 +157,8 @@ impl Default for Numerics {
             max_edge_m: None,
             emit_edge_m: None,
             near_edge_radii: 0.7,
+            far_edge_radii: 12.0,
+            inertial_height_lengths: 1.0,
             max_turn_rad: 0.15,
             min_edge_m: None,
             refine_height_m: None,
@@ -256,6 +279,7 @@ impl SimParams {
         n.max_edge_m = Some(self.max_edge_m() / factor);
         n.min_edge_m = Some(self.min_edge_m() / factor);
         n.near_edge_radii /= factor;
+        n.far_edge_radii /= factor;
         n.max_turn_rad /= factor;
         n.deformation_per_step /= factor;
         n.dt_max_s /= factor;
@@ -263,6 +287,87 @@ impl SimParams {
         n.max_steps_per_s *= factor;
         n.max_vertices = (n.max_vertices as f64 * factor).ceil() as usize;
         p
+    }
+
+    /// The gravitational-viscous length (ν²/g)^{1/3} in m: the height scale of the coiling
+    /// regimes (Ribe 2004). Below about one of it the thread's fall is viscous and
+    /// gravitational; above it inertia matters along the whole thread.
+    pub fn viscous_gravity_length_m(&self) -> f64 {
+        let nu = self.fluid.viscosity_pa_s / self.fluid.density_kg_m3;
+        (nu * nu / self.gravity_m_s2.max(1e-9)).cbrt()
+    }
+
+    /// How many times finer than the defaults these numerics are: the smallest ratio, over
+    /// the fields [`SimParams::refined`] divides (emitted, longest and far edges, near-plate
+    /// edges in radii, turning angle per edge, deformation per step, largest step), of the
+    /// default value to this one. 1 for the defaults, 4 after `refined(4.0)`.
+    pub fn fineness(&self) -> f64 {
+        let d = Numerics::default();
+        let n = &self.numerics;
+        let a0 = self.nozzle.radius_m;
+        let ratio = |default: f64, value: f64| {
+            if value > 0.0 {
+                default / value
+            } else {
+                f64::INFINITY
+            }
+        };
+        [
+            ratio(6.0 * a0, self.max_edge_m()),
+            ratio(2.0 * a0, self.emit_edge_m()),
+            ratio(d.far_edge_radii, n.far_edge_radii),
+            ratio(d.near_edge_radii, n.near_edge_radii),
+            ratio(d.max_turn_rad, n.max_turn_rad),
+            ratio(d.deformation_per_step, n.deformation_per_step),
+            ratio(d.dt_max_s, n.dt_max_s),
+        ]
+        .into_iter()
+        .fold(f64::INFINITY, f64::min)
+    }
+
+    /// Whether these numerics may run a nozzle `height_m` up at time `t_s`: above
+    /// `numerics.inertial_height_lengths` gravitational-viscous lengths they must be
+    /// [`INERTIAL_FINENESS`] times finer than the defaults, else `SimError::UnderResolved`
+    /// says which fields to set, and to what.
+    pub fn check_height_resolved(&self, height_m: f64, t_s: f64) -> Result<(), SimError> {
+        let length = self.viscous_gravity_length_m();
+        let lengths = height_m / length;
+        // A hair of slack: `refined(4.0)` of the defaults must pass despite rounding.
+        if lengths <= self.numerics.inertial_height_lengths
+            || self.fineness() >= INERTIAL_FINENESS * (1.0 - 1e-9)
+        {
+            return Ok(());
+        }
+        let n = &self.numerics;
+        let d = Numerics::default();
+        let a0 = self.nozzle.radius_m;
+        let f = INERTIAL_FINENESS;
+        Err(SimError::UnderResolved {
+            t_s,
+            reason: format!(
+                "the nozzle is {:.2} cm up, {lengths:.2} gravitational-viscous lengths ((ν²/g)^(1/3) = {:.2} cm), above numerics.inertial_height_lengths = {}: there inertia shapes the whole falling thread and numerics coarser than {f}x the defaults settle into another coiling state than finer ones (their deposit is not converged)",
+                height_m * 100.0,
+                length * 100.0,
+                n.inertial_height_lengths,
+            ),
+            refine: format!(
+                "numerics, each at most 1/{f} of its default as SimParams::refined({f:.1}) sets them: numerics.deformation_per_step <= {:e} (now {:e}), numerics.max_edge_m <= {:e} (now {:e}), numerics.emit_edge_m <= {:e} (now {:e}), numerics.far_edge_radii <= {} (now {}), numerics.near_edge_radii <= {} (now {}), numerics.max_turn_rad <= {} (now {}), numerics.dt_max_s <= {:e} (now {:e}); or raise numerics.inertial_height_lengths above {lengths:.2} to run unconverged",
+                d.deformation_per_step / f,
+                n.deformation_per_step,
+                6.0 * a0 / f,
+                self.max_edge_m(),
+                2.0 * a0 / f,
+                self.emit_edge_m(),
+                d.far_edge_radii / f,
+                n.far_edge_radii,
+                d.near_edge_radii / f,
+                n.near_edge_radii,
+                d.max_turn_rad / f,
+                n.max_turn_rad,
+                d.dt_max_s / f,
+                n.dt_max_s,
+            ),
+        })
     }
 
     /// Check every field's range; the error names the field.
@@ -351,6 +456,11 @@ impl SimParams {
             non_negative("numerics.refine_height_m", v)?;
         }
         positive("numerics.near_edge_radii", n.near_edge_radii)?;
+        positive("numerics.far_edge_radii", n.far_edge_radii)?;
+        non_negative(
+            "numerics.inertial_height_lengths",
+            n.inertial_height_lengths,
+        )?;
         non_negative("numerics.max_turn_rad", n.max_turn_rad)?;
         if self.min_edge_m() * 2.5 > self.max_edge_m() {
             return Err(SimError::invalid(

@@ -311,6 +311,7 @@ impl Simulation {
     /// (physics.md §4.1) reaching the plate, with a tiny lateral offset so that it coils.
     pub fn new(params: SimParams, initial_pose: NozzlePose) -> Result<Self, SimError> {
         params.validate()?;
+        params.check_height_resolved(initial_pose.z_m, 0.0)?;
         check_pose(&initial_pose, params.nozzle.radius_m, 0.0).map_err(|reason| {
             SimError::InvalidParameter {
                 field: "initial_pose".into(),
@@ -559,6 +560,8 @@ impl Simulation {
                 format!("must be finite and >= 0, got {duration_s}"),
             ));
         }
+        // The nozzle may have risen since the last call (a z velocity).
+        self.params.check_height_resolved(self.pose.z_m, self.t)?;
         let t_end = self.t + duration_s;
         let eps = 1e-12 * t_end.abs().max(1.0);
         let budget = (self.params.numerics.max_steps_per_s * duration_s).ceil() as u64 + 16;
@@ -1125,7 +1128,11 @@ impl Simulation {
     /// Longest allowed edge at height z for an edge of radius a whose thread has the local
     /// radius of curvature `bend_radius` (infinite when straight).
     fn max_edge_at(&self, z: f64, a: f64, bend_radius: f64, contact_bend_m: f64) -> f64 {
-        let far = self.params.max_edge_m();
+        let far = self
+            .params
+            .max_edge_m()
+            .min(self.params.numerics.far_edge_radii * a)
+            .max(self.params.min_edge_m());
         let zr = self
             .params
             .numerics

@@ -32,10 +32,11 @@ fn default_numerics_converge_at_2_cm_for_the_reference_oil() {
 
 #[test]
 fn a_deposit_laid_too_coarsely_is_refused_naming_the_numerics_to_refine() {
-    // Edges up to 4 mm long, near the plate up to 3 rad of bend or 20 radii: the 2 mm coil
-    // on the plate is laid a few points a turn, aliased.
+    // Edges up to 4 mm long (however thin the thread), near the plate up to 3 rad of bend or
+    // 20 radii: the 2 mm coil on the plate is laid a few points a turn, aliased.
     let mut p = SimParams::ribe_2006();
     p.numerics.max_edge_m = Some(4e-3);
+    p.numerics.far_edge_radii = 1e3;
     p.numerics.max_turn_rad = 3.0;
     p.numerics.near_edge_radii = 20.0;
     let mut sim = Simulation::new(p, NozzlePose::at_height(0.05)).unwrap();
@@ -67,8 +68,11 @@ fn a_numerical_neck_without_surface_tension_is_refused_as_under_resolved() {
     // viscous thread cannot pinch off in finite time, so this is the numerics, and the run
     // says so (the 2x finer run goes on: BENCHMARKS.md "Convergence"). The deposit is resolved
     // (`resolve_deposit_bend`): without it the run is refused earlier, as aliased.
+    // 10 cm is 7 gravitational-viscous lengths of this fluid: the height check is turned off
+    // here so that the run reaches the neck.
     let mut p = SimParams::seed_5pas();
     p.numerics.resolve_deposit_bend = true;
+    p.numerics.inertial_height_lengths = 1e9;
     p.surface_tension = false;
     let mut sim = Simulation::new(p, NozzlePose::at_height(0.10)).unwrap();
     let err = sim.advance([0.0; 5], 2.0).unwrap_err();
@@ -90,6 +94,58 @@ fn a_numerical_neck_without_surface_tension_is_refused_as_under_resolved() {
     let mut sim = Simulation::new(p, NozzlePose::at_height(0.10)).unwrap();
     let err = sim.advance([0.0; 5], 2.0).unwrap_err();
     assert!(matches!(err, SimError::Breakup { .. }), "got {err}");
+}
+
+#[test]
+fn above_one_gravitational_viscous_length_coarse_numerics_are_refused_and_4x_finer_ones_run() {
+    // The reference oil 12.5 cm up is 1.24 (ν²/g)^(1/3): the default numerics lay another
+    // coiling state than finer ones there (BENCHMARKS.md "Convergence"), so they are refused
+    // before the first step, naming every field to set and its bound.
+    let p = SimParams::ribe_2006();
+    assert!((p.viscous_gravity_length_m() - 0.1006).abs() < 5e-4);
+    let err = Simulation::new(p, NozzlePose::at_height(0.125)).unwrap_err();
+    let SimError::UnderResolved { t_s, .. } = err else {
+        panic!("expected UnderResolved, got {err}");
+    };
+    assert_eq!(t_s, 0.0);
+    let message = err.to_string();
+    for needle in [
+        "1.24 gravitational-viscous lengths",
+        "numerics.deformation_per_step <= 2.5e-2 (now 1e-1)",
+        "numerics.max_edge_m <= 5.1e-4",
+        "numerics.emit_edge_m <=",
+        "numerics.far_edge_radii <= 3",
+        "numerics.near_edge_radii <= 0.175",
+        "numerics.max_turn_rad <= 0.0375",
+        "numerics.dt_max_s <= 2.5e-3",
+        "SimParams::refined(4.0)",
+        "numerics.inertial_height_lengths",
+    ] {
+        assert!(message.contains(needle), "{needle} not in: {message}");
+    }
+    // 2x finer is still refused; 4x finer runs, and so do the defaults one length up.
+    assert!(Simulation::new(p.refined(2.0), NozzlePose::at_height(0.125)).is_err());
+    assert!((p.refined(4.0).fineness() - 4.0).abs() < 1e-9);
+    let mut sim = Simulation::new(p.refined(4.0), NozzlePose::at_height(0.125)).unwrap();
+    sim.advance([0.0; 5], 0.2).unwrap();
+    Simulation::new(p, NozzlePose::at_height(0.10)).unwrap();
+    // The check can be turned off, for a run that is knowingly not converged.
+    let mut unchecked = p;
+    unchecked.numerics.inertial_height_lengths = 2.0;
+    Simulation::new(unchecked, NozzlePose::at_height(0.125)).unwrap();
+}
+
+#[test]
+fn a_nozzle_rising_above_one_gravitational_viscous_length_is_refused_there() {
+    let p = SimParams::ribe_2006();
+    let mut sim = Simulation::new(p, NozzlePose::at_height(0.099)).unwrap();
+    // Up at 1 cm/s for 0.2 s: 10.1 cm, just above the 10.06 cm length.
+    sim.advance([0.0, 0.0, 0.01, 0.0, 0.0], 0.2).unwrap();
+    let err = sim.advance([0.0; 5], 0.01).unwrap_err();
+    let SimError::UnderResolved { t_s, .. } = err else {
+        panic!("expected UnderResolved, got {err}");
+    };
+    assert!((t_s - 0.2).abs() < 1e-9, "refused at {t_s} s");
 }
 
 #[test]
@@ -117,6 +173,8 @@ fn refined_divides_every_length_and_step_by_the_factor() {
     assert_eq!(f.max_edge_m(), p.max_edge_m() / 2.0);
     assert_eq!(f.min_edge_m(), p.min_edge_m() / 2.0);
     assert_eq!(f.numerics.near_edge_radii, p.numerics.near_edge_radii / 2.0);
+    assert_eq!(f.numerics.far_edge_radii, p.numerics.far_edge_radii / 2.0);
+    assert_eq!(f.fineness(), 2.0);
     assert_eq!(f.numerics.max_turn_rad, p.numerics.max_turn_rad / 2.0);
     assert_eq!(
         f.numerics.deformation_per_step,
