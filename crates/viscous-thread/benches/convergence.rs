@@ -3,11 +3,14 @@
 //! ([`SimParams::refined`]): laying speed, radius of gyration and turning frequency of the
 //! deposit over 12–20 s with a still nozzle, for three jitter seeds, and whether the means
 //! agree within 5% (or within the seed-to-seed spread: above a few cm the coiling is chaotic or
-//! multistable, so one run against one finer run is not the comparison). Then the seed fluid
-//! without surface tension at 2, 5 and 10 cm, without jitter, with the default jitter, and with
-//! 2× finer numerics: does it coil or fold (each deposit also as an SVG, to scale, in
+//! multistable, so one run against one finer run is not the comparison). Then, above one
+//! gravitational-viscous length, where the defaults are refused, 4× against 8× finer numerics.
+//! Then the seed fluid without surface tension at 2, 5 and 10 cm with 4× finer numerics,
+//! without jitter, with the default jitter and with the deposit's bend resolved: does it coil
+//! or fold (each deposit also as an SVG, to scale, in
 //! target/convergence/)? `cargo bench -p viscous-thread --bench convergence` prints Markdown;
-//! `-- --quick` runs 8 s (window 4–8 s) instead of 20 s.
+//! `-- --quick` runs 8 s (window 4–8 s) instead of 20 s; `-- --coil-or-fold-only` prints only
+//! the last table.
 
 use viscous_thread::analysis::trace_spread_m;
 use viscous_thread::resolution::{
@@ -113,7 +116,7 @@ fn deposit_svg(dep: &[viscous_thread::DepositedPoint], from: f64) -> String {
 fn shape(params: SimParams, h: f64, duration: f64, from: f64, svg_path: &str) -> String {
     let mut sim = match Simulation::new(params, NozzlePose::at_height(h)) {
         Ok(s) => s,
-        Err(e) => return e.to_string(),
+        Err(e) => return viscous_thread::resolution::summary(&e),
     };
     if let Err(e) = sim.advance([0.0; 5], duration) {
         return viscous_thread::resolution::summary(&e);
@@ -215,90 +218,94 @@ fn verdict(given: &[StudyRun], finer: &[StudyRun]) -> (String, &'static str) {
 
 fn main() {
     let quick = std::env::args().any(|a| a == "--quick");
+    // Only the last table (coil or fold), for a rerun of it alone.
+    let shapes_only = std::env::args().any(|a| a == "--coil-or-fold-only");
     let (duration, from) = if quick { (8.0, 4.0) } else { (20.0, 12.0) };
-    println!(
-        "Still nozzle, {duration} s, deposit measured over {from}–{duration} s, jitter seeds {SEEDS:?}. Cells: laying speed (cm/s) / radius of gyration (mm) / turning frequency (Hz), mean ± sd over the seeds. Verdict: converged when the means agree within 5%; within the seed-to-seed spread when a larger difference is under twice its standard error."
-    );
-    println!();
-    println!(
-        "| configuration | surface tension | h (cm) | default numerics | 2× finer | max difference of the means | verdict |"
-    );
-    println!("|---|---|---|---|---|---|---|");
-    for (name, deposit_bend) in [
-        ("ribe-2006", false),
-        ("seed-5pas", false),
-        ("seed-5pas", true),
-    ] {
-        for surface_tension in [true, false] {
-            for h in HEIGHTS_M {
-                let (mut given, mut finer) = (Vec::new(), Vec::new());
-                for seed in SEEDS {
-                    let mut p = SimParams::named(name).expect("a named configuration");
-                    p.surface_tension = surface_tension;
-                    p.numerics.jitter_seed = seed;
-                    p.numerics.resolve_deposit_bend = deposit_bend;
-                    let study = convergence_study(&p, h, duration, from);
-                    given.push(study.given);
-                    finer.push(study.finer);
+    if !shapes_only {
+        println!(
+            "Still nozzle, {duration} s, deposit measured over {from}–{duration} s, jitter seeds {SEEDS:?}. Cells: laying speed (cm/s) / radius of gyration (mm) / turning frequency (Hz), mean ± sd over the seeds. Verdict: converged when the means agree within 5%; within the seed-to-seed spread when a larger difference is under twice its standard error."
+        );
+        println!();
+        println!(
+            "| configuration | surface tension | h (cm) | default numerics | 2× finer | max difference of the means | verdict |"
+        );
+        println!("|---|---|---|---|---|---|---|");
+        for (name, deposit_bend) in [
+            ("ribe-2006", false),
+            ("seed-5pas", false),
+            ("seed-5pas", true),
+        ] {
+            for surface_tension in [true, false] {
+                for h in HEIGHTS_M {
+                    let (mut given, mut finer) = (Vec::new(), Vec::new());
+                    for seed in SEEDS {
+                        let mut p = SimParams::named(name).expect("a named configuration");
+                        p.surface_tension = surface_tension;
+                        p.numerics.jitter_seed = seed;
+                        p.numerics.resolve_deposit_bend = deposit_bend;
+                        let study = convergence_study(&p, h, duration, from);
+                        given.push(study.given);
+                        finer.push(study.finer);
+                    }
+                    let (diff, verdict) = verdict(&given, &finer);
+                    let label = if deposit_bend {
+                        format!("{name}, resolve_deposit_bend")
+                    } else {
+                        name.to_string()
+                    };
+                    println!(
+                        "| {label} | {} | {:.1} | {} | {} | {diff} | {verdict} |",
+                        if surface_tension { "on" } else { "off" },
+                        h * 100.0,
+                        cell(&given),
+                        cell(&finer),
+                    );
                 }
-                let (diff, verdict) = verdict(&given, &finer);
-                let label = if deposit_bend {
-                    format!("{name}, resolve_deposit_bend")
-                } else {
-                    name.to_string()
-                };
-                println!(
-                    "| {label} | {} | {:.1} | {} | {} | {diff} | {verdict} |",
-                    if surface_tension { "on" } else { "off" },
-                    h * 100.0,
-                    cell(&given),
-                    cell(&finer),
-                );
             }
         }
-    }
-    println!();
-    println!(
-        "Above one gravitational-viscous length (ν²/g)^(1/3) (10.06 cm for ribe-2006, 1.39 cm for seed-5pas) the default numerics are refused (`numerics.inertial_height_lengths`); there {INERTIAL_FINENESS}× finer numerics (`SimParams::refined({INERTIAL_FINENESS:.1})`) run, against 2× finer still:"
-    );
-    println!();
-    println!(
-        "| configuration | surface tension | h (cm) | h / (ν²/g)^(1/3) | {INERTIAL_FINENESS}× finer | {}× finer | max difference of the means | verdict |",
-        2.0 * INERTIAL_FINENESS
-    );
-    println!("|---|---|---|---|---|---|---|---|");
-    for (name, surface_tension, h) in INERTIAL_ROWS {
-        let (mut given, mut finer) = (Vec::new(), Vec::new());
-        let mut p = SimParams::named(name).expect("a named configuration");
-        p.surface_tension = surface_tension;
-        for seed in SEEDS {
-            p.numerics.jitter_seed = seed;
-            let study = convergence_study(&p.refined(INERTIAL_FINENESS), h, duration, from);
-            given.push(study.given);
-            finer.push(study.finer);
-        }
-        let (diff, verdict) = verdict(&given, &finer);
+        println!();
         println!(
-            "| {name} | {} | {:.1} | {:.2} | {} | {} | {diff} | {verdict} |",
-            if surface_tension { "on" } else { "off" },
-            h * 100.0,
-            h / p.viscous_gravity_length_m(),
-            cell(&given),
-            cell(&finer),
+            "Above one gravitational-viscous length (ν²/g)^(1/3) (10.06 cm for ribe-2006, 1.39 cm for seed-5pas) the default numerics are refused (`numerics.inertial_height_lengths`); there {INERTIAL_FINENESS}× finer numerics (`SimParams::refined({INERTIAL_FINENESS:.1})`) run, against 2× finer still:"
         );
+        println!();
+        println!(
+            "| configuration | surface tension | h (cm) | h / (ν²/g)^(1/3) | {INERTIAL_FINENESS}× finer | {}× finer | max difference of the means | verdict |",
+            2.0 * INERTIAL_FINENESS
+        );
+        println!("|---|---|---|---|---|---|---|---|");
+        for (name, surface_tension, h) in INERTIAL_ROWS {
+            let (mut given, mut finer) = (Vec::new(), Vec::new());
+            let mut p = SimParams::named(name).expect("a named configuration");
+            p.surface_tension = surface_tension;
+            for seed in SEEDS {
+                p.numerics.jitter_seed = seed;
+                let study = convergence_study(&p.refined(INERTIAL_FINENESS), h, duration, from);
+                given.push(study.given);
+                finer.push(study.finer);
+            }
+            let (diff, verdict) = verdict(&given, &finer);
+            println!(
+                "| {name} | {} | {:.1} | {:.2} | {} | {} | {diff} | {verdict} |",
+                if surface_tension { "on" } else { "off" },
+                h * 100.0,
+                h / p.viscous_gravity_length_m(),
+                cell(&given),
+                cell(&finer),
+            );
+        }
+        println!();
+        println!(
+            "Not run: seed-5pas without surface tension at 5, 10 and 12.5 cm at {INERTIAL_FINENESS}× and {}× (one 20 s run at {INERTIAL_FINENESS}× takes 36 s at 5 cm and more than 300 s at 10 cm on one core here).",
+            2.0 * INERTIAL_FINENESS
+        );
+        println!();
     }
-    println!();
-    println!(
-        "Not run: seed-5pas without surface tension at 5, 10 and 12.5 cm at {INERTIAL_FINENESS}× and {}× (one 20 s run at {INERTIAL_FINENESS}× takes 36 s at 5 cm and more than 300 s at 10 cm on one core here).",
-        2.0 * INERTIAL_FINENESS
-    );
-    println!();
     let figures = concat!(env!("CARGO_MANIFEST_DIR"), "/../../target/convergence");
     if let Err(e) = std::fs::create_dir_all(figures) {
         eprintln!("{figures}: {e}");
     }
     println!(
-        "seed-5pas without surface tension: coil or fold (jitter seed 0; deposits over the window as SVG in target/convergence/; the default numerics are refused at all three heights, above one gravitational-viscous length, and {INERTIAL_FINENESS}× finer ones run; at 10 cm the {INERTIAL_FINENESS}× runs were not afforded):"
+        "seed-5pas without surface tension: coil or fold (jitter seed 0; deposits over the window as SVG in target/convergence/; the default numerics are refused at all three heights, above one gravitational-viscous length, and {INERTIAL_FINENESS}× finer ones run; at 10 cm one {INERTIAL_FINENESS}× run of 8 s, measured over 4–8 s, is all that was afforded):"
     );
     println!();
     println!(
@@ -333,7 +340,19 @@ fn main() {
                 ));
             }
         } else {
-            cells.extend(std::iter::repeat_n("not run".to_string(), 3));
+            // A 4x run here costs minutes per simulated second: one run, 8 s (window 4-8 s).
+            cells.push("not run".to_string());
+            cells.push(format!(
+                "8 s run: {}",
+                shape(
+                    p.refined(INERTIAL_FINENESS),
+                    h,
+                    8.0,
+                    4.0,
+                    &format!("{figures}/seed-5pas-no-st-{cm:.0}cm-4x-8s.svg"),
+                )
+            ));
+            cells.push("not run".to_string());
         }
         println!("| {cm:.0} | {} |", cells.join(" | "));
     }

@@ -56,8 +56,9 @@ pub struct Numerics {
     pub max_edge_m: Option<f64>,
     /// Away from the plate, free edges longer than this many times their own radius are split,
     /// besides `max_edge_m`: the mesh follows the thread as it thins on its fall. Default 12:
-    /// no effect where the thread is still thicker than half the nozzle's radius (every
-    /// height up to 5 cm with the default fluid runs exactly as without it). Measured: the
+    /// no effect where the thread is still thicker than half the nozzle's radius (the default
+    /// fluid up to 5 cm with the nozzle still or moving at up to 2 cm/s runs bit for bit as
+    /// without it; from 6.5 cm, or drawn at 5 cm/s, the thread is thinner). Measured: the
     /// default fluid 10 cm up without surface tension coils at 8.3 Hz with a fixed 6·a0 edge
     /// and folds at 6.6 Hz with 2× finer numerics; with this rule both runs fold, within 4%
     /// (BENCHMARKS.md, "Convergence").
