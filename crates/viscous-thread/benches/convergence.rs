@@ -10,7 +10,8 @@
 //! or fold (each deposit also as an SVG, to scale, in
 //! target/convergence/)? `cargo bench -p viscous-thread --bench convergence` prints Markdown;
 //! `-- --quick` runs 8 s (window 4–8 s) instead of 20 s; `-- --coil-or-fold-only` prints only
-//! the last table.
+//! the last table; `-- --between-only` prints only a table of heights between the main
+//! table's (not part of the full run).
 
 use viscous_thread::analysis::trace_spread_m;
 use viscous_thread::resolution::{
@@ -216,11 +217,61 @@ fn verdict(given: &[StudyRun], finer: &[StudyRun]) -> (String, &'static str) {
     }
 }
 
+/// Heights between the main table's, below one gravitational-viscous length, where the
+/// default numerics run: the same comparison against 2× finer numerics.
+fn between_heights(duration: f64, from: f64) {
+    println!(
+        "Between the main table's heights (below one gravitational-viscous length, where the defaults run): default against 2× finer, the same measures and seeds."
+    );
+    println!();
+    println!(
+        "| configuration | surface tension | h (cm) | default numerics | 2× finer | max difference of the means | verdict |"
+    );
+    println!("|---|---|---|---|---|---|---|");
+    let rows: [(&str, &[f64]); 2] = [
+        (
+            "ribe-2006",
+            &[0.03, 0.06, 0.07, 0.075, 0.08, 0.085, 0.09, 0.095],
+        ),
+        ("seed-5pas", &[0.01]),
+    ];
+    for (name, heights) in rows {
+        for surface_tension in [true, false] {
+            for &h in heights {
+                let (mut given, mut finer) = (Vec::new(), Vec::new());
+                for seed in SEEDS {
+                    let mut p = SimParams::named(name).expect("a named configuration");
+                    p.surface_tension = surface_tension;
+                    p.numerics.jitter_seed = seed;
+                    let study = convergence_study(&p, h, duration, from);
+                    given.push(study.given);
+                    finer.push(study.finer);
+                }
+                let (diff, verdict) = verdict(&given, &finer);
+                println!(
+                    "| {name} | {} | {:.1} | {} | {} | {diff} | {verdict} |",
+                    if surface_tension { "on" } else { "off" },
+                    h * 100.0,
+                    cell(&given),
+                    cell(&finer),
+                );
+            }
+        }
+    }
+    println!();
+}
+
 fn main() {
     let quick = std::env::args().any(|a| a == "--quick");
     // Only the last table (coil or fold), for a rerun of it alone.
     let shapes_only = std::env::args().any(|a| a == "--coil-or-fold-only");
     let (duration, from) = if quick { (8.0, 4.0) } else { (20.0, 12.0) };
+    // Only the table of heights between the main table's, for a rerun of it alone.
+    let between_only = std::env::args().any(|a| a == "--between-only");
+    if between_only {
+        between_heights(duration, from);
+        return;
+    }
     if !shapes_only {
         println!(
             "Still nozzle, {duration} s, deposit measured over {from}–{duration} s, jitter seeds {SEEDS:?}. Cells: laying speed (cm/s) / radius of gyration (mm) / turning frequency (Hz), mean ± sd over the seeds. Verdict: converged when the means agree within 5%; within the seed-to-seed spread when a larger difference is under twice its standard error."
