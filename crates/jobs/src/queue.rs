@@ -651,6 +651,29 @@ enum Pool {
     Postgres(PgPool),
 }
 
+/// Shortest idle-in-transaction timeout, s: a busy machine may pause a process between two
+/// statements of one transaction for a good fraction of a second, and a test's lease of 0.1 s
+/// must not end such a session.
+pub const IDLE_IN_TRANSACTION_MIN_S: f64 = 5.0;
+
+/// The options of every PostgreSQL session the queue opens: the URL's, and
+/// `idle_in_transaction_session_timeout` = one lease, at least [`IDLE_IN_TRANSACTION_MIN_S`].
+/// A worker stopped while it holds a
+/// transaction (a SIGSTOP, a VM pause, a long GC) would otherwise keep its row locks for as
+/// long as it is stopped, and a claim, which skips locked rows, could never take its job over.
+/// With the timeout the server ends that session after one lease; the worker finds its lease
+/// lost when it wakes. Every transaction here is a few statements long, far below a lease.
+pub fn postgres_session_options(
+    url: &str,
+    opts: &QueueOptions,
+) -> std::result::Result<PgConnectOptions, sqlx::Error> {
+    let idle_ms = (opts.lease_s.max(IDLE_IN_TRANSACTION_MIN_S) * 1e3).ceil() as u64;
+    Ok(url.parse::<PgConnectOptions>()?.options([(
+        "idle_in_transaction_session_timeout",
+        format!("{idle_ms}ms"),
+    )]))
+}
+
 /// The job queue; cheap to clone (a connection pool).
 #[derive(Debug, Clone)]
 pub struct Queue {
@@ -776,7 +799,7 @@ impl Queue {
                 Pool::Sqlite(opened?)
             }
             DatabaseUrl::Postgres(url) => {
-                let connect: PgConnectOptions = url.parse()?;
+                let connect = postgres_session_options(url, &opts)?;
                 // One plain connection first: an unreachable server or a refused login then
                 // says why at once, instead of the pool's "timed out" after busy_timeout.
                 use sqlx::Connection;

@@ -588,6 +588,50 @@ on_both_backends!(
     concurrent_enqueues_with_one_idempotency_key_make_one_job,
 );
 
+/// A worker stopped (SIGSTOP, a paused VM) inside a transaction that locks its job's row, as
+/// `add_artifact` does: the expired job's recovery waits on that lock, so without a limit on idle
+/// transactions the job could not be taken over for as long as the worker stays stopped. The
+/// queue's sessions end such a transaction after one lease (at least 5 s).
+#[tokio::test]
+async fn a_stopped_worker_s_open_transaction_cannot_keep_its_job_from_being_taken_over() {
+    use sqlx::Connection;
+    let db = TestDb::postgres().await;
+    let opts = QueueOptions {
+        lease_s: 0.2,
+        backoff_base_s: 0.0,
+        ..Default::default()
+    };
+    let q = db.open(opts.clone()).await;
+    let e = q.enqueue(spec(1), EnqueueOptions::default()).await.unwrap();
+    let _first = q.claim("w1").await.unwrap().unwrap();
+    let DatabaseUrl::Postgres(url) = &db.url else {
+        unreachable!("a PostgreSQL database")
+    };
+    let session = jobs::queue::postgres_session_options(url, &opts).unwrap();
+    let mut stopped = sqlx::PgConnection::connect_with(&session).await.unwrap();
+    sqlx::raw_sql("BEGIN").execute(&mut stopped).await.unwrap();
+    sqlx::query("SELECT id FROM jobs WHERE id = $1 FOR UPDATE")
+        .bind(e.id)
+        .fetch_one(&mut stopped)
+        .await
+        .unwrap();
+    tokio::time::sleep(Duration::from_millis(300)).await;
+    let started = std::time::Instant::now();
+    let second = tokio::time::timeout(Duration::from_secs(20), q.claim("w2"))
+        .await
+        .expect("the claim does not wait for the stopped worker forever")
+        .unwrap()
+        .expect("the expired job is taken over");
+    assert_eq!((second.id, second.attempt), (e.id, 2));
+    let waited = started.elapsed().as_secs_f64();
+    assert!(
+        waited >= 0.8 * jobs::queue::IDLE_IN_TRANSACTION_MIN_S,
+        "the lock was held until the server ended the session ({waited:.1} s)"
+    );
+    // The stopped worker's session was ended by the server.
+    assert!(sqlx::query("SELECT 1").execute(&mut stopped).await.is_err());
+}
+
 async fn an_idle_worker_is_woken_by_an_enqueue_on_postgres_and_polls_on_sqlite(db: TestDb) {
     let q = db.open(QueueOptions::default()).await;
     let mut wake = q.wake_ups(jobs::WakeTopic::Jobs).await.unwrap();
