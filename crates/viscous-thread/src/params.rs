@@ -134,8 +134,9 @@ pub struct Numerics {
     /// numerics coarser than [`INERTIAL_FINENESS`] times the defaults may run. Default 1.
     /// Above it inertia shapes the whole falling thread, and the default numerics settle into
     /// another coiling state than finer ones (measured: the default fluid 12.5 cm up, 1.24 ℓ,
-    /// with surface tension: radius of gyration 2.13 mm by default, 1.82 mm at 2×, 1.98 and
-    /// 1.94 mm at 4× and 8×), so such a run stops at once with `SimError::UnderResolved`
+    /// with surface tension, mean of 3 seeds: radius of gyration 2.13 mm by default and 1.82 mm
+    /// at 2× before `far_edge_radii`, 1.86 and 1.93 mm at 4× and 8× with it), so such a run
+    /// stops at once with `SimError::UnderResolved`
     /// naming the numerics to set. A large number turns the check off.
     pub inertial_height_lengths: f64,
     /// Seed of the nozzle jitter's random stream. Default 0. The same seed gives the same
