@@ -353,7 +353,7 @@ impl SimParams {
                 n.inertial_height_lengths,
             ),
             refine: format!(
-                "numerics, each at most 1/{f} of its default as SimParams::refined({f:.1}) sets them: numerics.deformation_per_step <= {:e} (now {:e}), numerics.max_edge_m <= {:e} (now {:e}), numerics.emit_edge_m <= {:e} (now {:e}), numerics.far_edge_radii <= {} (now {}), numerics.near_edge_radii <= {} (now {}), numerics.max_turn_rad <= {} (now {}), numerics.dt_max_s <= {:e} (now {:e}); or raise numerics.inertial_height_lengths above {lengths:.2} to run unconverged",
+                "numerics, each at most 1/{f} of its default as SimParams::refined({f:.1}) sets them: numerics.deformation_per_step <= {:e} (now {:e}), numerics.max_edge_m <= {:e} (now {:e}), numerics.emit_edge_m <= {:e} (now {:e}), numerics.far_edge_radii <= {} (now {}), numerics.near_edge_radii <= {} (now {}), numerics.max_turn_rad <= {} (now {}), numerics.dt_max_s <= {:e} (now {:e}); a run then takes about {:.0}x as long; or raise numerics.inertial_height_lengths above {lengths:.2} to run unconverged",
                 d.deformation_per_step / f,
                 n.deformation_per_step,
                 6.0 * a0 / f,
@@ -368,6 +368,7 @@ impl SimParams {
                 n.max_turn_rad,
                 d.dt_max_s / f,
                 n.dt_max_s,
+                f * f,
             ),
         })
     }

@@ -119,6 +119,7 @@ fn above_one_gravitational_viscous_length_coarse_numerics_are_refused_and_4x_fin
         "numerics.max_turn_rad <= 0.0375",
         "numerics.dt_max_s <= 2.5e-3",
         "SimParams::refined(4.0)",
+        "about 16x as long",
         "numerics.inertial_height_lengths",
     ] {
         assert!(message.contains(needle), "{needle} not in: {message}");
