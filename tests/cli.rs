@@ -595,12 +595,17 @@ fn pretrain_is_reproducible_and_damaged_weights_are_refused() {
             "2",
             "--validation-per-height",
             "1",
+            "--hindsight-prints",
+            "1",
+            "--hindsight-epochs",
+            "2",
             "--torch-threads",
             "1",
         ]);
         let stderr = String::from_utf8_lossy(&output.stderr);
         assert!(output.status.success(), "{stderr}");
         assert!(stderr.contains("sha256"), "{stderr}");
+        assert!(stderr.contains("hindsight round 1"), "{stderr}");
     };
     let (a, b) = (dir.path().join("a"), dir.path().join("b"));
     run(&a);
@@ -614,6 +619,12 @@ fn pretrain_is_reproducible_and_damaged_weights_are_refused() {
             .unwrap()
             .contains("--episodes 60")
     );
+    assert!(
+        manifest["training"]["command"]
+            .as_str()
+            .unwrap()
+            .contains("--hindsight-prints 1")
+    );
     assert!(a.join("LICENSE").is_file());
     let history =
         |d: &Path| read_json(&d.join("checkpoint/pretrain_state.json"))["reports"].clone();
@@ -624,6 +635,9 @@ fn pretrain_is_reproducible_and_damaged_weights_are_refused() {
         v
     };
     assert_eq!(strip_times(history(&a)), strip_times(history(&b)));
+    // the hindsight round is validated before the first episode
+    assert_eq!(history(&a)[0]["hindsight_round"], 0);
+    assert_eq!(history(&a)[0]["episode"], 0);
     assert_eq!(
         std::fs::read(a.join("weights.json")).unwrap(),
         std::fs::read(b.join("weights.json")).unwrap()

@@ -48,6 +48,17 @@ pub struct PretrainArgs {
     /// Weight of the training reward's curvature term (laid against target curvature).
     #[arg(long, default_value_t = 1.0)]
     curvature_weight: f64,
+    /// Hindsight regression before V-RACER: noisy prints of each training task per round, each
+    /// relabelled as its own target (0: none, the shipped weights' setting).
+    #[arg(long, default_value_t = 0)]
+    hindsight_prints: usize,
+    /// Hindsight rounds (the first round prints with the base, later ones with the regressed
+    /// policy).
+    #[arg(long, default_value_t = 1)]
+    hindsight_rounds: usize,
+    /// Passes over the relabelled pairs per round.
+    #[arg(long, default_value_t = 40)]
+    hindsight_epochs: usize,
     /// Validate every this many episodes.
     #[arg(long, default_value_t = 50)]
     eval_every: usize,
@@ -74,7 +85,7 @@ fn default_job_config(seed: u64) -> Result<PretrainConfig> {
 
 fn command_line(args: &PretrainArgs, episodes: usize) -> String {
     format!(
-        "ropetrick pretrain --out DIR --seed {} --episodes {episodes} --heights-cm {} --curves-per-height {} --validation-per-height {} --families {} --curvature-weight {} --eval-every {}",
+        "ropetrick pretrain --out DIR --seed {} --episodes {episodes} --heights-cm {} --curves-per-height {} --validation-per-height {} --families {} --curvature-weight {} --hindsight-prints {} --hindsight-rounds {} --hindsight-epochs {} --eval-every {}",
         args.seed,
         args.heights_cm
             .iter()
@@ -89,6 +100,9 @@ fn command_line(args: &PretrainArgs, episodes: usize) -> String {
             .collect::<Vec<_>>()
             .join(","),
         args.curvature_weight,
+        args.hindsight_prints,
+        args.hindsight_rounds,
+        args.hindsight_epochs,
         args.eval_every
     )
 }
@@ -124,6 +138,9 @@ pub fn run(args: PretrainArgs) -> Result<()> {
     config.eval_every = args.eval_every;
     config.residual.curvature_weight = args.curvature_weight;
     config.families = args.families.clone();
+    config.hindsight.prints_per_task = args.hindsight_prints;
+    config.hindsight.rounds = args.hindsight_rounds;
+    config.hindsight.epochs = args.hindsight_epochs;
     let checkpoint_dir = args.out.join("checkpoint");
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("creating {}", args.out.display()))?;
@@ -147,6 +164,31 @@ pub fn run(args: PretrainArgs) -> Result<()> {
         run.env().tasks().len(),
         started.elapsed().as_secs_f64()
     );
+    if run.hindsight_pending() {
+        let hs = &run.config().hindsight;
+        let prints = hs.rounds
+            * run.config().heights_m.len()
+            * run.config().curves_per_height
+            * hs.prints_per_task;
+        let bar = crate::train::progress_bar("hindsight print", prints, 0);
+        let reports = run
+            .run_hindsight(&mut |done, _| bar.set_position(done as u64))
+            .context("the hindsight regression")?;
+        bar.finish_and_clear();
+        for r in reports {
+            eprintln!(
+                "ropetrick: hindsight round {}: {} demonstrations, regression loss {:.4}, gain {}, validation {:.4} of follow-tangent, best {:.4} ({:.0} s)",
+                r.hindsight_round.unwrap_or(0) + 1,
+                r.demonstrations,
+                r.regression_loss.unwrap_or(f64::NAN),
+                r.gain.unwrap_or(f64::NAN),
+                r.validation_ratio,
+                r.best_ratio,
+                r.wall_time_s
+            );
+        }
+        run.save_checkpoint(&checkpoint_dir)?;
+    }
     let bar = crate::train::progress_bar("episode", run.config().episodes, run.episodes_done());
     let checkpoint_every = Duration::from_secs(args.checkpoint_every_s);
     let mut last_checkpoint = Instant::now();

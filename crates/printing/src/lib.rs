@@ -7,7 +7,8 @@
 //! environment and its stabilisation), `baselines` (follow, follow-lagged, follow-tangent),
 //! `reference` (the follow-tangent reference, plans of offsets on it, the servo), `refine` (ILC
 //! then CMA-ES over the path), `cmaes` (separable CMA-ES), `residual` (the residual task: a
-//! policy moves the base's reference point), `robustness` (a path replayed open loop with
+//! policy moves the base's reference point), `hindsight` (a print relabelled as its own target:
+//! the residual actions that wrote it, as supervised pairs), `robustness` (a path replayed open loop with
 //! multiplicative action noise), `error` (the crate's error type).
 
 pub mod baselines;
@@ -15,6 +16,7 @@ pub mod cmaes;
 pub mod curves;
 pub mod env;
 pub mod error;
+pub mod hindsight;
 pub mod reference;
 pub mod refine;
 pub mod residual;

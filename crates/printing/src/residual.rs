@@ -282,6 +282,31 @@ impl ResidualEnv {
         self.mode = Mode::Evaluate;
     }
 
+    /// Where the last action sits in the observation (the contact observation only): a policy
+    /// cloned from demonstrations must not read it, or it learns to repeat its last action
+    /// (the demonstrations' actions are smooth in time) instead of reading the target.
+    pub fn last_action_entries(&self) -> Option<std::ops::Range<usize>> {
+        (self.env.config().observation == Observation::Contact).then(|| {
+            let start = 2 * self.cfg.lookahead_points + 2 + 2 + 2 + 3;
+            start..start + self.last_action.len()
+        })
+    }
+
+    /// The residual task's settings.
+    pub fn config(&self) -> &ResidualConfig {
+        &self.cfg
+    }
+
+    /// The residual's state: plan time and normal offset.
+    pub fn tracker(&self) -> Tracker {
+        self.tracker
+    }
+
+    /// The bound on |n|, m.
+    pub fn normal_limit(&self) -> f64 {
+        self.normal_limit_m()
+    }
+
     /// Saved start states of the base roll-out.
     pub fn start_count(&self) -> usize {
         self.starts.len()

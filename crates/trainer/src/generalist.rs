@@ -12,17 +12,25 @@
 //!   validation curves every `eval_every` episodes scored as the mean of policy / base composite
 //!   scores, keeping the best (the untrained, zero-mean policy — follow-tangent exactly — scores
 //!   1 and is the first candidate); checkpoints and exact resume.
+//! - Before V-RACER, [`Pretrainer::run_hindsight`] (when `hindsight.prints_per_task` > 0):
+//!   noisy prints of every training task (the base plus smooth noise in the first round, the
+//!   regressed policy plus noise after), each relabelled as its own target
+//!   ([`printing::hindsight`]), and a regression of the policy's mean on the pairs gathered so
+//!   far (every round's), under a normalisation fitted to them that the learner then keeps
+//!   ([`Vracer::adopt_normaliser`]). Each round is validated like an episode report.
 //! - The pretrained weights themselves (their files, manifest, checksum and fit checks) are
 //!   [`crate::pretrained`].
 
+use crate::adam::Adam;
 use crate::env::{
     Environment, Step, evaluate_episode, train_episode, train_episode_with_collector,
 };
 use crate::learner::Vracer;
-use crate::net::NetworkKind;
+use crate::net::{NetInput, NetworkKind, PolicyNet};
 use crate::norm::Normaliser;
 use crate::{TrainError, VracerConfig};
 use printing::curves::{CurveFamily, SampledCurve, sample_curve_of};
+use printing::hindsight::{RelabelSettings, noisy_print, relabel};
 use printing::reference::Plan;
 use printing::residual::{ResidualConfig, ResidualEnv};
 use printing::{EnvConfig, PrintingEnv, PrintingError};
@@ -31,7 +39,7 @@ use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 use std::time::Instant;
-use tch::Tensor;
+use tch::{Kind, Tensor};
 
 /// One task of a curve set: which curve at which height.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -172,6 +180,98 @@ impl Environment for CurveSetEnv {
     }
 }
 
+/// Hindsight-relabelled regression before V-RACER (see the module doc).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct HindsightConfig {
+    /// Noisy prints of each training task per round (0: no regression, V-RACER from the zero
+    /// residual).
+    pub prints_per_task: usize,
+    /// Rounds: the first prints with the base plus noise, later ones with the policy regressed
+    /// so far plus noise, and every round regresses on all the pairs gathered.
+    pub rounds: usize,
+    /// Passes over the pairs per round.
+    pub epochs: usize,
+    /// Pairs per gradient step.
+    pub batch_size: usize,
+    /// Adam's step size.
+    pub learning_rate: f64,
+    /// The noise on each action, in units of its bound.
+    pub noise_std: f64,
+    /// The noise's correlation time, s.
+    pub noise_correlation_s: f64,
+    /// A relabelled print whose replay lays it worse than this many lags (mean deviation) is
+    /// dropped.
+    pub max_deviation_lags: f64,
+    /// Gains tried on the regressed residual (its mean head scaled by each); the one the
+    /// validation curves score best is kept. A cloned policy meets states its demonstrations
+    /// never had (its contact off the target: a print is always on itself), and a smaller
+    /// residual drifts less there.
+    pub gains: Vec<f64>,
+}
+
+impl Default for HindsightConfig {
+    fn default() -> Self {
+        HindsightConfig {
+            prints_per_task: 0,
+            rounds: 1,
+            epochs: 40,
+            batch_size: 256,
+            learning_rate: 1e-3,
+            noise_std: 0.25,
+            noise_correlation_s: 1.0,
+            max_deviation_lags: 0.1,
+            gains: vec![1.0, 0.75, 0.5],
+        }
+    }
+}
+
+impl HindsightConfig {
+    fn validate(&self) -> Result<(), TrainError> {
+        if self.prints_per_task == 0 {
+            return Ok(());
+        }
+        let positive = |field: &str, v: f64| {
+            if v.is_finite() && v > 0.0 {
+                Ok(())
+            } else {
+                Err(TrainError::config(field, format!("must be > 0, got {v}")))
+            }
+        };
+        positive("hindsight.learning_rate", self.learning_rate)?;
+        positive("hindsight.noise_correlation_s", self.noise_correlation_s)?;
+        positive("hindsight.max_deviation_lags", self.max_deviation_lags)?;
+        if self.gains.is_empty() {
+            return Err(TrainError::config(
+                "hindsight.gains",
+                "give at least one gain",
+            ));
+        }
+        for &g in &self.gains {
+            positive("hindsight.gains", g)?;
+        }
+        if !(self.noise_std.is_finite() && (0.0..=1.0).contains(&self.noise_std)) {
+            return Err(TrainError::config(
+                "hindsight.noise_std",
+                format!(
+                    "must be in [0, 1] (units of the bound), got {}",
+                    self.noise_std
+                ),
+            ));
+        }
+        for (field, v) in [
+            ("hindsight.rounds", self.rounds),
+            ("hindsight.epochs", self.epochs),
+            ("hindsight.batch_size", self.batch_size),
+        ] {
+            if v == 0 {
+                return Err(TrainError::config(field, "must be >= 1"));
+            }
+        }
+        Ok(())
+    }
+}
+
 /// Settings of a pretraining run.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -198,6 +298,9 @@ pub struct PretrainConfig {
     pub learner: VracerConfig,
     /// The residual task.
     pub residual: ResidualConfig,
+    /// The hindsight regression before V-RACER (settings from before it: off).
+    #[serde(default)]
+    pub hindsight: HindsightConfig,
 }
 
 impl PretrainConfig {
@@ -225,6 +328,7 @@ impl PretrainConfig {
                 curvature_weight: 1.0,
                 ..job.residual
             },
+            hindsight: HindsightConfig::default(),
         }
     }
 
@@ -256,6 +360,7 @@ impl PretrainConfig {
         self.env.validate()?;
         self.learner.validate()?;
         self.residual.validate()?;
+        self.hindsight.validate()?;
         Ok(())
     }
 }
@@ -322,6 +427,19 @@ pub struct PretrainReport {
     pub best_ratio: f64,
     /// Wall time of the episodes since the last report and this validation, s.
     pub wall_time_s: f64,
+    /// The hindsight round this validation followed (`None`: an episode report).
+    #[serde(default)]
+    pub hindsight_round: Option<usize>,
+    /// Relabelled demonstrations regressed on so far (hindsight reports).
+    #[serde(default)]
+    pub demonstrations: usize,
+    /// The regression's mean squared error over its last pass, in squared units of the
+    /// bounds (hindsight reports).
+    #[serde(default)]
+    pub regression_loss: Option<f64>,
+    /// The gain kept on the regressed residual (hindsight reports).
+    #[serde(default)]
+    pub gain: Option<f64>,
 }
 
 #[derive(Serialize, Deserialize)]
@@ -333,6 +451,8 @@ struct PretrainState {
     best_episode: Option<usize>,
     best_norm: Normaliser,
     base_scores_m: Vec<f64>,
+    #[serde(default)]
+    hindsight_done: bool,
 }
 
 const PRETRAIN_STATE: &str = "pretrain_state.json";
@@ -351,6 +471,7 @@ pub struct Pretrainer {
     best_params: Vec<Tensor>,
     best_norm: Normaliser,
     since_report: Instant,
+    hindsight_done: bool,
 }
 
 impl Pretrainer {
@@ -400,6 +521,7 @@ impl Pretrainer {
             best_ratio: 1.0,
             best_episode: None,
             since_report: Instant::now(),
+            hindsight_done: false,
         })
     }
 
@@ -457,6 +579,117 @@ impl Pretrainer {
         Ok(sum / self.validation.len() as f64)
     }
 
+    /// Whether the hindsight regression is still to run (configured, not yet done).
+    pub fn hindsight_pending(&self) -> bool {
+        self.cfg.hindsight.prints_per_task > 0 && !self.hindsight_done
+    }
+
+    /// The hindsight regression (see the module doc), once, before the first episode: one
+    /// validation report per round. `progress(done, total)` is told of every print.
+    pub fn run_hindsight(
+        &mut self,
+        progress: &mut dyn FnMut(usize, usize),
+    ) -> Result<Vec<PretrainReport>, TrainError> {
+        if !self.hindsight_pending() {
+            return Ok(Vec::new());
+        }
+        let hs = self.cfg.hindsight.clone();
+        let settings = RelabelSettings {
+            noise_std: hs.noise_std,
+            noise_correlation_s: hs.noise_correlation_s,
+            max_deviation_lags: hs.max_deviation_lags,
+        };
+        let act_dim = self.env.action_bounds().len();
+        let masked: Vec<usize> = self.env.tasks[0]
+            .last_action_entries()
+            .map(|r| r.collect())
+            .unwrap_or_default();
+        let mut observations: Vec<Vec<f64>> = Vec::new();
+        let mut actions: Vec<Vec<f64>> = Vec::new();
+        // the normalisation is fitted to these and the relabelled ones together
+        let mut on_targets: Vec<Vec<f64>> = Vec::new();
+        let mut demonstrations = 0;
+        let mut reports = Vec::new();
+        let total = hs.rounds * self.env.training.len() * hs.prints_per_task;
+        let mut done = 0;
+        for round in 0..hs.rounds {
+            for &t in &self.env.training {
+                for k in 0..hs.prints_per_task {
+                    let seed = self.cfg.seed
+                        ^ ((round * 1_000_003 + t * 1_009 + k) as u64)
+                            .wrapping_mul(0xd1b5_4a32_d192_ed03);
+                    let task = &self.env.tasks[t];
+                    let learner = &self.learner;
+                    let mut policy = |obs: &[f64]| {
+                        if round == 0 {
+                            vec![0.0; act_dim]
+                        } else {
+                            learner.act_deterministic(obs)
+                        }
+                    };
+                    let mut print = noisy_print(task, &settings, seed, &mut policy)?;
+                    on_targets.append(&mut print.observations);
+                    if let Some(demo) = relabel(task, &print, &settings, seed)? {
+                        observations.extend(demo.observations);
+                        actions.extend(demo.actions);
+                        demonstrations += 1;
+                    }
+                    done += 1;
+                    progress(done, total);
+                }
+            }
+            if observations.is_empty() {
+                // no print replayed within max_deviation_lags: nothing to regress on yet
+                let mut report = self.validate_and_keep()?;
+                report.hindsight_round = Some(round);
+                if let Some(last) = self.reports.last_mut() {
+                    *last = report.clone();
+                }
+                reports.push(report);
+                continue;
+            }
+            let all: Vec<&[f64]> = observations
+                .iter()
+                .chain(&on_targets)
+                .map(|o| o.as_slice())
+                .collect();
+            let norm = fit_normaliser(&all, self.learner.normaliser().reward_scale);
+            let loss = regress(
+                self.learner.net(),
+                &norm,
+                &observations,
+                &actions,
+                &masked,
+                &hs,
+                self.cfg.seed ^ round as u64,
+            );
+            self.learner.adopt_normaliser(norm);
+            let regressed = self.learner.net().snapshot();
+            let mut best_gain = (f64::INFINITY, hs.gains[0]);
+            for &gain in &hs.gains {
+                self.learner.net_mut().load(&regressed)?;
+                self.learner.net_mut().scale_mean_head(gain);
+                let ratio = self.validate()?;
+                if ratio < best_gain.0 {
+                    best_gain = (ratio, gain);
+                }
+            }
+            self.learner.net_mut().load(&regressed)?;
+            self.learner.net_mut().scale_mean_head(best_gain.1);
+            let mut report = self.validate_and_keep()?;
+            report.gain = Some(best_gain.1);
+            report.hindsight_round = Some(round);
+            report.demonstrations = demonstrations;
+            report.regression_loss = Some(loss);
+            if let Some(last) = self.reports.last_mut() {
+                *last = report.clone();
+            }
+            reports.push(report);
+        }
+        self.hindsight_done = true;
+        Ok(reports)
+    }
+
     /// One training episode, and the validation when due (its report).
     pub fn run_episode(&mut self) -> Result<Option<PretrainReport>, TrainError> {
         self.env.begin_training_episode(self.episodes_done as u64);
@@ -487,6 +720,10 @@ impl Pretrainer {
             validation_ratio: ratio,
             best_ratio: self.best_ratio,
             wall_time_s: self.since_report.elapsed().as_secs_f64(),
+            hindsight_round: None,
+            demonstrations: 0,
+            regression_loss: None,
+            gain: None,
         };
         self.since_report = Instant::now();
         self.reports.push(report.clone());
@@ -525,6 +762,7 @@ impl Pretrainer {
             best_episode: self.best_episode,
             best_norm: self.best_norm.clone(),
             base_scores_m: self.base_scores_m.clone(),
+            hindsight_done: self.hindsight_done,
         };
         let path = tmp.join(PRETRAIN_STATE);
         let json = serde_json::to_vec(&state).map_err(|e| TrainError::checkpoint(&path, e))?;
@@ -560,8 +798,100 @@ impl Pretrainer {
         this.best_ratio = state.best_ratio;
         this.best_episode = state.best_episode;
         this.best_norm = state.best_norm;
+        this.hindsight_done = state.hindsight_done;
         Ok(this)
     }
+}
+
+/// The mean and standard deviation of every observation entry over `rows` (floored, as the
+/// learner's own normalisation is).
+fn fit_normaliser(rows: &[&[f64]], reward_scale: f64) -> Normaliser {
+    let dim = rows[0].len();
+    let n = rows.len() as f64;
+    let mut mean = vec![0.0; dim];
+    for r in rows {
+        for (m, v) in mean.iter_mut().zip(r.iter()) {
+            *m += v / n;
+        }
+    }
+    let mut var = vec![0.0; dim];
+    for r in rows {
+        for ((s, v), m) in var.iter_mut().zip(r.iter()).zip(&mean) {
+            *s += (v - m) * (v - m) / n;
+        }
+    }
+    Normaliser {
+        mean,
+        std: var.iter().map(|v| v.sqrt().max(1e-8)).collect(),
+        reward_scale,
+    }
+}
+
+/// Regress the policy's mean through tanh onto `actions` (in [−1, 1]) at `observations`
+/// (normalised by `norm`), blind to the `masked` observation entries (an MLP's): mean squared
+/// error, Adam, seeded shuffles. Returns the last pass's mean loss.
+fn regress(
+    net: &PolicyNet,
+    norm: &Normaliser,
+    observations: &[Vec<f64>],
+    actions: &[Vec<f64>],
+    masked: &[usize],
+    hs: &HindsightConfig,
+    seed: u64,
+) -> f64 {
+    let n = observations.len();
+    let dim = observations[0].len();
+    let act_dim = actions[0].len();
+    let mut flat = Vec::with_capacity(n * dim);
+    for o in observations {
+        norm.apply(o, &mut flat);
+    }
+    let mut x = Tensor::from_slice(&flat).reshape([n as i64, dim as i64]);
+    // The masked entries read as their mean (0 after normalisation) while regressing, and
+    // the first layer's weights on them are zeroed after, so the cloned policy ignores them.
+    if !masked.is_empty() {
+        let mut keep = vec![1f32; dim];
+        for &c in masked {
+            keep[c] = 0.0;
+        }
+        x = x * Tensor::from_slice(&keep);
+    }
+    // tanh cannot reach ±1: the bound itself is aimed at from just inside
+    let y: Vec<f32> = actions
+        .iter()
+        .flatten()
+        .map(|a| a.clamp(-0.98, 0.98) as f32)
+        .collect();
+    let y = Tensor::from_slice(&y).reshape([n as i64, act_dim as i64]);
+    let mut adam = Adam::new(net.params(), 0.9, 0.999, 1e-8);
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    rng.set_stream(13);
+    let mut order: Vec<i64> = (0..n as i64).collect();
+    let mut last_loss = f64::NAN;
+    for _ in 0..hs.epochs {
+        for i in (1..n).rev() {
+            order.swap(i, rng.random_range(0..=i));
+        }
+        let (mut sum, mut batches) = (0.0, 0);
+        for chunk in order.chunks(hs.batch_size) {
+            let idx = Tensor::from_slice(chunk);
+            let (_, mean) = net.forward(&NetInput::Flat(x.index_select(0, &idx)));
+            let loss = (mean.tanh() - y.index_select(0, &idx))
+                .square()
+                .mean(Kind::Float);
+            sum += loss.double_value(&[]);
+            batches += 1;
+            loss.backward();
+            adam.step(net.params(), hs.learning_rate);
+        }
+        last_loss = sum / batches as f64;
+    }
+    tch::no_grad(|| {
+        for &c in masked {
+            let _ = net.params()[0].narrow(1, c as i64, 1).zero_();
+        }
+    });
+    last_loss
 }
 
 #[cfg(test)]

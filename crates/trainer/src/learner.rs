@@ -67,6 +67,10 @@ struct LearnerState {
     /// The collector's sampling stream (checkpoints from before collectors: a fresh one).
     #[serde(default)]
     actor_rng: Option<RngState>,
+    /// Whether the normalisation was adopted with pretrained weights (checkpoints from before:
+    /// no).
+    #[serde(default)]
+    adopted_normaliser: bool,
 }
 
 /// The learner.
@@ -88,6 +92,9 @@ pub struct Vracer {
     actor_rng: ChaCha8Rng,
     current: Option<Episode>,
     last_stats: StepStats,
+    /// The normalisation came with the weights ([`Vracer::adopt_normaliser`]): the start of
+    /// learning keeps it instead of replacing it with the first buffer's statistics.
+    adopted_normaliser: bool,
 }
 
 /// The sampling stream of the collector's actions for a learner seeded `seed`.
@@ -160,6 +167,7 @@ impl Vracer {
             actor_rng: actor_stream(seed),
             current: None,
             last_stats: StepStats::default(),
+            adopted_normaliser: false,
         })
     }
 
@@ -192,6 +200,17 @@ impl Vracer {
     /// Replace the state normalisation (to act as a kept policy did).
     pub fn set_normaliser(&mut self, norm: Normaliser) {
         self.norm = norm;
+    }
+
+    /// Take the normalisation that came with weights trained elsewhere (pretrained, or
+    /// regressed on relabelled prints) and keep it when learning starts. The first buffer of
+    /// one target has other statistics than the many curves the weights learned on; replacing
+    /// the normalisation then would move every input of the network at once, and the policy
+    /// with it, before a single gradient step. The reward scale is still set from that first
+    /// buffer, and the periodic slow refresh still applies.
+    pub fn adopt_normaliser(&mut self, norm: Normaliser) {
+        self.norm = norm;
+        self.adopted_normaliser = true;
     }
 
     /// Current β.
@@ -333,7 +352,14 @@ impl Vracer {
         if self.learning_started_at.is_none()
             && self.buffer.stored_steps() >= self.cfg.buffer_min_steps
         {
-            self.norm.update_from(&self.buffer, 1.0);
+            if self.adopted_normaliser {
+                // the reward scale is this task's own (the values are learned here)
+                let mut fresh = self.norm.clone();
+                fresh.update_from(&self.buffer, 1.0);
+                self.norm.reward_scale = fresh.reward_scale;
+            } else {
+                self.norm.update_from(&self.buffer, 1.0);
+            }
             for i in 0..self.buffer.episodes().len() {
                 self.sweep_episode(i, usize::MAX);
             }
@@ -867,6 +893,7 @@ impl Vracer {
             current: self.current.clone(),
             last_stats: self.last_stats,
             actor_rng: Some(RngState::of(&self.actor_rng)),
+            adopted_normaliser: self.adopted_normaliser,
         };
         let path = dir.join(STATE_FILE);
         let file = std::fs::File::create(&path).map_err(|e| TrainError::checkpoint(&path, e))?;
@@ -946,6 +973,7 @@ impl Vracer {
             learning_started_at: state.learning_started_at,
             current: state.current,
             last_stats: state.last_stats,
+            adopted_normaliser: state.adopted_normaliser,
         })
     }
 }
@@ -973,6 +1001,53 @@ mod tests {
         }
         assert_eq!(learner.grad_steps(), 0);
         learner
+    }
+
+    /// Weights trained elsewhere come with their normalisation: the start of learning keeps
+    /// its state statistics (and takes the reward scale from the first buffer), where a fresh
+    /// learner replaces the identity with the buffer's statistics.
+    #[test]
+    fn an_adopted_normalisation_survives_the_start_of_learning() {
+        let cfg = VracerConfig {
+            batch_size: 8,
+            buffer_min_steps: 32,
+            buffer_max_steps: 10_000,
+            hidden_sizes: vec![16, 16],
+            ..VracerConfig::default()
+        };
+        let run = |adopt: Option<Normaliser>| {
+            let mut env = PointMass::new(5);
+            let mut learner = Vracer::new(
+                cfg.clone(),
+                NetworkKind::Mlp,
+                env.obs_dim(),
+                &env.action_bounds(),
+                3,
+            )
+            .unwrap();
+            if let Some(norm) = adopt {
+                learner.adopt_normaliser(norm);
+            }
+            while learner.learning_started_at.is_none() {
+                train_episode(&mut env, &mut learner).unwrap();
+            }
+            // the first buffer is what learning started on (no refresh has run yet)
+            let mut from_buffer = Normaliser::identity(env.obs_dim());
+            from_buffer.update_from(learner.buffer(), 1.0);
+            (learner.normaliser().clone(), from_buffer.reward_scale)
+        };
+        let (fresh, _) = run(None);
+        let dim = fresh.mean.len();
+        let given = Normaliser {
+            mean: vec![0.25; dim],
+            std: vec![3.0; dim],
+            reward_scale: 1.0,
+        };
+        let (adopted, its_scale) = run(Some(given.clone()));
+        assert_eq!((&adopted.mean, &adopted.std), (&given.mean, &given.std));
+        assert_eq!(adopted.reward_scale, its_scale);
+        assert_ne!(fresh.mean, given.mean);
+        assert_ne!(fresh.reward_scale, 1.0);
     }
 
     #[test]

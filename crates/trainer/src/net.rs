@@ -164,6 +164,19 @@ impl PolicyNet {
         });
     }
 
+    /// Multiply the mean rows of the output head (weights and bias) by `factor`: a policy's
+    /// residual made smaller (a factor of 0 is [`zero_mean_head`](Self::zero_mean_head)).
+    pub fn scale_mean_head(&mut self, factor: f64) {
+        let act_dim = self.shape.act_dim as i64;
+        tch::no_grad(|| {
+            for (name, p) in self.names.iter().zip(self.params.iter_mut()) {
+                if name == "head.weight" || name == "head.bias" {
+                    let _ = p.narrow(0, 1, act_dim).g_mul_scalar_(factor);
+                }
+            }
+        });
+    }
+
     /// Deep copies of the parameters (for the kept best policy and checkpoints).
     pub fn snapshot(&self) -> Vec<Tensor> {
         self.params.iter().map(|p| p.detach().copy()).collect()

@@ -71,3 +71,87 @@ fn a_resumed_pretraining_equals_a_straight_one_and_the_base_scores_one() {
         Ok(_) => panic!("a different configuration resumed"),
     }
 }
+
+/// The hindsight regression runs once before the first episode: one validated report per
+/// round, with the demonstrations it regressed on; the cloned policy does not read its last
+/// action; the learner keeps the normalisation fitted to the prints; a checkpoint taken after it
+/// resumes without running it again and goes on exactly as the straight run does.
+#[test]
+fn the_hindsight_regression_clones_relabelled_prints_once_and_resumes_exactly() {
+    let mut cfg = config(4);
+    cfg.hindsight.prints_per_task = 2;
+    cfg.hindsight.epochs = 3;
+    cfg.hindsight.gains = vec![1.0, 0.5];
+    let mut straight = Pretrainer::new(cfg.clone()).unwrap();
+    assert!(straight.hindsight_pending());
+    let mut prints = 0;
+    let reports = straight
+        .run_hindsight(&mut |done, _| prints = done)
+        .unwrap();
+    assert_eq!(
+        prints,
+        2 * 2,
+        "two prints of each of the two training curves"
+    );
+    assert_eq!(reports.len(), 1);
+    let report = &reports[0];
+    assert_eq!((report.episode, report.hindsight_round), (0, Some(0)));
+    assert!(report.demonstrations >= 1, "{report:?}");
+    assert!(
+        report
+            .regression_loss
+            .is_some_and(|l| l.is_finite() && l < 1.0)
+    );
+    assert!(matches!(report.gain, Some(g) if g == 1.0 || g == 0.5));
+    assert_eq!(straight.reports(), reports.as_slice());
+    assert!(!straight.hindsight_pending());
+    assert!(straight.run_hindsight(&mut |_, _| {}).unwrap().is_empty());
+    // the first layer reads nothing of the last action
+    let entries = straight.env().task(0).last_action_entries().unwrap();
+    let first = straight.learner().net().params()[0].shallow_clone();
+    for c in entries {
+        let column = first.narrow(1, c as i64, 1).abs().sum(tch::Kind::Float);
+        assert_eq!(column.double_value(&[]), 0.0, "column {c}");
+    }
+    // the normalisation is the prints' (not the identity), and stays so when learning starts
+    let norm = straight.learner().normaliser().clone();
+    assert!(norm.std.iter().any(|s| (s - 1.0).abs() > 1e-6));
+
+    let dir = tempfile::tempdir().unwrap();
+    let checkpoint = dir.path().join("checkpoint");
+    straight.save_checkpoint(&checkpoint).unwrap();
+    let mut resumed = Pretrainer::load_checkpoint(cfg, &checkpoint).unwrap();
+    assert!(!resumed.hindsight_pending());
+    while !straight.is_done() {
+        straight.run_episode().unwrap();
+    }
+    while !resumed.is_done() {
+        resumed.run_episode().unwrap();
+    }
+    assert_eq!(validations(&resumed), validations(&straight));
+    assert_eq!(straight.learner().normaliser().std, norm.std);
+    assert_eq!(straight.learner().normaliser().mean, norm.mean);
+}
+
+#[test]
+fn bad_hindsight_settings_are_refused_by_name() {
+    let field = |edit: &dyn Fn(&mut PretrainConfig)| {
+        let mut cfg = config(1);
+        cfg.hindsight.prints_per_task = 1;
+        edit(&mut cfg);
+        match cfg.validate() {
+            Err(TrainError::InvalidConfig { field, .. }) => field,
+            other => panic!("{other:?}"),
+        }
+    };
+    assert_eq!(
+        field(&|c| c.hindsight.noise_std = 1.5),
+        "hindsight.noise_std"
+    );
+    assert_eq!(field(&|c| c.hindsight.epochs = 0), "hindsight.epochs");
+    assert_eq!(field(&|c| c.hindsight.gains = vec![]), "hindsight.gains");
+    assert_eq!(
+        field(&|c| c.hindsight.learning_rate = -1.0),
+        "hindsight.learning_rate"
+    );
+}
