@@ -242,7 +242,8 @@ pub fn relabel(
     };
     let lag_m = replay.reference().lag_length_m();
     if replay.inner().sim_failure().is_some()
-        || !(metrics.mean_deviation_m <= settings.max_deviation_lags * lag_m)
+        || metrics.mean_deviation_m.is_nan()
+        || metrics.mean_deviation_m > settings.max_deviation_lags * lag_m
     {
         return Ok(None);
     }

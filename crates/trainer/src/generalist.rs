@@ -854,7 +854,7 @@ fn regress(
         for &c in masked {
             keep[c] = 0.0;
         }
-        x = x * Tensor::from_slice(&keep);
+        x *= Tensor::from_slice(&keep);
     }
     // tanh cannot reach ±1: the bound itself is aimed at from just inside
     let y: Vec<f32> = actions
