@@ -357,7 +357,7 @@ impl Pretrained {
             ));
         }
         learner.net_mut().load(&self.tensors())?;
-        learner.adopt_normaliser(self.weights.normaliser.clone());
+        learner.set_normaliser(self.weights.normaliser.clone());
         Ok(())
     }
 
