@@ -615,9 +615,11 @@ impl Pretrainer {
         for round in 0..hs.rounds {
             for &t in &self.env.training {
                 for k in 0..hs.prints_per_task {
-                    let seed = self.cfg.seed
-                        ^ ((round * 1_000_003 + t * 1_009 + k) as u64)
-                            .wrapping_mul(0xd1b5_4a32_d192_ed03);
+                    let seed = [round, t, k].iter().fold(self.cfg.seed, |h, &v| {
+                        (h ^ v as u64)
+                            .wrapping_mul(0xd1b5_4a32_d192_ed03)
+                            .rotate_left(29)
+                    });
                     let task = &self.env.tasks[t];
                     let learner = &self.learner;
                     let mut policy = |obs: &[f64]| {
