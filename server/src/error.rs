@@ -172,6 +172,10 @@ impl IntoResponse for ApiError {
         let mut resp = (self.status, body).into_response();
         resp.headers_mut()
             .insert(header::CONTENT_TYPE, HeaderValue::from_static(PROBLEM_JSON));
+        if self.status == StatusCode::SERVICE_UNAVAILABLE {
+            resp.headers_mut()
+                .insert(header::RETRY_AFTER, HeaderValue::from_static("1"));
+        }
         if self.status == StatusCode::UNAUTHORIZED {
             resp.headers_mut().insert(
                 header::WWW_AUTHENTICATE,
@@ -185,6 +189,17 @@ impl IntoResponse for ApiError {
 impl From<jobs::QueueError> for ApiError {
     fn from(e: jobs::QueueError) -> Self {
         use jobs::QueueError as Q;
+        if e.is_busy() {
+            // transient: a 503 the client may retry, not a server failure
+            return ApiError::new(
+                StatusCode::SERVICE_UNAVAILABLE,
+                "database-busy",
+                "The database is busy",
+                format!(
+                    "another process held the database's write lock (or every connection) for longer than the queue's busy timeout; nothing was changed: retry in a moment ({e})"
+                ),
+            );
+        }
         match e {
             Q::Spec(s) => ApiError::invalid(s.field, s.reason),
             Q::NotFound(id) => ApiError::job_not_found(id),

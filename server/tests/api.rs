@@ -1901,3 +1901,43 @@ async fn sse_on_postgres_is_woken_by_the_database_not_by_polling() {
     );
     r.stop().await;
 }
+
+/// Another process holding SQLite's write lock past the busy timeout (a worker stopped inside
+/// its transaction) is answered 503 `database-busy` with Retry-After, as problem+json naming
+/// no field, not 500; nothing is stored, and once the lock goes the same request succeeds.
+#[tokio::test]
+async fn a_held_write_lock_is_a_503_to_retry_and_loses_nothing() {
+    use sqlx::Connection;
+    let r = start_with(|c| c.queue.busy_timeout = Duration::from_millis(300)).await;
+    let db = r.data_dir.path().join("ropetrick.db");
+    let mut holder = sqlx::SqliteConnection::connect(&format!("sqlite://{}", db.display()))
+        .await
+        .unwrap();
+    sqlx::raw_sql("BEGIN IMMEDIATE")
+        .execute(&mut holder)
+        .await
+        .unwrap();
+    let spec = json!({"target": {"preset": "line"}, "training": {"episodes": 3}});
+    let resp = post_json(&r, &spec).await;
+    assert_eq!(resp.status(), StatusCode::SERVICE_UNAVAILABLE);
+    assert_eq!(resp.headers()["retry-after"], "1");
+    assert_eq!(
+        resp.headers()[CONTENT_TYPE].to_str().unwrap(),
+        "application/problem+json"
+    );
+    let body: Value = resp.json().await.unwrap();
+    assert_eq!(body["type"], "/problems/database-busy", "{body}");
+    assert_eq!(body["status"], 503);
+    assert!(body.get("field").is_none(), "{body}");
+    assert!(body["detail"].as_str().unwrap().contains("retry"), "{body}");
+    sqlx::raw_sql("ROLLBACK")
+        .execute(&mut holder)
+        .await
+        .unwrap();
+    assert_eq!(r.stored_jobs().await, 0);
+    let resp = post_json(&r, &spec).await;
+    assert_eq!(resp.status(), StatusCode::CREATED);
+    assert_eq!(r.stored_jobs().await, 1);
+    holder.close().await.unwrap();
+    r.stop().await;
+}

@@ -121,6 +121,25 @@ pub enum QueueError {
     },
 }
 
+impl QueueError {
+    /// Whether the database refused because another process held it: SQLite's "database is
+    /// locked" (SQLITE_BUSY, SQLITE_LOCKED and their extended codes) after the busy timeout,
+    /// PostgreSQL's lock timeout or deadlock, or no pooled connection free in time. A worker
+    /// stopped inside its transaction does this; it passes, so a caller may retry.
+    pub fn is_busy(&self) -> bool {
+        match self {
+            QueueError::Db(sqlx::Error::PoolTimedOut) => true,
+            QueueError::Db(sqlx::Error::Database(db)) => {
+                matches!(
+                    db.code().as_deref(),
+                    Some("5" | "6" | "261" | "262" | "517" | "55P03" | "40P01")
+                ) || db.message().contains("database is locked")
+            }
+            _ => false,
+        }
+    }
+}
+
 /// Result alias of this module.
 pub type Result<T, E = QueueError> = std::result::Result<T, E>;
 
