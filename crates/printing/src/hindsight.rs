@@ -211,7 +211,7 @@ pub fn relabel(
     let (rate_bound, progress_bound) = (bounds[0].1, bounds[1].1);
     let decision_steps = task.config().decision_steps;
     let dt = replay.inner().config().control_period_s;
-    let limit = replay.normal_limit();
+    let limit = replay.normal_limit_m();
     let mut obs = replay.reset()?;
     let mut observations = Vec::new();
     let mut actions = Vec::new();

@@ -286,9 +286,10 @@ impl ResidualEnv {
     /// cloned from demonstrations must not read it, or it learns to repeat its last action
     /// (the demonstrations' actions are smooth in time) instead of reading the target.
     pub fn last_action_entries(&self) -> Option<std::ops::Range<usize>> {
+        // the last action comes just before the height change (vz) and the height
         (self.env.config().observation == Observation::Contact).then(|| {
-            let start = 2 * self.cfg.lookahead_points + 2 + 2 + 2 + 3;
-            start..start + self.last_action.len()
+            let end = self.obs_dim() - 1 - usize::from(self.has_vz());
+            end - self.last_action.len()..end
         })
     }
 
@@ -302,11 +303,6 @@ impl ResidualEnv {
         self.tracker
     }
 
-    /// The bound on |n|, m.
-    pub fn normal_limit(&self) -> f64 {
-        self.normal_limit_m()
-    }
-
     /// Saved start states of the base roll-out.
     pub fn start_count(&self) -> usize {
         self.starts.len()
@@ -316,7 +312,8 @@ impl ResidualEnv {
         self.reference.lag_length_m().max(1e-4)
     }
 
-    fn normal_limit_m(&self) -> f64 {
+    /// The bound on |n|, m.
+    pub fn normal_limit_m(&self) -> f64 {
         self.cfg.normal_limit_lags * self.lag()
     }
 

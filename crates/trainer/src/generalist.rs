@@ -642,12 +642,8 @@ impl Pretrainer {
             }
             if observations.is_empty() {
                 // no print replayed within max_deviation_lags: nothing to regress on yet
-                let mut report = self.validate_and_keep()?;
-                report.hindsight_round = Some(round);
-                if let Some(last) = self.reports.last_mut() {
-                    *last = report.clone();
-                }
-                reports.push(report);
+                let ratio = self.validate()?;
+                reports.push(self.keep_hindsight(ratio, round, 0, None, None));
                 continue;
             }
             let all: Vec<&[f64]> = observations
@@ -655,7 +651,7 @@ impl Pretrainer {
                 .chain(&on_targets)
                 .map(|o| o.as_slice())
                 .collect();
-            let norm = fit_normaliser(&all, self.learner.normaliser().reward_scale);
+            let norm = Normaliser::fit(&all, self.learner.normaliser().reward_scale);
             let loss = regress(
                 self.learner.net(),
                 &norm,
@@ -678,15 +674,14 @@ impl Pretrainer {
             }
             self.learner.net_mut().load(&regressed)?;
             self.learner.net_mut().scale_mean_head(best_gain.1);
-            let mut report = self.validate_and_keep()?;
-            report.gain = Some(best_gain.1);
-            report.hindsight_round = Some(round);
-            report.demonstrations = demonstrations;
-            report.regression_loss = Some(loss);
-            if let Some(last) = self.reports.last_mut() {
-                *last = report.clone();
-            }
-            reports.push(report);
+            // the validation is deterministic: the best gain's ratio is this policy's
+            reports.push(self.keep_hindsight(
+                best_gain.0,
+                round,
+                demonstrations,
+                Some(loss),
+                Some(best_gain.1),
+            ));
         }
         self.hindsight_done = true;
         Ok(reports)
@@ -711,6 +706,29 @@ impl Pretrainer {
     /// a wall-time budget calls this once at the end).
     pub fn validate_and_keep(&mut self) -> Result<PretrainReport, TrainError> {
         let ratio = self.validate()?;
+        Ok(self.keep(ratio))
+    }
+
+    /// [`keep`](Self::keep) for a hindsight round, its report carrying the round's figures.
+    fn keep_hindsight(
+        &mut self,
+        ratio: f64,
+        round: usize,
+        demonstrations: usize,
+        regression_loss: Option<f64>,
+        gain: Option<f64>,
+    ) -> PretrainReport {
+        self.keep(ratio);
+        let last = self.reports.last_mut().expect("keep pushed a report");
+        last.hindsight_round = Some(round);
+        last.demonstrations = demonstrations;
+        last.regression_loss = regression_loss;
+        last.gain = gain;
+        last.clone()
+    }
+
+    /// Keep the current policy if its validation `ratio` is the best so far, and report it.
+    fn keep(&mut self, ratio: f64) -> PretrainReport {
         if ratio < self.best_ratio {
             self.best_ratio = ratio;
             self.best_episode = Some(self.episodes_done);
@@ -729,7 +747,7 @@ impl Pretrainer {
         };
         self.since_report = Instant::now();
         self.reports.push(report.clone());
-        Ok(report)
+        report
     }
 
     /// The kept policy's parameters (names, tensors) and normalisation.
@@ -802,30 +820,6 @@ impl Pretrainer {
         this.best_norm = state.best_norm;
         this.hindsight_done = state.hindsight_done;
         Ok(this)
-    }
-}
-
-/// The mean and standard deviation of every observation entry over `rows` (floored, as the
-/// learner's own normalisation is).
-fn fit_normaliser(rows: &[&[f64]], reward_scale: f64) -> Normaliser {
-    let dim = rows[0].len();
-    let n = rows.len() as f64;
-    let mut mean = vec![0.0; dim];
-    for r in rows {
-        for (m, v) in mean.iter_mut().zip(r.iter()) {
-            *m += v / n;
-        }
-    }
-    let mut var = vec![0.0; dim];
-    for r in rows {
-        for ((s, v), m) in var.iter_mut().zip(r.iter()).zip(&mean) {
-            *s += (v - m) * (v - m) / n;
-        }
-    }
-    Normaliser {
-        mean,
-        std: var.iter().map(|v| v.sqrt().max(1e-8)).collect(),
-        reward_scale,
     }
 }
 

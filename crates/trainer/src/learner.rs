@@ -67,8 +67,7 @@ struct LearnerState {
     /// The collector's sampling stream (checkpoints from before collectors: a fresh one).
     #[serde(default)]
     actor_rng: Option<RngState>,
-    /// Whether the normalisation was adopted with pretrained weights (checkpoints from before:
-    /// no).
+    /// Whether the normalisation was adopted with the weights (checkpoints from before: no).
     #[serde(default)]
     adopted_normaliser: bool,
 }
@@ -202,12 +201,12 @@ impl Vracer {
         self.norm = norm;
     }
 
-    /// Take the normalisation that came with weights trained elsewhere (pretrained, or
-    /// regressed on relabelled prints) and keep it when learning starts. The first buffer of
-    /// one target has other statistics than the many curves the weights learned on; replacing
-    /// the normalisation then would move every input of the network at once, and the policy
-    /// with it, before a single gradient step. The reward scale is still set from that first
-    /// buffer, and the periodic slow refresh still applies.
+    /// Take the normalisation that came with weights trained elsewhere (the hindsight
+    /// regression's) and keep it when learning starts: the weights were fitted under it, and
+    /// replacing it with the first buffer's statistics would move every input of the network
+    /// at once, and the policy with it, before a single gradient step. The reward scale is
+    /// still set from that first buffer, and the periodic slow refresh still applies. (Jobs
+    /// fine-tuning the shipped writer do not use it: measured worse, BENCHMARKS.md.)
     pub fn adopt_normaliser(&mut self, norm: Normaliser) {
         self.norm = norm;
         self.adopted_normaliser = true;

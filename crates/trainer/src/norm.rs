@@ -29,6 +29,30 @@ impl Normaliser {
         }
     }
 
+    /// The mean and standard deviation (floored) of every entry over `rows`, with
+    /// `reward_scale`: the normalisation of observations gathered outside a replay buffer.
+    pub fn fit(rows: &[&[f64]], reward_scale: f64) -> Self {
+        let dim = rows.first().map_or(0, |r| r.len());
+        let n = rows.len().max(1) as f64;
+        let mut mean = vec![0.0; dim];
+        for r in rows {
+            for (m, v) in mean.iter_mut().zip(r.iter()) {
+                *m += v / n;
+            }
+        }
+        let mut var = vec![0.0; dim];
+        for r in rows {
+            for ((s, v), m) in var.iter_mut().zip(r.iter()).zip(&mean) {
+                *s += (v - m) * (v - m) / n;
+            }
+        }
+        Normaliser {
+            mean,
+            std: var.iter().map(|v| v.sqrt().max(MIN_STD)).collect(),
+            reward_scale,
+        }
+    }
+
     /// Normalise one observation into `out` (as f32, the network's precision).
     pub fn apply(&self, state: &[f64], out: &mut Vec<f32>) {
         for ((s, m), sd) in state.iter().zip(&self.mean).zip(&self.std) {
@@ -97,5 +121,15 @@ mod tests {
         let mut out = Vec::new();
         n.apply(&[2.5], &mut out);
         assert_eq!(out, vec![0.0]);
+    }
+
+    #[test]
+    fn statistics_of_rows_with_the_floor_on_a_constant_entry() {
+        let rows: [&[f64]; 4] = [&[1.0, 7.0], &[2.0, 7.0], &[3.0, 7.0], &[4.0, 7.0]];
+        let n = Normaliser::fit(&rows, 0.5);
+        assert!((n.mean[0] - 2.5).abs() < 1e-12 && (n.mean[1] - 7.0).abs() < 1e-12);
+        assert!((n.std[0] - 1.25f64.sqrt()).abs() < 1e-12);
+        assert_eq!(n.std[1], MIN_STD);
+        assert_eq!(n.reward_scale, 0.5);
     }
 }
