@@ -59,6 +59,15 @@ pub struct PretrainArgs {
     /// Passes over the relabelled pairs per round.
     #[arg(long, default_value_t = 40)]
     hindsight_epochs: usize,
+    /// Dead band the residual acts through while training (a fraction of each action's
+    /// bound; see `--deadbands` for the one the writer keeps).
+    #[arg(long, default_value_t = 0.0)]
+    deadband: f64,
+    /// Dead bands (fractions of each residual action's bound) tried on the kept policy after
+    /// training, on the validation curves; the best is written into the manifest, and jobs
+    /// that start from the writer act through it (empty: 0).
+    #[arg(long, value_delimiter = ',', default_value = "0,0.05,0.1,0.15,0.2,0.3")]
+    deadbands: Vec<f64>,
     /// Validate every this many episodes.
     #[arg(long, default_value_t = 50)]
     eval_every: usize,
@@ -85,7 +94,7 @@ fn default_job_config(seed: u64) -> Result<PretrainConfig> {
 
 fn command_line(args: &PretrainArgs, episodes: usize) -> String {
     format!(
-        "ropetrick pretrain --out DIR --seed {} --episodes {episodes} --heights-cm {} --curves-per-height {} --validation-per-height {} --families {} --curvature-weight {} --hindsight-prints {} --hindsight-rounds {} --hindsight-epochs {} --eval-every {}",
+        "ropetrick pretrain --out DIR --seed {} --episodes {episodes} --heights-cm {} --curves-per-height {} --validation-per-height {} --families {} --curvature-weight {} --hindsight-prints {} --hindsight-rounds {} --hindsight-epochs {} --deadband {} --deadbands {} --eval-every {}",
         args.seed,
         args.heights_cm
             .iter()
@@ -103,6 +112,12 @@ fn command_line(args: &PretrainArgs, episodes: usize) -> String {
         args.hindsight_prints,
         args.hindsight_rounds,
         args.hindsight_epochs,
+        args.deadband,
+        args.deadbands
+            .iter()
+            .map(|d| d.to_string())
+            .collect::<Vec<_>>()
+            .join(","),
         args.eval_every
     )
 }
@@ -141,6 +156,8 @@ pub fn run(args: PretrainArgs) -> Result<()> {
     config.hindsight.prints_per_task = args.hindsight_prints;
     config.hindsight.rounds = args.hindsight_rounds;
     config.hindsight.epochs = args.hindsight_epochs;
+    config.deadbands = args.deadbands.clone();
+    config.residual.deadband = args.deadband;
     let checkpoint_dir = args.out.join("checkpoint");
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("creating {}", args.out.display()))?;
@@ -229,6 +246,15 @@ pub fn run(args: PretrainArgs) -> Result<()> {
         run.validate_and_keep()?;
     }
     run.save_checkpoint(&checkpoint_dir)?;
+    for r in run.choose_deadband().context("trying the dead bands")? {
+        eprintln!(
+            "ropetrick: dead band {}: validation {:.4} of follow-tangent, best {:.4} ({:.0} s)",
+            r.deadband.unwrap_or(0.0),
+            r.validation_ratio,
+            r.best_ratio,
+            r.wall_time_s
+        );
+    }
 
     let cfg = run.config();
     let (named, normaliser) = run.best();
@@ -240,7 +266,10 @@ pub fn run(args: PretrainArgs) -> Result<()> {
         dof: cfg.env.dof.clone(),
         network,
         base: trainer::BaseKind::FollowTangent,
-        residual: cfg.residual.clone(),
+        residual: trainer::residual::ResidualConfig {
+            deadband: run.deadband(),
+            ..cfg.residual.clone()
+        },
         sim: cfg.env.sim,
         max_speed_m_s: cfg.env.max_speed_m_s,
         control_period_s: cfg.env.control_period_s,

@@ -21,7 +21,7 @@
 use crate::PrintingError;
 use crate::env::Environment;
 use crate::reference::{Plan, TangentReference};
-use crate::residual::ResidualEnv;
+use crate::residual::{ResidualEnv, undo_deadband};
 use pattern::Polyline;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -229,6 +229,10 @@ pub fn relabel(
         let steps = decision_steps as f64;
         let progress = ((tau - tracker.tau) / steps - 1.0).clamp(-progress_bound, progress_bound);
         let rate = ((n - tracker.normal_offset_m) / (steps * dt)).clamp(-rate_bound, rate_bound);
+        // the commands that give these through the task's dead band
+        let deadband = task.config().deadband;
+        let rate = undo_deadband(rate, bounds[0], deadband);
+        let progress = undo_deadband(progress, bounds[1], deadband);
         observations.push(obs);
         actions.push(vec![rate / rate_bound, progress / progress_bound]);
         let step = replay.step(&[rate, progress])?;

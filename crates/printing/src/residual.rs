@@ -71,6 +71,14 @@ pub struct ResidualConfig {
     pub curvature_weight: f64,
     /// Off-track distance as a multiple of the lag length.
     pub off_track_lags: f64,
+    /// Dead band of the residual, as a fraction of each action's bound, in [0, 1): an action
+    /// smaller than this does nothing, and a larger one is shrunk by it, so that the bound is
+    /// still reached. A policy's mean is never exactly zero and the normal offset integrates
+    /// the normal rate, so without a dead band a writer drifts off a straight line and waves
+    /// along the straights of a corner; inside it the residual is exactly zero. 0 in a job
+    /// trained from scratch; a job that starts from the pretrained writer takes the writer's
+    /// (chosen on its validation curves).
+    pub deadband: f64,
     /// Target points in the observation.
     pub lookahead_points: usize,
     /// Their spacing, m.
@@ -90,6 +98,7 @@ impl Default for ResidualConfig {
             contouring_weight: 1.0,
             curvature_weight: 0.0,
             off_track_lags: 0.6,
+            deadband: 0.0,
             lookahead_points: 8,
             lookahead_spacing_m: 2e-3,
         }
@@ -133,6 +142,15 @@ impl ResidualConfig {
                 "must be < 1 (the carrot may not run backwards)",
             ));
         }
+        if !(self.deadband.is_finite() && (0.0..1.0).contains(&self.deadband)) {
+            return Err(PrintingError::config(
+                "residual.deadband",
+                format!(
+                    "must be in [0, 1) (a fraction of each bound), got {}",
+                    self.deadband
+                ),
+            ));
+        }
         for (field, v) in [
             ("residual.contouring_weight", self.contouring_weight),
             ("residual.curvature_weight", self.curvature_weight),
@@ -146,7 +164,7 @@ impl ResidualConfig {
 
     /// Whether a policy trained with `other` acts the same way here: the same decision period,
     /// bounds and observation (the reward weights, windows and off-track limit only shape
-    /// training).
+    /// training; the dead band is the writer's own, and a job that starts from it takes it).
     pub fn acts_like(&self, other: &ResidualConfig) -> bool {
         self.decision_steps == other.decision_steps
             && self.normal_limit_lags == other.normal_limit_lags
@@ -296,6 +314,17 @@ impl ResidualEnv {
     /// The residual task's settings.
     pub fn config(&self) -> &ResidualConfig {
         &self.cfg
+    }
+
+    /// Act through another dead band from the next step on ([`ResidualConfig::deadband`]).
+    pub fn set_deadband(&mut self, deadband: f64) -> Result<(), PrintingError> {
+        let cfg = ResidualConfig {
+            deadband,
+            ..self.cfg.clone()
+        };
+        cfg.validate()?;
+        self.cfg = cfg;
+        Ok(())
     }
 
     /// The residual's state: plan time and normal offset.
@@ -471,6 +500,27 @@ impl ResidualEnv {
     }
 }
 
+/// `action` through a dead band of `deadband` × its bound on its side of 0 (see
+/// [`ResidualConfig::deadband`]): 0 inside, shrunk linearly outside, the bound kept.
+pub fn apply_deadband(action: f64, (lo, hi): (f64, f64), deadband: f64) -> f64 {
+    let bound = if action >= 0.0 { hi } else { -lo };
+    if deadband <= 0.0 || bound <= 0.0 {
+        return action;
+    }
+    let u = action.abs() / bound;
+    action.signum() * bound * ((u - deadband).max(0.0) / (1.0 - deadband))
+}
+
+/// The action that [`apply_deadband`] turns into `effective` (the smallest one; 0 for 0).
+pub fn undo_deadband(effective: f64, (lo, hi): (f64, f64), deadband: f64) -> f64 {
+    let bound = if effective >= 0.0 { hi } else { -lo };
+    if deadband <= 0.0 || bound <= 0.0 || effective == 0.0 {
+        return effective;
+    }
+    let u = (effective.abs() / bound).min(1.0);
+    effective.signum() * bound * (deadband + u * (1.0 - deadband))
+}
+
 fn dist(a: [f64; 2], b: [f64; 2]) -> f64 {
     (a[0] - b[0]).hypot(a[1] - b[1])
 }
@@ -552,7 +602,7 @@ impl Environment for ResidualEnv {
         let a: Vec<f64> = action
             .iter()
             .zip(&bounds)
-            .map(|(a, (lo, hi))| a.clamp(*lo, *hi))
+            .map(|(a, (lo, hi))| apply_deadband(a.clamp(*lo, *hi), (*lo, *hi), self.cfg.deadband))
             .collect();
         let residual = Residual {
             normal_rate_m_s: a[0],

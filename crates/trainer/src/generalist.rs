@@ -149,6 +149,14 @@ impl CurveSetEnv {
     pub fn printing(&self) -> &PrintingEnv {
         self.tasks[self.current].inner()
     }
+
+    /// Every task acts through `deadband` from now on.
+    pub fn set_deadband(&mut self, deadband: f64) -> Result<(), TrainError> {
+        for task in &mut self.tasks {
+            task.set_deadband(deadband)?;
+        }
+        Ok(())
+    }
 }
 
 /// Scale actions in [−1, 1] to `bounds` (symmetric about 0 for the residual task).
@@ -301,6 +309,11 @@ pub struct PretrainConfig {
     /// The hindsight regression before V-RACER (settings from before it: off).
     #[serde(default)]
     pub hindsight: HindsightConfig,
+    /// Dead bands ([`ResidualConfig::deadband`]) tried on the kept policy once training is
+    /// over, on the validation curves; the best is the writer's (its manifest's
+    /// `residual.deadband`). Empty: none tried, the residual's own is kept.
+    #[serde(default)]
+    pub deadbands: Vec<f64>,
 }
 
 impl PretrainConfig {
@@ -329,6 +342,7 @@ impl PretrainConfig {
                 ..job.residual
             },
             hindsight: HindsightConfig::default(),
+            deadbands: DEFAULT_DEADBANDS.to_vec(),
         }
     }
 
@@ -361,6 +375,14 @@ impl PretrainConfig {
         self.learner.validate()?;
         self.residual.validate()?;
         self.hindsight.validate()?;
+        for &d in &self.deadbands {
+            if !(d.is_finite() && (0.0..1.0).contains(&d)) {
+                return Err(TrainError::config(
+                    "deadbands",
+                    format!("each must be in [0, 1) (a fraction of each bound), got {d}"),
+                ));
+            }
+        }
         Ok(())
     }
 }
@@ -440,6 +462,10 @@ pub struct PretrainReport {
     /// The gain kept on the regressed residual (hindsight reports).
     #[serde(default)]
     pub gain: Option<f64>,
+    /// The dead band the kept policy was validated with (the dead-band reports after
+    /// training).
+    #[serde(default)]
+    pub deadband: Option<f64>,
 }
 
 #[derive(Serialize, Deserialize)]
@@ -457,6 +483,9 @@ struct PretrainState {
 
 const PRETRAIN_STATE: &str = "pretrain_state.json";
 
+/// The dead bands `ropetrick pretrain` tries on its kept policy by default.
+pub const DEFAULT_DEADBANDS: [f64; 6] = [0.0, 0.05, 0.1, 0.15, 0.2, 0.3];
+
 /// A pretraining run.
 pub struct Pretrainer {
     cfg: PretrainConfig,
@@ -472,6 +501,7 @@ pub struct Pretrainer {
     best_norm: Normaliser,
     since_report: Instant,
     hindsight_done: bool,
+    deadband: f64,
 }
 
 impl Pretrainer {
@@ -508,6 +538,7 @@ impl Pretrainer {
             &env.action_bounds(),
             cfg.seed,
         )?;
+        let cfg_deadband = cfg.residual.deadband;
         Ok(Pretrainer {
             best_params: learner.net().snapshot(),
             best_norm: learner.normaliser().clone(),
@@ -522,6 +553,7 @@ impl Pretrainer {
             best_episode: None,
             since_report: Instant::now(),
             hindsight_done: false,
+            deadband: cfg_deadband,
         })
     }
 
@@ -744,10 +776,63 @@ impl Pretrainer {
             demonstrations: 0,
             regression_loss: None,
             gain: None,
+            deadband: None,
         };
         self.since_report = Instant::now();
         self.reports.push(report.clone());
         report
+    }
+
+    /// Try each of the configured dead bands on the kept policy, on the validation curves, and
+    /// keep the best (the residual's own dead band, at which the kept policy was chosen, is
+    /// where it starts; a tie keeps the smaller dead band). One report per dead band tried;
+    /// [`deadband`](Self::deadband) and [`best_ratio`](Self::best_ratio) then give the choice.
+    /// The learner's own policy is left as it was.
+    pub fn choose_deadband(&mut self) -> Result<Vec<PretrainReport>, TrainError> {
+        let mut candidates = self.cfg.deadbands.clone();
+        candidates.sort_by(f64::total_cmp);
+        candidates.dedup();
+        if candidates.is_empty() {
+            return Ok(Vec::new());
+        }
+        let current = self.learner.net().snapshot();
+        let current_norm = self.learner.normaliser().clone();
+        self.learner.net_mut().load(&self.best_params)?;
+        self.learner.set_normaliser(self.best_norm.clone());
+        let mut best = (self.best_ratio, self.deadband);
+        let mut reports = Vec::new();
+        for &d in &candidates {
+            self.env.set_deadband(d)?;
+            let ratio = self.validate()?;
+            if ratio < best.0 || (ratio == best.0 && d < best.1) {
+                best = (ratio, d);
+            }
+            reports.push(PretrainReport {
+                episode: self.episodes_done,
+                validation_ratio: ratio,
+                best_ratio: best.0,
+                wall_time_s: self.since_report.elapsed().as_secs_f64(),
+                hindsight_round: None,
+                demonstrations: 0,
+                regression_loss: None,
+                gain: None,
+                deadband: Some(d),
+            });
+            self.since_report = Instant::now();
+        }
+        self.env.set_deadband(best.1)?;
+        self.best_ratio = best.0;
+        self.deadband = best.1;
+        self.learner.net_mut().load(&current)?;
+        self.learner.set_normaliser(current_norm);
+        self.reports.extend(reports.iter().cloned());
+        Ok(reports)
+    }
+
+    /// The dead band the kept policy acts through (the residual's own until
+    /// [`choose_deadband`](Self::choose_deadband) has chosen one).
+    pub fn deadband(&self) -> f64 {
+        self.deadband
     }
 
     /// The kept policy's parameters (names, tensors) and normalisation.
@@ -803,10 +888,11 @@ impl Pretrainer {
         let mut comparable = cfg.clone();
         comparable.episodes = state.config.episodes;
         comparable.eval_every = state.config.eval_every;
+        comparable.deadbands = state.config.deadbands.clone();
         if comparable != state.config {
             return Err(TrainError::checkpoint(
                 dir,
-                "the pretraining settings differ from the checkpoint's (only --episodes and the validation period may change)",
+                "the pretraining settings differ from the checkpoint's (only --episodes, the validation period and the dead bands tried after training may change)",
             ));
         }
         let mut this = Self::new(cfg)?;

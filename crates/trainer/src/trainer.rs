@@ -521,6 +521,23 @@ struct Evaluation {
     composite_score_m: f64,
 }
 
+/// `cfg` with the pretrained writer's dead band ([`ResidualConfig::deadband`]) where the run's
+/// policy starts from the writer (`training.init: pretrained`, the residual on follow-tangent,
+/// weights that fit): the writer was validated acting through it, so it acts and fine-tunes
+/// through it. A run trained from scratch keeps its own (0 in a job).
+fn with_writer_deadband(mut cfg: TrainConfig, pretrained: Option<&Pretrained>) -> TrainConfig {
+    if let Some(weights) = pretrained
+        && cfg.init != InitKind::Scratch
+        && cfg.base == BaseKind::FollowTangent
+        && cfg.action == ActionKind::Residual
+        && cfg.residual.deadband == 0.0
+        && weights.fits(&cfg).is_ok()
+    {
+        cfg.residual.deadband = weights.manifest().residual.deadband;
+    }
+    cfg
+}
+
 impl Trainer {
     /// Validate, stabilise the thread once, build the task and the network, evaluate the
     /// untrained policy (on the residual task: its base, exactly).
@@ -536,7 +553,7 @@ impl Trainer {
         cfg: TrainConfig,
         pretrained: Option<&Pretrained>,
     ) -> Result<Self, TrainError> {
-        let mut trainer = Self::build(cfg)?;
+        let mut trainer = Self::build(with_writer_deadband(cfg, pretrained))?;
         let started_from_writer = trainer.attach_pretrained(pretrained, true)?;
         if trainer.refine_pending() {
             // The untrained policy is evaluated once refine has given the base.
@@ -623,9 +640,14 @@ impl Trainer {
             self.init = InitReport::scratch(requested, Some(reason));
             return Ok(None);
         }
+        // The zero-shot print acts through the writer's dead band whatever this run's base.
+        let residual = ResidualConfig {
+            deadband: weights.manifest().residual.deadband,
+            ..self.cfg.residual.clone()
+        };
         let mut env = ResidualEnv::new(
             self.task.printing().clone(),
-            self.cfg.residual.clone(),
+            residual,
             Plan::default(),
             self.cfg.seed,
         )?;
@@ -1018,6 +1040,7 @@ impl Trainer {
         pretrained: Option<&Pretrained>,
     ) -> Result<Self, TrainError> {
         cfg.validate()?;
+        let cfg = with_writer_deadband(cfg, pretrained);
         let path = dir.join(TRAINER_STATE);
         let bytes = std::fs::read(&path).map_err(|e| TrainError::checkpoint(&path, e))?;
         let state: TrainerState =

@@ -155,3 +155,66 @@ fn bad_hindsight_settings_are_refused_by_name() {
         "hindsight.learning_rate"
     );
 }
+
+/// After training, each dead band is tried on the kept policy on the validation curves: one
+/// report per band, in increasing order; the one at the residual's own band (0) revalidates the
+/// kept policy exactly; the best is kept (never worse than the kept policy); the learner's own
+/// policy is left as it was; a band outside [0, 1) is refused by name; a checkpoint resumes
+/// with other bands to try.
+#[test]
+fn the_dead_bands_are_tried_on_the_kept_policy_and_the_best_is_kept() {
+    let mut cfg = config(9);
+    cfg.deadbands = vec![0.5, 0.0, 0.2];
+    let mut run = Pretrainer::new(cfg.clone()).unwrap();
+    while !run.is_done() {
+        run.run_episode().unwrap();
+    }
+    let dir = tempfile::tempdir().unwrap();
+    run.save_checkpoint(&dir.path().join("checkpoint")).unwrap();
+    let kept = run.best_ratio();
+    let before: Vec<Vec<f32>> = run
+        .learner()
+        .net()
+        .snapshot()
+        .iter()
+        .map(|t| Vec::<f32>::try_from(t.flatten(0, -1)).unwrap())
+        .collect();
+    let reports = run.choose_deadband().unwrap();
+    let bands: Vec<f64> = reports.iter().map(|r| r.deadband.unwrap()).collect();
+    assert_eq!(bands, vec![0.0, 0.2, 0.5]);
+    assert_eq!(reports[0].validation_ratio.to_bits(), kept.to_bits());
+    let best = reports
+        .iter()
+        .map(|r| r.validation_ratio)
+        .fold(f64::INFINITY, f64::min);
+    assert_eq!(run.best_ratio(), best);
+    assert!(run.best_ratio() <= kept);
+    let chosen = reports
+        .iter()
+        .find(|r| r.validation_ratio == best)
+        .unwrap()
+        .deadband
+        .unwrap();
+    assert_eq!(run.deadband(), chosen);
+    assert!((0..run.env().tasks().len()).all(|i| run.env().task(i).config().deadband == chosen));
+    let after: Vec<Vec<f32>> = run
+        .learner()
+        .net()
+        .snapshot()
+        .iter()
+        .map(|t| Vec::<f32>::try_from(t.flatten(0, -1)).unwrap())
+        .collect();
+    assert_eq!(before, after, "the learner's own policy is untouched");
+
+    let mut other = cfg.clone();
+    other.deadbands = vec![0.1];
+    let resumed = Pretrainer::load_checkpoint(other, &dir.path().join("checkpoint")).unwrap();
+    assert_eq!(resumed.episodes_done(), 9);
+
+    let mut bad = cfg;
+    bad.deadbands = vec![0.0, 1.0];
+    match Pretrainer::new(bad) {
+        Err(e) => assert!(e.to_string().contains("deadbands"), "{e}"),
+        Ok(_) => panic!("a dead band of 1 was accepted"),
+    }
+}

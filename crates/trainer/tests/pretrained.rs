@@ -2,7 +2,7 @@
 //! file, another observation layout, another manifest version and tensors that do not match
 //! the manifest's network, each with a message that says so; `fits` names why a job cannot use
 //! them; a job started from them rolls out their zero-shot path first and, on follow-tangent,
-//! starts its policy from them; the shipped weights pass every check.
+//! starts its policy from them, through their dead band; the shipped weights pass every check.
 
 use trainer::generalist::max_steps_for;
 use trainer::pretrained::{
@@ -230,6 +230,35 @@ fn a_pretrained_job_rolls_out_its_zero_shot_path_and_starts_its_policy_there() {
     let trainer = Trainer::with_pretrained(scratch, Some(&weights)).unwrap();
     assert!(trainer.zero_shot().is_none());
     assert_eq!(trainer.init().policy_init, InitKind::Scratch);
+}
+
+/// A job whose policy starts from the writer acts through the writer's dead band: here the
+/// nudged mean (0.3 of a bound at most) lies inside a band of 0.5, so the zero-shot print is
+/// follow-tangent's exactly. A job trained from scratch keeps none.
+#[test]
+fn a_job_started_from_the_writer_acts_through_its_dead_band() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut banded = job(0.05);
+    banded.residual.deadband = 0.5;
+    let weights = write_weights(dir.path(), &banded);
+    assert_eq!(weights.fits(&job(0.05)), Ok(()));
+    let mut trainer = Trainer::with_pretrained(job(0.05), Some(&weights)).unwrap();
+    assert_eq!(trainer.init().policy_init, InitKind::Pretrained);
+    assert_eq!(trainer.config().residual.deadband, 0.5);
+    let zero_shot = trainer.zero_shot().unwrap().clone();
+    let outcome = trainer.finish().unwrap();
+    let tangent = outcome
+        .baselines
+        .iter()
+        .find(|r| r.name == "follow-tangent")
+        .unwrap();
+    assert_eq!(zero_shot.deposited, tangent.deposited);
+    assert_eq!(outcome.policy.deposited, tangent.deposited);
+
+    let mut scratch = job(0.05);
+    scratch.init = InitKind::Scratch;
+    let trainer = Trainer::with_pretrained(scratch, Some(&weights)).unwrap();
+    assert_eq!(trainer.config().residual.deadband, 0.0);
 }
 
 #[test]
