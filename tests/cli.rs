@@ -599,6 +599,8 @@ fn pretrain_is_reproducible_and_damaged_weights_are_refused() {
             "1",
             "--hindsight-epochs",
             "2",
+            "--deadbands",
+            "0,0.3",
             "--torch-threads",
             "1",
         ]);
@@ -606,6 +608,7 @@ fn pretrain_is_reproducible_and_damaged_weights_are_refused() {
         assert!(output.status.success(), "{stderr}");
         assert!(stderr.contains("sha256"), "{stderr}");
         assert!(stderr.contains("hindsight round 1"), "{stderr}");
+        assert!(stderr.contains("dead band 0.3: validation"), "{stderr}");
     };
     let (a, b) = (dir.path().join("a"), dir.path().join("b"));
     run(&a);
@@ -625,6 +628,14 @@ fn pretrain_is_reproducible_and_damaged_weights_are_refused() {
             .unwrap()
             .contains("--hindsight-prints 1")
     );
+    assert!(
+        manifest["training"]["command"]
+            .as_str()
+            .unwrap()
+            .contains("--deadbands 0,0.3")
+    );
+    let band = manifest["residual"]["deadband"].as_f64().unwrap();
+    assert!(band == 0.0 || band == 0.3, "{band}");
     assert!(a.join("LICENSE").is_file());
     let history =
         |d: &Path| read_json(&d.join("checkpoint/pretrain_state.json"))["reports"].clone();
@@ -676,4 +687,12 @@ fn pretrain_is_reproducible_and_damaged_weights_are_refused() {
         "30",
     ]);
     assert_refused(&output, &["heights_m"]);
+    let output = ropetrick(&[
+        "pretrain",
+        "--out",
+        dir.path().join("c").to_str().unwrap(),
+        "--deadbands",
+        "0,1",
+    ]);
+    assert_refused(&output, &["deadbands", "[0, 1)"]);
 }

@@ -64,9 +64,10 @@ pub struct PretrainArgs {
     #[arg(long, default_value_t = 0.0)]
     deadband: f64,
     /// Dead bands (fractions of each residual action's bound) tried on the kept policy after
-    /// training, on the validation curves; the best is written into the manifest, and jobs
-    /// that start from the writer act through it (empty: 0).
-    #[arg(long, value_delimiter = ',', default_value = "0,0.05,0.1,0.15,0.2,0.3")]
+    /// training, on the validation curves; the best is written into the manifest as the
+    /// writer's own (jobs try it beside 0, 0.05 and 0.15 on each target). Default: none tried,
+    /// the writer's own is `--deadband`.
+    #[arg(long, value_delimiter = ',')]
     deadbands: Vec<f64>,
     /// Validate every this many episodes.
     #[arg(long, default_value_t = 50)]
@@ -94,7 +95,7 @@ fn default_job_config(seed: u64) -> Result<PretrainConfig> {
 
 fn command_line(args: &PretrainArgs, episodes: usize) -> String {
     format!(
-        "ropetrick pretrain --out DIR --seed {} --episodes {episodes} --heights-cm {} --curves-per-height {} --validation-per-height {} --families {} --curvature-weight {} --hindsight-prints {} --hindsight-rounds {} --hindsight-epochs {} --deadband {} --deadbands {} --eval-every {}",
+        "ropetrick pretrain --out DIR --seed {} --episodes {episodes} --heights-cm {} --curves-per-height {} --validation-per-height {} --families {} --curvature-weight {} --hindsight-prints {} --hindsight-rounds {} --hindsight-epochs {} --deadband {}{} --eval-every {}",
         args.seed,
         args.heights_cm
             .iter()
@@ -113,11 +114,18 @@ fn command_line(args: &PretrainArgs, episodes: usize) -> String {
         args.hindsight_rounds,
         args.hindsight_epochs,
         args.deadband,
-        args.deadbands
-            .iter()
-            .map(|d| d.to_string())
-            .collect::<Vec<_>>()
-            .join(","),
+        if args.deadbands.is_empty() {
+            String::new()
+        } else {
+            format!(
+                " --deadbands {}",
+                args.deadbands
+                    .iter()
+                    .map(|d| d.to_string())
+                    .collect::<Vec<_>>()
+                    .join(",")
+            )
+        },
         args.eval_every
     )
 }

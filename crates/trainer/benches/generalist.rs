@@ -1,10 +1,11 @@
 //! The pretrained generalist on curves it never saw (BENCHMARKS.md "The pretrained writer"):
 //! `cargo bench -p trainer --bench generalist -- [--weights DIR] [--curves N] [--heights 2,5,8]
-//! [--finetune-episodes N] [--finetune-cases K] [--out DIR]`.
+//! [--curve-seed 1000] [--finetune-episodes N] [--finetune-cases K] [--out DIR]`.
 //!
-//! Held out: `--curves` curves (default 20) of distribution seed 1000 (training uses seed 0
-//! and its validation seed 1, `ropetrick pretrain`'s defaults) at each height, plus the paper's
-//! presets. For each: the writer zero-shot, follow-lagged and follow-tangent (mean deviation,
+//! Held out: `--curves` curves (default 20) of distribution seed `--curve-seed` (default 1000;
+//! training uses seed 0 and its validation seed 1, `ropetrick pretrain`'s defaults) at each
+//! height, plus the paper's presets. For each: the writer zero-shot as a job prints it (the best
+//! of its dead bands, `trainer::choose_zero_shot_deadband`), follow-lagged and follow-tangent (mean deviation,
 //! Hausdorff, ε, composite); with `--finetune-episodes N > 0`, for `--finetune-cases` cases of
 //! each height spread evenly over its list, a job fine-tuned from the writer and one from scratch (both residuals
 //! on follow-tangent, N episodes each, same seed); and, for the presets, the time from the
@@ -23,7 +24,9 @@ use std::time::Instant;
 use trainer::env::evaluate_episode;
 use trainer::generalist::{max_steps_for, min_turn_radius_m, stabilise_heights};
 use trainer::pretrained::Pretrained;
-use trainer::{BaseKind, EnvConfig, InitKind, PrintingEnv, TrainConfig, Trainer};
+use trainer::{
+    BaseKind, EnvConfig, InitKind, PrintingEnv, TrainConfig, Trainer, choose_zero_shot_deadband,
+};
 
 /// The distribution seed of the held-out curves.
 const HELD_OUT_SEED: u64 = 1000;
@@ -143,6 +146,8 @@ fn main() {
         None => Pretrained::shipped().expect("the shipped weights"),
     };
     let curves: u64 = arg(&args, "curves", 20);
+    let curve_seed: u64 = arg(&args, "curve-seed", HELD_OUT_SEED);
+    let mut bands_chosen: Vec<f64> = Vec::new();
     let heights: Vec<f64> = arg(&args, "heights", "2,5,8".to_string())
         .split(',')
         .map(|h| h.parse::<f64>().expect("a height in cm") / 100.0)
@@ -179,7 +184,7 @@ fn main() {
         let r = min_turn_radius_m(thread);
         let mut cases: Vec<(String, bool, pattern::Polyline)> = (0..curves)
             .map(|k| {
-                let c = sample_curve(HELD_OUT_SEED, k, r);
+                let c = sample_curve(curve_seed, k, r);
                 (c.name, false, c.curve)
             })
             .collect();
@@ -208,6 +213,14 @@ fn main() {
                     0,
                 )
                 .expect("policy");
+            // as a job does it: the best of the dead bands, then that print
+            let band = choose_zero_shot_deadband(
+                &mut residual,
+                &policy,
+                weights.manifest().residual.deadband,
+            )
+            .expect("zero-shot bands");
+            bands_chosen.push(band);
             residual.begin_evaluation();
             evaluate_episode(&mut residual, &policy).expect("zero-shot");
             let zero = scored(residual.inner(), "zero-shot");
@@ -299,6 +312,17 @@ fn main() {
     );
     println!(
         "presets: beats follow-lagged on all three on {c} of {m}; composite within 1 % of follow-tangent or better on {d} of {m}"
+    );
+    let mut distinct = bands_chosen.clone();
+    distinct.sort_by(f64::total_cmp);
+    distinct.dedup();
+    println!(
+        "zero-shot dead bands chosen: {}",
+        distinct
+            .iter()
+            .map(|b| format!("{b} on {}", bands_chosen.iter().filter(|c| *c == b).count()))
+            .collect::<Vec<_>>()
+            .join(", ")
     );
     if !finetune_rows.is_empty() {
         println!(

@@ -342,7 +342,7 @@ impl PretrainConfig {
                 ..job.residual
             },
             hindsight: HindsightConfig::default(),
-            deadbands: DEFAULT_DEADBANDS.to_vec(),
+            deadbands: Vec::new(),
         }
     }
 
@@ -482,9 +482,6 @@ struct PretrainState {
 }
 
 const PRETRAIN_STATE: &str = "pretrain_state.json";
-
-/// The dead bands `ropetrick pretrain` tries on its kept policy by default.
-pub const DEFAULT_DEADBANDS: [f64; 6] = [0.0, 0.05, 0.1, 0.15, 0.2, 0.3];
 
 /// A pretraining run.
 pub struct Pretrainer {

@@ -83,7 +83,20 @@ pub struct InitReport {
     pub reason: Option<String>,
     /// SHA-256 of the pretrained weights file used.
     pub weights_sha256: Option<String>,
+    /// The dead band ([`ResidualConfig::deadband`]) of the writer's zero-shot print, the best
+    /// by composite score of those tried on this target ([`ZERO_SHOT_DEADBANDS`] and the
+    /// writer's own); a policy started from the writer fine-tunes through it.
+    #[serde(default)]
+    pub deadband: Option<f64>,
 }
+
+/// The dead bands the writer's zero-shot print tries on each target, beside the one its
+/// manifest names: the print with the best composite score is the zero-shot path. The writer
+/// corrects follow-tangent everywhere, and where the base is already right (a straight, a
+/// gentle arc) the small corrections only wave; a band of 0.05 or 0.15 of each bound keeps the
+/// base there and the big corrections elsewhere. Three prints cost about three times one
+/// (BENCHMARKS.md "Dead band").
+pub const ZERO_SHOT_DEADBANDS: [f64; 3] = [0.0, 0.05, 0.15];
 
 impl InitReport {
     fn scratch(requested: InitKind, reason: Option<String>) -> Self {
@@ -93,6 +106,7 @@ impl InitReport {
             zero_shot: false,
             reason,
             weights_sha256: None,
+            deadband: None,
         }
     }
 }
@@ -521,21 +535,30 @@ struct Evaluation {
     composite_score_m: f64,
 }
 
-/// `cfg` with the pretrained writer's dead band ([`ResidualConfig::deadband`]) where the run's
-/// policy starts from the writer (`training.init: pretrained`, the residual on follow-tangent,
-/// weights that fit): the writer was validated acting through it, so it acts and fine-tunes
-/// through it. A run trained from scratch keeps its own (0 in a job).
-fn with_writer_deadband(mut cfg: TrainConfig, pretrained: Option<&Pretrained>) -> TrainConfig {
-    if let Some(weights) = pretrained
-        && cfg.init != InitKind::Scratch
-        && cfg.base == BaseKind::FollowTangent
-        && cfg.action == ActionKind::Residual
-        && cfg.residual.deadband == 0.0
-        && weights.fits(&cfg).is_ok()
-    {
-        cfg.residual.deadband = weights.manifest().residual.deadband;
+/// Print the target with `policy` (the writer) through each of [`ZERO_SHOT_DEADBANDS`] and
+/// `writer_band`, and return the band whose print has the best composite score (a tie: the
+/// smaller band); `env` is left acting through it, ready for the zero-shot print proper.
+pub fn choose_zero_shot_deadband(
+    env: &mut ResidualEnv,
+    policy: &Vracer,
+    writer_band: f64,
+) -> Result<f64, TrainError> {
+    let mut bands = vec![writer_band];
+    bands.extend(ZERO_SHOT_DEADBANDS);
+    bands.sort_by(f64::total_cmp);
+    bands.dedup();
+    let mut best = (f64::INFINITY, bands[0]);
+    for &band in &bands {
+        env.set_deadband(band)?;
+        env.begin_evaluation();
+        evaluate_episode(env, policy)?;
+        let composite = env.inner().scored().1;
+        if composite < best.0 {
+            best = (composite, band);
+        }
     }
-    cfg
+    env.set_deadband(best.1)?;
+    Ok(best.1)
 }
 
 impl Trainer {
@@ -553,7 +576,7 @@ impl Trainer {
         cfg: TrainConfig,
         pretrained: Option<&Pretrained>,
     ) -> Result<Self, TrainError> {
-        let mut trainer = Self::build(with_writer_deadband(cfg, pretrained))?;
+        let mut trainer = Self::build(cfg)?;
         let started_from_writer = trainer.attach_pretrained(pretrained, true)?;
         if trainer.refine_pending() {
             // The untrained policy is evaluated once refine has given the base.
@@ -640,14 +663,9 @@ impl Trainer {
             self.init = InitReport::scratch(requested, Some(reason));
             return Ok(None);
         }
-        // The zero-shot print acts through the writer's dead band whatever this run's base.
-        let residual = ResidualConfig {
-            deadband: weights.manifest().residual.deadband,
-            ..self.cfg.residual.clone()
-        };
         let mut env = ResidualEnv::new(
             self.task.printing().clone(),
-            residual,
+            self.cfg.residual.clone(),
             Plan::default(),
             self.cfg.seed,
         )?;
@@ -667,6 +685,9 @@ impl Trainer {
             &env.action_bounds(),
             self.cfg.seed,
         )?;
+        // A resumed run gets the same band again (the prints are deterministic).
+        let deadband =
+            choose_zero_shot_deadband(&mut env, &policy, weights.manifest().residual.deadband)?;
         env.inner_mut().set_recording(true);
         env.begin_evaluation();
         let summary = evaluate_episode(&mut env, &policy)?;
@@ -681,6 +702,13 @@ impl Trainer {
         let on_base =
             self.cfg.base == BaseKind::FollowTangent && self.cfg.action == ActionKind::Residual;
         let loaded = on_base && fresh;
+        if on_base {
+            // the policy started from the writer acts through the zero-shot print's band
+            self.cfg.residual.deadband = deadband;
+            if let Task::Residual(task) = &mut self.task {
+                task.set_deadband(deadband)?;
+            }
+        }
         if loaded {
             weights.load_into(&mut self.learner)?;
             self.best_params = self.learner.net().snapshot();
@@ -698,6 +726,7 @@ impl Trainer {
                 "this run's residual is on the refine plan and the pretrained writer acts on follow-tangent: it gave the zero-shot path (controller `pretrained`) and the policy trains from scratch".to_string()
             }),
             weights_sha256: Some(weights.manifest().weights_sha256.clone()),
+            deadband: Some(deadband),
         };
         self.zero_shot = Some(zero_shot);
         Ok(loaded.then_some(evaluation))
@@ -1040,11 +1069,16 @@ impl Trainer {
         pretrained: Option<&Pretrained>,
     ) -> Result<Self, TrainError> {
         cfg.validate()?;
-        let cfg = with_writer_deadband(cfg, pretrained);
         let path = dir.join(TRAINER_STATE);
         let bytes = std::fs::read(&path).map_err(|e| TrainError::checkpoint(&path, e))?;
         let state: TrainerState =
             serde_json::from_slice(&bytes).map_err(|e| TrainError::checkpoint(&path, e))?;
+        // A policy started from the writer acts through the dead band its zero-shot print
+        // chose (deterministically, so the same one again); the checkpoint has it.
+        let mut cfg = cfg;
+        if pretrained.is_some() && cfg.init == InitKind::Pretrained {
+            cfg.residual.deadband = state.config.residual.deadband;
+        }
         let mut comparable = cfg.clone();
         comparable.episodes = state.config.episodes;
         comparable.eval_every = state.config.eval_every;

@@ -8,7 +8,10 @@ use trainer::generalist::max_steps_for;
 use trainer::pretrained::{
     FORMAT, FORMAT_VERSION, MANIFEST_FILE, Manifest, Pretrained, TrainingRecord, WEIGHTS_FILE,
 };
-use trainer::{BaseKind, Dof, EnvConfig, InitKind, TrainConfig, TrainError, Trainer, Vracer};
+use trainer::{
+    BaseKind, Dof, EnvConfig, InitKind, TrainConfig, TrainError, Trainer, Vracer,
+    ZERO_SHOT_DEADBANDS,
+};
 
 fn job(height_m: f64) -> TrainConfig {
     let mut env = EnvConfig::straight_line(0.03, 0.05).unwrap();
@@ -232,33 +235,45 @@ fn a_pretrained_job_rolls_out_its_zero_shot_path_and_starts_its_policy_there() {
     assert_eq!(trainer.init().policy_init, InitKind::Scratch);
 }
 
-/// A job whose policy starts from the writer acts through the writer's dead band: here the
-/// nudged mean (0.3 of a bound at most) lies inside a band of 0.5, so the zero-shot print is
-/// follow-tangent's exactly. A job trained from scratch keeps none.
+/// The zero-shot print tries the writer's own dead band and each of `ZERO_SHOT_DEADBANDS`, and
+/// keeps the best by composite score; the policy started from the writer then acts through that
+/// band. Here the writer's band is 0.5: the nudged mean (0.3 of a bound at most) lies inside
+/// it, so that candidate prints follow-tangent exactly, while the smaller bands let the nudge
+/// through. A job trained from scratch keeps no band.
 #[test]
-fn a_job_started_from_the_writer_acts_through_its_dead_band() {
+fn the_zero_shot_print_keeps_the_best_dead_band_and_the_policy_acts_through_it() {
     let dir = tempfile::tempdir().unwrap();
     let mut banded = job(0.05);
     banded.residual.deadband = 0.5;
     let weights = write_weights(dir.path(), &banded);
     assert_eq!(weights.fits(&job(0.05)), Ok(()));
     let mut trainer = Trainer::with_pretrained(job(0.05), Some(&weights)).unwrap();
-    assert_eq!(trainer.init().policy_init, InitKind::Pretrained);
-    assert_eq!(trainer.config().residual.deadband, 0.5);
+    let init = trainer.init().clone();
+    assert_eq!(init.policy_init, InitKind::Pretrained);
+    let band = init.deadband.expect("a zero-shot band");
+    assert!(band == 0.5 || ZERO_SHOT_DEADBANDS.contains(&band), "{band}");
+    assert_eq!(trainer.config().residual.deadband, band);
     let zero_shot = trainer.zero_shot().unwrap().clone();
     let outcome = trainer.finish().unwrap();
+    // zero episodes: the kept policy is the writer through the chosen band
+    assert_eq!(outcome.policy.deposited, zero_shot.deposited);
     let tangent = outcome
         .baselines
         .iter()
         .find(|r| r.name == "follow-tangent")
         .unwrap();
-    assert_eq!(zero_shot.deposited, tangent.deposited);
-    assert_eq!(outcome.policy.deposited, tangent.deposited);
-
+    // follow-tangent is among the candidates (the 0.5 band), so the kept one is no worse
+    assert!(
+        zero_shot.metrics.composite_score_m <= tangent.metrics.composite_score_m,
+        "zero-shot {} mm, follow-tangent {} mm",
+        zero_shot.metrics.composite_score_m * 1e3,
+        tangent.metrics.composite_score_m * 1e3
+    );
     let mut scratch = job(0.05);
     scratch.init = InitKind::Scratch;
     let trainer = Trainer::with_pretrained(scratch, Some(&weights)).unwrap();
     assert_eq!(trainer.config().residual.deadband, 0.0);
+    assert_eq!(trainer.init().deadband, None);
 }
 
 #[test]
