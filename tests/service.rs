@@ -444,6 +444,9 @@ fn a_pretrained_job_sends_the_writers_zero_shot_path_first_then_fine_tunes() {
             .expect("result");
         assert_eq!(result["init"]["requested"], "pretrained");
         assert_eq!(result["init"]["zero_shot"], true);
+        // the zero-shot print's dead band, chosen on this target among the tried ones
+        let band = result["init"]["deadband"].as_f64().expect("init.deadband");
+        assert!([0.0, 0.05, 0.15].contains(&band), "{band}");
         assert_eq!(
             result["init"]["policy_init"], "pretrained",
             "{}",
