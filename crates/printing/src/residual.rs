@@ -9,7 +9,9 @@
 //!
 //! The base is a [`Plan`] on the `follow-tangent` reference (empty: follow-tangent itself; or
 //! the refine plan). A zero action is the base exactly: the tracker's plan time is then the step
-//! count and n stays 0, so [`track_step`] gives the base's goals bit for bit.
+//! count and n stays 0, so [`track_step`] gives the base's goals bit for bit. With a dead band
+//! ([`ResidualConfig::deadband`]) every action smaller than that fraction of its bound is such
+//! a zero action.
 //!
 //! Observation (`contact`): in the frame of the deposited trace's tangent at the contact point,
 //! lengths divided by the lag: 8 target points ahead of the printed arc length S, the nozzle's
