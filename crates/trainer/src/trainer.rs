@@ -94,8 +94,8 @@ pub struct InitReport {
 /// manifest names: the print with the best composite score is the zero-shot path. The writer
 /// corrects follow-tangent everywhere, and where the base is already right (a straight, a
 /// gentle arc) the small corrections only wave; a band of 0.05 or 0.15 of each bound keeps the
-/// base there and the big corrections elsewhere. Three prints cost about three times one
-/// (BENCHMARKS.md "Dead band").
+/// base there and the big corrections elsewhere. Each band costs one more print of the target
+/// (BENCHMARKS.md "Dead bands").
 pub const ZERO_SHOT_DEADBANDS: [f64; 3] = [0.0, 0.05, 0.15];
 
 impl InitReport {
@@ -702,14 +702,13 @@ impl Trainer {
         let on_base =
             self.cfg.base == BaseKind::FollowTangent && self.cfg.action == ActionKind::Residual;
         let loaded = on_base && fresh;
-        if on_base {
-            // the policy started from the writer acts through the zero-shot print's band
+        if loaded {
+            // the policy started from the writer acts through the zero-shot print's band (a
+            // resumed one through its checkpoint's, which is that band again)
             self.cfg.residual.deadband = deadband;
             if let Task::Residual(task) = &mut self.task {
                 task.set_deadband(deadband)?;
             }
-        }
-        if loaded {
             weights.load_into(&mut self.learner)?;
             self.best_params = self.learner.net().snapshot();
             self.best_norm = self.learner.normaliser().clone();

@@ -274,6 +274,19 @@ fn the_zero_shot_print_keeps_the_best_dead_band_and_the_policy_acts_through_it()
     let trainer = Trainer::with_pretrained(scratch, Some(&weights)).unwrap();
     assert_eq!(trainer.config().residual.deadband, 0.0);
     assert_eq!(trainer.init().deadband, None);
+
+    // A fine-tune checkpointed and resumed goes on through the same band.
+    let mut fine = job(0.05);
+    fine.episodes = 2;
+    let mut first = Trainer::with_pretrained(fine.clone(), Some(&weights)).unwrap();
+    first.run_episode().unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    first.save_checkpoint(dir.path()).unwrap();
+    let resumed =
+        Trainer::load_checkpoint_with_pretrained(fine, dir.path(), Some(&weights)).unwrap();
+    assert_eq!(resumed.config().residual.deadband, band);
+    assert_eq!(resumed.init().deadband, Some(band));
+    assert_eq!(resumed.episodes_done(), 1);
 }
 
 #[test]
