@@ -175,6 +175,11 @@ export async function renderJob(main, { id }) {
       ['Curvature error ε', Number.isFinite(r.curvature_error) ? number(r.curvature_error, 3) : '—'],
       ['Print time', Number.isFinite(r.print_time_s) ? `${number(r.print_time_s, 3)} s` : '—'],
     ];
+    if (Number.isFinite(r.init?.deadband)) {
+      rows.push(['Dead band', r.init.deadband > 0
+        ? `${number(r.init.deadband * 100, 2)} % of each correction's bound (the best of those tried on this target)`
+        : 'none (the best of those tried on this target)']);
+    }
     if (r.init?.reason) rows.push(['Fine-tuning', r.init.reason]);
     zeroShotFacts.replaceChildren(...rows.flatMap(([k, v]) => [h('dt', {}, k), h('dd', {}, v)]));
     if (typeof r.gcode === 'string' && r.gcode.length > 0) {
