@@ -498,7 +498,6 @@ pub struct Pretrainer {
     best_norm: Normaliser,
     since_report: Instant,
     hindsight_done: bool,
-    deadband: f64,
 }
 
 impl Pretrainer {
@@ -535,7 +534,6 @@ impl Pretrainer {
             &env.action_bounds(),
             cfg.seed,
         )?;
-        let cfg_deadband = cfg.residual.deadband;
         Ok(Pretrainer {
             best_params: learner.net().snapshot(),
             best_norm: learner.normaliser().clone(),
@@ -550,7 +548,6 @@ impl Pretrainer {
             best_episode: None,
             since_report: Instant::now(),
             hindsight_done: false,
-            deadband: cfg_deadband,
         })
     }
 
@@ -796,7 +793,7 @@ impl Pretrainer {
         let current_norm = self.learner.normaliser().clone();
         self.learner.net_mut().load(&self.best_params)?;
         self.learner.set_normaliser(self.best_norm.clone());
-        let mut best = (self.best_ratio, self.deadband);
+        let mut best = (self.best_ratio, self.deadband());
         let mut reports = Vec::new();
         for &d in &candidates {
             self.env.set_deadband(d)?;
@@ -819,7 +816,6 @@ impl Pretrainer {
         }
         self.env.set_deadband(best.1)?;
         self.best_ratio = best.0;
-        self.deadband = best.1;
         self.learner.net_mut().load(&current)?;
         self.learner.set_normaliser(current_norm);
         self.reports.extend(reports.iter().cloned());
@@ -829,7 +825,8 @@ impl Pretrainer {
     /// The dead band the kept policy acts through (the residual's own until
     /// [`choose_deadband`](Self::choose_deadband) has chosen one).
     pub fn deadband(&self) -> f64 {
-        self.deadband
+        // every task acts through the same band (`CurveSetEnv::set_deadband`)
+        self.env.task(0).config().deadband
     }
 
     /// The kept policy's parameters (names, tensors) and normalisation.

@@ -198,6 +198,11 @@ impl Pretrained {
                 ),
             ));
         }
+        // a job acts through these settings (the dead band among them): refuse them here, not
+        // in every job that would start from the weights
+        if let Err(e) = manifest.residual.validate() {
+            return Err(refuse(source, format!("{MANIFEST_FILE}: {e}")));
+        }
         let actual = sha256_hex(weights);
         if actual != manifest.weights_sha256 {
             return Err(refuse(

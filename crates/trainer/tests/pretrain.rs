@@ -23,6 +23,16 @@ fn config(episodes: usize) -> PretrainConfig {
     cfg
 }
 
+/// The learner's own parameters, as values.
+fn learner_values(run: &Pretrainer) -> Vec<Vec<f32>> {
+    run.learner()
+        .net()
+        .snapshot()
+        .iter()
+        .map(|t| Vec::<f32>::try_from(t.flatten(0, -1)).unwrap())
+        .collect()
+}
+
 fn validations(run: &Pretrainer) -> Vec<(usize, u64)> {
     run.reports()
         .iter()
@@ -172,13 +182,7 @@ fn the_dead_bands_are_tried_on_the_kept_policy_and_the_best_is_kept() {
     let dir = tempfile::tempdir().unwrap();
     run.save_checkpoint(&dir.path().join("checkpoint")).unwrap();
     let kept = run.best_ratio();
-    let before: Vec<Vec<f32>> = run
-        .learner()
-        .net()
-        .snapshot()
-        .iter()
-        .map(|t| Vec::<f32>::try_from(t.flatten(0, -1)).unwrap())
-        .collect();
+    let before = learner_values(&run);
     let reports = run.choose_deadband().unwrap();
     let bands: Vec<f64> = reports.iter().map(|r| r.deadband.unwrap()).collect();
     assert_eq!(bands, vec![0.0, 0.2, 0.5]);
@@ -197,13 +201,7 @@ fn the_dead_bands_are_tried_on_the_kept_policy_and_the_best_is_kept() {
         .unwrap();
     assert_eq!(run.deadband(), chosen);
     assert!((0..run.env().tasks().len()).all(|i| run.env().task(i).config().deadband == chosen));
-    let after: Vec<Vec<f32>> = run
-        .learner()
-        .net()
-        .snapshot()
-        .iter()
-        .map(|t| Vec::<f32>::try_from(t.flatten(0, -1)).unwrap())
-        .collect();
+    let after = learner_values(&run);
     assert_eq!(before, after, "the learner's own policy is untouched");
 
     let mut other = cfg.clone();

@@ -147,6 +147,17 @@ fn another_observation_layout_or_manifest_version_is_refused_by_name() {
 }
 
 #[test]
+fn a_manifest_whose_dead_band_is_out_of_range_is_refused_by_name() {
+    let dir = tempfile::tempdir().unwrap();
+    write_weights(dir.path(), &job(0.05));
+    edit_manifest(dir.path(), |m| {
+        m["residual"]["deadband"] = serde_json::json!(1.5)
+    });
+    let message = refusal(dir.path());
+    assert!(message.contains("residual.deadband"), "{message}");
+}
+
+#[test]
 fn tensors_that_do_not_match_the_manifests_network_are_refused() {
     let dir = tempfile::tempdir().unwrap();
     write_weights(dir.path(), &job(0.05));
