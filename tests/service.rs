@@ -447,6 +447,14 @@ fn a_pretrained_job_sends_the_writers_zero_shot_path_first_then_fine_tunes() {
         // the zero-shot print's dead band, chosen on this target among the tried ones
         let band = result["init"]["deadband"].as_f64().expect("init.deadband");
         assert!([0.0, 0.05, 0.15].contains(&band), "{band}");
+        // and its smoothing, chosen with the band
+        let smoothing = result["init"]["smoothing"]
+            .as_f64()
+            .expect("init.smoothing");
+        assert!(
+            [0.0, 0.3, 0.5, 0.7, 0.85].contains(&smoothing),
+            "{smoothing}"
+        );
         assert_eq!(
             result["init"]["policy_init"], "pretrained",
             "{}",

@@ -431,8 +431,9 @@ test('a running job shows the latest deposit live and the zero-shot path; Cancel
   await p.page.waitForSelector('#zero-shot:not([hidden]) #zero-shot-gcode', { timeout: 30_000 });
   assert.match(await p.page.getAttribute('#zero-shot-gcode', 'href'), /^blob:/);
   assert.match(await p.page.textContent('#zero-shot-facts'), /Composite score\s*[0-9.]+ mm/);
-  // and the dead band its print was chosen with
+  // and the dead band and smoothing its print was chosen with
   assert.match(await p.page.textContent('#zero-shot-facts'), /Dead band\s*(none|5 %|15 %)/);
+  assert.match(await p.page.textContent('#zero-shot-facts'), /Smoothing\s*(none|30 %|50 %|70 %|85 %)/);
   await shot(p.page, 'desktop-job-running');
   await p.page.click('#cancel-job');
   const state = await waitForState(p.page, ['cancelled', 'failed', 'succeeded'], 90_000);

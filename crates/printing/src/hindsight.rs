@@ -21,7 +21,7 @@
 use crate::PrintingError;
 use crate::env::Environment;
 use crate::reference::{Plan, TangentReference};
-use crate::residual::{ResidualEnv, undo_deadband};
+use crate::residual::{ResidualEnv, undo_deadband, undo_smoothing};
 use pattern::Polyline;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -229,8 +229,11 @@ pub fn relabel(
         let steps = decision_steps as f64;
         let progress = ((tau - tracker.tau) / steps - 1.0).clamp(-progress_bound, progress_bound);
         let rate = ((n - tracker.normal_offset_m) / (steps * dt)).clamp(-rate_bound, rate_bound);
-        // the commands that give these through the task's dead band
-        let deadband = task.config().deadband;
+        // the commands that give these through the task's smoothing and dead band
+        let (deadband, smoothing) = (task.config().deadband, task.config().smoothing);
+        let last = replay.last_residual();
+        let rate = undo_smoothing(rate, last[0], bounds[0], smoothing);
+        let progress = undo_smoothing(progress, last[1], bounds[1], smoothing);
         let rate = undo_deadband(rate, bounds[0], deadband);
         let progress = undo_deadband(progress, bounds[1], deadband);
         observations.push(obs);

@@ -81,6 +81,13 @@ pub struct ResidualConfig {
     /// trained from scratch; a job that starts from the pretrained writer takes the writer's
     /// (chosen on its validation curves).
     pub deadband: f64,
+    /// Smoothing of the residual across decisions, in [0, 1): each decision's residual is this
+    /// fraction of the last one plus the rest of the new action (through the dead band), an
+    /// exponential filter. A writer's decision-to-decision jitter waves the trace (its
+    /// curvature error); the filter takes the jitter out and keeps the slow corrections. The
+    /// observation's last action is the filtered one, the filter's state. 0 (none) in training;
+    /// a job that starts from the pretrained writer may choose another for its zero-shot print.
+    pub smoothing: f64,
     /// Target points in the observation.
     pub lookahead_points: usize,
     /// Their spacing, m.
@@ -101,6 +108,7 @@ impl Default for ResidualConfig {
             curvature_weight: 0.0,
             off_track_lags: 0.6,
             deadband: 0.0,
+            smoothing: 0.0,
             lookahead_points: 8,
             lookahead_spacing_m: 2e-3,
         }
@@ -153,6 +161,15 @@ impl ResidualConfig {
                 ),
             ));
         }
+        if !(self.smoothing.is_finite() && (0.0..1.0).contains(&self.smoothing)) {
+            return Err(PrintingError::config(
+                "residual.smoothing",
+                format!(
+                    "must be in [0, 1) (the last residual's share), got {}",
+                    self.smoothing
+                ),
+            ));
+        }
         for (field, v) in [
             ("residual.contouring_weight", self.contouring_weight),
             ("residual.curvature_weight", self.curvature_weight),
@@ -166,7 +183,8 @@ impl ResidualConfig {
 
     /// Whether a policy trained with `other` acts the same way here: the same decision period,
     /// bounds and observation (the reward weights, windows and off-track limit only shape
-    /// training; the dead band is the writer's own, and a job that starts from it takes it).
+    /// training; the dead band and the smoothing only filter its actions, and a job that starts
+    /// from the writer chooses its own).
     pub fn acts_like(&self, other: &ResidualConfig) -> bool {
         self.decision_steps == other.decision_steps
             && self.normal_limit_lags == other.normal_limit_lags
@@ -313,6 +331,12 @@ impl ResidualEnv {
         })
     }
 
+    /// The residual the last step applied (after the dead band and the smoothing), one value
+    /// per action; zeros after a reset.
+    pub fn last_residual(&self) -> &[f64] {
+        &self.last_action
+    }
+
     /// The residual task's settings.
     pub fn config(&self) -> &ResidualConfig {
         &self.cfg
@@ -322,6 +346,18 @@ impl ResidualEnv {
     pub fn set_deadband(&mut self, deadband: f64) -> Result<(), PrintingError> {
         let cfg = ResidualConfig {
             deadband,
+            ..self.cfg.clone()
+        };
+        cfg.validate()?;
+        self.cfg = cfg;
+        Ok(())
+    }
+
+    /// Filter the residual with another smoothing from the next step on
+    /// ([`ResidualConfig::smoothing`]).
+    pub fn set_smoothing(&mut self, smoothing: f64) -> Result<(), PrintingError> {
+        let cfg = ResidualConfig {
+            smoothing,
             ..self.cfg.clone()
         };
         cfg.validate()?;
@@ -513,6 +549,15 @@ pub fn apply_deadband(action: f64, (lo, hi): (f64, f64), deadband: f64) -> f64 {
     action.signum() * bound * ((u - deadband).max(0.0) / (1.0 - deadband))
 }
 
+/// The new residual that the smoothing filter ([`ResidualConfig::smoothing`]) turns into
+/// `effective` after `last`, clamped to `(lo, hi)`.
+pub fn undo_smoothing(effective: f64, last: f64, (lo, hi): (f64, f64), smoothing: f64) -> f64 {
+    if smoothing <= 0.0 {
+        return effective;
+    }
+    ((effective - smoothing * last) / (1.0 - smoothing)).clamp(lo, hi)
+}
+
 /// The action that [`apply_deadband`] turns into `effective` (the smallest one; 0 for 0).
 pub fn undo_deadband(effective: f64, (lo, hi): (f64, f64), deadband: f64) -> f64 {
     let bound = if effective >= 0.0 { hi } else { -lo };
@@ -601,10 +646,19 @@ impl Environment for ResidualEnv {
                 ),
             ));
         }
+        let keep = self.cfg.smoothing;
         let a: Vec<f64> = action
             .iter()
             .zip(&bounds)
-            .map(|(a, (lo, hi))| apply_deadband(a.clamp(*lo, *hi), (*lo, *hi), self.cfg.deadband))
+            .zip(&self.last_action)
+            .map(|((a, (lo, hi)), last)| {
+                let new = apply_deadband(a.clamp(*lo, *hi), (*lo, *hi), self.cfg.deadband);
+                if keep > 0.0 {
+                    keep * last + (1.0 - keep) * new
+                } else {
+                    new
+                }
+            })
             .collect();
         let residual = Residual {
             normal_rate_m_s: a[0],

@@ -1,11 +1,13 @@
 //! The pretrained generalist on curves it never saw (BENCHMARKS.md "The pretrained writer"):
 //! `cargo bench -p trainer --bench generalist -- [--weights DIR] [--curves N] [--heights 2,5,8]
-//! [--curve-seed 1000] [--finetune-episodes N] [--finetune-cases K] [--out DIR]`.
+//! [--curve-seed 1000] [--deadbands D,..] [--smoothings S,..] [--finetune-episodes N]
+//! [--finetune-cases K] [--out DIR]`.
 //!
 //! Held out: `--curves` curves (default 20) of distribution seed `--curve-seed` (default 1000;
 //! training uses seed 0 and its validation seed 1, `ropetrick pretrain`'s defaults) at each
 //! height, plus the paper's presets. For each: the writer zero-shot as a job prints it (the best
-//! of its dead bands, `trainer::choose_zero_shot_deadband`), follow-lagged and follow-tangent (mean deviation,
+//! of its dead bands and smoothings, `trainer::choose_zero_shot_filter`; `--deadbands` and
+//! `--smoothings` replace the job's lists), follow-lagged and follow-tangent (mean deviation,
 //! Hausdorff, ε, composite); with `--finetune-episodes N > 0`, for `--finetune-cases` cases of
 //! each height spread evenly over its list, a job fine-tuned from the writer and one from scratch (both residuals
 //! on follow-tangent, N episodes each, same seed); and, for the presets, the time from the
@@ -25,7 +27,8 @@ use trainer::env::evaluate_episode;
 use trainer::generalist::{max_steps_for, min_turn_radius_m, stabilise_heights};
 use trainer::pretrained::Pretrained;
 use trainer::{
-    BaseKind, EnvConfig, InitKind, PrintingEnv, TrainConfig, Trainer, choose_zero_shot_deadband,
+    BaseKind, EnvConfig, InitKind, PrintingEnv, TrainConfig, Trainer, ZERO_SHOT_DEADBANDS,
+    ZERO_SHOT_SMOOTHINGS, choose_zero_shot_filter,
 };
 
 /// The distribution seed of the held-out curves.
@@ -147,7 +150,14 @@ fn main() {
     };
     let curves: u64 = arg(&args, "curves", 20);
     let curve_seed: u64 = arg(&args, "curve-seed", HELD_OUT_SEED);
-    let mut bands_chosen: Vec<f64> = Vec::new();
+    let mut filters_chosen: Vec<(f64, f64)> = Vec::new();
+    let list = |key: &str, default: &[f64]| -> Vec<f64> {
+        args.get(key).map_or(default.to_vec(), |v| {
+            v.split(',').map(|x| x.parse().expect("a number")).collect()
+        })
+    };
+    let deadbands = list("deadbands", &ZERO_SHOT_DEADBANDS);
+    let smoothings = list("smoothings", &ZERO_SHOT_SMOOTHINGS);
     let heights: Vec<f64> = arg(&args, "heights", "2,5,8".to_string())
         .split(',')
         .map(|h| h.parse::<f64>().expect("a height in cm") / 100.0)
@@ -213,14 +223,16 @@ fn main() {
                     0,
                 )
                 .expect("policy");
-            // as a job does it: the best of the dead bands, then that print
-            let band = choose_zero_shot_deadband(
+            // as a job does it: the best of the dead bands and smoothings, then that print
+            let filter = choose_zero_shot_filter(
                 &mut residual,
                 &policy,
-                weights.manifest().residual.deadband,
+                &weights.manifest().residual,
+                &deadbands,
+                &smoothings,
             )
-            .expect("zero-shot bands");
-            bands_chosen.push(band);
+            .expect("zero-shot filters");
+            filters_chosen.push((filter.deadband, filter.smoothing));
             residual.begin_evaluation();
             evaluate_episode(&mut residual, &policy).expect("zero-shot");
             let zero = scored(residual.inner(), "zero-shot");
@@ -313,14 +325,19 @@ fn main() {
     println!(
         "presets: beats follow-lagged on all three on {c} of {m}; composite within 1 % of follow-tangent or better on {d} of {m}"
     );
-    let mut distinct = bands_chosen.clone();
-    distinct.sort_by(f64::total_cmp);
+    let mut distinct = filters_chosen.clone();
+    distinct.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.total_cmp(&b.1)));
     distinct.dedup();
     println!(
-        "zero-shot dead bands chosen: {}",
+        "zero-shot (dead band, smoothing) chosen: {}",
         distinct
             .iter()
-            .map(|b| format!("{b} on {}", bands_chosen.iter().filter(|c| *c == b).count()))
+            .map(|f| format!(
+                "({}, {}) on {}",
+                f.0,
+                f.1,
+                filters_chosen.iter().filter(|c| *c == f).count()
+            ))
             .collect::<Vec<_>>()
             .join(", ")
     );

@@ -41,5 +41,5 @@ pub use printing::{
 pub use trainer::{
     ActionKind, Algorithm, BaseKind, Delivered, EpisodeReport, InitKind, InitReport,
     RESIDUAL_VALUE_BURN_IN_STEPS, Rollout, TrainConfig, TrainOutcome, Trainer, ZERO_SHOT_DEADBANDS,
-    choose_zero_shot_deadband,
+    ZERO_SHOT_SMOOTHINGS, ZeroShotFilter, choose_zero_shot_filter,
 };

@@ -85,9 +85,15 @@ pub struct InitReport {
     pub weights_sha256: Option<String>,
     /// The dead band ([`ResidualConfig::deadband`]) of the writer's zero-shot print, the best
     /// by composite score of those tried on this target ([`ZERO_SHOT_DEADBANDS`] and the
-    /// writer's own); a policy started from the writer fine-tunes through it.
+    /// writer's own, with each smoothing, [`choose_zero_shot_filter`]); a policy started from
+    /// the writer fine-tunes through it.
     #[serde(default)]
     pub deadband: Option<f64>,
+    /// The smoothing ([`ResidualConfig::smoothing`]) of the writer's zero-shot print, chosen
+    /// with the dead band ([`ZERO_SHOT_SMOOTHINGS`] and the writer's own); a policy started
+    /// from the writer fine-tunes through it.
+    #[serde(default)]
+    pub smoothing: Option<f64>,
 }
 
 /// The dead bands the writer's zero-shot print tries on each target, beside the one its
@@ -98,6 +104,23 @@ pub struct InitReport {
 /// (BENCHMARKS.md "Dead bands").
 pub const ZERO_SHOT_DEADBANDS: [f64; 3] = [0.0, 0.05, 0.15];
 
+/// The smoothings ([`ResidualConfig::smoothing`]) the zero-shot print tries with each dead
+/// band, beside the writer's own. The filter slows the writer's corrections: on one target a
+/// slower writer registers the trace better or lays a truer shape, on another a quicker one;
+/// which is best varies from target to target at every height (BENCHMARKS.md "Smoothing").
+/// Each costs one more print per band: 15 prints with the bands, a few seconds at most.
+pub const ZERO_SHOT_SMOOTHINGS: [f64; 5] = [0.0, 0.3, 0.5, 0.7, 0.85];
+
+/// How the writer's zero-shot print filters its actions: the dead band and the smoothing
+/// chosen on the target ([`choose_zero_shot_filter`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ZeroShotFilter {
+    /// [`ResidualConfig::deadband`].
+    pub deadband: f64,
+    /// [`ResidualConfig::smoothing`].
+    pub smoothing: f64,
+}
+
 impl InitReport {
     fn scratch(requested: InitKind, reason: Option<String>) -> Self {
         InitReport {
@@ -107,6 +130,7 @@ impl InitReport {
             reason,
             weights_sha256: None,
             deadband: None,
+            smoothing: None,
         }
     }
 }
@@ -535,29 +559,54 @@ struct Evaluation {
     composite_score_m: f64,
 }
 
-/// Print the target with `policy` (the writer) through each of [`ZERO_SHOT_DEADBANDS`] and
-/// `writer_band`, and return the band whose print has the best composite score (a tie: the
-/// smaller band); `env` is left acting through it, ready for the zero-shot print proper.
-pub fn choose_zero_shot_deadband(
+/// Print the target with `policy` (the writer) through every pair of a dead band from
+/// `deadbands` and a smoothing from `smoothings` (each list with the writer's own, from
+/// `writer`, added), and return the pair whose print has the best composite score (a tie: the
+/// earlier pair, smaller values first); `env` is left acting through it, ready for the
+/// zero-shot print proper. Jobs pass [`ZERO_SHOT_DEADBANDS`] and [`ZERO_SHOT_SMOOTHINGS`].
+pub fn choose_zero_shot_filter(
     env: &mut ResidualEnv,
     policy: &Vracer,
-    writer_band: f64,
-) -> Result<f64, TrainError> {
-    let mut bands = vec![writer_band];
-    bands.extend(ZERO_SHOT_DEADBANDS);
-    bands.sort_by(f64::total_cmp);
-    bands.dedup();
-    let mut best = (f64::INFINITY, bands[0]);
-    for &band in &bands {
-        env.set_deadband(band)?;
-        env.begin_evaluation();
-        evaluate_episode(env, policy)?;
-        let composite = env.inner().scored().1;
-        if composite < best.0 {
-            best = (composite, band);
+    writer: &ResidualConfig,
+    deadbands: &[f64],
+    smoothings: &[f64],
+) -> Result<ZeroShotFilter, TrainError> {
+    let with_own = |own: f64, list: &[f64]| {
+        let mut all = vec![own];
+        all.extend_from_slice(list);
+        all.sort_by(f64::total_cmp);
+        all.dedup();
+        all
+    };
+    let bands = with_own(writer.deadband, deadbands);
+    let smoothings = with_own(writer.smoothing, smoothings);
+    let mut best = (
+        f64::INFINITY,
+        ZeroShotFilter {
+            deadband: bands[0],
+            smoothing: smoothings[0],
+        },
+    );
+    for &deadband in &bands {
+        for &smoothing in &smoothings {
+            env.set_deadband(deadband)?;
+            env.set_smoothing(smoothing)?;
+            env.begin_evaluation();
+            evaluate_episode(env, policy)?;
+            let composite = env.inner().scored().1;
+            if composite < best.0 {
+                best = (
+                    composite,
+                    ZeroShotFilter {
+                        deadband,
+                        smoothing,
+                    },
+                );
+            }
         }
     }
-    env.set_deadband(best.1)?;
+    env.set_deadband(best.1.deadband)?;
+    env.set_smoothing(best.1.smoothing)?;
     Ok(best.1)
 }
 
@@ -686,8 +735,13 @@ impl Trainer {
             self.cfg.seed,
         )?;
         // A resumed run gets the same band again (the prints are deterministic).
-        let deadband =
-            choose_zero_shot_deadband(&mut env, &policy, weights.manifest().residual.deadband)?;
+        let filter = choose_zero_shot_filter(
+            &mut env,
+            &policy,
+            &weights.manifest().residual,
+            &ZERO_SHOT_DEADBANDS,
+            &ZERO_SHOT_SMOOTHINGS,
+        )?;
         env.inner_mut().set_recording(true);
         env.begin_evaluation();
         let summary = evaluate_episode(&mut env, &policy)?;
@@ -705,9 +759,11 @@ impl Trainer {
         if loaded {
             // the policy started from the writer acts through the zero-shot print's band (a
             // resumed one through its checkpoint's, which is that band again)
-            self.cfg.residual.deadband = deadband;
+            self.cfg.residual.deadband = filter.deadband;
+            self.cfg.residual.smoothing = filter.smoothing;
             if let Task::Residual(task) = &mut self.task {
-                task.set_deadband(deadband)?;
+                task.set_deadband(filter.deadband)?;
+                task.set_smoothing(filter.smoothing)?;
             }
             weights.load_into(&mut self.learner)?;
             self.best_params = self.learner.net().snapshot();
@@ -725,7 +781,8 @@ impl Trainer {
                 "this run's residual is on the refine plan and the pretrained writer acts on follow-tangent: it gave the zero-shot path (controller `pretrained`) and the policy trains from scratch".to_string()
             }),
             weights_sha256: Some(weights.manifest().weights_sha256.clone()),
-            deadband: Some(deadband),
+            deadband: Some(filter.deadband),
+            smoothing: Some(filter.smoothing),
         };
         self.zero_shot = Some(zero_shot);
         Ok(loaded.then_some(evaluation))
@@ -1072,11 +1129,13 @@ impl Trainer {
         let bytes = std::fs::read(&path).map_err(|e| TrainError::checkpoint(&path, e))?;
         let state: TrainerState =
             serde_json::from_slice(&bytes).map_err(|e| TrainError::checkpoint(&path, e))?;
-        // A policy started from the writer acts through the dead band its zero-shot print
-        // chose (deterministically, so the same one again); the checkpoint has it.
+        // A policy started from the writer acts through the dead band and smoothing its
+        // zero-shot print chose (deterministically, so the same ones again); the checkpoint
+        // has them.
         let mut cfg = cfg;
         if pretrained.is_some() && cfg.init == InitKind::Pretrained {
             cfg.residual.deadband = state.config.residual.deadband;
+            cfg.residual.smoothing = state.config.residual.smoothing;
         }
         let mut comparable = cfg.clone();
         comparable.episodes = state.config.episodes;

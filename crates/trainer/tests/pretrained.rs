@@ -10,7 +10,7 @@ use trainer::pretrained::{
 };
 use trainer::{
     BaseKind, Dof, EnvConfig, InitKind, TrainConfig, TrainError, Trainer, Vracer,
-    ZERO_SHOT_DEADBANDS,
+    ZERO_SHOT_DEADBANDS, ZERO_SHOT_SMOOTHINGS,
 };
 
 fn job(height_m: f64) -> TrainConfig {
@@ -158,6 +158,17 @@ fn a_manifest_whose_dead_band_is_out_of_range_is_refused_by_name() {
 }
 
 #[test]
+fn a_manifest_whose_smoothing_is_out_of_range_is_refused_by_name() {
+    let dir = tempfile::tempdir().unwrap();
+    write_weights(dir.path(), &job(0.05));
+    edit_manifest(dir.path(), |m| {
+        m["residual"]["smoothing"] = serde_json::json!(1.0)
+    });
+    let message = refusal(dir.path());
+    assert!(message.contains("residual.smoothing"), "{message}");
+}
+
+#[test]
 fn tensors_that_do_not_match_the_manifests_network_are_refused() {
     let dir = tempfile::tempdir().unwrap();
     write_weights(dir.path(), &job(0.05));
@@ -246,13 +257,13 @@ fn a_pretrained_job_rolls_out_its_zero_shot_path_and_starts_its_policy_there() {
     assert_eq!(trainer.init().policy_init, InitKind::Scratch);
 }
 
-/// The zero-shot print tries the writer's own dead band and each of `ZERO_SHOT_DEADBANDS`, and
-/// keeps the best by composite score; the policy started from the writer then acts through that
-/// band. Here the writer's band is 0.5: the nudged mean (0.3 of a bound at most) lies inside
+/// The zero-shot print tries the writer's own dead band and each of `ZERO_SHOT_DEADBANDS`, each
+/// with every one of `ZERO_SHOT_SMOOTHINGS`, and keeps the best by composite score; the policy
+/// started from the writer then acts through that band and smoothing. Here the writer's band is 0.5: the nudged mean (0.3 of a bound at most) lies inside
 /// it, so that candidate prints follow-tangent exactly, while the smaller bands let the nudge
 /// through. A job trained from scratch keeps no band.
 #[test]
-fn the_zero_shot_print_keeps_the_best_dead_band_and_the_policy_acts_through_it() {
+fn the_zero_shot_print_keeps_the_best_dead_band_and_smoothing_and_the_policy_acts_through_them() {
     let dir = tempfile::tempdir().unwrap();
     let mut banded = job(0.05);
     banded.residual.deadband = 0.5;
@@ -264,6 +275,9 @@ fn the_zero_shot_print_keeps_the_best_dead_band_and_the_policy_acts_through_it()
     let band = init.deadband.expect("a zero-shot band");
     assert!(band == 0.5 || ZERO_SHOT_DEADBANDS.contains(&band), "{band}");
     assert_eq!(trainer.config().residual.deadband, band);
+    let smoothing = init.smoothing.expect("a zero-shot smoothing");
+    assert!(ZERO_SHOT_SMOOTHINGS.contains(&smoothing), "{smoothing}");
+    assert_eq!(trainer.config().residual.smoothing, smoothing);
     let zero_shot = trainer.zero_shot().unwrap().clone();
     let outcome = trainer.finish().unwrap();
     // zero episodes: the kept policy is the writer through the chosen band
@@ -285,6 +299,8 @@ fn the_zero_shot_print_keeps_the_best_dead_band_and_the_policy_acts_through_it()
     let trainer = Trainer::with_pretrained(scratch, Some(&weights)).unwrap();
     assert_eq!(trainer.config().residual.deadband, 0.0);
     assert_eq!(trainer.init().deadband, None);
+    assert_eq!(trainer.config().residual.smoothing, 0.0);
+    assert_eq!(trainer.init().smoothing, None);
 
     // A fine-tune checkpointed and resumed goes on through the same band.
     let mut fine = job(0.05);
@@ -297,6 +313,8 @@ fn the_zero_shot_print_keeps_the_best_dead_band_and_the_policy_acts_through_it()
         Trainer::load_checkpoint_with_pretrained(fine, dir.path(), Some(&weights)).unwrap();
     assert_eq!(resumed.config().residual.deadband, band);
     assert_eq!(resumed.init().deadband, Some(band));
+    assert_eq!(resumed.config().residual.smoothing, smoothing);
+    assert_eq!(resumed.init().smoothing, Some(smoothing));
     assert_eq!(resumed.episodes_done(), 1);
 }
 
