@@ -324,3 +324,55 @@ fn the_shipped_weights_pass_every_check_and_fit_a_default_job() {
     assert_eq!(weights.fits(&job(0.05)), Ok(()));
     assert!(weights.manifest().training.episodes > 0);
 }
+
+/// The filter chosen for the zero-shot print is the pair of dead band and smoothing whose print
+/// scores best of all the pairs tried (each printed again here), and the task is left acting
+/// through it; the smoothing changes the print (the nudged writer's correction builds up more
+/// slowly through it).
+#[test]
+fn the_zero_shot_filter_is_the_best_scoring_pair_of_band_and_smoothing() {
+    use trainer::env::{Environment, evaluate_episode};
+    use trainer::reference::Plan;
+    use trainer::residual::ResidualEnv;
+    use trainer::{PrintingEnv, choose_zero_shot_filter};
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = job(0.05);
+    let weights = write_weights(dir.path(), &cfg);
+    let fresh = || {
+        let env = PrintingEnv::new(cfg.env.clone()).unwrap();
+        ResidualEnv::new(env, cfg.residual.clone(), Plan::default(), 0).unwrap()
+    };
+    let mut env = fresh();
+    let policy = weights
+        .learner(cfg.learner.clone(), &env.action_bounds(), 0)
+        .unwrap();
+    let (bands, smoothings) = ([0.0, 0.5], [0.0, 0.7]);
+    let chosen =
+        choose_zero_shot_filter(&mut env, &policy, &cfg.residual, &bands, &smoothings).unwrap();
+    assert_eq!(env.config().deadband, chosen.deadband);
+    assert_eq!(env.config().smoothing, chosen.smoothing);
+    let mut scores = Vec::new();
+    let mut prints = Vec::new();
+    for &band in &bands {
+        for &smoothing in &smoothings {
+            let mut probe = fresh();
+            probe.set_deadband(band).unwrap();
+            probe.set_smoothing(smoothing).unwrap();
+            probe.begin_evaluation();
+            evaluate_episode(&mut probe, &policy).unwrap();
+            scores.push(((band, smoothing), probe.inner().scored().1));
+            prints.push(probe.inner().printed().to_vec());
+        }
+    }
+    let best = scores.iter().min_by(|a, b| a.1.total_cmp(&b.1)).unwrap().1;
+    let kept = scores
+        .iter()
+        .find(|s| s.0 == (chosen.deadband, chosen.smoothing))
+        .unwrap()
+        .1;
+    assert_eq!(kept, best, "{scores:?}");
+    // without a band the nudge acts, and the smoothing changes the print
+    assert_ne!(prints[0], prints[1]);
+    // inside the band it never acts, whatever the smoothing
+    assert_eq!(prints[2], prints[3]);
+}
