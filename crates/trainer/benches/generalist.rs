@@ -9,7 +9,7 @@
 //! of its dead bands and smoothings, `trainer::choose_zero_shot_filter`; `--deadbands` and
 //! `--smoothings` replace the job's lists), follow-lagged and follow-tangent (mean deviation,
 //! Hausdorff, ε, composite); with `--finetune-episodes N > 0`, for `--finetune-cases` cases of
-//! each height spread evenly over its list, a job fine-tuned from the writer and one from scratch (both residuals
+//! each height spread evenly over its list (at k·n/K), a job fine-tuned from the writer and one from scratch (both residuals
 //! on follow-tangent, N episodes each, same seed); and, for the presets, the time from the
 //! start of a job's set-up (the stabilisation included) to its zero-shot result.
 //! Writes `generalist.csv` and one PNG per case (target grey; zero-shot red, follow-tangent
@@ -288,17 +288,23 @@ fn main() {
                 &[zero, tangent, lagged],
                 &out.join(format!("{name}-{:.0}cm.png", h * 100.0)),
             );
-            if finetune_episodes > 0
-                && case_index % (cases.len() / finetune_cases.max(1)).max(1) == 0
-            {
+            // exactly `finetune_cases` cases, at k·n/K: a stride of n/K would alias with the
+            // six families' cycle (every sixth case is the same family)
+            let picked = (0..finetune_cases.min(cases.len()))
+                .any(|k| k * cases.len() / finetune_cases == case_index);
+            if finetune_episodes > 0 && picked {
                 let (fine, fine_s) = trained_composite(
                     job_config(curve, h, finetune_episodes, InitKind::Pretrained),
                     Some(&weights),
                 );
-                let (scratch, scratch_s) = trained_composite(
-                    job_config(curve, h, finetune_episodes, InitKind::Scratch),
-                    None,
-                );
+                let (scratch, scratch_s) = if args.contains_key("no-scratch") {
+                    (f64::NAN, 0.0)
+                } else {
+                    trained_composite(
+                        job_config(curve, h, finetune_episodes, InitKind::Scratch),
+                        None,
+                    )
+                };
                 finetune_rows.push(format!(
                     "| {name} | {:.0} | {:.3} | {:.3} ({fine_s:.0} s) | {:.3} ({scratch_s:.0} s) | {} |",
                     h * 100.0,

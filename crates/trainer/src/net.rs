@@ -177,6 +177,19 @@ impl PolicyNet {
         });
     }
 
+    /// Set every action's σ to `std` (the mean is left as it is): a policy loaded from the
+    /// pretrained writer then explores like a fresh one.
+    pub fn set_std(&mut self, std: f64) {
+        let param = param_from_std(std);
+        tch::no_grad(|| {
+            for (name, p) in self.names.iter().zip(self.params.iter_mut()) {
+                if name == "sigma_param" {
+                    let _ = p.fill_(param);
+                }
+            }
+        });
+    }
+
     /// Deep copies of the parameters (for the kept best policy and checkpoints).
     pub fn snapshot(&self) -> Vec<Tensor> {
         self.params.iter().map(|p| p.detach().copy()).collect()

@@ -766,6 +766,12 @@ impl Trainer {
                 task.set_smoothing(filter.smoothing)?;
             }
             weights.load_into(&mut self.learner)?;
+            // The writer's σ shrank over pretraining (about 0.13 of each bound in the shipped
+            // one); a fine-tune with it explores too little around the writer in its few
+            // hundred episodes. It explores like a fresh run instead (BENCHMARKS.md
+            // "Fine-tuning from the writer, exploring afresh"); its mean, and so every
+            // evaluation, is the writer's.
+            self.learner.net_mut().set_std(self.cfg.learner.initial_std);
             self.best_params = self.learner.net().snapshot();
             self.best_norm = self.learner.normaliser().clone();
         }

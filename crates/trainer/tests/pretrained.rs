@@ -28,6 +28,16 @@ fn job(height_m: f64) -> TrainConfig {
 /// Weights for `cfg`'s network, from a fresh learner whose mean head is nudged off zero (so a
 /// policy started from them differs from the base).
 fn write_weights(dir: &std::path::Path, cfg: &TrainConfig) -> Pretrained {
+    write_weights_with_std(dir, cfg, None)
+}
+
+/// [`write_weights`], with every action's σ set to `std` where given (a trained writer's σ has
+/// shrunk).
+fn write_weights_with_std(
+    dir: &std::path::Path,
+    cfg: &TrainConfig,
+    std: Option<f64>,
+) -> Pretrained {
     let obs_dim = 2 * cfg.residual.lookahead_points + 2 + 2 + 2 + 3 + 2 + 1;
     let bounds = [(-1.0, 1.0), (-1.0, 1.0)];
     let learner = Vracer::new(cfg.learner.clone(), cfg.network, obs_dim, &bounds, 9).unwrap();
@@ -39,6 +49,9 @@ fn write_weights(dir: &std::path::Path, cfg: &TrainConfig) -> Pretrained {
         .zip(learner.net().snapshot())
         .collect();
     for (name, t) in &mut named {
+        if let (Some(std), "sigma_param") = (std, name.as_str()) {
+            let _ = t.fill_(trainer::policy::param_from_std(std));
+        }
         if name == "head.bias" {
             // mean rows 1.. : a small constant normal-offset rate
             let _ = t.narrow(0, 1, 1).fill_(0.3);
@@ -375,4 +388,41 @@ fn the_zero_shot_filter_is_the_best_scoring_pair_of_band_and_smoothing() {
     assert_ne!(prints[0], prints[1]);
     // inside the band it never acts, whatever the smoothing
     assert_eq!(prints[2], prints[3]);
+}
+
+/// A policy started from the writer keeps the writer's weights but explores with a fresh run's
+/// σ, not the small one the writer's pretraining left it with; its evaluations (the mean) are
+/// the writer's.
+#[test]
+fn a_fine_tune_from_the_writer_explores_with_a_fresh_runs_std() {
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = job(0.05);
+    let weights = write_weights_with_std(dir.path(), &cfg, Some(0.05));
+    let loaded = weights
+        .learner(cfg.learner.clone(), &[(-1.0, 1.0), (-1.0, 1.0)], 0)
+        .unwrap();
+    let writer_sigma: Vec<f32> = Vec::try_from(loaded.net().sigma()).unwrap();
+    assert!(
+        writer_sigma.iter().all(|s| (s - 0.05).abs() < 1e-6),
+        "{writer_sigma:?}"
+    );
+    let trainer = Trainer::with_pretrained(cfg.clone(), Some(&weights)).unwrap();
+    assert_eq!(trainer.init().policy_init, InitKind::Pretrained);
+    let sigma: Vec<f32> = Vec::try_from(trainer.learner().net().sigma()).unwrap();
+    let fresh = cfg.learner.initial_std as f32;
+    assert!(
+        sigma.iter().all(|s| (s - fresh).abs() < 1e-6),
+        "{sigma:?} against {fresh}"
+    );
+    // every other parameter is the writer's
+    let names = trainer.learner().net().names().to_vec();
+    for ((name, mine), theirs) in names
+        .iter()
+        .zip(trainer.learner().net().snapshot())
+        .zip(loaded.net().snapshot())
+    {
+        if name != "sigma_param" {
+            assert!(mine.equal(&theirs), "{name} differs from the writer's");
+        }
+    }
 }
