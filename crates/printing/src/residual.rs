@@ -344,22 +344,23 @@ impl ResidualEnv {
 
     /// Act through another dead band from the next step on ([`ResidualConfig::deadband`]).
     pub fn set_deadband(&mut self, deadband: f64) -> Result<(), PrintingError> {
-        let cfg = ResidualConfig {
+        self.replace_config(ResidualConfig {
             deadband,
             ..self.cfg.clone()
-        };
-        cfg.validate()?;
-        self.cfg = cfg;
-        Ok(())
+        })
     }
 
     /// Filter the residual with another smoothing from the next step on
     /// ([`ResidualConfig::smoothing`]).
     pub fn set_smoothing(&mut self, smoothing: f64) -> Result<(), PrintingError> {
-        let cfg = ResidualConfig {
+        self.replace_config(ResidualConfig {
             smoothing,
             ..self.cfg.clone()
-        };
+        })
+    }
+
+    /// Take `cfg` if it is valid; otherwise keep the current settings.
+    fn replace_config(&mut self, cfg: ResidualConfig) -> Result<(), PrintingError> {
         cfg.validate()?;
         self.cfg = cfg;
         Ok(())
