@@ -83,9 +83,10 @@ pub struct ResidualConfig {
     pub deadband: f64,
     /// Smoothing of the residual across decisions, in [0, 1): each decision's residual is this
     /// fraction of the last one plus the rest of the new action (through the dead band), an
-    /// exponential filter. A writer's decision-to-decision jitter waves the trace (its
-    /// curvature error); the filter takes the jitter out and keeps the slow corrections. The
-    /// observation's last action is the filtered one, the filter's state. 0 (none) in training;
+    /// exponential filter that slows the writer's corrections. On some targets the slower
+    /// writer registers the trace better, on others the quicker one does (BENCHMARKS.md
+    /// "Smoothing"), so a job's zero-shot print tries several. The observation's last action
+    /// is the filtered one, the filter's state. 0 (none) in training;
     /// a job that starts from the pretrained writer may choose another for its zero-shot print.
     pub smoothing: f64,
     /// Target points in the observation.

@@ -734,7 +734,7 @@ impl Trainer {
             &env.action_bounds(),
             self.cfg.seed,
         )?;
-        // A resumed run gets the same band again (the prints are deterministic).
+        // A resumed run gets the same band and smoothing again (the prints are deterministic).
         let filter = choose_zero_shot_filter(
             &mut env,
             &policy,
