@@ -194,3 +194,51 @@ fn a_smoothing_outside_zero_to_one_is_refused_by_name() {
     env.set_smoothing(0.5).unwrap();
     assert_eq!(env.config().smoothing, 0.5);
 }
+
+/// Relabelling inverts the smoothing: the same print relabelled through a smoothed task and
+/// through a plain one gives commands that, passed through the filter, are the plain task's
+/// commands (both replays then make the same motion). Compared up to the first command at its
+/// bound (the end of the print, where the carrot's progress is held at its limit and the
+/// inversion must clamp), which must come after most of the print.
+#[test]
+fn relabelled_commands_through_the_smoothing_filter_to_the_plain_ones() {
+    let settings = RelabelSettings {
+        noise_std: 0.25,
+        noise_correlation_s: 1.0,
+        max_deviation_lags: 0.1,
+    };
+    let smoothing = 0.3;
+    let plain = smoothed_task(0.0);
+    let smoothed = smoothed_task(smoothing);
+    let print = noisy_print(&plain, &settings, 3, &mut |_| vec![0.0, 0.0]).unwrap();
+    let want = relabel(&plain, &print, &settings, 3)
+        .unwrap()
+        .expect("plain replay");
+    let got = relabel(&smoothed, &print, &settings, 3)
+        .unwrap()
+        .expect("smoothed replay");
+    assert_eq!(want.actions.len(), got.actions.len());
+    let at_bound = |a: &[f64]| a.iter().any(|x| x.abs() >= 1.0 - 1e-12);
+    let mut last = [0.0, 0.0];
+    let mut compared = 0;
+    for (k, (w, g)) in want.actions.iter().zip(&got.actions).enumerate() {
+        if at_bound(w) || at_bound(g) {
+            break;
+        }
+        for i in 0..2 {
+            last[i] = smoothing * last[i] + (1.0 - smoothing) * g[i];
+            assert!(
+                (last[i] - w[i]).abs() < 1e-9,
+                "decision {k}, action {i}: filtered {} against {}",
+                last[i],
+                w[i]
+            );
+        }
+        compared += 1;
+    }
+    assert!(
+        compared >= 9 * want.actions.len() / 10,
+        "only {compared} of {} decisions before a bound",
+        want.actions.len()
+    );
+}
