@@ -8,7 +8,7 @@
 //! height, plus the paper's presets. For each: the writer zero-shot as a job prints it (the best
 //! of its dead bands and smoothings, `trainer::choose_zero_shot_filter`; `--deadbands` and
 //! `--smoothings` replace the job's lists), follow-lagged and follow-tangent (mean deviation,
-//! Hausdorff, ε, composite); with `--finetune-episodes N > 0`, for `--finetune-cases` cases of
+//! Hausdorff, ε, composite; where it does not beat follow-lagged on all three, the ones it lost); with `--finetune-episodes N > 0`, for `--finetune-cases` cases of
 //! each height spread evenly over its list (at k·n/K), a job fine-tuned from the writer and one from scratch (both residuals
 //! on follow-tangent, N episodes each, same seed); and, for the presets, the time from the
 //! start of a job's set-up (the stabilisation included) to its zero-shot result.
@@ -183,7 +183,7 @@ fn main() {
         "case,height_m,controller,mean_deviation_m,hausdorff_m,curvature_error,composite_m\n",
     );
     println!(
-        "| case | h (cm) | zero-shot dev / H / ε / comp. | follow-tangent | follow-lagged | beats lagged (3/3) | ≤ tangent comp. |"
+        "| case | h (cm) | zero-shot dev / H / ε / comp. | follow-tangent | follow-lagged | beats lagged on all three (else the ones lost) | ≤ tangent comp. |"
     );
     println!("|---|---|---|---|---|---|---|");
     // (is a preset, beats follow-lagged on all three, matches-or-beats follow-tangent)
@@ -247,9 +247,17 @@ fn main() {
                 lagged.metrics.clone(),
             );
             let (z, ft, fl) = (&z, &ft, &fl);
-            let beats_lagged = z.mean_deviation_m < fl.mean_deviation_m
-                && z.hausdorff_m < fl.hausdorff_m
-                && z.curvature_error < fl.curvature_error;
+            // the measures on which the writer does not beat follow-lagged (a tie loses)
+            let lost_to_lagged: Vec<&str> = [
+                ("mean dev.", z.mean_deviation_m < fl.mean_deviation_m),
+                ("Hausdorff", z.hausdorff_m < fl.hausdorff_m),
+                ("ε", z.curvature_error < fl.curvature_error),
+            ]
+            .into_iter()
+            .filter(|(_, won)| !won)
+            .map(|(measure, _)| measure)
+            .collect();
+            let beats_lagged = lost_to_lagged.is_empty();
             // "matches": within 1 % of follow-tangent's composite
             let matches_tangent = z.composite_score_m <= 1.01 * ft.composite_score_m;
             tally.push((*is_preset, beats_lagged, matches_tangent));
@@ -268,7 +276,11 @@ fn main() {
                 cell(z),
                 cell(ft),
                 cell(fl),
-                if beats_lagged { "yes" } else { "no" },
+                if beats_lagged {
+                    "yes".to_string()
+                } else {
+                    format!("no ({})", lost_to_lagged.join(", "))
+                },
                 if matches_tangent { "yes" } else { "no" },
                 z.composite_score_m / ft.composite_score_m
             );
