@@ -696,3 +696,69 @@ fn pretrain_is_reproducible_and_damaged_weights_are_refused() {
     ]);
     assert_refused(&output, &["deadbands", "[0, 1)"]);
 }
+
+/// `ropetrick pretrain --init DIR` starts from a writer: the run validates it before the first
+/// episode (a report at episode 0), and the manifest's command and `init_weights_sha256` name
+/// it. A damaged writer and a start beside the hindsight regression are refused with the
+/// reason.
+#[test]
+fn pretrain_starts_from_a_writer_and_refuses_a_damaged_one() {
+    let dir = tempfile::tempdir().unwrap();
+    let shipped = Path::new(env!("CARGO_MANIFEST_DIR")).join("../models/generalist");
+    let shipped_sha = read_json(&shipped.join("manifest.json"))["weights_sha256"].clone();
+    let pretrain = |out: &Path, init: &Path, extra: &[&str]| {
+        let mut args = vec![
+            "pretrain",
+            "--out",
+            out.to_str().unwrap(),
+            "--episodes",
+            "0",
+            "--heights-cm",
+            "2",
+            "--curves-per-height",
+            "1",
+            "--validation-per-height",
+            "1",
+            "--torch-threads",
+            "1",
+            "--init",
+            init.to_str().unwrap(),
+        ];
+        args.extend_from_slice(extra);
+        ropetrick(&args)
+    };
+    let out = dir.path().join("from-shipped");
+    let output = pretrain(&out, &shipped, &[]);
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert!(output.status.success(), "{stderr}");
+    assert!(stderr.contains("starting from"), "{stderr}");
+    let manifest = read_json(&out.join("manifest.json"));
+    assert_eq!(manifest["training"]["init_weights_sha256"], shipped_sha);
+    assert!(
+        manifest["training"]["command"]
+            .as_str()
+            .unwrap()
+            .contains("--init ")
+    );
+    let reports = read_json(&out.join("checkpoint/pretrain_state.json"))["reports"].clone();
+    assert_eq!(reports.as_array().unwrap().len(), 1, "{reports}");
+    assert_eq!(reports[0]["episode"], 0);
+
+    let output = pretrain(
+        &dir.path().join("with-hindsight"),
+        &shipped,
+        &["--hindsight-prints", "1"],
+    );
+    assert_refused(&output, &["init", "hindsight"]);
+
+    // a copy of the shipped writer with one digit of its weights changed
+    let damaged = dir.path().join("damaged");
+    std::fs::create_dir_all(&damaged).unwrap();
+    std::fs::copy(shipped.join("manifest.json"), damaged.join("manifest.json")).unwrap();
+    let mut bytes = std::fs::read(shipped.join("weights.json")).unwrap();
+    let at = bytes.iter().position(|c| c.is_ascii_digit()).unwrap();
+    bytes[at] = if bytes[at] == b'1' { b'2' } else { b'1' };
+    std::fs::write(damaged.join("weights.json"), bytes).unwrap();
+    let output = pretrain(&dir.path().join("from-damaged"), &damaged, &[]);
+    assert_refused(&output, &["--init", "checksum mismatch"]);
+}

@@ -81,6 +81,12 @@ pub struct PretrainArgs {
     /// Continue from DIR/checkpoint if it exists.
     #[arg(long)]
     resume: bool,
+    /// Start from the writer in this directory (its `manifest.json` and `weights.json`, e.g.
+    /// `models/generalist`) instead of an untrained network: it is validated first and kept
+    /// unless a later policy validates better. Not with `--hindsight-prints`. A resumed run
+    /// takes its policy from the checkpoint.
+    #[arg(long, value_name = "DIR")]
+    init: Option<PathBuf>,
 }
 
 /// The environment a default job builds (fluid, nozzle, speed bound, control period): the
@@ -127,7 +133,11 @@ fn command_line(args: &PretrainArgs, episodes: usize) -> String {
             )
         },
         args.eval_every
-    )
+    ) + &args
+        .init
+        .as_ref()
+        .map(|dir| format!(" --init {}", dir.display()))
+        .unwrap_or_default()
 }
 
 fn output_of(program: &str, args: &[&str]) -> Option<String> {
@@ -184,6 +194,29 @@ pub fn run(args: PretrainArgs) -> Result<()> {
     } else {
         Pretrainer::new(config).context("setting up the pretraining")?
     };
+    // a resumed run's checkpoint already holds the policy it started from
+    let init = match &args.init {
+        Some(dir) => Some(
+            Pretrained::load_dir(dir)
+                .with_context(|| format!("loading the --init weights in {}", dir.display()))?,
+        ),
+        None => None,
+    };
+    if let Some(weights) = &init
+        && run.episodes_done() == 0
+        && run.reports().is_empty()
+    {
+        let r = run
+            .start_from(weights)
+            .with_context(|| format!("starting from {}", weights.source()))?;
+        eprintln!(
+            "ropetrick: starting from {} (sha256 {}): validation {:.4} of follow-tangent, best {:.4}",
+            weights.source(),
+            weights.manifest().weights_sha256,
+            r.validation_ratio,
+            r.best_ratio
+        );
+    }
     eprintln!(
         "ropetrick: {} tasks ready in {:.0} s",
         run.env().tasks().len(),
@@ -309,6 +342,7 @@ pub fn run(args: PretrainArgs) -> Result<()> {
                 .unwrap_or_else(|| "unknown".into()),
             date: output_of("date", &["-u", "+%Y-%m-%dT%H:%M:%SZ"])
                 .unwrap_or_else(|| "unknown".into()),
+            init_weights_sha256: init.map(|w| w.manifest().weights_sha256.clone()),
         },
         license: "MIT OR Apache-2.0".into(),
     };

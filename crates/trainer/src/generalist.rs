@@ -28,6 +28,7 @@ use crate::env::{
 use crate::learner::Vracer;
 use crate::net::{NetInput, NetworkKind, PolicyNet};
 use crate::norm::Normaliser;
+use crate::pretrained::Pretrained;
 use crate::{TrainError, VracerConfig};
 use printing::curves::{CurveFamily, SampledCurve, sample_curve_of};
 use printing::hindsight::{RelabelSettings, noisy_print, relabel};
@@ -603,6 +604,53 @@ impl Pretrainer {
             sum += (score / self.base_scores_m[k].max(1e-9)).min(3.0);
         }
         Ok(sum / self.validation.len() as f64)
+    }
+
+    /// Start from `weights` (an earlier writer) instead of the untrained policy: its network,
+    /// its σ and its observation normalisation (kept when learning starts, as the weights were
+    /// fitted under it), validated at once and kept if it beats the base, so that a run from
+    /// a writer never keeps a policy worse than it. Only before the first episode and the
+    /// hindsight regression; the weights must act on this run's degrees of freedom, residual
+    /// settings and network. One report, at episode 0.
+    pub fn start_from(&mut self, weights: &Pretrained) -> Result<PretrainReport, TrainError> {
+        let refuse = |reason: String| Err(TrainError::config("init", reason));
+        if self.episodes_done > 0 || !self.reports.is_empty() {
+            return refuse("a run starts from other weights before its first episode".into());
+        }
+        if self.hindsight_pending() {
+            return refuse(
+                "the hindsight regression would replace the weights' policy: use one or the other"
+                    .into(),
+            );
+        }
+        let m = weights.manifest();
+        if m.dof != self.cfg.env.dof {
+            return refuse(format!(
+                "{} moves {:?}; this run's degrees of freedom are {:?}",
+                weights.source(),
+                m.dof,
+                self.cfg.env.dof
+            ));
+        }
+        if &m.network != self.learner.net().shape() {
+            return refuse(format!(
+                "{} is a {:?} network of {} inputs; this run's is {:?} of {}",
+                weights.source(),
+                m.network.hidden_sizes,
+                m.network.obs_dim,
+                self.learner.net().shape().hidden_sizes,
+                self.learner.net().shape().obs_dim
+            ));
+        }
+        if !self.cfg.residual.acts_like(&m.residual) {
+            return refuse(format!(
+                "{} acts through other residual settings (decision period, bounds, look-ahead)",
+                weights.source()
+            ));
+        }
+        weights.load_into(&mut self.learner)?;
+        self.learner.adopt_normaliser(weights.normaliser().clone());
+        self.validate_and_keep()
     }
 
     /// Whether the hindsight regression is still to run (configured, not yet done).

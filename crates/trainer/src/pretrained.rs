@@ -65,6 +65,10 @@ pub struct TrainingRecord {
     pub commit: String,
     /// When, UTC (RFC 3339).
     pub date: String,
+    /// SHA-256 of the weights the run started from (`ropetrick pretrain --init DIR`); absent
+    /// for a run from an untrained network.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub init_weights_sha256: Option<String>,
 }
 
 /// What the weights fit and how they were trained.

@@ -1,8 +1,10 @@
 //! The pretraining run: N episodes, a checkpoint, then M more give exactly what N + M episodes
 //! straight give (every validation, the kept policy); the untrained policy scores 1 (it is
-//! follow-tangent exactly); a configuration that differs from the checkpoint's is refused.
+//! follow-tangent exactly); a configuration that differs from the checkpoint's is refused; a run
+//! started from a writer's weights validates and keeps them first.
 
 use trainer::generalist::{PretrainConfig, Pretrainer};
+use trainer::pretrained::Pretrained;
 use trainer::{EnvConfig, TrainError};
 
 fn config(episodes: usize) -> PretrainConfig {
@@ -215,4 +217,64 @@ fn the_dead_bands_are_tried_on_the_kept_policy_and_the_best_is_kept() {
         Err(e) => assert!(e.to_string().contains("deadbands"), "{e}"),
         Ok(_) => panic!("a dead band of 1 was accepted"),
     }
+}
+
+fn values_of(tensors: &[tch::Tensor]) -> Vec<Vec<f32>> {
+    tensors
+        .iter()
+        .map(|t| Vec::<f32>::try_from(t.flatten(0, -1)).unwrap())
+        .collect()
+}
+
+/// A run started from the shipped writer (`ropetrick pretrain --init`): its policy is the
+/// writer's, every tensor and the normalisation; it is validated at episode 0 and kept, as it
+/// beats the base on this curve; training goes on from it and never keeps anything worse.
+/// Weights of another network, and a run already under way, are refused by name.
+#[test]
+fn a_run_started_from_a_writer_validates_and_keeps_it_first() {
+    let writer = Pretrained::shipped().unwrap();
+    let mut cfg = config(3);
+    cfg.learner.hidden_sizes = writer.manifest().network.hidden_sizes.clone();
+    cfg.heights_m = vec![0.02];
+    let mut run = Pretrainer::new(cfg.clone()).unwrap();
+    let report = run.start_from(&writer).unwrap();
+    assert_eq!(report.episode, 0);
+    assert_eq!(run.reports().len(), 1);
+    let writer_values = values_of(&writer.tensors());
+    assert_eq!(learner_values(&run), writer_values);
+    assert_eq!(run.learner().normaliser(), writer.normaliser());
+    assert_eq!(
+        run.validate().unwrap().to_bits(),
+        report.validation_ratio.to_bits(),
+        "the report is the writer's own validation"
+    );
+    // the writer lays this 2 cm validation curve better than follow-tangent (its own
+    // validation set: 0.555), so it is the kept policy
+    assert!(report.validation_ratio < 1.0, "{}", report.validation_ratio);
+    assert_eq!(run.best_ratio(), report.validation_ratio);
+    assert_eq!(run.best_episode(), Some(0));
+    let (kept, norm) = run.best();
+    let kept: Vec<tch::Tensor> = kept.into_iter().map(|(_, t)| t).collect();
+    assert_eq!(values_of(&kept), writer_values);
+    assert_eq!(norm, writer.normaliser());
+    while !run.is_done() {
+        run.run_episode().unwrap();
+    }
+    assert!(run.best_ratio() <= report.validation_ratio);
+
+    let refused = |result: Result<_, TrainError>| match result {
+        Err(TrainError::InvalidConfig { field, reason }) => {
+            assert_eq!(field, "init");
+            reason
+        }
+        Err(e) => panic!("another error: {e}"),
+        Ok(_) => panic!("accepted"),
+    };
+    let mut small = Pretrainer::new(config(3)).unwrap();
+    let reason = refused(small.start_from(&writer));
+    assert!(reason.contains("network"), "{reason}");
+    let mut under_way = Pretrainer::new(cfg).unwrap();
+    under_way.run_episode().unwrap();
+    let reason = refused(under_way.start_from(&writer));
+    assert!(reason.contains("before its first episode"), "{reason}");
 }

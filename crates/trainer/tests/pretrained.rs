@@ -84,6 +84,7 @@ fn write_weights_with_std(
             machine: "test".into(),
             commit: "unknown".into(),
             date: "unknown".into(),
+            init_weights_sha256: None,
         },
         license: "MIT OR Apache-2.0".into(),
     };
