@@ -695,12 +695,24 @@ fn pretrain_is_reproducible_and_damaged_weights_are_refused() {
         "0,1",
     ]);
     assert_refused(&output, &["deadbands", "[0, 1)"]);
+    let output = ropetrick(&[
+        "pretrain",
+        "--out",
+        dir.path().join("c").to_str().unwrap(),
+        "--learning-rate",
+        "0",
+    ]);
+    assert_refused(
+        &output,
+        &["learner.learning_rate", "must be finite and > 0"],
+    );
 }
 
 /// `ropetrick pretrain --init DIR` starts from a writer: the run validates it before the first
 /// episode (a report at episode 0), and the manifest's command and `init_weights_sha256` name
-/// it. A damaged writer and a start beside the hindsight regression are refused with the
-/// reason.
+/// it, also after a resume without `--init`; a writer kept unchanged keeps its height range.
+/// A damaged writer, a start beside the hindsight regression and a resume naming another
+/// writer than the checkpoint's are refused with the reason.
 #[test]
 fn pretrain_starts_from_a_writer_and_refuses_a_damaged_one() {
     let dir = tempfile::tempdir().unwrap();
@@ -743,6 +755,71 @@ fn pretrain_starts_from_a_writer_and_refuses_a_damaged_one() {
     let reports = read_json(&out.join("checkpoint/pretrain_state.json"))["reports"].clone();
     assert_eq!(reports.as_array().unwrap().len(), 1, "{reports}");
     assert_eq!(reports[0]["episode"], 0);
+    // Nothing trained, so the writer is kept unchanged, and it keeps its own height range
+    // rather than claiming the 2 cm this run validated it at.
+    let shipped_manifest = read_json(&shipped.join("manifest.json"));
+    assert_eq!(manifest["weights_sha256"], shipped_sha);
+    assert_eq!(
+        manifest["height_range_m"], shipped_manifest["height_range_m"],
+        "{stderr}"
+    );
+
+    // Resumed without --init, the run still records the writer its checkpoint started from.
+    let resume = |out: &Path, extra: &[&str]| {
+        let mut args = vec![
+            "pretrain",
+            "--out",
+            out.to_str().unwrap(),
+            "--episodes",
+            "0",
+            "--heights-cm",
+            "2",
+            "--curves-per-height",
+            "1",
+            "--validation-per-height",
+            "1",
+            "--torch-threads",
+            "1",
+            "--resume",
+        ];
+        args.extend_from_slice(extra);
+        ropetrick(&args)
+    };
+    std::fs::remove_file(out.join("manifest.json")).unwrap();
+    let output = resume(&out, &[]);
+    assert!(
+        output.status.success(),
+        "{}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    let manifest = read_json(&out.join("manifest.json"));
+    assert_eq!(manifest["training"]["init_weights_sha256"], shipped_sha);
+    assert!(
+        manifest["training"]["command"]
+            .as_str()
+            .unwrap()
+            .ends_with(&format!("--init {}", shipped.display())),
+        "{}",
+        manifest["training"]["command"]
+    );
+
+    // A run from an untrained network (another writer: other weights), and a resume that
+    // names a writer its checkpoint did not start from, either way round.
+    let untrained = dir.path().join("untrained");
+    let output = resume(&untrained, &[]);
+    assert!(
+        output.status.success(),
+        "{}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    assert_ne!(
+        read_json(&untrained.join("manifest.json"))["weights_sha256"],
+        shipped_sha
+    );
+    let output = resume(&out, &["--init", untrained.to_str().unwrap()]);
+    assert_refused(&output, &["--init", "started from", "not"]);
+    let output = resume(&untrained, &["--init", shipped.to_str().unwrap()]);
+    assert_refused(&output, &["--init", "did not start from a writer"]);
 
     let output = pretrain(
         &dir.path().join("with-hindsight"),

@@ -72,6 +72,9 @@ pub struct PretrainArgs {
     /// Validate every this many episodes.
     #[arg(long, default_value_t = 50)]
     eval_every: usize,
+    /// The learner's Adam learning rate (default: a job's).
+    #[arg(long, value_name = "RATE")]
+    learning_rate: Option<f64>,
     /// libtorch intra-op threads (default: libtorch's, one per core).
     #[arg(long, env = "ROPETRICK_TORCH_THREADS")]
     torch_threads: Option<usize>,
@@ -99,7 +102,7 @@ fn default_job_config(seed: u64) -> Result<PretrainConfig> {
     Ok(PretrainConfig::defaults(job.env, seed))
 }
 
-fn command_line(args: &PretrainArgs, episodes: usize) -> String {
+fn command_line(args: &PretrainArgs, episodes: usize, init_source: Option<&str>) -> String {
     format!(
         "ropetrick pretrain --out DIR --seed {} --episodes {episodes} --heights-cm {} --curves-per-height {} --validation-per-height {} --families {} --curvature-weight {} --hindsight-prints {} --hindsight-rounds {} --hindsight-epochs {} --deadband {}{} --eval-every {}",
         args.seed,
@@ -133,11 +136,13 @@ fn command_line(args: &PretrainArgs, episodes: usize) -> String {
             )
         },
         args.eval_every
-    ) + &args
-        .init
-        .as_ref()
-        .map(|dir| format!(" --init {}", dir.display()))
+    ) + &init_source
+        .map(|dir| format!(" --init {dir}"))
         .unwrap_or_default()
+        + &args
+            .learning_rate
+            .map(|rate| format!(" --learning-rate {rate}"))
+            .unwrap_or_default()
 }
 
 fn output_of(program: &str, args: &[&str]) -> Option<String> {
@@ -176,6 +181,9 @@ pub fn run(args: PretrainArgs) -> Result<()> {
     config.hindsight.epochs = args.hindsight_epochs;
     config.deadbands = args.deadbands.clone();
     config.residual.deadband = args.deadband;
+    if let Some(rate) = args.learning_rate {
+        config.learner.learning_rate = rate;
+    }
     let checkpoint_dir = args.out.join("checkpoint");
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("creating {}", args.out.display()))?;
@@ -202,9 +210,32 @@ pub fn run(args: PretrainArgs) -> Result<()> {
         ),
         None => None,
     };
+    let fresh_run = run.episodes_done() == 0 && run.reports().is_empty();
+    if !fresh_run {
+        // The checkpoint holds the policy; --init may only name the writer it started from.
+        match (run.started_from(), &init) {
+            (Some(start), Some(weights))
+                if start.weights_sha256 != weights.manifest().weights_sha256 =>
+            {
+                return Err(anyhow!(
+                    "--init: the checkpoint's run started from {} (sha256 {}), not {} (sha256 {}); resume without --init or with that writer",
+                    start.source,
+                    start.weights_sha256,
+                    weights.source(),
+                    weights.manifest().weights_sha256
+                ));
+            }
+            (None, Some(weights)) => {
+                return Err(anyhow!(
+                    "--init: the checkpoint's run did not start from a writer, so it cannot start from {} now; resume without --init",
+                    weights.source()
+                ));
+            }
+            _ => {}
+        }
+    }
     if let Some(weights) = &init
-        && run.episodes_done() == 0
-        && run.reports().is_empty()
+        && fresh_run
     {
         let r = run
             .start_from(weights)
@@ -298,6 +329,25 @@ pub fn run(args: PretrainArgs) -> Result<()> {
     }
 
     let cfg = run.config();
+    let started_from = run.started_from();
+    // A writer kept unchanged was validated here only on average over these heights: it keeps
+    // the range its own manifest claims.
+    let height_range_m = match started_from {
+        Some(start) if run.keeps_starting_writer() => {
+            eprintln!(
+                "ropetrick: no policy validated better than the starting writer: it is written back unchanged, with its own height range [{}, {}] m",
+                start.height_range_m[0], start.height_range_m[1]
+            );
+            start.height_range_m
+        }
+        _ => [
+            cfg.heights_m.iter().copied().fold(f64::INFINITY, f64::min),
+            cfg.heights_m
+                .iter()
+                .copied()
+                .fold(f64::NEG_INFINITY, f64::max),
+        ],
+    };
     let (named, normaliser) = run.best();
     let network = run.learner().net().shape().clone();
     let manifest = Manifest {
@@ -314,16 +364,14 @@ pub fn run(args: PretrainArgs) -> Result<()> {
         sim: cfg.env.sim,
         max_speed_m_s: cfg.env.max_speed_m_s,
         control_period_s: cfg.env.control_period_s,
-        height_range_m: [
-            cfg.heights_m.iter().copied().fold(f64::INFINITY, f64::min),
-            cfg.heights_m
-                .iter()
-                .copied()
-                .fold(f64::NEG_INFINITY, f64::max),
-        ],
+        height_range_m,
         weights_sha256: String::new(),
         training: TrainingRecord {
-            command: command_line(&args, run.episodes_done()),
+            command: command_line(
+                &args,
+                run.episodes_done(),
+                started_from.map(|s| s.source.as_str()),
+            ),
             seed: cfg.seed,
             episodes: run.episodes_done(),
             best_episode: run.best_episode(),
@@ -342,7 +390,7 @@ pub fn run(args: PretrainArgs) -> Result<()> {
                 .unwrap_or_else(|| "unknown".into()),
             date: output_of("date", &["-u", "+%Y-%m-%dT%H:%M:%SZ"])
                 .unwrap_or_else(|| "unknown".into()),
-            init_weights_sha256: init.map(|w| w.manifest().weights_sha256.clone()),
+            init_weights_sha256: started_from.map(|s| s.weights_sha256.clone()),
         },
         license: "MIT OR Apache-2.0".into(),
     };

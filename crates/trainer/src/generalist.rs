@@ -469,6 +469,18 @@ pub struct PretrainReport {
     pub deadband: Option<f64>,
 }
 
+/// The writer a run started from ([`Pretrainer::start_from`]); the checkpoint keeps it, so a
+/// resumed run records the writer it really started from.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct StartingWriter {
+    /// Where it was loaded from ([`Pretrained::source`]), as the command line named it.
+    pub source: String,
+    /// Its weights' SHA-256.
+    pub weights_sha256: String,
+    /// The heights its manifest lets jobs use it at, m.
+    pub height_range_m: [f64; 2],
+}
+
 #[derive(Serialize, Deserialize)]
 struct PretrainState {
     config: PretrainConfig,
@@ -480,6 +492,8 @@ struct PretrainState {
     base_scores_m: Vec<f64>,
     #[serde(default)]
     hindsight_done: bool,
+    #[serde(default)]
+    started_from: Option<StartingWriter>,
 }
 
 const PRETRAIN_STATE: &str = "pretrain_state.json";
@@ -499,6 +513,7 @@ pub struct Pretrainer {
     best_norm: Normaliser,
     since_report: Instant,
     hindsight_done: bool,
+    started_from: Option<StartingWriter>,
 }
 
 impl Pretrainer {
@@ -549,6 +564,7 @@ impl Pretrainer {
             best_episode: None,
             since_report: Instant::now(),
             hindsight_done: false,
+            started_from: None,
         })
     }
 
@@ -650,7 +666,23 @@ impl Pretrainer {
         }
         weights.load_into(&mut self.learner)?;
         self.learner.adopt_normaliser(weights.normaliser().clone());
+        self.started_from = Some(StartingWriter {
+            source: weights.source().to_string(),
+            weights_sha256: m.weights_sha256.clone(),
+            height_range_m: m.height_range_m,
+        });
         self.validate_and_keep()
+    }
+
+    /// The writer this run started from, if it did ([`start_from`](Self::start_from)).
+    pub fn started_from(&self) -> Option<&StartingWriter> {
+        self.started_from.as_ref()
+    }
+
+    /// Whether the kept policy is the starting writer itself: no later policy validated
+    /// better than it (its weights are written back unchanged).
+    pub fn keeps_starting_writer(&self) -> bool {
+        self.started_from.is_some() && self.best_episode == Some(0)
     }
 
     /// Whether the hindsight regression is still to run (configured, not yet done).
@@ -910,6 +942,7 @@ impl Pretrainer {
             best_norm: self.best_norm.clone(),
             base_scores_m: self.base_scores_m.clone(),
             hindsight_done: self.hindsight_done,
+            started_from: self.started_from.clone(),
         };
         let path = tmp.join(PRETRAIN_STATE);
         let json = serde_json::to_vec(&state).map_err(|e| TrainError::checkpoint(&path, e))?;
@@ -947,6 +980,7 @@ impl Pretrainer {
         this.best_episode = state.best_episode;
         this.best_norm = state.best_norm;
         this.hindsight_done = state.hindsight_done;
+        this.started_from = state.started_from;
         Ok(this)
     }
 }

@@ -257,10 +257,28 @@ fn a_run_started_from_a_writer_validates_and_keeps_it_first() {
     let kept: Vec<tch::Tensor> = kept.into_iter().map(|(_, t)| t).collect();
     assert_eq!(values_of(&kept), writer_values);
     assert_eq!(norm, writer.normaliser());
+    let start = run
+        .started_from()
+        .expect("the run records its starting writer")
+        .clone();
+    assert_eq!(start.weights_sha256, writer.manifest().weights_sha256);
+    assert_eq!(start.height_range_m, writer.manifest().height_range_m);
+    assert!(run.keeps_starting_writer());
     while !run.is_done() {
         run.run_episode().unwrap();
     }
     assert!(run.best_ratio() <= report.validation_ratio);
+    assert_eq!(
+        run.keeps_starting_writer(),
+        run.best_episode() == Some(0),
+        "the writer is kept exactly while no later policy validated better"
+    );
+    // a resumed run knows which writer it started from
+    let dir = tempfile::tempdir().unwrap();
+    run.save_checkpoint(dir.path()).unwrap();
+    let resumed = Pretrainer::load_checkpoint(cfg.clone(), dir.path()).unwrap();
+    assert_eq!(resumed.started_from(), Some(&start));
+    assert_eq!(resumed.keeps_starting_writer(), run.keeps_starting_writer());
 
     let refused = |result: Result<_, TrainError>| match result {
         Err(TrainError::InvalidConfig { field, reason }) => {
