@@ -446,7 +446,8 @@ fn a_pretrained_job_sends_the_writers_zero_shot_path_first_then_fine_tunes() {
         assert_eq!(result["init"]["zero_shot"], true);
         // the zero-shot print's dead band, chosen on this target among the tried ones
         let band = result["init"]["deadband"].as_f64().expect("init.deadband");
-        assert!([0.0, 0.05, 0.15].contains(&band), "{band}");
+        // (trainer::ZERO_SHOT_DEADBANDS: this crate does not link the trainer)
+        assert!([0.0, 0.05, 0.15, 0.3].contains(&band), "{band}");
         // and its smoothing, chosen with the band
         let smoothing = result["init"]["smoothing"]
             .as_f64()

@@ -65,7 +65,7 @@ pub struct PretrainArgs {
     deadband: f64,
     /// Dead bands (fractions of each residual action's bound) tried on the kept policy after
     /// training, on the validation curves; the best is written into the manifest as the
-    /// writer's own (jobs try it beside 0, 0.05 and 0.15 on each target). Default: none tried,
+    /// writer's own (jobs try it beside 0, 0.05, 0.15 and 0.3 on each target). Default: none tried,
     /// the writer's own is `--deadband`.
     #[arg(long, value_delimiter = ',')]
     deadbands: Vec<f64>,

@@ -100,15 +100,17 @@ pub struct InitReport {
 /// manifest names: the print with the best composite score is the zero-shot path. The writer
 /// corrects follow-tangent everywhere, and where the base is already right (a straight, a
 /// gentle arc) the small corrections only wave; a band of 0.05 or 0.15 of each bound keeps the
-/// base there and the big corrections elsewhere. Each band costs one more print of the target
-/// (BENCHMARKS.md "Dead bands").
-pub const ZERO_SHOT_DEADBANDS: [f64; 3] = [0.0, 0.05, 0.15];
+/// base there and the big corrections elsewhere; 0.3 keeps only the writer's largest
+/// corrections, which is what lays best where the writer is least sure (at 8 cm, outside its
+/// training heights, it is the band chosen most). Each band costs one more print of the target
+/// per smoothing (BENCHMARKS.md "Dead bands" and "A wider dead band").
+pub const ZERO_SHOT_DEADBANDS: [f64; 4] = [0.0, 0.05, 0.15, 0.3];
 
 /// The smoothings ([`ResidualConfig::smoothing`]) the zero-shot print tries with each dead
 /// band, beside the writer's own. The filter slows the writer's corrections: on one target a
 /// slower writer registers the trace better or lays a truer shape, on another a quicker one;
 /// which is best varies from target to target at every height (BENCHMARKS.md "Smoothing").
-/// Each costs one more print per band: 15 prints with the bands, a few seconds at most.
+/// Each costs one more print per band: 20 prints with the bands, a few seconds at most.
 pub const ZERO_SHOT_SMOOTHINGS: [f64; 5] = [0.0, 0.3, 0.5, 0.7, 0.85];
 
 /// How the writer's zero-shot print filters its actions: the dead band and the smoothing

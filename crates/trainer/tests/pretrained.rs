@@ -53,8 +53,9 @@ fn write_weights_with_std(
             let _ = t.fill_(trainer::policy::param_from_std(std));
         }
         if name == "head.bias" {
-            // mean rows 1.. : a small constant normal-offset rate
-            let _ = t.narrow(0, 1, 1).fill_(0.3);
+            // mean rows 1.. : a constant normal-offset rate of tanh(0.45) = 0.42 of its
+            // bound, outside every zero-shot dead band (0.3 at most), so each lets it through
+            let _ = t.narrow(0, 1, 1).fill_(0.45);
         }
     }
     let manifest = Manifest {
@@ -273,7 +274,7 @@ fn a_pretrained_job_rolls_out_its_zero_shot_path_and_starts_its_policy_there() {
 
 /// The zero-shot print tries the writer's own dead band and each of `ZERO_SHOT_DEADBANDS`, each
 /// with every one of `ZERO_SHOT_SMOOTHINGS`, and keeps the best by composite score; the policy
-/// started from the writer then acts through that band and smoothing. Here the writer's band is 0.5: the nudged mean (0.3 of a bound at most) lies inside
+/// started from the writer then acts through that band and smoothing. Here the writer's band is 0.5: the nudged mean (0.42 of a bound) lies inside
 /// it, so that candidate prints follow-tangent exactly, while the smaller bands let the nudge
 /// through. A job trained from scratch keeps no band.
 #[test]
