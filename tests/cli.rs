@@ -672,40 +672,22 @@ fn pretrain_is_reproducible_and_damaged_weights_are_refused() {
     ]);
     assert_refused(&output, &["checksum mismatch", "ropetrick pretrain"]);
 
-    let output = ropetrick(&[
-        "pretrain",
-        "--out",
-        dir.path().join("c").to_str().unwrap(),
-        "--budget-s=-1",
-    ]);
-    assert_refused(&output, &["--budget-s"]);
-    let output = ropetrick(&[
-        "pretrain",
-        "--out",
-        dir.path().join("c").to_str().unwrap(),
-        "--heights-cm",
-        "30",
-    ]);
-    assert_refused(&output, &["heights_m"]);
-    let output = ropetrick(&[
-        "pretrain",
-        "--out",
-        dir.path().join("c").to_str().unwrap(),
-        "--deadbands",
-        "0,1",
-    ]);
-    assert_refused(&output, &["deadbands", "[0, 1)"]);
-    let output = ropetrick(&[
-        "pretrain",
-        "--out",
-        dir.path().join("c").to_str().unwrap(),
-        "--learning-rate",
-        "0",
-    ]);
-    assert_refused(
-        &output,
-        &["learner.learning_rate", "must be finite and > 0"],
-    );
+    // bad settings, each refused by name before anything runs
+    let out = dir.path().join("c");
+    let refusals: [(&[&str], &[&str]); 4] = [
+        (&["--budget-s=-1"], &["--budget-s"]),
+        (&["--heights-cm", "30"], &["heights_m"]),
+        (&["--deadbands", "0,1"], &["deadbands", "[0, 1)"]),
+        (
+            &["--learning-rate", "0"],
+            &["learner.learning_rate", "must be finite and > 0"],
+        ),
+    ];
+    for (bad, needles) in refusals {
+        let mut args = vec!["pretrain", "--out", out.to_str().unwrap()];
+        args.extend_from_slice(bad);
+        assert_refused(&ropetrick(&args), needles);
+    }
 }
 
 /// `ropetrick pretrain --init DIR` starts from a writer: the run validates it before the first
@@ -718,7 +700,8 @@ fn pretrain_starts_from_a_writer_and_refuses_a_damaged_one() {
     let dir = tempfile::tempdir().unwrap();
     let shipped = Path::new(env!("CARGO_MANIFEST_DIR")).join("../models/generalist");
     let shipped_sha = read_json(&shipped.join("manifest.json"))["weights_sha256"].clone();
-    let pretrain = |out: &Path, init: &Path, extra: &[&str]| {
+    // a run of no episodes on one 2 cm training and one validation curve
+    let tiny_run = |out: &Path, extra: &[&str]| {
         let mut args = vec![
             "pretrain",
             "--out",
@@ -733,25 +716,32 @@ fn pretrain_starts_from_a_writer_and_refuses_a_damaged_one() {
             "1",
             "--torch-threads",
             "1",
-            "--init",
-            init.to_str().unwrap(),
         ];
         args.extend_from_slice(extra);
         ropetrick(&args)
+    };
+    let pretrain = |out: &Path, init: &Path, extra: &[&str]| {
+        let mut args = vec!["--init", init.to_str().unwrap()];
+        args.extend_from_slice(extra);
+        tiny_run(out, &args)
+    };
+    // the manifest in `out` names the shipped writer as the run's start
+    let records_the_shipped_start = |out: &Path| {
+        let manifest = read_json(&out.join("manifest.json"));
+        assert_eq!(manifest["training"]["init_weights_sha256"], shipped_sha);
+        let command = manifest["training"]["command"].as_str().unwrap().to_owned();
+        assert!(
+            command.ends_with(&format!("--init {}", shipped.display())),
+            "{command}"
+        );
+        manifest
     };
     let out = dir.path().join("from-shipped");
     let output = pretrain(&out, &shipped, &[]);
     let stderr = String::from_utf8_lossy(&output.stderr);
     assert!(output.status.success(), "{stderr}");
     assert!(stderr.contains("starting from"), "{stderr}");
-    let manifest = read_json(&out.join("manifest.json"));
-    assert_eq!(manifest["training"]["init_weights_sha256"], shipped_sha);
-    assert!(
-        manifest["training"]["command"]
-            .as_str()
-            .unwrap()
-            .contains("--init ")
-    );
+    let manifest = records_the_shipped_start(&out);
     let reports = read_json(&out.join("checkpoint/pretrain_state.json"))["reports"].clone();
     assert_eq!(reports.as_array().unwrap().len(), 1, "{reports}");
     assert_eq!(reports[0]["episode"], 0);
@@ -766,24 +756,9 @@ fn pretrain_starts_from_a_writer_and_refuses_a_damaged_one() {
 
     // Resumed without --init, the run still records the writer its checkpoint started from.
     let resume = |out: &Path, extra: &[&str]| {
-        let mut args = vec![
-            "pretrain",
-            "--out",
-            out.to_str().unwrap(),
-            "--episodes",
-            "0",
-            "--heights-cm",
-            "2",
-            "--curves-per-height",
-            "1",
-            "--validation-per-height",
-            "1",
-            "--torch-threads",
-            "1",
-            "--resume",
-        ];
+        let mut args = vec!["--resume"];
         args.extend_from_slice(extra);
-        ropetrick(&args)
+        tiny_run(out, &args)
     };
     std::fs::remove_file(out.join("manifest.json")).unwrap();
     let output = resume(&out, &[]);
@@ -792,16 +767,7 @@ fn pretrain_starts_from_a_writer_and_refuses_a_damaged_one() {
         "{}",
         String::from_utf8_lossy(&output.stderr)
     );
-    let manifest = read_json(&out.join("manifest.json"));
-    assert_eq!(manifest["training"]["init_weights_sha256"], shipped_sha);
-    assert!(
-        manifest["training"]["command"]
-            .as_str()
-            .unwrap()
-            .ends_with(&format!("--init {}", shipped.display())),
-        "{}",
-        manifest["training"]["command"]
-    );
+    records_the_shipped_start(&out);
 
     // A run from an untrained network (another writer: other weights), and a resume that
     // names a writer its checkpoint did not start from, either way round.
