@@ -785,7 +785,7 @@ fn pretrain_starts_from_a_writer_and_refuses_a_damaged_one() {
     let output = resume(&out, &["--init", untrained.to_str().unwrap()]);
     assert_refused(&output, &["--init", "started from", "not"]);
     let output = resume(&untrained, &["--init", shipped.to_str().unwrap()]);
-    assert_refused(&output, &["--init", "did not start from a writer"]);
+    assert_refused(&output, &["--init", "records no starting writer"]);
 
     let output = pretrain(
         &dir.path().join("with-hindsight"),

@@ -227,7 +227,7 @@ pub fn run(args: PretrainArgs) -> Result<()> {
             }
             (None, Some(weights)) => {
                 return Err(anyhow!(
-                    "--init: the checkpoint's run did not start from a writer, so it cannot start from {} now; resume without --init",
+                    "--init: the checkpoint records no starting writer (its run started from an untrained network, or was saved before checkpoints recorded one), so it cannot start from {} now; resume without --init",
                     weights.source()
                 ));
             }

@@ -270,7 +270,7 @@ fn a_run_started_from_a_writer_validates_and_keeps_it_first() {
     assert!(run.best_ratio() <= report.validation_ratio);
     assert_eq!(
         run.keeps_starting_writer(),
-        run.best_episode() == Some(0),
+        run.best_ratio() == report.validation_ratio,
         "the writer is kept exactly while no later policy validated better"
     );
     // a resumed run knows which writer it started from
