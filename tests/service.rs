@@ -456,6 +456,18 @@ fn a_pretrained_job_sends_the_writers_zero_shot_path_first_then_fine_tunes() {
             [0.0, 0.3, 0.5, 0.7, 0.85].contains(&smoothing),
             "{smoothing}"
         );
+        // the pair the policy started from the writer fine-tunes through, from the same lists
+        let fine_band = result["init"]["fine_tune_deadband"]
+            .as_f64()
+            .expect("init.fine_tune_deadband");
+        assert!([0.0, 0.05, 0.15, 0.3].contains(&fine_band), "{fine_band}");
+        let fine_smoothing = result["init"]["fine_tune_smoothing"]
+            .as_f64()
+            .expect("init.fine_tune_smoothing");
+        assert!(
+            [0.0, 0.3, 0.5, 0.7, 0.85].contains(&fine_smoothing),
+            "{fine_smoothing}"
+        );
         assert_eq!(
             result["init"]["policy_init"], "pretrained",
             "{}",

@@ -177,13 +177,13 @@ export async function renderJob(main, { id }) {
     ];
     if (Number.isFinite(r.init?.deadband)) {
       rows.push(['Dead band', r.init.deadband > 0
-        ? `${number(r.init.deadband * 100, 2)} % of each correction's bound (the best of those tried on this target)`
-        : 'none (the best of those tried on this target)']);
+        ? `${number(r.init.deadband * 100, 2)} % of each correction's bound (chosen among those tried on this target)`
+        : 'none (chosen among those tried on this target)']);
     }
     if (Number.isFinite(r.init?.smoothing)) {
       rows.push(['Smoothing', r.init.smoothing > 0
-        ? `${number(r.init.smoothing * 100, 2)} % of the last correction kept at each decision (the best of those tried on this target)`
-        : 'none (the best of those tried on this target)']);
+        ? `${number(r.init.smoothing * 100, 2)} % of the last correction kept at each decision (chosen among those tried on this target)`
+        : 'none (chosen among those tried on this target)']);
     }
     if (r.init?.reason) rows.push(['Fine-tuning', r.init.reason]);
     zeroShotFacts.replaceChildren(...rows.flatMap(([k, v]) => [h('dt', {}, k), h('dd', {}, v)]));

@@ -1,13 +1,15 @@
 //! The pretrained generalist on curves it never saw (BENCHMARKS.md "The pretrained writer"):
 //! `cargo bench -p trainer --bench generalist -- [--weights DIR] [--curves N] [--heights 2,5,8]
-//! [--curve-seed 1000] [--deadbands D,..] [--smoothings S,..] [--finetune-episodes N]
-//! [--finetune-cases K] [--out DIR]`.
+//! [--curve-seed 1000] [--deadbands D,..] [--smoothings S,..] [--composite-only 1]
+//! [--finetune-episodes N] [--finetune-cases K] [--out DIR]`.
 //!
 //! Held out: `--curves` curves (default 20) of distribution seed `--curve-seed` (default 1000;
 //! training uses seed 0 and its validation seed 1, `ropetrick pretrain`'s defaults) at each
-//! height, plus the paper's presets. For each: the writer zero-shot as a job prints it (the best
-//! of its dead bands and smoothings, `trainer::choose_zero_shot_filter`; `--deadbands` and
-//! `--smoothings` replace the job's lists), follow-lagged and follow-tangent (mean deviation,
+//! height, plus the paper's presets. For each: the writer zero-shot as a job prints it (of its
+//! dead bands and smoothings, the best composite among the prints that beat follow-lagged on
+//! all three measures, else the best of all, `trainer::choose_zero_shot_filter`; `--deadbands`
+//! and `--smoothings` replace the job's lists, `--composite-only` drops the preference for
+//! beating follow-lagged), follow-lagged and follow-tangent (mean deviation,
 //! Hausdorff, ε, composite; where it does not beat follow-lagged on all three, the ones it lost); with `--finetune-episodes N > 0`, for `--finetune-cases` cases of
 //! each height spread evenly over its list (at k·n/K), a job fine-tuned from the writer and one from scratch (both residuals
 //! on follow-tangent, N episodes each, same seed); and, for the presets, the time from the
@@ -223,24 +225,28 @@ fn main() {
                     0,
                 )
                 .expect("policy");
-            // as a job does it: the best of the dead bands and smoothings, then that print
-            let filter = choose_zero_shot_filter(
-                &mut residual,
-                &policy,
-                &weights.manifest().residual,
-                &deadbands,
-                &smoothings,
-            )
-            .expect("zero-shot filters");
-            filters_chosen.push((filter.deadband, filter.smoothing));
-            residual.begin_evaluation();
-            evaluate_episode(&mut residual, &policy).expect("zero-shot");
-            let zero = scored(residual.inner(), "zero-shot");
             let mut base = env.clone();
             baselines::run(&mut base, Baseline::FollowTangent, 0.005);
             let tangent = scored(&base, "follow-tangent");
             baselines::run(&mut base, Baseline::FollowLagged, 0.005);
             let lagged = scored(&base, "follow-lagged");
+            // as a job does it: of the dead bands and smoothings, the best composite among
+            // the prints beating follow-lagged on all three (with `--composite-only`, the best
+            // composite of all, as jobs did before), then that print
+            let choice = choose_zero_shot_filter(
+                &mut residual,
+                &policy,
+                &weights.manifest().residual,
+                &deadbands,
+                &smoothings,
+                (!args.contains_key("composite-only")).then_some(&lagged.metrics),
+            )
+            .expect("zero-shot filters");
+            let filter = choice.print;
+            filters_chosen.push((filter.deadband, filter.smoothing));
+            residual.begin_evaluation();
+            evaluate_episode(&mut residual, &policy).expect("zero-shot");
+            let zero = scored(residual.inner(), "zero-shot");
             let (z, ft, fl) = (
                 zero.metrics.clone(),
                 tangent.metrics.clone(),
@@ -257,7 +263,8 @@ fn main() {
             .filter(|(_, won)| !won)
             .map(|(measure, _)| measure)
             .collect();
-            let beats_lagged = lost_to_lagged.is_empty();
+            let beats_lagged = trainer::beats_on_all_three(z, fl);
+            assert_eq!(beats_lagged, lost_to_lagged.is_empty());
             // "matches": within 1 % of follow-tangent's composite
             let matches_tangent = z.composite_score_m <= 1.01 * ft.composite_score_m;
             tally.push((*is_preset, beats_lagged, matches_tangent));

@@ -83,17 +83,25 @@ pub struct InitReport {
     pub reason: Option<String>,
     /// SHA-256 of the pretrained weights file used.
     pub weights_sha256: Option<String>,
-    /// The dead band ([`ResidualConfig::deadband`]) of the writer's zero-shot print, the best
-    /// by composite score of those tried on this target ([`ZERO_SHOT_DEADBANDS`] and the
-    /// writer's own, with each smoothing, [`choose_zero_shot_filter`]); a policy started from
-    /// the writer fine-tunes through it.
+    /// The dead band ([`ResidualConfig::deadband`]) of the writer's zero-shot print, chosen on
+    /// this target from [`ZERO_SHOT_DEADBANDS`] and the writer's own, with each smoothing
+    /// ([`choose_zero_shot_filter`]: the best composite of the prints that beat follow-lagged
+    /// on all three measures, else the best composite).
     #[serde(default)]
     pub deadband: Option<f64>,
     /// The smoothing ([`ResidualConfig::smoothing`]) of the writer's zero-shot print, chosen
-    /// with the dead band ([`ZERO_SHOT_SMOOTHINGS`] and the writer's own); a policy started
-    /// from the writer fine-tunes through it.
+    /// with the dead band ([`ZERO_SHOT_SMOOTHINGS`] and the writer's own).
     #[serde(default)]
     pub smoothing: Option<f64>,
+    /// The dead band a policy started from the writer fine-tunes through: that of the writer's
+    /// best-composite print on this target (the zero-shot print's too, unless that one was
+    /// chosen for beating follow-lagged); `None` when the policy did not start from the writer.
+    #[serde(default)]
+    pub fine_tune_deadband: Option<f64>,
+    /// The smoothing a policy started from the writer fine-tunes through, chosen with
+    /// [`fine_tune_deadband`](Self::fine_tune_deadband).
+    #[serde(default)]
+    pub fine_tune_smoothing: Option<f64>,
 }
 
 /// The dead bands the writer's zero-shot print tries on each target, beside the one its
@@ -133,6 +141,8 @@ impl InitReport {
             weights_sha256: None,
             deadband: None,
             smoothing: None,
+            fine_tune_deadband: None,
+            fine_tune_smoothing: None,
         }
     }
 }
@@ -555,24 +565,55 @@ fn apply_threads(cfg: &TrainConfig) {
 }
 
 /// What one deterministic evaluation of the current policy gave.
+#[derive(Debug, Clone, Copy)]
 struct Evaluation {
     episode_return: f64,
     mean_deviation_m: f64,
     composite_score_m: f64,
 }
 
+/// Whether `print` is better than `rival` on mean deviation, Hausdorff distance and curvature
+/// error ε, each strictly (a tie is not better).
+pub fn beats_on_all_three(
+    print: &pattern::metrics::Metrics,
+    rival: &pattern::metrics::Metrics,
+) -> bool {
+    print.mean_deviation_m < rival.mean_deviation_m
+        && print.hausdorff_m < rival.hausdorff_m
+        && print.curvature_error < rival.curvature_error
+}
+
+/// What [`choose_zero_shot_filter`] chose on a target.
+#[derive(Debug, Clone, Copy)]
+pub struct ZeroShotChoice {
+    /// The zero-shot print's filter: of the prints that beat the rival (follow-lagged's print)
+    /// on all three measures ([`beats_on_all_three`]), the best by composite score; where none
+    /// does, or no rival was given, the best by composite of all.
+    pub print: ZeroShotFilter,
+    /// The filter whose print has the best composite score of all: a policy started from the
+    /// writer fine-tunes through it, since its training keeps the best composite.
+    pub fine_tune: ZeroShotFilter,
+    /// The evaluation of the writer through `fine_tune` (the started policy's first).
+    fine_tune_evaluation: Evaluation,
+}
+
 /// Print the target with `policy` (the writer) through every pair of a dead band from
 /// `deadbands` and a smoothing from `smoothings` (each list with the writer's own, from
-/// `writer`, added), and return the pair whose print has the best composite score (a tie: the
-/// earlier pair, smaller values first); `env` is left acting through it, ready for the
-/// zero-shot print proper. Jobs pass [`ZERO_SHOT_DEADBANDS`] and [`ZERO_SHOT_SMOOTHINGS`].
+/// `writer`, added), and choose two pairs ([`ZeroShotChoice`]): the best by composite score (a
+/// tie: the earlier pair, smaller values first), and the zero-shot print's, which is the best
+/// by composite among the prints that beat `rival` on all three measures. A print better than
+/// the simple controller on every measure is preferred to one that trades a worse ε for a
+/// lower composite (BENCHMARKS.md "A zero-shot print that beats follow-lagged"). `env` is left
+/// acting through the zero-shot print's pair, ready for that print proper. Jobs pass
+/// [`ZERO_SHOT_DEADBANDS`], [`ZERO_SHOT_SMOOTHINGS`] and follow-lagged's print.
 pub fn choose_zero_shot_filter(
     env: &mut ResidualEnv,
     policy: &Vracer,
     writer: &ResidualConfig,
     deadbands: &[f64],
     smoothings: &[f64],
-) -> Result<ZeroShotFilter, TrainError> {
+    rival: Option<&pattern::metrics::Metrics>,
+) -> Result<ZeroShotChoice, TrainError> {
     let with_own = |own: f64, list: &[f64]| {
         let mut all = vec![own];
         all.extend_from_slice(list);
@@ -582,34 +623,49 @@ pub fn choose_zero_shot_filter(
     };
     let bands = with_own(writer.deadband, deadbands);
     let smoothings = with_own(writer.smoothing, smoothings);
-    let mut best = (
-        f64::INFINITY,
-        ZeroShotFilter {
-            deadband: bands[0],
-            smoothing: smoothings[0],
-        },
-    );
+    // (filter, evaluation) of the best composite so far, of all and of those beating the rival
+    let mut best: Option<(ZeroShotFilter, Evaluation)> = None;
+    let mut best_beating: Option<(ZeroShotFilter, Evaluation)> = None;
     for &deadband in &bands {
         for &smoothing in &smoothings {
             env.set_deadband(deadband)?;
             env.set_smoothing(smoothing)?;
             env.begin_evaluation();
-            evaluate_episode(env, policy)?;
-            let composite = env.inner().scored().1;
-            if composite < best.0 {
-                best = (
-                    composite,
-                    ZeroShotFilter {
-                        deadband,
-                        smoothing,
-                    },
-                );
+            let summary = evaluate_episode(env, policy)?;
+            let (metrics, composite_score_m) = env.inner().scored();
+            let candidate = (
+                ZeroShotFilter {
+                    deadband,
+                    smoothing,
+                },
+                Evaluation {
+                    episode_return: summary.episode_return,
+                    mean_deviation_m: metrics.as_ref().map_or(f64::NAN, |m| m.mean_deviation_m),
+                    composite_score_m,
+                },
+            );
+            let better = |kept: &Option<(ZeroShotFilter, Evaluation)>| {
+                kept.is_none_or(|(_, e)| composite_score_m < e.composite_score_m)
+            };
+            if better(&best) {
+                best = Some(candidate);
+            }
+            let beats_rival =
+                matches!((rival, &metrics), (Some(r), Ok(m)) if beats_on_all_three(m, r));
+            if beats_rival && better(&best_beating) {
+                best_beating = Some(candidate);
             }
         }
     }
-    env.set_deadband(best.1.deadband)?;
-    env.set_smoothing(best.1.smoothing)?;
-    Ok(best.1)
+    let (fine_tune, fine_tune_evaluation) = best.expect("at least the writer's own pair");
+    let print = best_beating.map_or(fine_tune, |(filter, _)| filter);
+    env.set_deadband(print.deadband)?;
+    env.set_smoothing(print.smoothing)?;
+    Ok(ZeroShotChoice {
+        print,
+        fine_tune,
+        fine_tune_evaluation,
+    })
 }
 
 impl Trainer {
@@ -736,31 +792,35 @@ impl Trainer {
             &env.action_bounds(),
             self.cfg.seed,
         )?;
-        // A resumed run gets the same band and smoothing again (the prints are deterministic).
-        let filter = choose_zero_shot_filter(
+        // The zero-shot print is chosen against follow-lagged's print of the same target.
+        let mut lagged = self.task.printing().clone();
+        baselines::run(
+            &mut lagged,
+            Baseline::FollowLagged,
+            self.cfg.follow_speed_m_s,
+        );
+        let rival = lagged.metrics().ok();
+        // A resumed run gets the same pairs again (the prints are deterministic).
+        let choice = choose_zero_shot_filter(
             &mut env,
             &policy,
             &weights.manifest().residual,
             &ZERO_SHOT_DEADBANDS,
             &ZERO_SHOT_SMOOTHINGS,
+            rival.as_ref(),
         )?;
         env.inner_mut().set_recording(true);
         env.begin_evaluation();
         let summary = evaluate_episode(&mut env, &policy)?;
         let zero_shot = rollout_of(env.inner(), "pretrained", summary.episode_return)?;
-        let (metrics, composite_score_m) = env.inner().scored();
-        let evaluation = Evaluation {
-            episode_return: summary.episode_return,
-            mean_deviation_m: metrics.map_or(f64::NAN, |m| m.mean_deviation_m),
-            composite_score_m,
-        };
         env.inner_mut().set_recording(false);
         let on_base =
             self.cfg.base == BaseKind::FollowTangent && self.cfg.action == ActionKind::Residual;
         let loaded = on_base && fresh;
+        let filter = choice.fine_tune;
         if loaded {
-            // the policy started from the writer acts through the zero-shot print's band (a
-            // resumed one through its checkpoint's, which is that band again)
+            // the policy started from the writer acts through the best-composite pair (a
+            // resumed one through its checkpoint's, which is that pair again)
             self.cfg.residual.deadband = filter.deadband;
             self.cfg.residual.smoothing = filter.smoothing;
             if let Task::Residual(task) = &mut self.task {
@@ -789,11 +849,13 @@ impl Trainer {
                 "this run's residual is on the refine plan and the pretrained writer acts on follow-tangent: it gave the zero-shot path (controller `pretrained`) and the policy trains from scratch".to_string()
             }),
             weights_sha256: Some(weights.manifest().weights_sha256.clone()),
-            deadband: Some(filter.deadband),
-            smoothing: Some(filter.smoothing),
+            deadband: Some(choice.print.deadband),
+            smoothing: Some(choice.print.smoothing),
+            fine_tune_deadband: on_base.then_some(filter.deadband),
+            fine_tune_smoothing: on_base.then_some(filter.smoothing),
         };
         self.zero_shot = Some(zero_shot);
-        Ok(loaded.then_some(evaluation))
+        Ok(loaded.then_some(choice.fine_tune_evaluation))
     }
 
     /// The pretrained writer's zero-shot print, when the run has one (computed at the start).
@@ -1137,9 +1199,9 @@ impl Trainer {
         let bytes = std::fs::read(&path).map_err(|e| TrainError::checkpoint(&path, e))?;
         let state: TrainerState =
             serde_json::from_slice(&bytes).map_err(|e| TrainError::checkpoint(&path, e))?;
-        // A policy started from the writer acts through the dead band and smoothing its
-        // zero-shot print chose (deterministically, so the same ones again); the checkpoint
-        // has them.
+        // A policy started from the writer acts through the dead band and smoothing of its
+        // best-composite print (chosen deterministically, so the same ones again); the
+        // checkpoint has them.
         let mut cfg = cfg;
         if pretrained.is_some() && cfg.init == InitKind::Pretrained {
             cfg.residual.deadband = state.config.residual.deadband;

@@ -224,6 +224,33 @@ fn fits_names_why_a_job_cannot_start_from_the_weights() {
     assert!(weights.fits(&wide).unwrap_err().contains("network"));
 }
 
+/// With zero episodes the kept policy is the writer through the best-composite pair
+/// (`fine_tune_deadband`, `fine_tune_smoothing`). The zero-shot print is that same print,
+/// unless its own pair was chosen for beating follow-lagged on all three measures: then it
+/// does beat it, and its composite is no better than the kept policy's.
+fn assert_kept_writer_and_zero_shot_agree(
+    init: &trainer::InitReport,
+    outcome: &trainer::TrainOutcome,
+    zero_shot: &trainer::Rollout,
+) {
+    let lagged = outcome
+        .baselines
+        .iter()
+        .find(|r| r.name == "follow-lagged")
+        .unwrap();
+    let same_pair =
+        (init.deadband, init.smoothing) == (init.fine_tune_deadband, init.fine_tune_smoothing);
+    if same_pair {
+        assert_eq!(outcome.policy.deposited, zero_shot.deposited);
+    } else {
+        assert!(trainer::beats_on_all_three(
+            &zero_shot.metrics,
+            &lagged.metrics
+        ));
+        assert!(outcome.policy.metrics.composite_score_m <= zero_shot.metrics.composite_score_m);
+    }
+}
+
 #[test]
 fn a_pretrained_job_rolls_out_its_zero_shot_path_and_starts_its_policy_there() {
     let dir = tempfile::tempdir().unwrap();
@@ -234,8 +261,8 @@ fn a_pretrained_job_rolls_out_its_zero_shot_path_and_starts_its_policy_there() {
     assert!(init.zero_shot && init.reason.is_none());
     let zero_shot = trainer.zero_shot().unwrap().clone();
     let outcome = trainer.finish().unwrap();
-    // zero episodes: the kept policy is the writer itself, so it prints the zero-shot path
-    assert_eq!(outcome.policy.deposited, zero_shot.deposited);
+    // zero episodes: the kept policy is the writer itself, through the best-composite pair
+    assert_kept_writer_and_zero_shot_agree(&init, &outcome, &zero_shot);
     let tangent = outcome
         .baselines
         .iter()
@@ -273,10 +300,11 @@ fn a_pretrained_job_rolls_out_its_zero_shot_path_and_starts_its_policy_there() {
 }
 
 /// The zero-shot print tries the writer's own dead band and each of `ZERO_SHOT_DEADBANDS`, each
-/// with every one of `ZERO_SHOT_SMOOTHINGS`, and keeps the best by composite score; the policy
-/// started from the writer then acts through that band and smoothing. Here the writer's band is 0.5: the nudged mean (0.42 of a bound) lies inside
-/// it, so that candidate prints follow-tangent exactly, while the smaller bands let the nudge
-/// through. A job trained from scratch keeps no band.
+/// with every one of `ZERO_SHOT_SMOOTHINGS`; the policy started from the writer then acts
+/// through the pair of the best composite, and the zero-shot print is that one or one that
+/// beats follow-lagged on all three. Here the writer's band is 0.5: the nudged mean (0.42 of a
+/// bound) lies inside it, so that candidate prints follow-tangent exactly, while the smaller
+/// bands let the nudge through. A job trained from scratch keeps no band.
 #[test]
 fn the_zero_shot_print_keeps_the_best_dead_band_and_smoothing_and_the_policy_acts_through_them() {
     let dir = tempfile::tempdir().unwrap();
@@ -287,16 +315,25 @@ fn the_zero_shot_print_keeps_the_best_dead_band_and_smoothing_and_the_policy_act
     let mut trainer = Trainer::with_pretrained(job(0.05), Some(&weights)).unwrap();
     let init = trainer.init().clone();
     assert_eq!(init.policy_init, InitKind::Pretrained);
-    let band = init.deadband.expect("a zero-shot band");
-    assert!(band == 0.5 || ZERO_SHOT_DEADBANDS.contains(&band), "{band}");
+    let in_lists = |band: f64, smoothing: f64| {
+        (band == 0.5 || ZERO_SHOT_DEADBANDS.contains(&band))
+            && ZERO_SHOT_SMOOTHINGS.contains(&smoothing)
+    };
+    let (band, smoothing) = (
+        init.fine_tune_deadband.expect("a fine-tune band"),
+        init.fine_tune_smoothing.expect("a fine-tune smoothing"),
+    );
+    assert!(in_lists(band, smoothing), "{band}, {smoothing}");
     assert_eq!(trainer.config().residual.deadband, band);
-    let smoothing = init.smoothing.expect("a zero-shot smoothing");
-    assert!(ZERO_SHOT_SMOOTHINGS.contains(&smoothing), "{smoothing}");
     assert_eq!(trainer.config().residual.smoothing, smoothing);
+    let print_pair = (
+        init.deadband.expect("a zero-shot band"),
+        init.smoothing.expect("a zero-shot smoothing"),
+    );
+    assert!(in_lists(print_pair.0, print_pair.1), "{print_pair:?}");
     let zero_shot = trainer.zero_shot().unwrap().clone();
     let outcome = trainer.finish().unwrap();
-    // zero episodes: the kept policy is the writer through the chosen band
-    assert_eq!(outcome.policy.deposited, zero_shot.deposited);
+    assert_kept_writer_and_zero_shot_agree(&init, &outcome, &zero_shot);
     let tangent = outcome
         .baselines
         .iter()
@@ -304,9 +341,9 @@ fn the_zero_shot_print_keeps_the_best_dead_band_and_smoothing_and_the_policy_act
         .unwrap();
     // follow-tangent is among the candidates (the 0.5 band), so the kept one is no worse
     assert!(
-        zero_shot.metrics.composite_score_m <= tangent.metrics.composite_score_m,
-        "zero-shot {} mm, follow-tangent {} mm",
-        zero_shot.metrics.composite_score_m * 1e3,
+        outcome.policy.metrics.composite_score_m <= tangent.metrics.composite_score_m,
+        "kept writer {} mm, follow-tangent {} mm",
+        outcome.policy.metrics.composite_score_m * 1e3,
         tangent.metrics.composite_score_m * 1e3
     );
     let mut scratch = job(0.05);
@@ -316,6 +353,7 @@ fn the_zero_shot_print_keeps_the_best_dead_band_and_smoothing_and_the_policy_act
     assert_eq!(trainer.init().deadband, None);
     assert_eq!(trainer.config().residual.smoothing, 0.0);
     assert_eq!(trainer.init().smoothing, None);
+    assert_eq!(trainer.init().fine_tune_deadband, None);
 
     // A fine-tune checkpointed and resumed goes on through the same band.
     let mut fine = job(0.05);
@@ -327,9 +365,16 @@ fn the_zero_shot_print_keeps_the_best_dead_band_and_smoothing_and_the_policy_act
     let resumed =
         Trainer::load_checkpoint_with_pretrained(fine, dir.path(), Some(&weights)).unwrap();
     assert_eq!(resumed.config().residual.deadband, band);
-    assert_eq!(resumed.init().deadband, Some(band));
+    assert_eq!(resumed.init().fine_tune_deadband, Some(band));
     assert_eq!(resumed.config().residual.smoothing, smoothing);
-    assert_eq!(resumed.init().smoothing, Some(smoothing));
+    assert_eq!(resumed.init().fine_tune_smoothing, Some(smoothing));
+    assert_eq!(
+        (
+            resumed.init().deadband.unwrap(),
+            resumed.init().smoothing.unwrap()
+        ),
+        print_pair
+    );
     assert_eq!(resumed.episodes_done(), 1);
 }
 
@@ -362,8 +407,12 @@ fn the_zero_shot_filter_is_the_best_scoring_pair_of_band_and_smoothing() {
         .learner(cfg.learner.clone(), &env.action_bounds(), 0)
         .unwrap();
     let (bands, smoothings) = ([0.0, 0.5], [0.0, 0.7]);
-    let chosen =
-        choose_zero_shot_filter(&mut env, &policy, &cfg.residual, &bands, &smoothings).unwrap();
+    let choice =
+        choose_zero_shot_filter(&mut env, &policy, &cfg.residual, &bands, &smoothings, None)
+            .unwrap();
+    // without a rival the zero-shot print is the best composite too
+    assert_eq!(choice.print, choice.fine_tune);
+    let chosen = choice.fine_tune;
     assert_eq!(env.config().deadband, chosen.deadband);
     assert_eq!(env.config().smoothing, chosen.smoothing);
     let mut scores = Vec::new();
@@ -390,6 +439,109 @@ fn the_zero_shot_filter_is_the_best_scoring_pair_of_band_and_smoothing() {
     assert_ne!(prints[0], prints[1]);
     // inside the band it never acts, whatever the smoothing
     assert_eq!(prints[2], prints[3]);
+}
+
+/// With a rival, the zero-shot print's pair is the best composite among the pairs whose print
+/// beats the rival on mean deviation, Hausdorff and ε, each strictly; the fine-tune's is still
+/// the best composite of all; with no print beating the rival both are the best composite.
+/// Without a band the nudged writer prints two different paths at smoothings 0 and 0.7; the
+/// rival is made so that only the print of the smallest ε beats it, which is not the best
+/// composite here, so the two rules choose different pairs.
+#[test]
+fn the_zero_shot_print_prefers_a_pair_that_beats_the_rival_on_all_three() {
+    use trainer::env::{Environment, evaluate_episode};
+    use trainer::reference::Plan;
+    use trainer::residual::ResidualEnv;
+    use trainer::{PrintingEnv, beats_on_all_three, choose_zero_shot_filter};
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = job(0.05);
+    let weights = write_weights(dir.path(), &cfg);
+    let fresh = || {
+        let env = PrintingEnv::new(cfg.env.clone()).unwrap();
+        ResidualEnv::new(env, cfg.residual.clone(), Plan::default(), 0).unwrap()
+    };
+    let policy = weights
+        .learner(cfg.learner.clone(), &fresh().action_bounds(), 0)
+        .unwrap();
+    let (bands, smoothings) = ([0.0], [0.0, 0.7]);
+    let mut prints = Vec::new();
+    for &band in &bands {
+        for &smoothing in &smoothings {
+            let mut probe = fresh();
+            probe.set_deadband(band).unwrap();
+            probe.set_smoothing(smoothing).unwrap();
+            probe.begin_evaluation();
+            evaluate_episode(&mut probe, &policy).unwrap();
+            prints.push(((band, smoothing), probe.inner().metrics().unwrap()));
+        }
+    }
+    let composite = |m: &pattern::metrics::Metrics| m.composite_score_m;
+    let best_of = |list: Vec<&((f64, f64), pattern::metrics::Metrics)>| {
+        list.into_iter()
+            .min_by(|a, b| composite(&a.1).total_cmp(&composite(&b.1)))
+            .unwrap()
+            .0
+    };
+    let best_overall = best_of(prints.iter().collect());
+    // the rival: worse than every print on mean deviation and Hausdorff, and on ε a hair
+    // worse than the print of the smallest ε only
+    let sharpest = prints
+        .iter()
+        .min_by(|a, b| a.1.curvature_error.total_cmp(&b.1.curvature_error))
+        .unwrap();
+    assert_ne!(
+        sharpest.0, best_overall,
+        "the set-up must tell the rules apart"
+    );
+    let mut rival = sharpest.1.clone();
+    for p in &prints {
+        rival.mean_deviation_m = rival.mean_deviation_m.max(p.1.mean_deviation_m * 1.001);
+        rival.hausdorff_m = rival.hausdorff_m.max(p.1.hausdorff_m * 1.001);
+    }
+    rival.curvature_error *= 1.0 + 1e-9;
+    let expected = best_of(
+        prints
+            .iter()
+            .filter(|p| beats_on_all_three(&p.1, &rival))
+            .collect(),
+    );
+    assert_eq!(expected, sharpest.0);
+    let mut env = fresh();
+    let choice = choose_zero_shot_filter(
+        &mut env,
+        &policy,
+        &cfg.residual,
+        &bands,
+        &smoothings,
+        Some(&rival),
+    )
+    .unwrap();
+    assert_eq!((choice.print.deadband, choice.print.smoothing), expected);
+    assert_eq!(
+        (choice.fine_tune.deadband, choice.fine_tune.smoothing),
+        best_overall
+    );
+    // the task is left acting through the zero-shot print's pair
+    assert_eq!((env.config().deadband, env.config().smoothing), expected);
+    // a rival nothing beats (a perfect print): both pairs are the best composite
+    let mut perfect = rival.clone();
+    perfect.mean_deviation_m = 0.0;
+    perfect.hausdorff_m = 0.0;
+    perfect.curvature_error = 0.0;
+    let choice = choose_zero_shot_filter(
+        &mut fresh(),
+        &policy,
+        &cfg.residual,
+        &bands,
+        &smoothings,
+        Some(&perfect),
+    )
+    .unwrap();
+    assert_eq!(
+        (choice.print.deadband, choice.print.smoothing),
+        best_overall
+    );
+    assert_eq!(choice.print, choice.fine_tune);
 }
 
 /// A policy started from the writer keeps the writer's weights but explores with a fresh run's
