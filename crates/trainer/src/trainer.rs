@@ -597,6 +597,87 @@ pub struct ZeroShotChoice {
     fine_tune_evaluation: Evaluation,
 }
 
+/// One print of the writer through one pair of dead band and smoothing.
+struct ZeroShotCandidate {
+    filter: ZeroShotFilter,
+    metrics: Option<pattern::metrics::Metrics>,
+    evaluation: Evaluation,
+}
+
+/// Print the target with `policy` through every pair of a dead band from `deadbands` and a
+/// smoothing from `smoothings`, each list with the writer's own (from `writer`) added, smaller
+/// values first; never empty.
+fn print_zero_shot_candidates(
+    env: &mut ResidualEnv,
+    policy: &Vracer,
+    writer: &ResidualConfig,
+    deadbands: &[f64],
+    smoothings: &[f64],
+) -> Result<Vec<ZeroShotCandidate>, TrainError> {
+    let with_own = |own: f64, list: &[f64]| {
+        let mut all = vec![own];
+        all.extend_from_slice(list);
+        all.sort_by(f64::total_cmp);
+        all.dedup();
+        all
+    };
+    let smoothings = with_own(writer.smoothing, smoothings);
+    let mut candidates = Vec::new();
+    for deadband in with_own(writer.deadband, deadbands) {
+        for &smoothing in &smoothings {
+            env.set_deadband(deadband)?;
+            env.set_smoothing(smoothing)?;
+            env.begin_evaluation();
+            let summary = evaluate_episode(env, policy)?;
+            let (metrics, composite_score_m) = env.inner().scored();
+            candidates.push(ZeroShotCandidate {
+                filter: ZeroShotFilter {
+                    deadband,
+                    smoothing,
+                },
+                evaluation: Evaluation {
+                    episode_return: summary.episode_return,
+                    mean_deviation_m: metrics.as_ref().map_or(f64::NAN, |m| m.mean_deviation_m),
+                    composite_score_m,
+                },
+                metrics: metrics.ok(),
+            });
+        }
+    }
+    Ok(candidates)
+}
+
+/// The two pairs of [`ZeroShotChoice`] among `candidates` (not empty): the first of the best
+/// composite, of all and of those beating `rival` on all three measures.
+fn choose_among(
+    candidates: &[ZeroShotCandidate],
+    rival: Option<&pattern::metrics::Metrics>,
+) -> ZeroShotChoice {
+    // `min_by` keeps the first of equal minima
+    fn best<'a>(
+        list: impl Iterator<Item = &'a ZeroShotCandidate>,
+    ) -> Option<&'a ZeroShotCandidate> {
+        list.min_by(|a, b| {
+            a.evaluation
+                .composite_score_m
+                .total_cmp(&b.evaluation.composite_score_m)
+        })
+    }
+    let overall = best(candidates.iter()).expect("at least the writer's own pair");
+    let beating = rival.and_then(|rival| {
+        best(candidates.iter().filter(|c| {
+            c.metrics
+                .as_ref()
+                .is_some_and(|m| beats_on_all_three(m, rival))
+        }))
+    });
+    ZeroShotChoice {
+        print: beating.unwrap_or(overall).filter,
+        fine_tune: overall.filter,
+        fine_tune_evaluation: overall.evaluation,
+    }
+}
+
 /// Print the target with `policy` (the writer) through every pair of a dead band from
 /// `deadbands` and a smoothing from `smoothings` (each list with the writer's own, from
 /// `writer`, added), and choose two pairs ([`ZeroShotChoice`]): the best by composite score (a
@@ -614,58 +695,11 @@ pub fn choose_zero_shot_filter(
     smoothings: &[f64],
     rival: Option<&pattern::metrics::Metrics>,
 ) -> Result<ZeroShotChoice, TrainError> {
-    let with_own = |own: f64, list: &[f64]| {
-        let mut all = vec![own];
-        all.extend_from_slice(list);
-        all.sort_by(f64::total_cmp);
-        all.dedup();
-        all
-    };
-    let bands = with_own(writer.deadband, deadbands);
-    let smoothings = with_own(writer.smoothing, smoothings);
-    // (filter, evaluation) of the best composite so far, of all and of those beating the rival
-    let mut best: Option<(ZeroShotFilter, Evaluation)> = None;
-    let mut best_beating: Option<(ZeroShotFilter, Evaluation)> = None;
-    for &deadband in &bands {
-        for &smoothing in &smoothings {
-            env.set_deadband(deadband)?;
-            env.set_smoothing(smoothing)?;
-            env.begin_evaluation();
-            let summary = evaluate_episode(env, policy)?;
-            let (metrics, composite_score_m) = env.inner().scored();
-            let candidate = (
-                ZeroShotFilter {
-                    deadband,
-                    smoothing,
-                },
-                Evaluation {
-                    episode_return: summary.episode_return,
-                    mean_deviation_m: metrics.as_ref().map_or(f64::NAN, |m| m.mean_deviation_m),
-                    composite_score_m,
-                },
-            );
-            let better = |kept: &Option<(ZeroShotFilter, Evaluation)>| {
-                kept.is_none_or(|(_, e)| composite_score_m < e.composite_score_m)
-            };
-            if better(&best) {
-                best = Some(candidate);
-            }
-            let beats_rival =
-                matches!((rival, &metrics), (Some(r), Ok(m)) if beats_on_all_three(m, r));
-            if beats_rival && better(&best_beating) {
-                best_beating = Some(candidate);
-            }
-        }
-    }
-    let (fine_tune, fine_tune_evaluation) = best.expect("at least the writer's own pair");
-    let print = best_beating.map_or(fine_tune, |(filter, _)| filter);
-    env.set_deadband(print.deadband)?;
-    env.set_smoothing(print.smoothing)?;
-    Ok(ZeroShotChoice {
-        print,
-        fine_tune,
-        fine_tune_evaluation,
-    })
+    let candidates = print_zero_shot_candidates(env, policy, writer, deadbands, smoothings)?;
+    let choice = choose_among(&candidates, rival);
+    env.set_deadband(choice.print.deadband)?;
+    env.set_smoothing(choice.print.smoothing)?;
+    Ok(choice)
 }
 
 impl Trainer {
@@ -792,23 +826,24 @@ impl Trainer {
             &env.action_bounds(),
             self.cfg.seed,
         )?;
-        // The zero-shot print is chosen against follow-lagged's print of the same target.
+        // The zero-shot print is chosen against follow-lagged's print of the same target. A
+        // resumed run gets the same pairs again: the prints are deterministic.
         let mut lagged = self.task.printing().clone();
         baselines::run(
             &mut lagged,
             Baseline::FollowLagged,
             self.cfg.follow_speed_m_s,
         );
-        let rival = lagged.metrics().ok();
-        // A resumed run gets the same pairs again (the prints are deterministic).
-        let choice = choose_zero_shot_filter(
+        let candidates = print_zero_shot_candidates(
             &mut env,
             &policy,
             &weights.manifest().residual,
             &ZERO_SHOT_DEADBANDS,
             &ZERO_SHOT_SMOOTHINGS,
-            rival.as_ref(),
         )?;
+        let choice = choose_among(&candidates, lagged.metrics().ok().as_ref());
+        env.set_deadband(choice.print.deadband)?;
+        env.set_smoothing(choice.print.smoothing)?;
         env.inner_mut().set_recording(true);
         env.begin_evaluation();
         let summary = evaluate_episode(&mut env, &policy)?;
