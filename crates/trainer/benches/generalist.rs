@@ -7,7 +7,7 @@
 //! training uses seed 0 and its validation seed 1, `ropetrick pretrain`'s defaults) at each
 //! height, plus the paper's presets. For each: the writer zero-shot as a job prints it (of its
 //! dead bands and smoothings, the best composite among the prints that beat follow-lagged on
-//! all three measures, else the best of all, `trainer::choose_zero_shot_filter`; `--deadbands`
+//! all three measures and score no worse than follow-tangent, else the best of all, `trainer::choose_zero_shot_filter`; `--deadbands`
 //! and `--smoothings` replace the job's lists, `--composite-only` drops the preference for
 //! beating follow-lagged), follow-lagged and follow-tangent (mean deviation,
 //! Hausdorff, ε, composite; where it does not beat follow-lagged on all three, the ones it lost); with `--finetune-episodes N > 0`, for `--finetune-cases` cases of
@@ -230,16 +230,21 @@ fn main() {
             let tangent = scored(&base, "follow-tangent");
             baselines::run(&mut base, Baseline::FollowLagged, 0.005);
             let lagged = scored(&base, "follow-lagged");
+            let rivals = trainer::ZeroShotRivals {
+                follow_lagged: lagged.metrics.clone(),
+                follow_tangent_composite_m: tangent.metrics.composite_score_m,
+            };
             // as a job does it: of the dead bands and smoothings, the best composite among
-            // the prints beating follow-lagged on all three (with `--composite-only`, the best
-            // composite of all, as jobs did before), then that print
+            // the prints beating follow-lagged on all three and no worse than follow-tangent
+            // (with `--composite-only`, the best composite of all, as jobs did before), then
+            // that print
             let choice = choose_zero_shot_filter(
                 &mut residual,
                 &policy,
                 &weights.manifest().residual,
                 &deadbands,
                 &smoothings,
-                (!args.contains_key("composite-only")).then_some(&lagged.metrics),
+                (!args.contains_key("composite-only")).then_some(&rivals),
             )
             .expect("zero-shot filters");
             let filter = choice.print;

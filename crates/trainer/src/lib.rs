@@ -41,6 +41,6 @@ pub use printing::{
 pub use trainer::{
     ActionKind, Algorithm, BaseKind, Delivered, EpisodeReport, InitKind, InitReport,
     RESIDUAL_VALUE_BURN_IN_STEPS, Rollout, TrainConfig, TrainOutcome, Trainer, ZERO_SHOT_DEADBANDS,
-    ZERO_SHOT_SMOOTHINGS, ZeroShotChoice, ZeroShotFilter, beats_on_all_three,
+    ZERO_SHOT_SMOOTHINGS, ZeroShotChoice, ZeroShotFilter, ZeroShotRivals, beats_on_all_three,
     choose_zero_shot_filter,
 };

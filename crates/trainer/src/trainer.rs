@@ -583,12 +583,25 @@ pub fn beats_on_all_three(
         && print.curvature_error < rival.curvature_error
 }
 
+/// The simple controllers' prints of the target that the zero-shot print is chosen against
+/// ([`choose_zero_shot_filter`]).
+#[derive(Debug, Clone)]
+pub struct ZeroShotRivals {
+    /// Follow-lagged's print: a print of the writer that beats it on all three measures is
+    /// preferred.
+    pub follow_lagged: pattern::metrics::Metrics,
+    /// Follow-tangent's composite score, m: a print preferred for beating follow-lagged must
+    /// score no worse than the base the writer corrects (the preference may not cost that much).
+    pub follow_tangent_composite_m: f64,
+}
+
 /// What [`choose_zero_shot_filter`] chose on a target.
 #[derive(Debug, Clone, Copy)]
 pub struct ZeroShotChoice {
-    /// The zero-shot print's filter: of the prints that beat the rival (follow-lagged's print)
-    /// on all three measures ([`beats_on_all_three`]), the best by composite score; where none
-    /// does, or no rival was given, the best by composite of all.
+    /// The zero-shot print's filter: of the prints that beat follow-lagged's on all three
+    /// measures ([`beats_on_all_three`]) and score no worse than follow-tangent's composite,
+    /// the best by composite score; where none does, or no rivals were given, the best by
+    /// composite of all.
     pub print: ZeroShotFilter,
     /// The filter whose print has the best composite score of all: a policy started from the
     /// writer fine-tunes through it, since its training keeps the best composite.
@@ -648,10 +661,10 @@ fn print_zero_shot_candidates(
 }
 
 /// The two pairs of [`ZeroShotChoice`] among `candidates` (not empty): the first of the best
-/// composite, of all and of those beating `rival` on all three measures.
+/// composite, of all and of those preferred against `rivals` ([`ZeroShotChoice::print`]).
 fn choose_among(
     candidates: &[ZeroShotCandidate],
-    rival: Option<&pattern::metrics::Metrics>,
+    rivals: Option<&ZeroShotRivals>,
 ) -> ZeroShotChoice {
     // `min_by` keeps the first of equal minima
     fn best<'a>(
@@ -664,11 +677,12 @@ fn choose_among(
         })
     }
     let overall = best(candidates.iter()).expect("at least the writer's own pair");
-    let beating = rival.and_then(|rival| {
+    let beating = rivals.and_then(|rivals| {
         best(candidates.iter().filter(|c| {
-            c.metrics
-                .as_ref()
-                .is_some_and(|m| beats_on_all_three(m, rival))
+            c.evaluation.composite_score_m <= rivals.follow_tangent_composite_m
+                && c.metrics
+                    .as_ref()
+                    .is_some_and(|m| beats_on_all_three(m, &rivals.follow_lagged))
         }))
     });
     ZeroShotChoice {
@@ -682,21 +696,22 @@ fn choose_among(
 /// `deadbands` and a smoothing from `smoothings` (each list with the writer's own, from
 /// `writer`, added), and choose two pairs ([`ZeroShotChoice`]): the best by composite score (a
 /// tie: the earlier pair, smaller values first), and the zero-shot print's, which is the best
-/// by composite among the prints that beat `rival` on all three measures. A print better than
-/// the simple controller on every measure is preferred to one that trades a worse ε for a
-/// lower composite (BENCHMARKS.md "A zero-shot print that beats follow-lagged"). `env` is left
-/// acting through the zero-shot print's pair, ready for that print proper. Jobs pass
-/// [`ZERO_SHOT_DEADBANDS`], [`ZERO_SHOT_SMOOTHINGS`] and follow-lagged's print.
+/// by composite among the prints that beat `rivals`' follow-lagged on all three measures and
+/// score no worse than its follow-tangent. A print better than the simple controller on every
+/// measure is preferred to one that trades a worse ε for a lower composite, so long as it is no
+/// worse than the writer's base (BENCHMARKS.md "A zero-shot print that beats follow-lagged").
+/// `env` is left acting through the zero-shot print's pair, ready for that print proper. Jobs
+/// pass [`ZERO_SHOT_DEADBANDS`], [`ZERO_SHOT_SMOOTHINGS`] and the two baselines' prints.
 pub fn choose_zero_shot_filter(
     env: &mut ResidualEnv,
     policy: &Vracer,
     writer: &ResidualConfig,
     deadbands: &[f64],
     smoothings: &[f64],
-    rival: Option<&pattern::metrics::Metrics>,
+    rivals: Option<&ZeroShotRivals>,
 ) -> Result<ZeroShotChoice, TrainError> {
     let candidates = print_zero_shot_candidates(env, policy, writer, deadbands, smoothings)?;
-    let choice = choose_among(&candidates, rival);
+    let choice = choose_among(&candidates, rivals);
     env.set_deadband(choice.print.deadband)?;
     env.set_smoothing(choice.print.smoothing)?;
     Ok(choice)
@@ -826,14 +841,10 @@ impl Trainer {
             &env.action_bounds(),
             self.cfg.seed,
         )?;
-        // The zero-shot print is chosen against follow-lagged's print of the same target. A
-        // resumed run gets the same pairs again: the prints are deterministic.
-        let mut lagged = self.task.printing().clone();
-        baselines::run(
-            &mut lagged,
-            Baseline::FollowLagged,
-            self.cfg.follow_speed_m_s,
-        );
+        // The zero-shot print is chosen against follow-lagged's and follow-tangent's prints of
+        // the same target. A resumed run gets the same pairs again: the prints are
+        // deterministic.
+        let rivals = self.zero_shot_rivals();
         let candidates = print_zero_shot_candidates(
             &mut env,
             &policy,
@@ -841,7 +852,7 @@ impl Trainer {
             &ZERO_SHOT_DEADBANDS,
             &ZERO_SHOT_SMOOTHINGS,
         )?;
-        let choice = choose_among(&candidates, lagged.metrics().ok().as_ref());
+        let choice = choose_among(&candidates, rivals.as_ref());
         env.set_deadband(choice.print.deadband)?;
         env.set_smoothing(choice.print.smoothing)?;
         env.inner_mut().set_recording(true);
@@ -891,6 +902,22 @@ impl Trainer {
         };
         self.zero_shot = Some(zero_shot);
         Ok(loaded.then_some(choice.fine_tune_evaluation))
+    }
+
+    /// Follow-lagged's and follow-tangent's prints of this run's target, as
+    /// [`choose_zero_shot_filter`] weighs them (`None` where either print cannot be scored).
+    fn zero_shot_rivals(&self) -> Option<ZeroShotRivals> {
+        let print = |baseline: Baseline| {
+            let mut env = self.task.printing().clone();
+            baselines::run(&mut env, baseline, self.cfg.follow_speed_m_s);
+            env.scored()
+        };
+        let (lagged, _) = print(Baseline::FollowLagged);
+        let (_, tangent_composite_m) = print(Baseline::FollowTangent);
+        Some(ZeroShotRivals {
+            follow_lagged: lagged.ok()?,
+            follow_tangent_composite_m: tangent_composite_m,
+        })
     }
 
     /// The pretrained writer's zero-shot print, when the run has one (computed at the start).

@@ -227,17 +227,22 @@ fn fits_names_why_a_job_cannot_start_from_the_weights() {
 /// With zero episodes the kept policy is the writer through the best-composite pair
 /// (`fine_tune_deadband`, `fine_tune_smoothing`). The zero-shot print is that same print,
 /// unless its own pair was chosen for beating follow-lagged on all three measures: then it
-/// does beat it, and its composite is no better than the kept policy's.
+/// does beat it, its composite is no better than the kept policy's and no worse than
+/// follow-tangent's.
 fn assert_kept_writer_and_zero_shot_agree(
     init: &trainer::InitReport,
     outcome: &trainer::TrainOutcome,
     zero_shot: &trainer::Rollout,
 ) {
-    let lagged = outcome
-        .baselines
-        .iter()
-        .find(|r| r.name == "follow-lagged")
-        .unwrap();
+    let baseline = |name: &str| {
+        outcome
+            .baselines
+            .iter()
+            .find(|r| r.name == name)
+            .unwrap()
+            .metrics
+            .clone()
+    };
     let same_pair =
         (init.deadband, init.smoothing) == (init.fine_tune_deadband, init.fine_tune_smoothing);
     if same_pair {
@@ -245,9 +250,11 @@ fn assert_kept_writer_and_zero_shot_agree(
     } else {
         assert!(trainer::beats_on_all_three(
             &zero_shot.metrics,
-            &lagged.metrics
+            &baseline("follow-lagged")
         ));
-        assert!(outcome.policy.metrics.composite_score_m <= zero_shot.metrics.composite_score_m);
+        let composite = zero_shot.metrics.composite_score_m;
+        assert!(outcome.policy.metrics.composite_score_m <= composite);
+        assert!(composite <= baseline("follow-tangent").composite_score_m);
     }
 }
 
@@ -441,9 +448,10 @@ fn the_zero_shot_filter_is_the_best_scoring_pair_of_band_and_smoothing() {
     assert_eq!(prints[2], prints[3]);
 }
 
-/// With a rival, the zero-shot print's pair is the best composite among the pairs whose print
-/// beats the rival on mean deviation, Hausdorff and ε, each strictly; the fine-tune's is still
-/// the best composite of all; with no print beating the rival both are the best composite.
+/// With rivals, the zero-shot print's pair is the best composite among the pairs whose print
+/// beats follow-lagged's on mean deviation, Hausdorff and ε, each strictly, and scores no worse
+/// than follow-tangent's composite; the fine-tune's is still the best composite of all; with
+/// no print passing both, both pairs are the best composite.
 /// Without a band the nudged writer prints two different paths at smoothings 0 and 0.7; the
 /// rival is made so that only the print of the smallest ε beats it, which is not the best
 /// composite here, so the two rules choose different pairs.
@@ -452,7 +460,7 @@ fn the_zero_shot_print_prefers_a_pair_that_beats_the_rival_on_all_three() {
     use trainer::env::{Environment, evaluate_episode};
     use trainer::reference::Plan;
     use trainer::residual::ResidualEnv;
-    use trainer::{PrintingEnv, beats_on_all_three, choose_zero_shot_filter};
+    use trainer::{PrintingEnv, ZeroShotRivals, beats_on_all_three, choose_zero_shot_filter};
     let dir = tempfile::tempdir().unwrap();
     let cfg = job(0.05);
     let weights = write_weights(dir.path(), &cfg);
@@ -464,6 +472,25 @@ fn the_zero_shot_print_prefers_a_pair_that_beats_the_rival_on_all_three() {
         .learner(cfg.learner.clone(), &fresh().action_bounds(), 0)
         .unwrap();
     let (bands, smoothings) = ([0.0], [0.0, 0.7]);
+    // the zero-shot print's pair, the fine-tune's, and the one the task is left acting through
+    let choose = |rivals: &ZeroShotRivals| {
+        let mut env = fresh();
+        let choice = choose_zero_shot_filter(
+            &mut env,
+            &policy,
+            &cfg.residual,
+            &bands,
+            &smoothings,
+            Some(rivals),
+        )
+        .unwrap();
+        let pair = |f: trainer::ZeroShotFilter| (f.deadband, f.smoothing);
+        (
+            pair(choice.print),
+            pair(choice.fine_tune),
+            (env.config().deadband, env.config().smoothing),
+        )
+    };
     let mut prints = Vec::new();
     for &band in &bands {
         for &smoothing in &smoothings {
@@ -506,42 +533,24 @@ fn the_zero_shot_print_prefers_a_pair_that_beats_the_rival_on_all_three() {
             .collect(),
     );
     assert_eq!(expected, sharpest.0);
-    let mut env = fresh();
-    let choice = choose_zero_shot_filter(
-        &mut env,
-        &policy,
-        &cfg.residual,
-        &bands,
-        &smoothings,
-        Some(&rival),
-    )
-    .unwrap();
-    assert_eq!((choice.print.deadband, choice.print.smoothing), expected);
-    assert_eq!(
-        (choice.fine_tune.deadband, choice.fine_tune.smoothing),
-        best_overall
-    );
-    // the task is left acting through the zero-shot print's pair
-    assert_eq!((env.config().deadband, env.config().smoothing), expected);
-    // a rival nothing beats (a perfect print): both pairs are the best composite
-    let mut perfect = rival.clone();
-    perfect.mean_deviation_m = 0.0;
-    perfect.hausdorff_m = 0.0;
-    perfect.curvature_error = 0.0;
-    let choice = choose_zero_shot_filter(
-        &mut fresh(),
-        &policy,
-        &cfg.residual,
-        &bands,
-        &smoothings,
-        Some(&perfect),
-    )
-    .unwrap();
-    assert_eq!(
-        (choice.print.deadband, choice.print.smoothing),
-        best_overall
-    );
-    assert_eq!(choice.print, choice.fine_tune);
+    let rivals = ZeroShotRivals {
+        follow_lagged: rival.clone(),
+        follow_tangent_composite_m: f64::INFINITY,
+    };
+    assert_eq!(choose(&rivals), (expected, best_overall, expected));
+    // a follow-tangent that scores better than the sharpest print: the preference would cost
+    // more than the base, so both pairs are the best composite
+    let strict = ZeroShotRivals {
+        follow_tangent_composite_m: composite(&sharpest.1) * (1.0 - 1e-9),
+        ..rivals.clone()
+    };
+    assert_eq!(choose(&strict), (best_overall, best_overall, best_overall));
+    // a follow-lagged nothing beats (a perfect print): both pairs are the best composite
+    let mut perfect = rivals.clone();
+    perfect.follow_lagged.mean_deviation_m = 0.0;
+    perfect.follow_lagged.hausdorff_m = 0.0;
+    perfect.follow_lagged.curvature_error = 0.0;
+    assert_eq!(choose(&perfect), (best_overall, best_overall, best_overall));
 }
 
 /// A policy started from the writer keeps the writer's weights but explores with a fresh run's
