@@ -7,15 +7,17 @@
 //! training uses seed 0 and its validation seed 1, `ropetrick pretrain`'s defaults) at each
 //! height, plus the paper's presets. For each: the writer zero-shot as a job prints it (of its
 //! dead bands and smoothings, the best composite among the prints that beat follow-lagged on
-//! all three measures and score no worse than follow-tangent, else the best of all, `trainer::choose_zero_shot_filter`; `--deadbands`
-//! and `--smoothings` replace the job's lists, `--composite-only` drops the preference for
-//! beating follow-lagged), follow-lagged and follow-tangent (mean deviation,
-//! Hausdorff, ε, composite; where it does not beat follow-lagged on all three, the ones it lost); with `--finetune-episodes N > 0`, for `--finetune-cases` cases of
-//! each height spread evenly over its list (at k·n/K), a job fine-tuned from the writer and one from scratch (both residuals
-//! on follow-tangent, N episodes each, same seed); and, for the presets, the time from the
-//! start of a job's set-up (the stabilisation included) to its zero-shot result.
-//! Writes `generalist.csv` and one PNG per case (target grey; zero-shot red, follow-tangent
-//! green, follow-lagged orange) under `--out` (default `target/generalist/`).
+//! all three measures and score no worse than follow-tangent, else the best of all,
+//! `trainer::choose_zero_shot_filter`; `--deadbands` and `--smoothings` replace the job's
+//! lists, `--composite-only` drops the preference for beating follow-lagged), follow-lagged
+//! and follow-tangent (mean deviation, Hausdorff, ε, composite; where it does not beat
+//! follow-lagged on all three, the ones it lost); with `--finetune-episodes N > 0`, for
+//! `--finetune-cases` cases of each height spread evenly over its list (at k·n/K), a job
+//! fine-tuned from the writer and one from scratch (both residuals on follow-tangent, N
+//! episodes each, same seed); and, for the presets, the time from the start of a job's set-up
+//! (the stabilisation included) to its zero-shot result. Writes `generalist.csv` and one PNG
+//! per case (target grey; zero-shot red, follow-tangent green, follow-lagged orange) under
+//! `--out` (default `target/generalist/`).
 
 mod pictures;
 
