@@ -86,7 +86,7 @@ pub struct InitReport {
     /// The dead band ([`ResidualConfig::deadband`]) of the writer's zero-shot print, chosen on
     /// this target from [`ZERO_SHOT_DEADBANDS`] and the writer's own, with each smoothing
     /// ([`choose_zero_shot_filter`]: the best composite of the prints that beat follow-lagged
-    /// on all three measures, else the best composite).
+    /// on all three measures and score no worse than follow-tangent, else the best composite).
     #[serde(default)]
     pub deadband: Option<f64>,
     /// The smoothing ([`ResidualConfig::smoothing`]) of the writer's zero-shot print, chosen
@@ -905,7 +905,8 @@ impl Trainer {
     }
 
     /// Follow-lagged's and follow-tangent's prints of this run's target, as
-    /// [`choose_zero_shot_filter`] weighs them (`None` where either print cannot be scored).
+    /// [`choose_zero_shot_filter`] weighs them (`None` where either print cannot be scored:
+    /// the zero-shot print is then the best composite).
     fn zero_shot_rivals(&self) -> Option<ZeroShotRivals> {
         let print = |baseline: Baseline| {
             let mut env = self.task.printing().clone();
@@ -914,6 +915,9 @@ impl Trainer {
         };
         let (lagged, _) = print(Baseline::FollowLagged);
         let (_, tangent_composite_m) = print(Baseline::FollowTangent);
+        if !tangent_composite_m.is_finite() {
+            return None;
+        }
         Some(ZeroShotRivals {
             follow_lagged: lagged.ok()?,
             follow_tangent_composite_m: tangent_composite_m,
