@@ -392,56 +392,121 @@ fn the_shipped_weights_pass_every_check_and_fit_a_default_job() {
     assert!(weights.manifest().training.episodes > 0);
 }
 
+/// The nudged writer of [`write_weights`] on [`job`]'s line at 5 cm, with a fresh residual task
+/// for each print.
+struct NudgedWriter {
+    _dir: tempfile::TempDir,
+    cfg: TrainConfig,
+    policy: Vracer,
+}
+
+/// One print of the nudged writer through one pair of dead band and smoothing.
+struct PairPrint {
+    pair: (f64, f64),
+    /// The task's composite score of the print.
+    composite_m: f64,
+    metrics: pattern::metrics::Metrics,
+    printed: Vec<[f64; 2]>,
+}
+
+impl NudgedWriter {
+    fn new() -> Self {
+        use trainer::env::Environment;
+        let dir = tempfile::tempdir().unwrap();
+        let cfg = job(0.05);
+        let weights = write_weights(dir.path(), &cfg);
+        let task = Self::task_for(&cfg);
+        let policy = weights
+            .learner(cfg.learner.clone(), &task.action_bounds(), 0)
+            .unwrap();
+        NudgedWriter {
+            _dir: dir,
+            cfg,
+            policy,
+        }
+    }
+
+    fn task_for(cfg: &TrainConfig) -> trainer::residual::ResidualEnv {
+        let env = trainer::PrintingEnv::new(cfg.env.clone()).unwrap();
+        trainer::residual::ResidualEnv::new(
+            env,
+            cfg.residual.clone(),
+            trainer::reference::Plan::default(),
+            0,
+        )
+        .unwrap()
+    }
+
+    fn task(&self) -> trainer::residual::ResidualEnv {
+        Self::task_for(&self.cfg)
+    }
+
+    /// The writer's print through each pair of a band and a smoothing, each on a fresh task.
+    fn print_each(&self, bands: &[f64], smoothings: &[f64]) -> Vec<PairPrint> {
+        let mut prints = Vec::new();
+        for &band in bands {
+            for &smoothing in smoothings {
+                let mut probe = self.task();
+                probe.set_deadband(band).unwrap();
+                probe.set_smoothing(smoothing).unwrap();
+                probe.begin_evaluation();
+                trainer::env::evaluate_episode(&mut probe, &self.policy).unwrap();
+                prints.push(PairPrint {
+                    pair: (band, smoothing),
+                    composite_m: probe.inner().scored().1,
+                    metrics: probe.inner().metrics().unwrap(),
+                    printed: probe.inner().printed().to_vec(),
+                });
+            }
+        }
+        prints
+    }
+
+    /// [`trainer::choose_zero_shot_filter`] on a fresh task: the zero-shot print's pair, the
+    /// fine-tune's, and the pair the task is left acting through.
+    fn choose(
+        &self,
+        bands: &[f64],
+        smoothings: &[f64],
+        rivals: Option<&trainer::ZeroShotRivals>,
+    ) -> ((f64, f64), (f64, f64), (f64, f64)) {
+        let mut env = self.task();
+        let choice = trainer::choose_zero_shot_filter(
+            &mut env,
+            &self.policy,
+            &self.cfg.residual,
+            bands,
+            smoothings,
+            rivals,
+        )
+        .unwrap();
+        let pair = |f: trainer::ZeroShotFilter| (f.deadband, f.smoothing);
+        (
+            pair(choice.print),
+            pair(choice.fine_tune),
+            (env.config().deadband, env.config().smoothing),
+        )
+    }
+}
+
 /// The filter chosen for the zero-shot print is the pair of dead band and smoothing whose print
 /// scores best of all the pairs tried (each printed again here), and the task is left acting
 /// through it; the smoothing changes the print (the nudged writer's correction builds up more
 /// slowly through it).
 #[test]
 fn the_zero_shot_filter_is_the_best_scoring_pair_of_band_and_smoothing() {
-    use trainer::env::{Environment, evaluate_episode};
-    use trainer::reference::Plan;
-    use trainer::residual::ResidualEnv;
-    use trainer::{PrintingEnv, choose_zero_shot_filter};
-    let dir = tempfile::tempdir().unwrap();
-    let cfg = job(0.05);
-    let weights = write_weights(dir.path(), &cfg);
-    let fresh = || {
-        let env = PrintingEnv::new(cfg.env.clone()).unwrap();
-        ResidualEnv::new(env, cfg.residual.clone(), Plan::default(), 0).unwrap()
-    };
-    let mut env = fresh();
-    let policy = weights
-        .learner(cfg.learner.clone(), &env.action_bounds(), 0)
-        .unwrap();
+    let writer = NudgedWriter::new();
     let (bands, smoothings) = ([0.0, 0.5], [0.0, 0.7]);
-    let choice =
-        choose_zero_shot_filter(&mut env, &policy, &cfg.residual, &bands, &smoothings, None)
-            .unwrap();
-    // without a rival the zero-shot print is the best composite too
-    assert_eq!(choice.print, choice.fine_tune);
-    let chosen = choice.fine_tune;
-    assert_eq!(env.config().deadband, chosen.deadband);
-    assert_eq!(env.config().smoothing, chosen.smoothing);
-    let mut scores = Vec::new();
-    let mut prints = Vec::new();
-    for &band in &bands {
-        for &smoothing in &smoothings {
-            let mut probe = fresh();
-            probe.set_deadband(band).unwrap();
-            probe.set_smoothing(smoothing).unwrap();
-            probe.begin_evaluation();
-            evaluate_episode(&mut probe, &policy).unwrap();
-            scores.push(((band, smoothing), probe.inner().scored().1));
-            prints.push(probe.inner().printed().to_vec());
-        }
-    }
+    let (print, fine_tune, acting) = writer.choose(&bands, &smoothings, None);
+    // without rivals the zero-shot print is the best composite too
+    assert_eq!(print, fine_tune);
+    assert_eq!(acting, fine_tune);
+    let each = writer.print_each(&bands, &smoothings);
+    let scores: Vec<((f64, f64), f64)> = each.iter().map(|p| (p.pair, p.composite_m)).collect();
     let best = scores.iter().min_by(|a, b| a.1.total_cmp(&b.1)).unwrap().1;
-    let kept = scores
-        .iter()
-        .find(|s| s.0 == (chosen.deadband, chosen.smoothing))
-        .unwrap()
-        .1;
+    let kept = scores.iter().find(|s| s.0 == fine_tune).unwrap().1;
     assert_eq!(kept, best, "{scores:?}");
+    let prints: Vec<&Vec<[f64; 2]>> = each.iter().map(|p| &p.printed).collect();
     // without a band the nudge acts, and the smoothing changes the print
     assert_ne!(prints[0], prints[1]);
     // inside the band it never acts, whatever the smoothing
@@ -457,51 +522,15 @@ fn the_zero_shot_filter_is_the_best_scoring_pair_of_band_and_smoothing() {
 /// composite here, so the two rules choose different pairs.
 #[test]
 fn the_zero_shot_print_prefers_a_pair_that_beats_the_rival_on_all_three() {
-    use trainer::env::{Environment, evaluate_episode};
-    use trainer::reference::Plan;
-    use trainer::residual::ResidualEnv;
-    use trainer::{PrintingEnv, ZeroShotRivals, beats_on_all_three, choose_zero_shot_filter};
-    let dir = tempfile::tempdir().unwrap();
-    let cfg = job(0.05);
-    let weights = write_weights(dir.path(), &cfg);
-    let fresh = || {
-        let env = PrintingEnv::new(cfg.env.clone()).unwrap();
-        ResidualEnv::new(env, cfg.residual.clone(), Plan::default(), 0).unwrap()
-    };
-    let policy = weights
-        .learner(cfg.learner.clone(), &fresh().action_bounds(), 0)
-        .unwrap();
+    use trainer::{ZeroShotRivals, beats_on_all_three};
+    let writer = NudgedWriter::new();
     let (bands, smoothings) = ([0.0], [0.0, 0.7]);
-    // the zero-shot print's pair, the fine-tune's, and the one the task is left acting through
-    let choose = |rivals: &ZeroShotRivals| {
-        let mut env = fresh();
-        let choice = choose_zero_shot_filter(
-            &mut env,
-            &policy,
-            &cfg.residual,
-            &bands,
-            &smoothings,
-            Some(rivals),
-        )
-        .unwrap();
-        let pair = |f: trainer::ZeroShotFilter| (f.deadband, f.smoothing);
-        (
-            pair(choice.print),
-            pair(choice.fine_tune),
-            (env.config().deadband, env.config().smoothing),
-        )
-    };
-    let mut prints = Vec::new();
-    for &band in &bands {
-        for &smoothing in &smoothings {
-            let mut probe = fresh();
-            probe.set_deadband(band).unwrap();
-            probe.set_smoothing(smoothing).unwrap();
-            probe.begin_evaluation();
-            evaluate_episode(&mut probe, &policy).unwrap();
-            prints.push(((band, smoothing), probe.inner().metrics().unwrap()));
-        }
-    }
+    let choose = |rivals: &ZeroShotRivals| writer.choose(&bands, &smoothings, Some(rivals));
+    let prints: Vec<((f64, f64), pattern::metrics::Metrics)> = writer
+        .print_each(&bands, &smoothings)
+        .into_iter()
+        .map(|p| (p.pair, p.metrics))
+        .collect();
     let composite = |m: &pattern::metrics::Metrics| m.composite_score_m;
     let best_of = |list: Vec<&((f64, f64), pattern::metrics::Metrics)>| {
         list.into_iter()
