@@ -690,6 +690,61 @@ fn pretrain_is_reproducible_and_damaged_weights_are_refused() {
     }
 }
 
+/// `ropetrick train` on a target drawn along +y: the simulator turns it to leave along +x, and
+/// the G-code and pattern.svg turn the motion back, so the printer lays the line along y as it
+/// was drawn (the result records the turn as `target_heading_rad`, the G-code header too).
+#[test]
+fn train_writes_gcode_in_the_orientation_the_target_was_drawn_in() {
+    let dir = tempfile::tempdir().unwrap();
+    let spec = write(
+        dir.path(),
+        "up.json",
+        r#"{"target": {"points_m": [[0.0, 0.0], [0.0, 0.03]]},
+            "nozzle": {"height_m": 0.03}, "training": {"episodes": 0}}"#,
+    );
+    let out = dir.path().join("up");
+    let output = ropetrick(&["train", "--spec", &spec, "--out", out.to_str().unwrap()]);
+    assert!(
+        output.status.success(),
+        "{}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    let result = read_json(&out.join("result.json"));
+    let heading = result["target_heading_rad"].as_f64().unwrap();
+    assert!(
+        (heading - std::f64::consts::FRAC_PI_2).abs() < 1e-9,
+        "{heading}"
+    );
+    let gcode = std::fs::read_to_string(out.join("path.gcode")).unwrap();
+    assert!(
+        gcode.contains("; frame: the target's as given (the simulator's turned by 90.000 deg)"),
+        "{gcode:.2000}"
+    );
+    let moves = ropetrick_e2e::gcode_moves(&gcode).expect("the G-code parses");
+    let extent = |v: Vec<f64>| {
+        v.iter().cloned().fold(f64::NEG_INFINITY, f64::max)
+            - v.iter().cloned().fold(f64::INFINITY, f64::min)
+    };
+    let x_mm = extent(moves.iter().filter_map(|m| m.x_mm).collect());
+    let y_mm = extent(moves.iter().filter_map(|m| m.y_mm).collect());
+    // The 3 cm line and the lead-in before it run along y; across it only the thread's lag
+    // and the controllers' corrections, a few millimetres.
+    assert!(y_mm > 30.0, "y extent {y_mm} mm");
+    assert!(x_mm < 0.2 * y_mm, "x extent {x_mm} mm against y {y_mm} mm");
+    // pattern.svg is drawn the same way: taller than wide.
+    let svg = std::fs::read_to_string(out.join("pattern.svg")).unwrap();
+    let size = |name: &str| -> f64 {
+        let at = svg.find(&format!("{name}=\"")).unwrap() + name.len() + 2;
+        let text = &svg[at..];
+        text[..text
+            .find(|c: char| !(c.is_ascii_digit() || c == '.'))
+            .unwrap()]
+            .parse()
+            .unwrap()
+    };
+    assert!(size("height") > 2.0 * size("width"), "{svg:.400}");
+}
+
 /// `ropetrick pretrain --init DIR` starts from a writer: the run validates it before the first
 /// episode (a report at episode 0), and the manifest's command and `init_weights_sha256` name
 /// it, also after a resume without `--init`; a writer kept unchanged keeps its height range.

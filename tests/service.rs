@@ -173,10 +173,11 @@ fn check_every_gcode(service: &Service, id: &str, result: &Value) {
     }
 }
 
-/// The G-code parses (gcode 0.7, strictly) and its moves follow the policy's nozzle path:
-/// the X and Y extents of the moves match the path's within the default profile's
-/// merge tolerance of 0.01 mm plus the 1e-4 mm of the written decimals (the profile places the
-/// print on the bed, so extents, not absolute positions).
+/// The G-code parses (gcode 0.7, strictly) and its moves follow the policy's nozzle path
+/// turned by the result's `target_heading_rad` into the target's frame as given: the X and Y
+/// extents of the moves match the turned path's within the default profile's merge tolerance
+/// of 0.01 mm plus the 1e-4 mm of the written decimals (the profile places the print on the
+/// bed, so extents, not absolute positions).
 fn check_gcode(text: &str, result: &Value, controller: &str) {
     let moves = gcode_moves(text).expect("the G-code parses");
     let printing: Vec<_> = moves.iter().filter(|m| m.g == 1).collect();
@@ -192,21 +193,24 @@ fn check_gcode(text: &str, result: &Value, controller: &str) {
         .unwrap_or_else(|| panic!("no rollout {controller}"));
     let nozzle = rollout["nozzle"].as_array().unwrap();
     let still = &result["lead_in"]["still_nozzle_m"];
-    let mut path_x: Vec<f64> = nozzle
+    let heading = result["target_heading_rad"]
+        .as_f64()
+        .expect("target_heading_rad in the result");
+    let (sin, cos) = heading.sin_cos();
+    let (mut path_x, mut path_y) = (Vec::new(), Vec::new());
+    let points = nozzle
         .iter()
-        .map(|n| n[1].as_f64().unwrap() * 1e3)
-        .collect();
-    let mut path_y: Vec<f64> = nozzle
-        .iter()
-        .map(|n| n[2].as_f64().unwrap() * 1e3)
-        .collect();
-    path_x.push(
-        still[0]
-            .as_f64()
-            .expect("lead_in.still_nozzle_m in the result")
-            * 1e3,
-    );
-    path_y.push(still[1].as_f64().unwrap() * 1e3);
+        .map(|n| [n[1].as_f64().unwrap(), n[2].as_f64().unwrap()])
+        .chain(std::iter::once([
+            still[0]
+                .as_f64()
+                .expect("lead_in.still_nozzle_m in the result"),
+            still[1].as_f64().unwrap(),
+        ]));
+    for [x, y] in points {
+        path_x.push((cos * x - sin * y) * 1e3);
+        path_y.push((sin * x + cos * y) * 1e3);
+    }
     let extent = |v: &[f64]| {
         v.iter().cloned().fold(f64::NEG_INFINITY, f64::max)
             - v.iter().cloned().fold(f64::INFINITY, f64::min)

@@ -370,14 +370,24 @@ export async function renderJob(main, { id }) {
   };
 
   // --- pattern overlay -------------------------------------------------------------------------
+  // result.json is in the simulator's frame, where the target leaves its start along +x; the
+  // G-code and pattern.svg turn it back by `target_heading_rad`, and so does this drawing, so the
+  // overlay shows the drawing as it was given (and as the live deposits showed it).
+  const heading = () => (Number.isFinite(result?.target_heading_rad) ? result.target_heading_rad : 0);
+  const turned = (points) => {
+    const a = heading();
+    if (a === 0) return points;
+    const c = Math.cos(a), s = Math.sin(a);
+    return points.map(([x, y]) => [c * x - s * y, s * x + c * y]);
+  };
   const selectedRollout = () => rolloutsOf(result).find((r) => r.name === rolloutSelect.value) ?? rolloutsOf(result)[0] ?? null;
 
   const renderOverlay = () => {
     if (!target) return;
     const ro = selectedRollout();
-    const deposited = ro ? toXY(ro.deposited ?? ro.deposited_m ?? ro.pattern ?? []) : latestDeposit;
+    const deposited = ro ? turned(toXY(ro.deposited ?? ro.deposited_m ?? ro.pattern ?? [])) : latestDeposit;
     // Nozzle samples are [t, x, y, z, phi, theta]; objects carry x_m, y_m.
-    const nozzle = ro ? toXY(ro.nozzle ?? ro.nozzle_path ?? [], { xIndex: Array.isArray(ro.nozzle?.[0]) ? 1 : 0 }) : null;
+    const nozzle = ro ? turned(toXY(ro.nozzle ?? ro.nozzle_path ?? [], { xIndex: Array.isArray(ro.nozzle?.[0]) ? 1 : 0 })) : null;
     const layers = [
       { key: 'target', points: target.points, bridge: target.bridge, className: 'target', title: 'target' },
       { key: 'deposited', points: deposited ?? [], className: 'deposited', title: 'deposited thread' },
@@ -414,7 +424,8 @@ export async function renderJob(main, { id }) {
 
   const loadTarget = async () => {
     if (result?.target) {
-      target = normaliseTarget(result.target);
+      const placed = normaliseTarget(result.target);
+      target = { ...placed, points: turned(placed.points) };
     } else if (!target && job.spec?.target) {
       try {
         target = await previewTarget({ target: job.spec.target, fit: job.spec.fit ?? null });

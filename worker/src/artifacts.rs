@@ -54,8 +54,13 @@ pub fn write_artifacts(
         &reward_csv(outcome)?,
     )?);
     let delivered = outcome.delivered_rollout();
-    let gcode = gcode_for(&outcome.lead_in, &delivered.nozzle, context)
-        .with_context(|| format!("the delivered controller `{}`", delivered.name))?;
+    let gcode = gcode_for(
+        &outcome.lead_in,
+        &delivered.nozzle,
+        outcome.target_heading_rad,
+        context,
+    )
+    .with_context(|| format!("the delivered controller `{}`", delivered.name))?;
     written.push(write_atomic(dir, ArtifactKind::Gcode, gcode.as_bytes())?);
     written.push(write_controller_gcodes(outcome, context, dir)?);
     let svg = pattern_svg(outcome);
@@ -99,21 +104,28 @@ const REWARD_CSV_HEADER: [&str; 16] = [
     "best_composite_score_m",
 ];
 
-/// G-code of one controller's nozzle path (`nozzle`, rows of the outcome's rollouts), after the stabilisation that precedes it
-/// ([`with_stabilisation`]), with the spec's machine profile. The motion is centred first
-/// ([`centred_trajectory`]), so the profile's `origin_m` (the bed centre by default) is where
-/// the middle of the print goes.
+/// G-code of one controller's nozzle path (`nozzle`, rows of the outcome's rollouts), after
+/// the stabilisation that precedes it ([`with_stabilisation`]), with the spec's machine
+/// profile. The motion is turned by `heading_rad` (the outcome's `target_heading_rad`) back
+/// into the frame the target was given in ([`turned_rows`]), then centred
+/// ([`centred_trajectory`]), so the printer lays the drawing as drawn and the profile's
+/// `origin_m` (the bed centre by default) is where the middle of the print goes.
 pub fn gcode_for(
     lead_in: &LeadIn,
     nozzle: &[[f64; 6]],
+    heading_rad: f64,
     context: &ArtifactContext<'_>,
 ) -> Result<String> {
     let profile = crate::convert::machine_profile(context.spec)?;
-    let trajectory = centred_trajectory(&with_stabilisation(lead_in, nozzle));
+    let trajectory = centred_trajectory(&turned_rows(
+        &with_stabilisation(lead_in, nozzle),
+        heading_rad,
+    ));
     let meta = GcodeMeta {
         job_id: context.job_id.clone(),
         settings_json: serde_json::to_string(context.spec).context("serialising the spec")?,
         flow_rate_m3_s: context.spec.resolved_flow_rate_m3_s(),
+        frame_turn_rad: Some(heading_rad),
     };
     write_gcode(&trajectory, &profile, &meta).context("writing the G-code of the learned path")
 }
@@ -132,7 +144,12 @@ fn write_controller_gcodes(
     let _ = fs::remove_dir_all(&temporary);
     fs::create_dir_all(&temporary).with_context(|| format!("creating {}", temporary.display()))?;
     for rollout in outcome.rollouts() {
-        match gcode_for(&outcome.lead_in, &rollout.nozzle, context) {
+        match gcode_for(
+            &outcome.lead_in,
+            &rollout.nozzle,
+            outcome.target_heading_rad,
+            context,
+        ) {
             Ok(gcode) => {
                 let file = temporary.join(format!("{}.gcode", rollout.name));
                 fs::write(&file, gcode).with_context(|| format!("writing {}", file.display()))?;
@@ -172,6 +189,20 @@ pub fn with_stabilisation(lead: &LeadIn, path: &[[f64; 6]]) -> Vec<[f64; 6]> {
     rows
 }
 
+/// Nozzle rows [t, x, y, z, φ, θ] turned by `heading_rad` about the origin, the tilt's azimuth
+/// φ with them: from the simulator's frame, where the target leaves its start along +x, back
+/// into the frame it was given in. Nothing in the model has a direction in the plane (the plate
+/// is flat, gravity vertical), so the turned motion lays the same thread turned: the drawing as
+/// drawn, not as the simulator happened to face it.
+pub fn turned_rows(rows: &[[f64; 6]], heading_rad: f64) -> Vec<[f64; 6]> {
+    let (s, c) = heading_rad.sin_cos();
+    rows.iter()
+        .map(|&[t, x, y, z, phi, theta]| {
+            [t, c * x - s * y, s * x + c * y, z, phi + heading_rad, theta]
+        })
+        .collect()
+}
+
 /// The nozzle samples ([t, x, y, z, phi, theta], simulator frame) as G-code trajectory samples
 /// moved so that the centre of their x–y bounding box is (0, 0). The simulator's origin is
 /// where the stabilisation started, several centimetres behind the pattern (the lead-in runs
@@ -194,12 +225,20 @@ pub fn centred_trajectory(nozzle: &[[f64; 6]]) -> Vec<TrajectorySample> {
         .collect()
 }
 
-/// Target, the delivered controller's deposit and its nozzle path in one SVG.
+/// Target, the delivered controller's deposit and its nozzle path in one SVG, turned as the
+/// G-code is ([`turned_rows`]): the drawing in the orientation it was given in.
 pub fn pattern_svg(outcome: &TrainOutcome) -> String {
     let delivered = outcome.delivered_rollout();
-    let deposit: Vec<[f64; 2]> = delivered.deposited.iter().map(|p| [p[0], p[1]]).collect();
-    let nozzle: Vec<[f64; 2]> = delivered.nozzle.iter().map(|n| [n[1], n[2]]).collect();
-    pattern::svg_out::pattern_svg(&outcome.target, Some(&deposit), Some(&nozzle))
+    let (s, c) = outcome.target_heading_rad.sin_cos();
+    let turn = |x: f64, y: f64| [c * x - s * y, s * x + c * y];
+    let deposit: Vec<[f64; 2]> = delivered
+        .deposited
+        .iter()
+        .map(|p| turn(p[0], p[1]))
+        .collect();
+    let nozzle: Vec<[f64; 2]> = delivered.nozzle.iter().map(|n| turn(n[1], n[2])).collect();
+    let target = outcome.target.rotated(outcome.target_heading_rad);
+    pattern::svg_out::pattern_svg(&target, Some(&deposit), Some(&nozzle))
 }
 
 fn write_atomic(dir: &Path, kind: ArtifactKind, bytes: &[u8]) -> Result<WrittenArtifact> {
@@ -271,6 +310,7 @@ mod tests {
             job_id: None,
             settings_json: "{}".into(),
             flow_rate_m3_s: 2.15e-9,
+            frame_turn_rad: None,
         };
         let gcode = write_gcode(&centred_trajectory(&rows), &profile, &meta).unwrap();
         assert!(
@@ -294,6 +334,7 @@ mod tests {
             job_id: None,
             settings_json: "{}".into(),
             flow_rate_m3_s: 2.15e-9,
+            frame_turn_rad: None,
         };
         // Uncentred, the line would end at 110 + 116 mm, beyond the 220 mm bed.
         let uncentred: Vec<_> = line_path()

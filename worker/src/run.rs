@@ -639,7 +639,13 @@ fn train_job(context: JobContext) -> Result<JobEnd> {
             spec: &normalised,
             job_id: Some(lease.job_id.to_string()),
         };
-        let gcode = match gcode_for(trainer.env().lead_in(), &zero_shot.nozzle, &context) {
+        let heading_rad = trainer::start_heading_rad(&trainer.config().env.target);
+        let gcode = match gcode_for(
+            trainer.env().lead_in(),
+            &zero_shot.nozzle,
+            heading_rad,
+            &context,
+        ) {
             Ok(g) => Some(g),
             Err(error) => {
                 warn!(error = %format!("{error:#}"), "no G-code for the zero-shot path");

@@ -146,6 +146,10 @@ pub struct GcodeMeta {
     pub settings_json: String,
     /// Volumetric flow rate Q, m³/s.
     pub flow_rate_m3_s: f64,
+    /// How far the trajectory was turned from the simulator's frame into the target's as
+    /// given, rad (written as a `; frame:` line; `None`: no line).
+    #[serde(default)]
+    pub frame_turn_rad: Option<f64>,
 }
 
 /// Why no G-code was written.
@@ -546,6 +550,13 @@ pub fn write_gcode(
     let _ = writeln!(g, "; estimated_time_s: {est_time:.2}");
     let _ = writeln!(g, "; path_length_mm: {path_len_mm:.3}");
     let _ = writeln!(g, "; flow_rate_m3_s: {:e}", meta.flow_rate_m3_s);
+    if let Some(turn) = meta.frame_turn_rad {
+        let _ = writeln!(
+            g,
+            "; frame: the target's as given (the simulator's turned by {:.3} deg)",
+            turn.to_degrees()
+        );
+    }
     let _ = writeln!(g, "; settings: {}", settings.replace(['\n', '\r'], " "));
     g.push_str("G21 ; millimetres\nG90 ; absolute XYZ\nM83 ; relative E\n");
     for l in &profile.begin {

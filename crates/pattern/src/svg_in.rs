@@ -77,7 +77,8 @@ pub fn svg_strokes(data: &[u8], limits: &SvgLimits) -> Result<SvgStrokes, Patter
     let text_count = text.matches("<text").count() + text.matches(":text").count();
     if text_count > 0 {
         warnings.push(format!(
-            "{text_count} text element(s) ignored: convert text to paths to print it"
+            "{text_count} text element(s) ignored (no fonts): convert text to paths to print \
+             it, or write a word with the single-stroke `cursive` preset"
         ));
     }
     let image_count = text.matches("<image").count() + text.matches(":image").count();
@@ -102,9 +103,16 @@ pub fn svg_strokes(data: &[u8], limits: &SvgLimits) -> Result<SvgStrokes, Patter
         })
         .reduce(|a, b| a.union(b))
     else {
-        return Err(PatternError::NothingDrawable(
-            "no visible path or shape in the SVG".into(),
-        ));
+        // Text alone is the likeliest cause: say so rather than only "nothing".
+        return Err(PatternError::NothingDrawable(if text_count > 0 {
+            format!(
+                "no visible path or shape in the SVG; its {text_count} text element(s) cannot \
+                 be read here (no fonts): convert the text to paths, or write a word with the \
+                 single-stroke `cursive` preset ({{\"preset\": \"cursive\", \"text\": \"...\"}})"
+            )
+        } else {
+            "no visible path or shape in the SVG".into()
+        }));
     };
     let diag = bbox.width().hypot(bbox.height());
     if !diag.is_finite() {

@@ -39,6 +39,7 @@ fn meta() -> GcodeMeta {
             "episodes": 10}"#
             .into(),
         flow_rate_m3_s: 2.0e-8,
+        frame_turn_rad: None,
     }
 }
 

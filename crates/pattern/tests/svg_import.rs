@@ -124,6 +124,20 @@ fn text_and_images_are_ignored_with_warnings_and_no_file_is_read() {
 }
 
 #[test]
+fn an_svg_of_text_alone_is_refused_naming_the_text_and_the_way_to_write_it() {
+    let only_text = load(
+        r#"<svg xmlns="http://www.w3.org/2000/svg" width="50mm" height="20mm">
+        <text x="2" y="15">Hi</text><text x="20" y="15">there</text></svg>"#,
+    );
+    let Err(PatternError::NothingDrawable(why)) = only_text else {
+        panic!("text alone must be refused as nothing drawable: {only_text:?}");
+    };
+    assert!(why.contains("2 text element(s)"), "{why}");
+    assert!(why.contains("convert the text to paths"), "{why}");
+    assert!(why.contains("`cursive` preset"), "{why}");
+}
+
+#[test]
 fn deep_nesting_and_huge_input_are_refused() {
     let mut s =
         String::from(r#"<svg xmlns="http://www.w3.org/2000/svg" width="10mm" height="10mm">"#);

@@ -28,7 +28,8 @@ pub use error::PrintingError;
 pub use refine::RefineConfig;
 pub use residual::ResidualConfig;
 pub use task::{
-    Dof, EnvConfig, EpisodeState, LeadIn, Observation, PrintingEnv, place_target, unplace_point,
+    Dof, EnvConfig, EpisodeState, LeadIn, Observation, PrintingEnv, place_target,
+    start_heading_rad, unplace_point,
 };
 
 /// JSON has no infinities: serde_json writes them as `null`, and this reads `null` back as the

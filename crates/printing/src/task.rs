@@ -353,14 +353,20 @@ pub fn stabilise(cfg: &EnvConfig) -> Result<(Simulation, LeadIn), PrintingError>
     Ok((sim, lead))
 }
 
+/// The direction `target` leaves its start in, rad from +x: [`place_target`] turns the target
+/// by minus this, so a point of the simulator's frame turned by it is back in the frame the
+/// target was given in (the G-code and pattern.svg are drawn so).
+pub fn start_heading_rad(target: &Polyline) -> f64 {
+    let tangent = target.tangent_at_m(0.0);
+    tangent[1].atan2(tangent[0])
+}
+
 /// The target rotated to leave tangent to +x and moved to start at `start`.
 pub fn place_target(target: &Polyline, start: [f64; 2]) -> Polyline {
-    let tangent = target.tangent_at_m(0.0);
-    let angle = tangent[1].atan2(tangent[0]);
     let origin = target.point_at_m(0.0);
     target
         .translated([-origin[0], -origin[1]])
-        .rotated(-angle)
+        .rotated(-start_heading_rad(target))
         .translated(start)
 }
 
@@ -368,8 +374,7 @@ pub fn place_target(target: &Polyline, start: [f64; 2]) -> Polyline {
 /// lies in the frame the `target` was given in: the inverse of [`place_target`]. The job page
 /// draws live deposits over the target as the user gave it.
 pub fn unplace_point(target: &Polyline, start: [f64; 2], p: [f64; 2]) -> [f64; 2] {
-    let tangent = target.tangent_at_m(0.0);
-    let (s, c) = tangent[1].atan2(tangent[0]).sin_cos();
+    let (s, c) = start_heading_rad(target).sin_cos();
     let origin = target.point_at_m(0.0);
     let (dx, dy) = (p[0] - start[0], p[1] - start[1]);
     [origin[0] + c * dx - s * dy, origin[1] + s * dx + c * dy]

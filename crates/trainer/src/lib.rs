@@ -36,7 +36,8 @@ pub use net::{Activation, NetworkKind};
 pub use policy::KlDirection;
 pub use printing::{
     Dof, EnvConfig, LeadIn, Observation, PrintingEnv, PrintingError, RefineConfig, ResidualConfig,
-    baselines, cmaes, curves, place_target, reference, refine, residual, unplace_point,
+    baselines, cmaes, curves, place_target, reference, refine, residual, start_heading_rad,
+    unplace_point,
 };
 pub use trainer::{
     ActionKind, Algorithm, BaseKind, Delivered, EpisodeReport, InitKind, InitReport,

@@ -105,7 +105,7 @@ pub struct InitReport {
 }
 
 /// The dead bands the writer's zero-shot print tries on each target, beside the one its
-/// manifest names: the print with the best composite score is the zero-shot path. The writer
+/// manifest names ([`choose_zero_shot_filter`] picks the zero-shot path among them). The writer
 /// corrects follow-tangent everywhere, and where the base is already right (a straight, a
 /// gentle arc) the small corrections only wave; a band of 0.05 or 0.15 of each bound keeps the
 /// base there and the big corrections elsewhere; 0.3 keeps only the writer's largest
@@ -387,6 +387,12 @@ pub struct TrainOutcome {
     pub reward_curve: Vec<EpisodeReport>,
     /// The target as used (placed at the contact point).
     pub target: Polyline,
+    /// The direction the target as given leaves its start in, rad from +x
+    /// ([`printing::start_heading_rad`]): the simulator's frame is the given one turned by
+    /// minus this, and the G-code and pattern.svg turn it back, so the printer lays the target
+    /// as it was drawn (0 in results written before it existed).
+    #[serde(default)]
+    pub target_heading_rad: f64,
     /// Episodes trained.
     pub episodes_done: usize,
     /// The stabilisation's measurements.
@@ -1198,6 +1204,7 @@ impl Trainer {
             delivered,
             reward_curve: self.reward_curve.clone(),
             target: self.task.printing().target().clone(),
+            target_heading_rad: printing::start_heading_rad(&self.cfg.env.target),
             episodes_done: self.episodes_done,
             lead_in: *self.task.printing().lead_in(),
             best_episode: self.best_episode,
