@@ -380,6 +380,12 @@ export async function renderJob(main, { id }) {
     const c = Math.cos(a), s = Math.sin(a);
     return points.map(([x, y]) => [c * x - s * y, s * x + c * y]);
   };
+  // The fit turns the trace onto result.json's target (the simulator's frame); against the
+  // drawing as given, which the printer now lays, that is the fit's angle plus the heading.
+  const turnFromDrawingDeg = (rotationRad) => {
+    const deg = ((rotationRad + heading()) * 180) / Math.PI;
+    return deg - 360 * Math.round(deg / 360);
+  };
   const selectedRollout = () => rolloutsOf(result).find((r) => r.name === rolloutSelect.value) ?? rolloutsOf(result)[0] ?? null;
 
   const renderOverlay = () => {
@@ -647,13 +653,13 @@ export async function renderJob(main, { id }) {
     const sim = rolloutsOf(result).find((r) => r.name === c.simulated_controller);
     const layers = [
       { points: target.points, bridge: target.bridge, className: 'target', title: 'target' },
-      { points: sim ? toXY(sim.deposited ?? []) : [], className: 'deposited', title: 'simulated deposit' },
-      { points: toXY(c.points_m ?? []), className: 'print', title: 'real print' },
+      { points: sim ? turned(toXY(sim.deposited ?? [])) : [], className: 'deposited', title: 'simulated deposit' },
+      { points: turned(toXY(c.points_m ?? [])), className: 'print', title: 'real print' },
     ].filter((l) => l.points.length > 0);
     printBox.replaceChildren(drawPattern(layers, { physical: false, label: `Job ${job.id}: the target, the simulated deposit and the real print ${pr.label ?? pr.id}` }));
     printFacts.hidden = false;
     printFacts.replaceChildren(
-      h('dt', {}, 'Rigid fit'), h('dd', { 'data-testid': 'print-fit' }, `turned ${number((c.fit.rotation_rad * 180) / Math.PI, 3)}°, moved ${inMm(Math.hypot(...c.fit.translation_m))}${c.fit.reversed ? ', traced from the other end' : ''}; RMS ${inMm(c.fit.rms_m)} to the target`),
+      h('dt', {}, 'Rigid fit'), h('dd', { 'data-testid': 'print-fit' }, `turned ${number(turnFromDrawingDeg(c.fit.rotation_rad), 3)}° from the drawing's orientation, moved ${inMm(Math.hypot(...c.fit.translation_m))}${c.fit.reversed ? ', traced from the other end' : ''}; RMS ${inMm(c.fit.rms_m)} to the target`),
       h('dt', {}, 'Trace length'), h('dd', {}, inMm(c.trace_length_m)));
     const rows = [
       ['mean_deviation_m', 'Mean deviation', inMm], ['hausdorff_m', 'Hausdorff distance', inMm], ['frechet_m', 'Fréchet distance', inMm],

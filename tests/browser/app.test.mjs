@@ -385,7 +385,11 @@ test('a traced print uploaded to the finished job is laid over the target and co
   await p.page.fill('#print-label', 'bench print');
   await p.page.click('#print-upload');
   await p.page.waitForSelector('#print-overlay svg [data-layer="print"] polyline', { state: 'attached' });
-  assert.match(await p.page.textContent('[data-testid=print-fit]'), /turned -?\d/);
+  // The fit is reported against the drawing as given (which the G-code lays): the 20° turn.
+  const fitText = await p.page.textContent('[data-testid=print-fit]');
+  const fitMatch = /turned (-?[\d.]+)° from the drawing's orientation/.exec(fitText);
+  assert.ok(fitMatch, fitText);
+  assert.ok(Math.abs(Math.abs(Number(fitMatch[1])) - 20) < 1, `the trace was turned by 20°: ${fitText}`);
   const firstRow = await p.page.$$eval('#print-metrics-table tbody tr:first-child td', (tds) => tds.map((t) => t.textContent));
   assert.equal(firstRow.length, 3);
   assert.match(firstRow[0], /mm$/, `print vs target: ${firstRow}`);
