@@ -192,8 +192,16 @@ pub fn target_from_file_bytes(
         }
         "csv" => target_from_csv(bytes, norm),
         _ => {
-            let spec: TargetSpec = serde_json::from_slice(bytes)
-                .map_err(|e| PatternError::invalid(file_name, format!("not a target JSON: {e}")))?;
+            let spec: TargetSpec = serde_json::from_slice(bytes).map_err(|e| {
+                // A bare list of points names no unit: say what to wrap it in.
+                let hint = if trimmed.starts_with('[') {
+                    "; a list of points needs its unit: write {\"points_m\": [[x, y], ...]} \
+                     (metres), or a CSV with the header x_mm,y_mm"
+                } else {
+                    ""
+                };
+                PatternError::invalid(file_name, format!("not a target JSON: {e}{hint}"))
+            })?;
             load_target(&spec, norm)
         }
     }
@@ -295,8 +303,30 @@ fn points_stroke(
     })
 }
 
+/// The field separator of a CSV target: `;` or a tab where the header line has one and no
+/// comma (spreadsheets in locales with a decimal comma export `x_mm;y_mm` and `1,5`), else `,`.
+fn csv_delimiter(csv: &[u8]) -> u8 {
+    let text = String::from_utf8_lossy(&csv[..csv.len().min(4096)]);
+    let header = text
+        .lines()
+        .map(str::trim)
+        .find(|l| !l.is_empty() && !l.starts_with('#'))
+        .unwrap_or("");
+    if header.contains(',') {
+        b','
+    } else if header.contains(';') {
+        b';'
+    } else if header.contains('\t') {
+        b'\t'
+    } else {
+        b','
+    }
+}
+
 fn csv_stroke(csv: &[u8], norm: &Normalisation) -> Result<Stroke, PatternError> {
+    let delimiter = csv_delimiter(csv);
     let mut reader = csv::ReaderBuilder::new()
+        .delimiter(delimiter)
         .trim(csv::Trim::All)
         .comment(Some(b'#'))
         .from_reader(csv);
@@ -316,7 +346,8 @@ fn csv_stroke(csv: &[u8], norm: &Normalisation) -> Result<Stroke, PatternError> 
             return Err(PatternError::invalid(
                 "csv",
                 format!(
-                    "header must name columns x_m,y_m or x_mm,y_mm (got {:?})",
+                    "header must name columns x_m,y_m or x_mm,y_mm, the unit in the name \
+                     (got {:?})",
                     headers.iter().collect::<Vec<_>>()
                 ),
             ));
@@ -329,7 +360,13 @@ fn csv_stroke(csv: &[u8], norm: &Normalisation) -> Result<Stroke, PatternError> 
             rec.map_err(|e| PatternError::invalid(format!("csv line {line}"), e.to_string()))?;
         let get = |i: usize, name: &str| -> Result<f64, PatternError> {
             let s = rec.get(i).unwrap_or("");
-            let v: f64 = s.parse().map_err(|_| {
+            // With `;` or tabs between fields, a comma can only be a decimal comma.
+            let v: f64 = if delimiter == b',' {
+                s.parse()
+            } else {
+                s.replace(',', ".").parse()
+            }
+            .map_err(|_| {
                 PatternError::invalid(
                     format!("csv line {line} {name}"),
                     format!("not a number: {s:?}"),
@@ -526,6 +563,36 @@ mod tests {
         assert!(e.to_string().contains("header"));
         let e = target_from_csv(b"x_m,y_m\n0,0\n1,abc\n", &Normalisation::default()).unwrap_err();
         assert!(e.to_string().contains("line 3"), "{e}");
+    }
+
+    #[test]
+    fn csv_with_semicolons_or_tabs_and_decimal_commas_is_read() {
+        let n = Normalisation::default();
+        let comma = target_from_csv(b"x_mm,y_mm\n0,0\n10.5,0\n10.5,5\n", &n).unwrap();
+        // a spreadsheet's export where the decimal separator is a comma
+        let semicolon = target_from_csv(b"x_mm;y_mm\n0;0\n10,5;0\n10,5;5\n", &n).unwrap();
+        let tab = target_from_csv(b"# exported\nx_mm\ty_mm\n0\t0\n10.5\t0\n10.5\t5\n", &n).unwrap();
+        assert_eq!(semicolon.curve, comma.curve);
+        assert_eq!(tab.curve, comma.curve);
+        assert!(
+            (comma.length_m - 0.0155).abs() < 1e-12,
+            "{}",
+            comma.length_m
+        );
+    }
+
+    #[test]
+    fn a_bare_json_list_of_points_is_refused_naming_the_unit_it_lacks() {
+        let e = target_from_file_bytes(
+            b"[[0, 0], [0.01, 0]]",
+            "points.json",
+            &Normalisation::default(),
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(e.contains("points.json"), "{e}");
+        assert!(e.contains("\"points_m\""), "{e}");
+        assert!(e.contains("x_mm,y_mm"), "{e}");
     }
 
     #[test]
