@@ -99,11 +99,19 @@ pub fn evaluate_episode<E: Environment + ?Sized>(
     env: &mut E,
     learner: &Vracer,
 ) -> Result<EpisodeSummary, TrainError> {
+    evaluate_episode_with(env, |history| learner.act_deterministic(history))
+}
+
+/// One episode acting by `act` on the flattened states so far, nothing recorded.
+pub fn evaluate_episode_with<E: Environment + ?Sized>(
+    env: &mut E,
+    act: impl Fn(&[f64]) -> Vec<f64>,
+) -> Result<EpisodeSummary, TrainError> {
     let mut history = env.reset()?;
     let mut total = 0.0;
     let mut steps = 0;
     loop {
-        let action = learner.act_deterministic(&history);
+        let action = act(&history);
         let step = env.step(&action)?;
         total += step.reward;
         steps += 1;

@@ -381,6 +381,21 @@ impl Vracer {
         }
     }
 
+    /// A frozen copy of the current policy for deterministic acting on another thread
+    /// ([`Actor::act_deterministic`]: the same actions as [`Vracer::act_deterministic`]); its
+    /// sampling stream is a copy and is never given back.
+    pub fn frozen_copy(&self) -> Actor {
+        Actor {
+            net: self.net.detached_copy(),
+            norm: self.norm.clone(),
+            action_map: self.action_map.clone(),
+            bptt_window: self.cfg.bptt_window,
+            rng: self.actor_rng.clone(),
+            current: None,
+            finished: None,
+        }
+    }
+
     /// Store the episode `actor` recorded and take its sampling stream back (the gradient steps
     /// it makes due run at the next [`Vracer::train_due`]).
     pub fn store_actor_episode(&mut self, actor: Actor) -> Result<(), TrainError> {
@@ -817,6 +832,12 @@ impl Actor {
         self.current = Some(new_episode(shape.obs_dim, shape.act_dim, obs)?);
         self.finished = None;
         Ok(())
+    }
+
+    /// Deterministic action (the mean through tanh) at the last state of `history`.
+    pub fn act_deterministic(&self, history: &[f64]) -> Vec<f64> {
+        let (_, mean, _) = self.view().evaluate(history);
+        self.action_map.to_env(&mean)
     }
 
     /// A stochastic action for the current state.

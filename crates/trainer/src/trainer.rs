@@ -7,7 +7,10 @@
 //! out the kept policy and every baseline with the pattern metrics and naming the controller
 //! with the lowest composite score as the one delivered.
 
-use crate::env::{Environment, evaluate_episode, train_episode, train_episode_with_collector};
+use crate::env::{
+    Environment, evaluate_episode, evaluate_episode_with, train_episode,
+    train_episode_with_collector,
+};
 use crate::learner::{EpisodeEnd, Vracer};
 use crate::net::NetworkKind;
 use crate::norm::Normaliser;
@@ -625,7 +628,10 @@ struct ZeroShotCandidate {
 
 /// Print the target with `policy` through every pair of a dead band from `deadbands` and a
 /// smoothing from `smoothings`, each list with the writer's own (from `writer`) added, smaller
-/// values first; never empty.
+/// values first; never empty. The prints are independent and each is deterministic, so they
+/// run on one copy of `env` per core, in order within each, and come back in pair order: the
+/// same candidates as one after the other, in about half the time on 2 cores (the first result
+/// of a job waits for all of them).
 fn print_zero_shot_candidates(
     env: &mut ResidualEnv,
     policy: &Vracer,
@@ -641,29 +647,78 @@ fn print_zero_shot_candidates(
         all
     };
     let smoothings = with_own(writer.smoothing, smoothings);
-    let mut candidates = Vec::new();
-    for deadband in with_own(writer.deadband, deadbands) {
-        for &smoothing in &smoothings {
-            env.set_deadband(deadband)?;
-            env.set_smoothing(smoothing)?;
-            env.begin_evaluation();
-            let summary = evaluate_episode(env, policy)?;
-            let (metrics, composite_score_m) = env.inner().scored();
-            candidates.push(ZeroShotCandidate {
-                filter: ZeroShotFilter {
-                    deadband,
-                    smoothing,
-                },
-                evaluation: Evaluation {
-                    episode_return: summary.episode_return,
-                    mean_deviation_m: metrics.as_ref().map_or(f64::NAN, |m| m.mean_deviation_m),
-                    composite_score_m,
-                },
-                metrics: metrics.ok(),
-            });
+    let filters: Vec<ZeroShotFilter> = with_own(writer.deadband, deadbands)
+        .into_iter()
+        .flat_map(|deadband| {
+            smoothings.iter().map(move |&smoothing| ZeroShotFilter {
+                deadband,
+                smoothing,
+            })
+        })
+        .collect();
+    let threads = std::thread::available_parallelism()
+        .map_or(1, |n| n.get())
+        .min(filters.len());
+    let per_thread = filters.len().div_ceil(threads.max(1));
+    let mut chunks = filters.chunks(per_thread);
+    let here = chunks.next().unwrap_or(&[]);
+    // The tensors of `policy` cannot be shared between threads: each other thread acts
+    // through a frozen copy of it (the same parameters, so the same actions).
+    let elsewhere: Vec<_> = chunks
+        .map(|chunk| (chunk, env.clone(), policy.frozen_copy()))
+        .collect();
+    std::thread::scope(|scope| {
+        let handles: Vec<_> = elsewhere
+            .into_iter()
+            .map(|(chunk, mut own, actor)| {
+                scope.spawn(move || {
+                    chunk
+                        .iter()
+                        .map(|&filter| {
+                            print_zero_shot_candidate(
+                                &mut own,
+                                |h| actor.act_deterministic(h),
+                                filter,
+                            )
+                        })
+                        .collect::<Result<Vec<_>, TrainError>>()
+                })
+            })
+            .collect();
+        let mut candidates = here
+            .iter()
+            .map(|&filter| print_zero_shot_candidate(env, |h| policy.act_deterministic(h), filter))
+            .collect::<Result<Vec<_>, TrainError>>()?;
+        for handle in handles {
+            let printed = handle
+                .join()
+                .unwrap_or_else(|panic| std::panic::resume_unwind(panic))?;
+            candidates.extend(printed);
         }
-    }
-    Ok(candidates)
+        Ok(candidates)
+    })
+}
+
+/// One print of the target through `filter`, acting by `act`.
+fn print_zero_shot_candidate(
+    env: &mut ResidualEnv,
+    act: impl Fn(&[f64]) -> Vec<f64>,
+    filter: ZeroShotFilter,
+) -> Result<ZeroShotCandidate, TrainError> {
+    env.set_deadband(filter.deadband)?;
+    env.set_smoothing(filter.smoothing)?;
+    env.begin_evaluation();
+    let summary = evaluate_episode_with(env, act)?;
+    let (metrics, composite_score_m) = env.inner().scored();
+    Ok(ZeroShotCandidate {
+        filter,
+        evaluation: Evaluation {
+            episode_return: summary.episode_return,
+            mean_deviation_m: metrics.as_ref().map_or(f64::NAN, |m| m.mean_deviation_m),
+            composite_score_m,
+        },
+        metrics: metrics.ok(),
+    })
 }
 
 /// The two pairs of [`ZeroShotChoice`] among `candidates` (not empty): the first of the best
