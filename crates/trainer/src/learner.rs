@@ -370,15 +370,7 @@ impl Vracer {
     /// collector's sampling stream, to act one episode on another thread. Give it back with
     /// [`Vracer::store_actor_episode`].
     pub fn actor(&mut self) -> Actor {
-        Actor {
-            net: self.net.detached_copy(),
-            norm: self.norm.clone(),
-            action_map: self.action_map.clone(),
-            bptt_window: self.cfg.bptt_window,
-            rng: self.actor_rng.clone(),
-            current: None,
-            finished: None,
-        }
+        self.frozen_copy()
     }
 
     /// A frozen copy of the current policy for deterministic acting on another thread
