@@ -21,6 +21,12 @@ const GAP_ARC_RATIO: f64 = std::f64::consts::FRAC_PI_2 * 1.1;
 /// The joining vector of a gap is square to the curve within this cosine (17°): the sampling
 /// at a quarter of the scale leaves the nearest sample at most that far off square.
 const DOUBLE_NORMAL_COS: f64 = 0.3;
+/// Offsets below this share of the resampling spacing are the input's rounding, not geometry
+/// (with a floor of [`EXTENT_NOISE`] of the curve's extent): an SVG's coordinates are single
+/// precision, so a bridge laid back along a stroke it retraces sits some 10 nm off it.
+const SPACING_NOISE: f64 = 1e-3;
+/// The same floor as a share of the bounding box's diagonal (f32 keeps 7 digits).
+const EXTENT_NOISE: f64 = 1e-6;
 
 /// The smallest features of a curve, seen at a scale.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -67,6 +73,9 @@ pub fn target_features(curve: &Polyline, scale_m: f64) -> TargetFeatures {
     let points = &line.points_m;
     let arc = line.cumulative_m();
     let n = points.len();
+    let bounds = line.bounds_m();
+    let noise_m = (SPACING_NOISE * spacing)
+        .max(EXTENT_NOISE * (bounds[2] - bounds[0]).hypot(bounds[3] - bounds[1]));
 
     // Corners: the turn between the two chords of one resampling step around each point,
     // kept where it is a local maximum above the corner threshold.
@@ -105,6 +114,11 @@ pub fn target_features(curve: &Polyline, scale_m: f64) -> TargetFeatures {
             continue;
         }
         let r = circumradius(points[i - k], points[i], points[i + k]);
+        // Straight within the input's rounding: the arc's sagitta over its chord is noise.
+        let chord = distance(points[i - k], points[i + k]);
+        if chord * chord / (8.0 * r) <= noise_m {
+            continue;
+        }
         if r < smallest_radius_m {
             smallest_radius_m = r;
             smallest_radius_at_m = arc[i];
@@ -145,7 +159,7 @@ pub fn target_features(curve: &Polyline, scale_m: f64) -> TargetFeatures {
             let d = distance(p, foot);
             // Points on the other branch itself (a crossing through a sample, a retrace) have
             // no direction between them; a retrace shows as a full-reversal corner instead.
-            if d >= narrowest_gap_m || d <= 1e-6 * spacing {
+            if d >= narrowest_gap_m || d <= noise_m {
                 continue;
             }
             let foot_arc = arc[j] + u * (arc[j + 1] - arc[j]);

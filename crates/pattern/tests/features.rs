@@ -108,3 +108,18 @@ fn a_long_curve_is_measured_on_a_bounded_number_of_points() {
     assert!(f.spacing_m > 0.25e-3, "{f:?}");
     assert!(close(f.smallest_radius_m.unwrap(), 2e-3, 0.05), "{f:?}");
 }
+
+#[test]
+fn a_retrace_off_by_rounding_is_a_reversal_not_a_gap() {
+    // 30 mm out and back along the same line, the way back 10 nm to the side (the rounding of
+    // single-precision input coordinates): a full-reversal corner, no gap and no bend.
+    let pts = vec![[0.0, 0.0], [0.03, 0.0], [0.0, 1e-8]];
+    let f = target_features(&Polyline::new(pts).unwrap(), 1.4e-3);
+    assert!(f.narrowest_gap_m.is_none(), "{f:?}");
+    assert!(f.smallest_radius_m.is_none(), "{f:?}");
+    assert!(close(f.sharpest_corner_rad, PI, 0.01), "{f:?}");
+    // A real gap a thousand times wider is still one.
+    let pts = vec![[0.0, 0.0], [0.03, 0.0], [0.03, 1e-5], [0.0, 1e-5]];
+    let f = target_features(&Polyline::new(pts).unwrap(), 1.4e-3);
+    assert!(close(f.narrowest_gap_m.unwrap(), 1e-5, 0.01), "{f:?}");
+}

@@ -55,7 +55,8 @@ pub struct AdviceWarning {
     pub message: String,
     /// A nozzle height that would work, m, when one of the measured heights does.
     pub suggested_height_m: Option<f64>,
-    /// A width to fit the target to that would work at this height, m.
+    /// A width to fit the target to that would work at this height, m; only one whose scaled
+    /// target still fits the machine's bed.
     pub suggested_fit_width_m: Option<f64>,
     /// A speed bound that would work at this height, m/s.
     pub suggested_max_speed_m_s: Option<f64>,
@@ -108,6 +109,8 @@ pub fn printability(spec: &JobSpec, target: &Target) -> Result<PrintabilityAdvic
         .normalised()
         .map_err(|e| SetupError::new(e.field, e.reason))?;
     let params = sim_params(&spec)?;
+    let [bed_x_m, bed_y_m, _] = crate::machine_profile(&spec)?.bed_size_m;
+    let bed_m = [bed_x_m, bed_y_m];
     let nozzle = &spec.nozzle;
     let height_m = nozzle.height_m;
     let max_speed_m_s = nozzle.max_speed_m_s;
@@ -166,7 +169,13 @@ pub fn printability(spec: &JobSpec, target: &Target) -> Result<PrintabilityAdvic
                     mm(features.smallest_radius_at_m)
                 )
             };
-            let fit = target.width_m * FEATURE_MARGIN * r / smallest;
+            // The uniform scale that makes the feature writable, where the bed can hold it:
+            // a hair-thin gap would otherwise ask for a drawing kilometres wide.
+            let factor = FEATURE_MARGIN * r / smallest;
+            let fit = (target.width_m > 0.0
+                && target.width_m * factor <= bed_m[0]
+                && target.height_m * factor <= bed_m[1])
+                .then_some(target.width_m * factor);
             let height = best_height(&|s| FEATURE_MARGIN * s.coil_radius_m <= smallest);
             warnings.push(AdviceWarning {
                 code: "feature-smaller-than-coil".into(),
@@ -176,10 +185,10 @@ pub fn printability(spec: &JobSpec, target: &Target) -> Result<PrintabilityAdvic
                      R = {} the thread lays at {}: it cannot be written there. {}",
                     mm(r),
                     cm(height_m),
-                    suggestion(height, Some(fit))
+                    suggestion(height, fit, bed_m)
                 ),
                 suggested_height_m: height,
-                suggested_fit_width_m: Some(fit),
+                suggested_fit_width_m: fit,
                 suggested_max_speed_m_s: None,
             });
         }
@@ -236,7 +245,7 @@ pub fn printability(spec: &JobSpec, target: &Target) -> Result<PrintabilityAdvic
     })
 }
 
-fn suggestion(height_m: Option<f64>, fit_width_m: Option<f64>) -> String {
+fn suggestion(height_m: Option<f64>, fit_width_m: Option<f64>, bed_m: [f64; 2]) -> String {
     let mut parts = Vec::new();
     if let Some(h) = height_m {
         parts.push(format!("lower the nozzle to {}", cm(h)));
@@ -245,17 +254,27 @@ fn suggestion(height_m: Option<f64>, fit_width_m: Option<f64>) -> String {
         parts.push(format!("fit the target to {} wide (fit.width_m)", mm(w)));
     }
     if parts.is_empty() {
-        String::new()
+        format!(
+            "No measured height writes it, nor does any scale that fits the {} x {} bed: \
+             widen the feature in the drawing.",
+            mm(bed_m[0]),
+            mm(bed_m[1])
+        )
     } else {
         format!("To write it, {}.", parts.join(", or "))
     }
 }
 
 fn mm(m: f64) -> String {
+    let v = m * 1e3;
     if m.abs() >= 0.1 {
-        format!("{:.0} mm", m * 1e3)
+        format!("{v:.0} mm")
+    } else if v.abs() >= 1.0 || v == 0.0 {
+        format!("{v:.1} mm")
     } else {
-        format!("{:.1} mm", m * 1e3)
+        // Under a millimetre, two significant digits: a 0.05 mm gap is not "0.0 mm".
+        let decimals = (1.0 - v.abs().log10().floor()).clamp(1.0, 6.0) as usize;
+        format!("{v:.decimals$} mm")
     }
 }
 

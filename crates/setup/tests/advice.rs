@@ -146,3 +146,63 @@ fn a_figure_eight_three_centimetres_wide_is_printable_at_five() {
         .sum();
     assert!((t - length / thread.laying_speed_m_s).abs() < 0.02 * t);
 }
+
+#[test]
+fn a_letter_whose_bridge_retraces_a_stroke_has_no_gap_smaller_than_the_coil() {
+    // An "A" of two strokes: the bridge from the right leg's foot to the crossbar runs back up
+    // along the leg (laid over ink already there), which the single-precision SVG reader leaves
+    // some nanometres off it. That is a retrace, a full reversal, not a 0 mm gap to scale up.
+    let svg = r#"<svg xmlns="http://www.w3.org/2000/svg" width="60mm" height="60mm" viewBox="0 0 60 60">
+        <path d="M5 55 L30 5 L55 55" fill="none" stroke="black"/>
+        <path d="M15 35 L45 35" fill="none" stroke="black"/></svg>"#;
+    let advice = advise(json!({ "target": { "svg": svg }, "nozzle": { "height_m": 0.03 } }));
+    assert!(
+        !advice
+            .warnings
+            .iter()
+            .any(|w| w.code == "feature-smaller-than-coil"),
+        "{:?}",
+        advice.warnings
+    );
+    assert!(
+        advice.warnings.iter().any(|w| w.code == "sharp-corner"),
+        "the retrace is reported as the reversal it is: {:?}",
+        advice.warnings
+    );
+    // Straight strokes have no bend to report (not a radius of 10^11 m from rounding).
+    assert!(
+        advice.features.smallest_radius_m.is_none(),
+        "{:?}",
+        advice.features
+    );
+}
+
+#[test]
+fn a_gap_no_scale_on_the_bed_can_widen_gets_no_scale_suggested() {
+    // Hatching 0.05 mm apart at 3 cm: widening it to 1.1 R would take a drawing over a metre
+    // wide, more than the default 220 mm bed; the warning says so instead of suggesting it.
+    let advice = advise(json!({ "target": serpentine(5e-5, 8), "nozzle": { "height_m": 0.03 } }));
+    let w = advice
+        .warnings
+        .iter()
+        .find(|w| w.code == "feature-smaller-than-coil")
+        .unwrap_or_else(|| panic!("a feature warning: {advice:?}"));
+    assert_eq!(w.suggested_fit_width_m, None, "{w:?}");
+    assert!(!w.message.contains("fit.width_m"), "{}", w.message);
+    // Named to two digits (not "0.0 mm"), measured on the resampled curve within 5 %.
+    let across: f64 = w
+        .message
+        .split("gap (")
+        .nth(1)
+        .and_then(|t| t.split(" mm").next())
+        .and_then(|t| t.parse().ok())
+        .unwrap_or_else(|| panic!("names the gap: {}", w.message));
+    assert!(
+        (across - 0.05).abs() <= 0.0025,
+        "names the gap: {}",
+        w.message
+    );
+    if w.suggested_height_m.is_none() {
+        assert!(w.message.contains("220 mm bed"), "{}", w.message);
+    }
+}
