@@ -563,6 +563,10 @@ pub struct Trainer {
     action_density: Vec<ActionDensityEpisode>,
     /// The pretrained writer's zero-shot print on follow-tangent (its own copy of the task).
     zero_shot: Option<Rollout>,
+    /// Baseline prints already made for the zero-shot choice. Each print runs from the
+    /// lead-in's snapshot and is deterministic, so [`Trainer::finish`] reports these instead
+    /// of printing them again.
+    baseline_prints: Vec<Rollout>,
     init: InitReport,
 }
 
@@ -848,6 +852,7 @@ impl Trainer {
             best_score_m: f64::INFINITY,
             best_episode: None,
             zero_shot: None,
+            baseline_prints: Vec::new(),
             init: InitReport::scratch(InitKind::Scratch, None),
         })
     }
@@ -968,10 +973,15 @@ impl Trainer {
     /// Follow-lagged's and follow-tangent's prints of this run's target, as
     /// [`choose_zero_shot_filter`] weighs them (`None` where either print cannot be scored:
     /// the zero-shot print is then the best composite).
-    fn zero_shot_rivals(&self) -> Option<ZeroShotRivals> {
-        let print = |baseline: Baseline| {
+    /// The two prints are kept for [`Trainer::finish`] where they could be scored.
+    fn zero_shot_rivals(&mut self) -> Option<ZeroShotRivals> {
+        let mut print = |baseline: Baseline| {
             let mut env = self.task.printing().clone();
-            baselines::run(&mut env, baseline, self.cfg.follow_speed_m_s);
+            let episode_return = baselines::run(&mut env, baseline, self.cfg.follow_speed_m_s);
+            self.baseline_prints.retain(|r| r.name != baseline.name());
+            if let Ok(made) = rollout_of(&env, baseline.name(), episode_return) {
+                self.baseline_prints.push(made);
+            }
             env.scored()
         };
         let (lagged, _) = print(Baseline::FollowLagged);
@@ -1223,6 +1233,10 @@ impl Trainer {
         };
         let mut baselines = Vec::new();
         for b in Baseline::ALL {
+            if let Some(made) = self.baseline_prints.iter().find(|r| r.name == b.name()) {
+                baselines.push(made.clone());
+                continue;
+            }
             let ret = baselines::run(self.task.printing_mut(), b, self.cfg.follow_speed_m_s);
             baselines.push(self.rollout(b.name(), ret)?);
         }

@@ -306,6 +306,43 @@ fn a_pretrained_job_rolls_out_its_zero_shot_path_and_starts_its_policy_there() {
     assert_eq!(trainer.init().policy_init, InitKind::Scratch);
 }
 
+/// The baseline prints made for the zero-shot choice are the ones the result reports, not
+/// printed again at the end: after training episodes on the same task, a fresh print of each
+/// baseline from the task's snapshot is the same print, point for point.
+#[test]
+fn the_results_baselines_are_the_prints_made_for_the_zero_shot_choice() {
+    let dir = tempfile::tempdir().unwrap();
+    let weights = write_weights(dir.path(), &job(0.05));
+    let mut cfg = job(0.05);
+    cfg.episodes = 2;
+    let mut trainer = Trainer::with_pretrained(cfg, Some(&weights)).unwrap();
+    while !trainer.is_done() {
+        trainer.run_episode().unwrap();
+    }
+    let outcome = trainer.finish().unwrap();
+    for baseline in trainer::baselines::Baseline::ALL {
+        let mut env = trainer.env().clone();
+        trainer::baselines::run(&mut env, baseline, trainer.config().follow_speed_m_s);
+        let reported = outcome
+            .baselines
+            .iter()
+            .find(|r| r.name == baseline.name())
+            .unwrap();
+        assert_eq!(
+            reported.deposited,
+            env.deposited_since_snapshot(),
+            "{}",
+            baseline.name()
+        );
+        assert_eq!(
+            reported.metrics.composite_score_m,
+            env.scored().1,
+            "{}",
+            baseline.name()
+        );
+    }
+}
+
 /// The zero-shot print tries the writer's own dead band and each of `ZERO_SHOT_DEADBANDS`, each
 /// with every one of `ZERO_SHOT_SMOOTHINGS`; the policy started from the writer then acts
 /// through the pair of the best composite, and the zero-shot print is that one or one that
