@@ -381,9 +381,11 @@ export async function renderJob(main, { id }) {
     return points.map(([x, y]) => [c * x - s * y, s * x + c * y]);
   };
   // The fit turns the trace onto result.json's target (the simulator's frame); against the
-  // drawing as given, which the printer now lays, that is the fit's angle plus the heading.
-  const turnFromDrawingDeg = (rotationRad) => {
-    const deg = ((rotationRad + heading()) * 180) / Math.PI;
+  // drawing as given, which the printer now lays, that is the fit's angle plus the heading
+  // (the API's `rotation_from_drawing_rad`; prints stored before it lack the field).
+  const turnFromDrawingDeg = (fit) => {
+    const rad = fit.rotation_from_drawing_rad ?? fit.rotation_rad + heading();
+    const deg = (rad * 180) / Math.PI;
     return deg - 360 * Math.round(deg / 360);
   };
   const selectedRollout = () => rolloutsOf(result).find((r) => r.name === rolloutSelect.value) ?? rolloutsOf(result)[0] ?? null;
@@ -659,7 +661,7 @@ export async function renderJob(main, { id }) {
     printBox.replaceChildren(drawPattern(layers, { physical: false, label: `Job ${job.id}: the target, the simulated deposit and the real print ${pr.label ?? pr.id}` }));
     printFacts.hidden = false;
     printFacts.replaceChildren(
-      h('dt', {}, 'Rigid fit'), h('dd', { 'data-testid': 'print-fit' }, `turned ${number(turnFromDrawingDeg(c.fit.rotation_rad), 3)}° from the drawing's orientation, moved ${inMm(Math.hypot(...c.fit.translation_m))}${c.fit.reversed ? ', traced from the other end' : ''}; RMS ${inMm(c.fit.rms_m)} to the target`),
+      h('dt', {}, 'Rigid fit'), h('dd', { 'data-testid': 'print-fit' }, `turned ${number(turnFromDrawingDeg(c.fit), 3)}° from the drawing's orientation, moved ${inMm(Math.hypot(...c.fit.translation_m))}${c.fit.reversed ? ', traced from the other end' : ''}; RMS ${inMm(c.fit.rms_m)} to the target`),
       h('dt', {}, 'Trace length'), h('dd', {}, inMm(c.trace_length_m)));
     const rows = [
       ['mean_deviation_m', 'Mean deviation', inMm], ['hausdorff_m', 'Hausdorff distance', inMm], ['frechet_m', 'Fréchet distance', inMm],

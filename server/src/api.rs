@@ -1568,7 +1568,8 @@ pub struct PrintOut {
     /// RFC 3339 UTC.
     pub created_at: String,
     /// `points_m` and `bridge` (the trace laid over the target by `fit`, in the result's
-    /// simulator frame), `fit` {`rotation_rad`, `translation_m`, `reversed`, `rms_m`},
+    /// simulator frame), `fit` {`rotation_rad`, `translation_m`, `reversed`, `rms_m`,
+    /// `rotation_from_drawing_rad` (the same turn against the target as drawn)},
     /// `aligned_to` (`"target"`), `vs_target` and `vs_simulation` (the metrics of the print
     /// against the target and against the delivered controller's simulated deposit),
     /// `simulated_controller`, `trace_length_m` (docs/contracts.md "Prints").
@@ -1752,11 +1753,22 @@ fn compare_print(trace: &pattern::Polyline, result: &Value) -> Result<Value, Api
         ),
         None => None,
     };
+    // The fit lays the trace over the simulator's frame; the drawing as given (and the G-code)
+    // is that frame turned by the result's heading. Results from before the field have none.
+    let mut fit_json = serde_json::to_value(fit).map_err(ApiError::internal)?;
+    fit_json["rotation_from_drawing_rad"] = match result["target_heading_rad"].as_f64() {
+        Some(heading) => {
+            let turn = fit.rotation_rad + heading;
+            let tau = std::f64::consts::TAU;
+            Value::from(turn - tau * (turn / tau).round())
+        }
+        None => Value::Null,
+    };
     Ok(serde_json::json!({
         "points_m": aligned.points_m,
         "bridge": aligned.bridge,
         "trace_length_m": trace.length_m(),
-        "fit": fit,
+        "fit": fit_json,
         "aligned_to": "target",
         "vs_target": vs_target,
         "vs_simulation": vs_simulation,

@@ -922,6 +922,7 @@ async fn a_traced_print_is_laid_over_the_target_compared_and_stored_and_a_bad_on
     let result = json!({
         "target": {"points_m": wave, "bridge": vec![false; wave.len() - 1]},
         "delivered": {"controller": "follow-tangent", "composite_score_m": 0.001},
+        "target_heading_rad": 0.2,
         "policy": {"name": "policy", "deposited": [[0.0, 0.0, 0.0, 0.0], [0.01, 0.0, 0.1, 0.0]]},
         "baselines": [{"name": "follow-tangent", "deposited": deposited}],
     });
@@ -948,6 +949,12 @@ async fn a_traced_print_is_laid_over_the_target_compared_and_stored_and_a_bad_on
     assert_eq!(stored["label"], "first try");
     // `ropetrick target` moves a trace to start at (0, 0) first; the fit undoes the rest.
     assert!(cmp["fit"]["rms_m"].as_f64().unwrap() < 1e-6, "{cmp}");
+    // The fit turns it back by 0.5 rad onto the simulator's frame; the drawing as given is
+    // that frame turned by the heading, 0.2 rad, so against the drawing the turn is 0.3 rad.
+    let turn = cmp["fit"]["rotation_rad"].as_f64().unwrap();
+    assert!((turn + 0.5).abs() < 1e-6, "{cmp}");
+    let from_drawing = cmp["fit"]["rotation_from_drawing_rad"].as_f64().unwrap();
+    assert!((from_drawing + 0.3).abs() < 1e-6, "{cmp}");
     assert!(
         cmp["vs_target"]["mean_deviation_m"].as_f64().unwrap() < 1e-6,
         "{cmp}"
