@@ -21,6 +21,11 @@ const GAP_ARC_RATIO: f64 = std::f64::consts::FRAC_PI_2 * 1.1;
 /// The joining vector of a gap is square to the curve within this cosine (17°): the sampling
 /// at a quarter of the scale leaves the nearest sample at most that far off square.
 const DOUBLE_NORMAL_COS: f64 = 0.3;
+/// Two sides within this cosine (2°) of parallel are a hairpin's, not a spike's.
+const PARALLEL_SIDES_COS: f64 = 0.9994;
+/// Parallel sides across one reversal closer than this share of the scale lie on one another:
+/// a stroke laid back over itself (a bridge retracing it), not a hairpin.
+const RETRACE_SCALE_SHARE: f64 = 0.01;
 /// Offsets below this share of the resampling spacing are the input's rounding, not geometry
 /// (with a floor of [`EXTENT_NOISE`] of the curve's extent): an SVG's coordinates are single
 /// precision, so a bridge laid back along a stroke it retraces sits some 10 nm off it.
@@ -69,7 +74,7 @@ impl TargetFeatures {
 pub fn target_features(curve: &Polyline, scale_m: f64) -> TargetFeatures {
     let length = curve.length_m();
     let spacing = (scale_m / 4.0).max(length / MAX_POINTS as f64);
-    let line = curve.resampled(spacing);
+    let line = resampled_keeping_corners(curve, spacing);
     let points = &line.points_m;
     let arc = line.cumulative_m();
     let n = points.len();
@@ -129,7 +134,23 @@ pub fn target_features(curve: &Polyline, scale_m: f64) -> TargetFeatures {
     // between them than distance. From each point to the nearest point of each segment; the
     // joining vector must also be square to the curve at the point (within DOUBLE_NORMAL_COS),
     // which leaves crossings out: across a crossing at angle α the nearest points join along
-    // one branch, at cos α' = sin α to it.
+    // one branch, at cos α' = sin α to it. Nor are the two sides of one corner a gap when they
+    // meet at an angle: near the tip of a spike they close to nothing, and the spike is
+    // reported as the corner it is (a V's sides can only pass the arc ratio when it turns by
+    // more than 110°, past the sharp corners advice warns about), or when they lie on one
+    // another (a retrace). Across a U of two corners, or a hairpin of parallel sides narrower
+    // than the sampling but not on one another (hatching), the sides are a gap.
+    let corner_arcs: Vec<f64> = corner_at.iter().map(|&c| arc[c]).collect();
+    let one_corner_between = |a: f64, b: f64, wraps: bool| {
+        let (lo, hi) = (a.min(b), a.max(b));
+        let inside = corner_arcs.iter().filter(|&&c| lo < c && c < hi).count();
+        let between = if wraps {
+            corner_arcs.len() - inside
+        } else {
+            inside
+        };
+        between == 1
+    };
     let closed = n > 2 && distance(points[0], points[n - 1]) <= spacing;
     let tangent: Vec<[f64; 2]> = (0..n)
         .map(|i| {
@@ -164,8 +185,18 @@ pub fn target_features(curve: &Polyline, scale_m: f64) -> TargetFeatures {
             }
             let foot_arc = arc[j] + u * (arc[j + 1] - arc[j]);
             let mut along = (foot_arc - arc[i]).abs();
-            if closed {
-                along = along.min(length - along);
+            let wraps = closed && length - along < along;
+            if wraps {
+                along = length - along;
+            }
+            // The sides of a spike meet at an angle; those of a hairpin narrower than the
+            // sampling (hatching, one 180° corner at this scale) run parallel, a gap.
+            let tj = [seg[0] / seg_len2.sqrt(), seg[1] / seg_len2.sqrt()];
+            let sides_parallel =
+                (tangent[i][0] * tj[0] + tangent[i][1] * tj[1]).abs() >= PARALLEL_SIDES_COS;
+            let retrace = d < RETRACE_SCALE_SHARE * scale_m;
+            if (retrace || !sides_parallel) && one_corner_between(arc[i], foot_arc, wraps) {
+                continue;
             }
             let v = [(foot[0] - p[0]) / d, (foot[1] - p[1]) / d];
             let cos_at_point = (v[0] * tangent[i][0] + v[1] * tangent[i][1]).abs();
@@ -187,6 +218,35 @@ pub fn target_features(curve: &Polyline, scale_m: f64) -> TargetFeatures {
         narrowest_gap_m: narrowest_gap_m.is_finite().then_some(narrowest_gap_m),
         narrowest_gap_at_m,
     }
+}
+
+/// `curve` resampled at about `spacing`, each piece between two of its corner vertices on its
+/// own, so that every corner is a sample. Resampled straight through, a corner between two
+/// samples would split its turn between them: a 72° star point reads as two 36° turns, below
+/// the corner threshold, and then as a bend of about the spacing's radius. A corner vertex here
+/// turns by more than [`CORNER_TURN_RAD`] between two segments each at least half the spacing
+/// long (shorter ones are a flattened curve's own, or rounding).
+fn resampled_keeping_corners(curve: &Polyline, spacing: f64) -> Polyline {
+    let input = &curve.points_m;
+    let arc = curve.cumulative_m();
+    let mut cuts = vec![0.0];
+    for i in 1..input.len().saturating_sub(1) {
+        let long_sides =
+            arc[i] - arc[i - 1] >= 0.5 * spacing && arc[i + 1] - arc[i] >= 0.5 * spacing;
+        if long_sides && turn_angle(input[i - 1], input[i], input[i + 1]) > CORNER_TURN_RAD {
+            cuts.push(arc[i]);
+        }
+    }
+    cuts.push(curve.length_m());
+    let mut points = vec![input[0]];
+    for piece in cuts.windows(2) {
+        let (from, to) = (piece[0], piece[1]);
+        let steps = (((to - from) / spacing).ceil() as usize).max(1);
+        for k in 1..=steps {
+            points.push(curve.point_at_m(from + (to - from) * k as f64 / steps as f64));
+        }
+    }
+    Polyline::new(points).unwrap_or_else(|_| curve.resampled(spacing))
 }
 
 fn distance(a: [f64; 2], b: [f64; 2]) -> f64 {

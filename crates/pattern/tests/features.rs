@@ -123,3 +123,58 @@ fn a_retrace_off_by_rounding_is_a_reversal_not_a_gap() {
     let f = target_features(&Polyline::new(pts).unwrap(), 1.4e-3);
     assert!(close(f.narrowest_gap_m.unwrap(), 1e-5, 0.01), "{f:?}");
 }
+
+#[test]
+fn a_corner_between_two_samples_is_still_one_corner_and_no_bend() {
+    // A 60° turn 10.1 mm along, at a spacing of 0.25 mm: resampled straight through, it would
+    // fall between two samples and read as two 30° turns (no corner) and a 0.3 mm bend.
+    let pts = vec![
+        [0.0, 0.0],
+        [10.1e-3, 0.0],
+        [10.1e-3 + 5e-3, 5e-3 * 3f64.sqrt()],
+    ];
+    let f = target_features(&Polyline::new(pts).unwrap(), 1.0e-3);
+    assert_eq!(f.corners, 1, "{f:?}");
+    assert!(close(f.sharpest_corner_rad, PI / 3.0, 1e-6), "{f:?}");
+    assert!(close(f.sharpest_corner_at_m, 10.1e-3, 1e-6), "{f:?}");
+    assert!(f.smallest_radius_m.is_none(), "{f:?}");
+
+    // A five-pointed star: ten corners (the first vertex is its start), straight sides.
+    let star: Vec<[f64; 2]> = (0..=10)
+        .map(|k| {
+            let r = if k % 2 == 0 { 20e-3 } else { 8e-3 };
+            let a = PI / 2.0 + PI * k as f64 / 5.0;
+            [r * a.cos(), r * a.sin()]
+        })
+        .collect();
+    let f = target_features(&Polyline::new(star).unwrap(), 1.4e-3);
+    assert_eq!(f.corners, 9, "{f:?}");
+    assert!(f.smallest_radius_m.is_none(), "{f:?}");
+}
+
+#[test]
+fn the_sides_of_one_sharp_corner_are_a_corner_not_a_gap() {
+    // A spike: 20 mm out, back at 10° to the way out. Its sides close to nothing at the tip;
+    // that is the 170° corner, not a gap of a few micrometres.
+    let back = 170f64.to_radians();
+    let tip = [20e-3, 0.0];
+    let pts = vec![
+        [0.0, 0.0],
+        tip,
+        [tip[0] + 20e-3 * back.cos(), 20e-3 * back.sin()],
+    ];
+    let f = target_features(&Polyline::new(pts).unwrap(), 1.4e-3);
+    assert!(f.narrowest_gap_m.is_none(), "{f:?}");
+    assert_eq!(f.corners, 1, "{f:?}");
+    assert!(close(f.sharpest_corner_rad, back, 1e-6), "{f:?}");
+}
+
+#[test]
+fn a_stroke_laid_back_nearly_over_itself_is_a_retrace_not_a_gap() {
+    // Out 5 mm at a slight angle to the way in, then straight back to the vertex (as a bridge
+    // of the cursive preset does): near the vertex the return runs micrometres from the way in.
+    let pts = vec![[-5e-3, 0.0], [0.0, 0.0], [5e-3, 2e-5], [0.0, 0.0]];
+    let f = target_features(&Polyline::new(pts).unwrap(), 1.4e-3);
+    assert!(f.narrowest_gap_m.is_none(), "{f:?}");
+    assert!(close(f.sharpest_corner_rad, PI, 1e-3), "{f:?}");
+}
