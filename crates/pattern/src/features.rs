@@ -3,8 +3,10 @@
 //! apart along it. Printability advice compares them with the coil radius the thread lays at a
 //! height (a thread coiling at radius R cannot write a loop or a cell smaller than R).
 //!
-//! Everything is measured on the curve resampled by arc length (bridges included: the thread is
+//! Everything is measured on the curve resampled by arc length, each piece between two corner
+//! vertices on its own so that a corner is always a sample (bridges included: the thread is
 //! laid along them too), so the answer does not depend on how densely the input was sampled.
+//! Offsets at the input's rounding (single-precision SVG coordinates) are not geometry.
 
 use serde::{Deserialize, Serialize};
 
