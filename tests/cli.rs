@@ -710,6 +710,16 @@ fn train_writes_gcode_in_the_orientation_the_target_was_drawn_in() {
         String::from_utf8_lossy(&output.stderr)
     );
     let result = read_json(&out.join("result.json"));
+    // The set-up's printability advice is kept with the result: the thread at 3 cm, the line's
+    // features, and no warning for a straight 3 cm line.
+    let advice = &result["printability"];
+    assert_eq!(advice["height_m"], 0.03, "{advice}");
+    assert!(
+        advice["thread"]["coil_radius_m"].as_f64().unwrap() > 0.0,
+        "{advice}"
+    );
+    assert_eq!(advice["features"]["corners"], 0, "{advice}");
+    assert_eq!(advice["warnings"], json!([]), "{advice}");
     let heading = result["target_heading_rad"].as_f64().unwrap();
     assert!(
         (heading - std::f64::consts::FRAC_PI_2).abs() < 1e-9,

@@ -109,6 +109,8 @@ export async function renderJob(main, { id }) {
   // --- skeleton --------------------------------------------------------------------------------
   const stateSlot = h('span', { class: 'state-slot', 'aria-live': 'polite' });
   const meta = h('dl', { class: 'facts meta' });
+  // The set-up's printability warnings, kept in result.json (a job sent by curl saw no preview).
+  const printabilityWarn = h('ul', { class: 'warnings', hidden: true, 'aria-label': 'Printability warnings', 'data-testid': 'printability-warnings' });
   const errorBox = h('p', { class: 'form-error', role: 'alert', hidden: true });
   const cancelBtn = h('button', { type: 'button', class: 'danger', id: 'cancel-job' }, 'Cancel job');
   const cancelMsg = h('span', { class: 'muted small', 'aria-live': 'polite' });
@@ -204,7 +206,7 @@ export async function renderJob(main, { id }) {
     errorBox,
     h('div', { class: 'job-grid' },
       h('section', { class: 'panel summary', 'aria-labelledby': 'h-summary' },
-        h('h2', { id: 'h-summary' }, 'Status'), meta,
+        h('h2', { id: 'h-summary' }, 'Status'), meta, printabilityWarn,
         h('div', { class: 'progress-block' }, h('label', { for: 'job-progress' }, 'Progress'), progressBar, progressText),
         h('h3', {}, 'Downloads'), downloads, controllerDownloads),
       h('section', { class: 'panel reward', 'aria-labelledby': 'h-reward' },
@@ -745,6 +747,9 @@ export async function renderJob(main, { id }) {
     rolloutSelect.disabled = rollouts.length === 0;
     renderDownloads();
     renderDelivered();
+    const warnings = result.printability?.warnings ?? [];
+    printabilityWarn.replaceChildren(...warnings.map((w) => h('li', {}, w.message)));
+    printabilityWarn.hidden = warnings.length === 0;
     await loadTarget();
     renderMetrics();
     renderCurvePlots();

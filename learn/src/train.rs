@@ -64,6 +64,12 @@ pub fn run(args: TrainArgs) -> Result<()> {
     let checkpoint_dir = args.out.join(CHECKPOINT_DIR);
 
     let pretrained = worker::load_pretrained(args.pretrained.as_deref())?;
+    for warning in worker::printability_of(&spec)
+        .map(|advice| advice.warnings)
+        .unwrap_or_default()
+    {
+        eprintln!("ropetrick: warning: {}", warning.message);
+    }
     let started = Instant::now();
     eprintln!("ropetrick: stabilising the thread and building the learner...");
     let mut trainer = if args.resume && checkpoint_dir.is_dir() {

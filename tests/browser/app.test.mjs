@@ -323,6 +323,12 @@ test('an SVG uploaded through the page trains to succeeded; curve, overlay and G
   assert.equal(resultStatus, 200);
   const names = [result.policy?.name ?? 'policy', ...(result.baselines ?? []).map((b) => b.name)];
   assert.deepEqual(rollouts, names, 'the rollout choice lists the result\'s controllers');
+  // The set-up's printability advice is kept with the result, and its warnings (none for this
+  // gentle 12 mm kink) are listed under the status.
+  assert.ok(result.printability?.thread?.coil_radius_m > 0, `printability kept: ${JSON.stringify(result.printability)}`);
+  const shownWarnings = await p.page.$$eval('[data-testid=printability-warnings] li', (lis) => lis.map((li) => li.textContent));
+  assert.deepEqual(shownWarnings, result.printability.warnings.map((w) => w.message));
+  assert.equal(await p.page.$eval('[data-testid=printability-warnings]', (e) => e.hidden), shownWarnings.length === 0);
   // Metrics table: the policy and each baseline, one column each, with the composite score.
   const heads = await p.page.$$eval('#metrics-table thead th[data-controller]', (ths) => ths.map((t) => t.dataset.controller));
   assert.deepEqual(heads, names);

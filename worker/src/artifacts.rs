@@ -1,6 +1,6 @@
 //! The files a finished training leaves in its directory: `result.json` (metrics of the policy
 //! and of each baseline, deposited pattern, nozzle path, target as used, the delivered
-//! controller), `reward.csv` (one row per step), `path.gcode` (the delivered controller's nozzle
+//! controller, the printability advice of the set-up), `reward.csv` (one row per step), `path.gcode` (the delivered controller's nozzle
 //! path for a real printer: the one with the lowest composite shape score), `gcode/NAME.gcode`
 //! (every controller's) and `pattern.svg` (the delivered controller's deposit).
 //! The worker and `ropetrick train` both call [`write_artifacts`], so a job and an offline run
@@ -46,7 +46,10 @@ pub fn write_artifacts(
     fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
     let mut written = Vec::new();
 
-    let result = serde_json::to_vec_pretty(outcome).context("serialising the result")?;
+    let mut result = serde_json::to_value(outcome).context("serialising the result")?;
+    result["printability"] =
+        serde_json::to_value(printability_of(context.spec)).context("serialising the advice")?;
+    let result = serde_json::to_vec_pretty(&result).context("serialising the result")?;
     written.push(write_atomic(dir, ArtifactKind::Result, &result)?);
     written.push(write_atomic(
         dir,
@@ -66,6 +69,16 @@ pub fn write_artifacts(
     let svg = pattern_svg(outcome);
     written.push(write_atomic(dir, ArtifactKind::PatternSvg, svg.as_bytes())?);
     Ok(written)
+}
+
+/// The printability advice for `spec` (the coil radius and laying speed at its height against
+/// its target's smallest features, with the warnings `ropetrick target` and the new-job page
+/// give), so a job submitted without a preview still says what it was warned about. `None`
+/// where the target or the set-up cannot be advised on (the job itself loaded them, so this
+/// does not happen for a job that trained).
+pub fn printability_of(spec: &JobSpec) -> Option<setup::advice::PrintabilityAdvice> {
+    let target = setup::load_spec_target(spec).ok()?;
+    setup::advice::printability(spec, &target).ok()
 }
 
 /// The reward curve as CSV, one row per episode, with a header naming each column (units in

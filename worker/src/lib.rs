@@ -10,6 +10,6 @@ pub mod artifacts;
 pub mod convert;
 pub mod run;
 
-pub use artifacts::{ArtifactContext, WrittenArtifact, write_artifacts};
+pub use artifacts::{ArtifactContext, WrittenArtifact, printability_of, write_artifacts};
 pub use convert::convert;
 pub use run::{WorkerConfig, load_pretrained, run_worker};
