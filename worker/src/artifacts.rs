@@ -1,8 +1,9 @@
 //! The files a finished training leaves in its directory: `result.json` (metrics of the policy
 //! and of each baseline, deposited pattern, nozzle path, target as used, the delivered
-//! controller, the printability advice of the set-up), `reward.csv` (one row per step), `path.gcode` (the delivered controller's nozzle
-//! path for a real printer: the one with the lowest composite shape score), `gcode/NAME.gcode`
-//! (every controller's) and `pattern.svg` (the delivered controller's deposit).
+//! controller, the printability advice of the set-up), `reward.csv` (one row per step),
+//! `path.gcode` (the delivered controller's nozzle path for a real printer: the one with the
+//! lowest composite shape score), `gcode/NAME.gcode` (every controller's) and `pattern.svg`
+//! (the delivered controller's deposit).
 //! The worker and `ropetrick train` both call [`write_artifacts`], so a job and an offline run
 //! leave the same files.
 
@@ -75,7 +76,9 @@ pub fn write_artifacts(
 /// its target's smallest features, with the warnings `ropetrick target` and the new-job page
 /// give), so a job submitted without a preview still says what it was warned about. `None`
 /// where the target or the set-up cannot be advised on (the job itself loaded them, so this
-/// does not happen for a job that trained).
+/// does not happen for a job that trained). It measures the coil at the job's height, and at
+/// other heights where a feature is too small (about 1 s at worst for the default fluid, once
+/// per process: the measurements are cached).
 pub fn printability_of(spec: &JobSpec) -> Option<setup::advice::PrintabilityAdvice> {
     let target = setup::load_spec_target(spec).ok()?;
     setup::advice::printability(spec, &target).ok()

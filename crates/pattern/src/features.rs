@@ -191,21 +191,22 @@ pub fn target_features(curve: &Polyline, scale_m: f64) -> TargetFeatures {
             if wraps {
                 along = length - along;
             }
+            let v = [(foot[0] - p[0]) / d, (foot[1] - p[1]) / d];
+            let cos_at_point = (v[0] * tangent[i][0] + v[1] * tangent[i][1]).abs();
+            if along < GAP_ARC_RATIO * d || cos_at_point > DOUBLE_NORMAL_COS {
+                continue;
+            }
             // The sides of a spike meet at an angle; those of a hairpin narrower than the
-            // sampling (hatching, one 180° corner at this scale) run parallel, a gap.
-            let tj = [seg[0] / seg_len2.sqrt(), seg[1] / seg_len2.sqrt()];
-            let sides_parallel =
-                (tangent[i][0] * tj[0] + tangent[i][1] * tj[1]).abs() >= PARALLEL_SIDES_COS;
+            // sampling (hatching, one 180° corner at this scale) run parallel, a gap. Checked
+            // last: it counts corners, the other tests are a few products.
+            let cos_sides = (tangent[i][0] * seg[0] + tangent[i][1] * seg[1]) / seg_len2.sqrt();
+            let sides_parallel = cos_sides.abs() >= PARALLEL_SIDES_COS;
             let retrace = d < RETRACE_SCALE_SHARE * scale_m;
             if (retrace || !sides_parallel) && one_corner_between(arc[i], foot_arc, wraps) {
                 continue;
             }
-            let v = [(foot[0] - p[0]) / d, (foot[1] - p[1]) / d];
-            let cos_at_point = (v[0] * tangent[i][0] + v[1] * tangent[i][1]).abs();
-            if along >= GAP_ARC_RATIO * d && cos_at_point <= DOUBLE_NORMAL_COS {
-                narrowest_gap_m = d;
-                narrowest_gap_at_m = [arc[i].min(foot_arc), arc[i].max(foot_arc)];
-            }
+            narrowest_gap_m = d;
+            narrowest_gap_at_m = [arc[i].min(foot_arc), arc[i].max(foot_arc)];
         }
     }
 

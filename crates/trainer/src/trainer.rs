@@ -972,8 +972,8 @@ impl Trainer {
 
     /// Follow-lagged's and follow-tangent's prints of this run's target, as
     /// [`choose_zero_shot_filter`] weighs them (`None` where either print cannot be scored:
-    /// the zero-shot print is then the best composite).
-    /// The two prints are kept for [`Trainer::finish`] where they could be scored.
+    /// the zero-shot print is then the best composite). The two prints are kept for
+    /// [`Trainer::finish`] where they could be scored.
     fn zero_shot_rivals(&mut self) -> Option<ZeroShotRivals> {
         let mut print = |baseline: Baseline| {
             let mut env = self.task.printing().clone();
