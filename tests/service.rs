@@ -472,6 +472,13 @@ fn a_pretrained_job_sends_the_writers_zero_shot_path_first_then_fine_tunes() {
             [0.0, 0.3, 0.5, 0.7, 0.85].contains(&fine_smoothing),
             "{fine_smoothing}"
         );
+        // the base both act on: follow-tangent (1) or one of the blends tried
+        for key in ["lag_turn", "fine_tune_lag_turn"] {
+            let share = result["init"][key]
+                .as_f64()
+                .unwrap_or_else(|| panic!("init.{key}"));
+            assert!([1.0, 0.25, 0.5, 0.75].contains(&share), "{key} {share}");
+        }
         assert_eq!(
             result["init"]["policy_init"], "pretrained",
             "{}",

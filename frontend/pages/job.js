@@ -187,6 +187,11 @@ export async function renderJob(main, { id }) {
         ? `${number(r.init.smoothing * 100, 2)} % of the last correction kept at each decision (chosen among those tried on this target)`
         : 'none (chosen among those tried on this target)']);
     }
+    if (Number.isFinite(r.init?.lag_turn)) {
+      rows.push(['Base', r.init.lag_turn >= 1
+        ? 'follow-tangent: the whole lag turned with the target (chosen among the bases tried on this target)'
+        : `${number(r.init.lag_turn * 100, 2)} % of the lag turned with the target, the rest following it ahead (chosen among the bases tried on this target)`]);
+    }
     if (r.init?.reason) rows.push(['Fine-tuning', r.init.reason]);
     zeroShotFacts.replaceChildren(...rows.flatMap(([k, v]) => [h('dt', {}, k), h('dd', {}, v)]));
     if (typeof r.gcode === 'string' && r.gcode.length > 0) {

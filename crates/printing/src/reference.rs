@@ -53,6 +53,8 @@ pub struct TangentReference {
     dt_s: f64,
     lag_m: [f64; 2],
     smoothing_m: f64,
+    lag_turn: f64,
+    start_m: [f64; 2],
 }
 
 impl TangentReference {
@@ -66,7 +68,27 @@ impl TangentReference {
             dt_s: env.config().control_period_s,
             lag_m: lead.lag_m,
             smoothing_m: 0.5 * lead.lag_m[0].hypot(lead.lag_m[1]),
+            lag_turn: 1.0,
+            start_m: [env.start_pose().x_m, env.start_pose().y_m],
         }
+    }
+
+    /// The same reference with the share `lag_turn` (in [0, 1]) of the lag turning with the
+    /// target's tangent, the rest following the target ahead along its own arc as
+    /// `follow-lagged` does: the goal is `lag_turn` × follow-tangent's goal + (1 − `lag_turn`)
+    /// × follow-lagged's. 1 (the default) is follow-tangent exactly, 0 is follow-lagged. Where
+    /// the thread lags far behind the nozzle (8 cm and up), turning the whole lag at every
+    /// bend asks the nozzle to swing faster than its speed bound and the deposit kinks, while
+    /// follow-lagged cuts every bend by the lag; a share between lays many curves better than
+    /// either (BENCHMARKS.md "Turning part of the lag").
+    pub fn with_lag_turn(mut self, lag_turn: f64) -> Self {
+        self.lag_turn = lag_turn;
+        self
+    }
+
+    /// The share of the lag that turns with the target's tangent ([`with_lag_turn`](Self::with_lag_turn)).
+    pub fn lag_turn(&self) -> f64 {
+        self.lag_turn
     }
 
     /// The carrot's speed along the target, m/s.
@@ -118,10 +140,27 @@ impl TangentReference {
         let carrot = extended_point(&self.target, s);
         let t = self.smoothed_tangent(s);
         let [lx, ly] = self.lag_m;
+        let turned = [
+            carrot[0] + t[0] * lx - t[1] * ly,
+            carrot[1] + t[1] * lx + t[0] * ly,
+        ];
+        if self.lag_turn == 1.0 {
+            // follow-tangent exactly, with no arithmetic on it
+            return (turned, t);
+        }
+        // follow-lagged's goal: the target ahead by the lag's length, moved with the start
+        let lag = self.lag_length_m();
+        let anchor = extended_point(&self.target, lag);
+        let ahead = extended_point(&self.target, lag + s);
+        let lagged = [
+            self.start_m[0] + ahead[0] - anchor[0],
+            self.start_m[1] + ahead[1] - anchor[1],
+        ];
+        let a = self.lag_turn;
         (
             [
-                carrot[0] + t[0] * lx - t[1] * ly,
-                carrot[1] + t[1] * lx + t[0] * ly,
+                a * turned[0] + (1.0 - a) * lagged[0],
+                a * turned[1] + (1.0 - a) * lagged[1],
             ],
             t,
         )

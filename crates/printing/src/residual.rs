@@ -89,6 +89,13 @@ pub struct ResidualConfig {
     /// is the filtered one, the filter's state. 0 (none) in training;
     /// a job that starts from the pretrained writer may choose another for its zero-shot print.
     pub smoothing: f64,
+    /// Share of the lag that the base reference turns with the target's tangent, in [0, 1]
+    /// (`TangentReference::with_lag_turn`): 1 is follow-tangent, the base the writer was
+    /// trained on; 0 is follow-lagged. Where the thread lags far behind the nozzle, a share
+    /// between lays many curves better than either, so a job's zero-shot print chooses it on
+    /// its target from follow-tangent's and three blends' prints (a job trained from scratch
+    /// keeps 1). Missing from settings written before it existed: 1.
+    pub lag_turn: f64,
     /// Target points in the observation.
     pub lookahead_points: usize,
     /// Their spacing, m.
@@ -110,6 +117,7 @@ impl Default for ResidualConfig {
             off_track_lags: 0.6,
             deadband: 0.0,
             smoothing: 0.0,
+            lag_turn: 1.0,
             lookahead_points: 8,
             lookahead_spacing_m: 2e-3,
         }
@@ -171,6 +179,15 @@ impl ResidualConfig {
                 ),
             ));
         }
+        if !(self.lag_turn.is_finite() && (0.0..=1.0).contains(&self.lag_turn)) {
+            return Err(PrintingError::config(
+                "residual.lag_turn",
+                format!(
+                    "must be in [0, 1] (the share of the lag turned with the tangent), got {}",
+                    self.lag_turn
+                ),
+            ));
+        }
         for (field, v) in [
             ("residual.contouring_weight", self.contouring_weight),
             ("residual.curvature_weight", self.curvature_weight),
@@ -184,8 +201,8 @@ impl ResidualConfig {
 
     /// Whether a policy trained with `other` acts the same way here: the same decision period,
     /// bounds and observation (the reward weights, windows and off-track limit only shape
-    /// training; the dead band and the smoothing only filter its actions, and a job that starts
-    /// from the writer chooses its own).
+    /// training; the dead band and the smoothing only filter its actions, and the share of the
+    /// lag turned only moves its base, and a job that starts from the writer chooses its own).
     pub fn acts_like(&self, other: &ResidualConfig) -> bool {
         self.decision_steps == other.decision_steps
             && self.normal_limit_lags == other.normal_limit_lags
@@ -238,7 +255,7 @@ impl ResidualEnv {
                 "the residual action moves the reference in the plane: it needs vx and vy",
             ));
         }
-        let reference = TangentReference::new(&env);
+        let reference = TangentReference::new(&env).with_lag_turn(cfg.lag_turn);
         let n_act = 2 + usize::from(env.config().dof.contains(&Dof::Vz));
         let mut this = ResidualEnv {
             env,
@@ -358,6 +375,21 @@ impl ResidualEnv {
             smoothing,
             ..self.cfg.clone()
         })
+    }
+
+    /// Act on a base reference that turns the share `lag_turn` of the lag with the tangent
+    /// ([`ResidualConfig::lag_turn`]); the base roll-out's start states are recorded anew.
+    pub fn set_lag_turn(&mut self, lag_turn: f64) -> Result<(), PrintingError> {
+        if lag_turn == self.cfg.lag_turn {
+            return Ok(());
+        }
+        self.replace_config(ResidualConfig {
+            lag_turn,
+            ..self.cfg.clone()
+        })?;
+        self.reference = self.reference.clone().with_lag_turn(lag_turn);
+        self.set_plan(self.plan.clone());
+        Ok(())
     }
 
     /// Take `cfg` if it is valid; otherwise keep the current settings.

@@ -1,6 +1,6 @@
 //! The pretrained generalist on curves it never saw (BENCHMARKS.md "The pretrained writer"):
 //! `cargo bench -p trainer --bench generalist -- [--weights DIR] [--curves N] [--heights 2,5,8]
-//! [--curve-seed 1000] [--deadbands D,..] [--smoothings S,..] [--composite-only 1]
+//! [--curve-seed 1000] [--deadbands D,..] [--smoothings S,..] [--lag-turns A,..] [--composite-only 1]
 //! [--finetune-episodes N] [--finetune-cases K] [--out DIR]`.
 //!
 //! Held out: `--curves` curves (default 20) of distribution seed `--curve-seed` (default 1000;
@@ -155,6 +155,8 @@ fn main() {
     let curves: u64 = arg(&args, "curves", 20);
     let curve_seed: u64 = arg(&args, "curve-seed", HELD_OUT_SEED);
     let mut filters_chosen: Vec<(f64, f64)> = Vec::new();
+    let mut lag_turns_chosen: Vec<f64> = Vec::new();
+    let mut writer_against_base: Vec<std::cmp::Ordering> = Vec::new();
     let list = |key: &str, default: &[f64]| -> Vec<f64> {
         args.get(key).map_or(default.to_vec(), |v| {
             v.split(',').map(|x| x.parse().expect("a number")).collect()
@@ -162,6 +164,7 @@ fn main() {
     };
     let deadbands = list("deadbands", &ZERO_SHOT_DEADBANDS);
     let smoothings = list("smoothings", &ZERO_SHOT_SMOOTHINGS);
+    let lag_turns = list("lag-turns", &trainer::ZERO_SHOT_LAG_TURNS);
     let heights: Vec<f64> = arg(&args, "heights", "2,5,8".to_string())
         .split(',')
         .map(|h| h.parse::<f64>().expect("a height in cm") / 100.0)
@@ -246,14 +249,26 @@ fn main() {
                 &weights.manifest().residual,
                 &deadbands,
                 &smoothings,
+                &lag_turns,
                 (!args.contains_key("composite-only")).then_some(&rivals),
             )
             .expect("zero-shot filters");
             let filter = choice.print;
             filters_chosen.push((filter.deadband, filter.smoothing));
+            lag_turns_chosen.push(filter.lag_turn);
             residual.begin_evaluation();
             evaluate_episode(&mut residual, &policy).expect("zero-shot");
             let zero = scored(residual.inner(), "zero-shot");
+            // the zero-shot print's base alone (the writer silenced), to say what the writer
+            // adds to the base it chose
+            let mut alone = env.clone();
+            printing::reference::run_plan(
+                &mut alone,
+                &printing::reference::TangentReference::new(&env).with_lag_turn(filter.lag_turn),
+                &Plan::default(),
+            );
+            let base_composite = alone.metrics().expect("scored base").composite_score_m;
+            writer_against_base.push(zero.metrics.composite_score_m.total_cmp(&base_composite));
             let (z, ft, fl) = (
                 zero.metrics.clone(),
                 tangent.metrics.clone(),
@@ -372,6 +387,27 @@ fn main() {
             ))
             .collect::<Vec<_>>()
             .join(", ")
+    );
+    let mut turns = lag_turns_chosen.clone();
+    turns.sort_by(f64::total_cmp);
+    turns.dedup();
+    println!(
+        "zero-shot share of the lag turned chosen: {}",
+        turns
+            .iter()
+            .map(|a| format!(
+                "{a} on {}",
+                lag_turns_chosen.iter().filter(|c| *c == a).count()
+            ))
+            .collect::<Vec<_>>()
+            .join(", ")
+    );
+    let tally_of = |o: std::cmp::Ordering| writer_against_base.iter().filter(|c| **c == o).count();
+    println!(
+        "zero-shot composite against its base's alone: lower on {}, equal on {}, higher on {}",
+        tally_of(std::cmp::Ordering::Less),
+        tally_of(std::cmp::Ordering::Equal),
+        tally_of(std::cmp::Ordering::Greater)
     );
     if !finetune_rows.is_empty() {
         println!(

@@ -42,6 +42,6 @@ pub use printing::{
 pub use trainer::{
     ActionKind, Algorithm, BaseKind, Delivered, EpisodeReport, InitKind, InitReport,
     RESIDUAL_VALUE_BURN_IN_STEPS, Rollout, TrainConfig, TrainOutcome, Trainer, ZERO_SHOT_DEADBANDS,
-    ZERO_SHOT_SMOOTHINGS, ZeroShotChoice, ZeroShotFilter, ZeroShotRivals, beats_on_all_three,
-    choose_zero_shot_filter,
+    ZERO_SHOT_LAG_TURNS, ZERO_SHOT_SMOOTHINGS, ZeroShotChoice, ZeroShotFilter, ZeroShotRivals,
+    beats_on_all_three, choose_lag_turn, choose_zero_shot_filter,
 };

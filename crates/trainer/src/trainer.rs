@@ -105,6 +105,16 @@ pub struct InitReport {
     /// [`fine_tune_deadband`](Self::fine_tune_deadband).
     #[serde(default)]
     pub fine_tune_smoothing: Option<f64>,
+    /// The share of the lag the zero-shot print's base turns with the target's tangent
+    /// ([`ResidualConfig::lag_turn`]): 1 (follow-tangent, the writer's own) unless a base print
+    /// of [`ZERO_SHOT_LAG_TURNS`] did better on this target ([`choose_lag_turn`]); `None`
+    /// without a zero-shot print and in results written before it existed.
+    #[serde(default)]
+    pub lag_turn: Option<f64>,
+    /// The share of the lag turned by the base a policy started from the writer fine-tunes on,
+    /// chosen with [`fine_tune_deadband`](Self::fine_tune_deadband).
+    #[serde(default)]
+    pub fine_tune_lag_turn: Option<f64>,
 }
 
 /// The dead bands the writer's zero-shot print tries on each target, beside the one its
@@ -124,14 +134,27 @@ pub const ZERO_SHOT_DEADBANDS: [f64; 4] = [0.0, 0.05, 0.15, 0.3];
 /// Each costs one more print per band: 20 prints with the bands, a few seconds at most.
 pub const ZERO_SHOT_SMOOTHINGS: [f64; 5] = [0.0, 0.3, 0.5, 0.7, 0.85];
 
-/// How the writer's zero-shot print filters its actions: the dead band and the smoothing
-/// chosen on the target ([`choose_zero_shot_filter`]).
+/// The shares of the lag ([`ResidualConfig::lag_turn`]) whose base prints a job compares with
+/// follow-tangent's before its zero-shot print ([`choose_lag_turn`]). Where the thread lags far
+/// behind the nozzle (8 cm), follow-tangent swings the whole lag round every bend faster than
+/// the speed bound lets it and kinks, and follow-lagged cuts every bend: on 15 of 20 held-out
+/// curves at 8 cm one of these blends beats follow-lagged on all three measures and
+/// follow-tangent's composite, against 6 for follow-tangent (BENCHMARKS.md "Turning part of
+/// the lag"). At 2 and 5 cm follow-tangent's composite is the best of them on 14 to 17 of 20.
+/// Three prints of the base: well under a second at most.
+pub const ZERO_SHOT_LAG_TURNS: [f64; 3] = [0.25, 0.5, 0.75];
+
+/// How the writer's zero-shot print filters its actions (the dead band and the smoothing) and
+/// the base it acts on (the share of the lag turned), chosen on the target
+/// ([`choose_zero_shot_filter`]).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ZeroShotFilter {
     /// [`ResidualConfig::deadband`].
     pub deadband: f64,
     /// [`ResidualConfig::smoothing`].
     pub smoothing: f64,
+    /// [`ResidualConfig::lag_turn`].
+    pub lag_turn: f64,
 }
 
 impl InitReport {
@@ -146,6 +169,8 @@ impl InitReport {
             smoothing: None,
             fine_tune_deadband: None,
             fine_tune_smoothing: None,
+            lag_turn: None,
+            fine_tune_lag_turn: None,
         }
     }
 }
@@ -632,7 +657,8 @@ struct ZeroShotCandidate {
 
 /// Print the target with `policy` through every pair of a dead band from `deadbands` and a
 /// smoothing from `smoothings`, each list with the writer's own (from `writer`) added, smaller
-/// values first; never empty. The prints are independent and each is deterministic, so they
+/// values first, on the base of each share of the lag in `lag_turns` and the writer's own;
+/// never empty. The prints are independent and each is deterministic, so they
 /// run on one copy of `env` per core, in order within each, and come back in pair order: the
 /// same candidates as one after the other, in about half the time on 2 cores (the first result
 /// of a job waits for all of them).
@@ -642,6 +668,7 @@ fn print_zero_shot_candidates(
     writer: &ResidualConfig,
     deadbands: &[f64],
     smoothings: &[f64],
+    lag_turns: &[f64],
 ) -> Result<Vec<ZeroShotCandidate>, TrainError> {
     let with_own = |own: f64, list: &[f64]| {
         let mut all = vec![own];
@@ -651,12 +678,21 @@ fn print_zero_shot_candidates(
         all
     };
     let smoothings = with_own(writer.smoothing, smoothings);
-    let filters: Vec<ZeroShotFilter> = with_own(writer.deadband, deadbands)
-        .into_iter()
-        .flat_map(|deadband| {
-            smoothings.iter().map(move |&smoothing| ZeroShotFilter {
-                deadband,
-                smoothing,
+    let deadbands = with_own(writer.deadband, deadbands);
+    // the writer's own base first: a tie keeps it
+    let mut turns = vec![writer.lag_turn];
+    turns.extend(lag_turns.iter().filter(|&&a| a != writer.lag_turn));
+    turns.dedup();
+    let filters: Vec<ZeroShotFilter> = turns
+        .iter()
+        .flat_map(|&lag_turn| {
+            let smoothings = &smoothings;
+            deadbands.iter().flat_map(move |&deadband| {
+                smoothings.iter().map(move |&smoothing| ZeroShotFilter {
+                    deadband,
+                    smoothing,
+                    lag_turn,
+                })
             })
         })
         .collect();
@@ -709,6 +745,7 @@ fn print_zero_shot_candidate(
     act: impl Fn(&[f64]) -> Vec<f64>,
     filter: ZeroShotFilter,
 ) -> Result<ZeroShotCandidate, TrainError> {
+    env.set_lag_turn(filter.lag_turn)?;
     env.set_deadband(filter.deadband)?;
     env.set_smoothing(filter.smoothing)?;
     env.begin_evaluation();
@@ -757,6 +794,45 @@ fn choose_among(
     }
 }
 
+/// The base the writer's zero-shot print also tries, besides its own (follow-tangent): of the
+/// prints of `env`'s target by the reference turning each share of the lag in `lag_turns`
+/// ([`ResidualConfig::lag_turn`], no residual), the best composite among those that beat
+/// `rivals`' follow-lagged on all three measures and score no worse than follow-tangent, else
+/// the best composite where it is below follow-tangent's; `None` where none is, or without
+/// rivals. The writer's residual was trained on follow-tangent, and on such a base it still
+/// corrects the same lag and coil; its prints on both bases are compared
+/// ([`choose_zero_shot_filter`]), so trying the base can only add candidates.
+pub fn choose_lag_turn(
+    env: &PrintingEnv,
+    lag_turns: &[f64],
+    rivals: Option<&ZeroShotRivals>,
+) -> Option<f64> {
+    let rivals = rivals?;
+    let tangent = rivals.follow_tangent_composite_m;
+    let prints: Vec<(f64, pattern::metrics::Metrics, f64)> = lag_turns
+        .iter()
+        .filter(|&&a| a != 1.0)
+        .filter_map(|&lag_turn| {
+            let reference = TangentReference::new(env).with_lag_turn(lag_turn);
+            let mut base = env.clone();
+            base.set_recording(false);
+            run_plan(&mut base, &reference, &Plan::default());
+            let (metrics, composite_m) = base.scored();
+            Some((lag_turn, metrics.ok()?, composite_m))
+        })
+        .filter(|(_, _, composite_m)| composite_m.is_finite() && *composite_m <= tangent)
+        .collect();
+    let best = |list: &mut dyn Iterator<Item = &(f64, pattern::metrics::Metrics, f64)>| {
+        list.min_by(|a, b| a.2.total_cmp(&b.2)).map(|p| p.0)
+    };
+    best(
+        &mut prints
+            .iter()
+            .filter(|(_, m, _)| beats_on_all_three(m, &rivals.follow_lagged)),
+    )
+    .or_else(|| best(&mut prints.iter().filter(|(_, _, c)| *c < tangent)))
+}
+
 /// Print the target with `policy` (the writer) through every pair of a dead band from
 /// `deadbands` and a smoothing from `smoothings` (each list with the writer's own, from
 /// `writer`, added), and choose two pairs ([`ZeroShotChoice`]): the best by composite score (a
@@ -767,16 +843,23 @@ fn choose_among(
 /// worse than the writer's base (BENCHMARKS.md "A zero-shot print that beats follow-lagged").
 /// `env` is left acting through the zero-shot print's pair, ready for that print proper. Jobs
 /// pass [`ZERO_SHOT_DEADBANDS`], [`ZERO_SHOT_SMOOTHINGS`] and the two baselines' prints.
+#[allow(clippy::too_many_arguments)]
 pub fn choose_zero_shot_filter(
     env: &mut ResidualEnv,
     policy: &Vracer,
     writer: &ResidualConfig,
     deadbands: &[f64],
     smoothings: &[f64],
+    lag_turns: &[f64],
     rivals: Option<&ZeroShotRivals>,
 ) -> Result<ZeroShotChoice, TrainError> {
-    let candidates = print_zero_shot_candidates(env, policy, writer, deadbands, smoothings)?;
+    let turns: Vec<f64> = choose_lag_turn(env.inner(), lag_turns, rivals)
+        .into_iter()
+        .collect();
+    let candidates =
+        print_zero_shot_candidates(env, policy, writer, deadbands, smoothings, &turns)?;
     let choice = choose_among(&candidates, rivals);
+    env.set_lag_turn(choice.print.lag_turn)?;
     env.set_deadband(choice.print.deadband)?;
     env.set_smoothing(choice.print.smoothing)?;
     Ok(choice)
@@ -911,15 +994,15 @@ impl Trainer {
         // the same target. A resumed run gets the same pairs again: the prints are
         // deterministic.
         let rivals = self.zero_shot_rivals();
-        let candidates = print_zero_shot_candidates(
+        let choice = choose_zero_shot_filter(
             &mut env,
             &policy,
             &weights.manifest().residual,
             &ZERO_SHOT_DEADBANDS,
             &ZERO_SHOT_SMOOTHINGS,
+            &ZERO_SHOT_LAG_TURNS,
+            rivals.as_ref(),
         )?;
-        let choice = choose_among(&candidates, rivals.as_ref());
-        env.set_deadband(choice.print.deadband)?;
         env.set_smoothing(choice.print.smoothing)?;
         env.inner_mut().set_recording(true);
         env.begin_evaluation();
@@ -935,7 +1018,9 @@ impl Trainer {
             // resumed one through its checkpoint's, which is that pair again)
             self.cfg.residual.deadband = filter.deadband;
             self.cfg.residual.smoothing = filter.smoothing;
+            self.cfg.residual.lag_turn = filter.lag_turn;
             if let Task::Residual(task) = &mut self.task {
+                task.set_lag_turn(filter.lag_turn)?;
                 task.set_deadband(filter.deadband)?;
                 task.set_smoothing(filter.smoothing)?;
             }
@@ -965,6 +1050,8 @@ impl Trainer {
             smoothing: Some(choice.print.smoothing),
             fine_tune_deadband: on_base.then_some(filter.deadband),
             fine_tune_smoothing: on_base.then_some(filter.smoothing),
+            lag_turn: Some(choice.print.lag_turn),
+            fine_tune_lag_turn: on_base.then_some(filter.lag_turn),
         };
         self.zero_shot = Some(zero_shot);
         Ok(loaded.then_some(choice.fine_tune_evaluation))
@@ -1348,6 +1435,7 @@ impl Trainer {
         if pretrained.is_some() && cfg.init == InitKind::Pretrained {
             cfg.residual.deadband = state.config.residual.deadband;
             cfg.residual.smoothing = state.config.residual.smoothing;
+            cfg.residual.lag_turn = state.config.residual.lag_turn;
         }
         let mut comparable = cfg.clone();
         comparable.episodes = state.config.episodes;

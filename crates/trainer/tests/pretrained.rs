@@ -225,7 +225,7 @@ fn fits_names_why_a_job_cannot_start_from_the_weights() {
 }
 
 /// With zero episodes the kept policy is the writer through the best-composite pair
-/// (`fine_tune_deadband`, `fine_tune_smoothing`). The zero-shot print is that same print,
+/// (`fine_tune_deadband`, `fine_tune_smoothing`, on the base of `fine_tune_lag_turn`). The zero-shot print is that same print,
 /// unless its own pair was chosen for beating follow-lagged on all three measures: then it
 /// does beat it, its composite is no better than the kept policy's and no worse than
 /// follow-tangent's.
@@ -243,8 +243,12 @@ fn assert_kept_writer_and_zero_shot_agree(
             .metrics
             .clone()
     };
-    let same_pair =
-        (init.deadband, init.smoothing) == (init.fine_tune_deadband, init.fine_tune_smoothing);
+    let same_pair = (init.deadband, init.smoothing, init.lag_turn)
+        == (
+            init.fine_tune_deadband,
+            init.fine_tune_smoothing,
+            init.fine_tune_lag_turn,
+        );
     if same_pair {
         assert_eq!(outcome.policy.deposited, zero_shot.deposited);
     } else {
@@ -370,6 +374,15 @@ fn the_zero_shot_print_keeps_the_best_dead_band_and_smoothing_and_the_policy_act
     assert!(in_lists(band, smoothing), "{band}, {smoothing}");
     assert_eq!(trainer.config().residual.deadband, band);
     assert_eq!(trainer.config().residual.smoothing, smoothing);
+    // the base the fine-tune acts on: follow-tangent or one of the blends tried
+    let lag_turn = init
+        .fine_tune_lag_turn
+        .expect("a fine-tune share of the lag");
+    assert!(
+        lag_turn == 1.0 || trainer::ZERO_SHOT_LAG_TURNS.contains(&lag_turn),
+        "{lag_turn}"
+    );
+    assert_eq!(trainer.config().residual.lag_turn, lag_turn);
     let print_pair = (
         init.deadband.expect("a zero-shot band"),
         init.smoothing.expect("a zero-shot smoothing"),
@@ -398,6 +411,8 @@ fn the_zero_shot_print_keeps_the_best_dead_band_and_smoothing_and_the_policy_act
     assert_eq!(trainer.config().residual.smoothing, 0.0);
     assert_eq!(trainer.init().smoothing, None);
     assert_eq!(trainer.init().fine_tune_deadband, None);
+    assert_eq!(trainer.config().residual.lag_turn, 1.0);
+    assert_eq!(trainer.init().lag_turn, None);
 
     // A fine-tune checkpointed and resumed goes on through the same band.
     let mut fine = job(0.05);
@@ -412,6 +427,8 @@ fn the_zero_shot_print_keeps_the_best_dead_band_and_smoothing_and_the_policy_act
     assert_eq!(resumed.init().fine_tune_deadband, Some(band));
     assert_eq!(resumed.config().residual.smoothing, smoothing);
     assert_eq!(resumed.init().fine_tune_smoothing, Some(smoothing));
+    assert_eq!(resumed.config().residual.lag_turn, lag_turn);
+    assert_eq!(resumed.init().fine_tune_lag_turn, Some(lag_turn));
     assert_eq!(
         (
             resumed.init().deadband.unwrap(),
@@ -514,6 +531,7 @@ impl NudgedWriter {
             &self.cfg.residual,
             bands,
             smoothings,
+            &[],
             rivals,
         )
         .unwrap();
@@ -654,4 +672,80 @@ fn a_fine_tune_from_the_writer_explores_with_a_fresh_runs_std() {
             assert!(mine.equal(&theirs), "{name} differs from the writer's");
         }
     }
+}
+
+/// The base a zero-shot print also tries is the blend whose print (no writer) scores best among
+/// those beating follow-lagged on all three measures and no worse than follow-tangent; none
+/// where no blend is below follow-tangent's composite, and none without rivals.
+#[test]
+fn the_blend_base_tried_is_the_best_scoring_one_that_beats_both_rivals() {
+    let writer = NudgedWriter::new();
+    let task = writer.task();
+    let env = task.inner();
+    let turns = trainer::ZERO_SHOT_LAG_TURNS;
+    let printed: Vec<(f64, pattern::metrics::Metrics)> = turns
+        .iter()
+        .map(|&a| {
+            let mut base = env.clone();
+            let reference = trainer::reference::TangentReference::new(env).with_lag_turn(a);
+            trainer::reference::run_plan(
+                &mut base,
+                &reference,
+                &trainer::reference::Plan::default(),
+            );
+            (a, base.metrics().unwrap())
+        })
+        .collect();
+    // the blends print differently, so the choice among them says something
+    assert!(printed[0].1.composite_score_m != printed[2].1.composite_score_m);
+    let mut beaten = printed[0].1.clone();
+    beaten.mean_deviation_m = 1.0;
+    beaten.hausdorff_m = 1.0;
+    beaten.curvature_error = 1e3;
+    let rivals = |follow_tangent_composite_m: f64| trainer::ZeroShotRivals {
+        follow_lagged: beaten.clone(),
+        follow_tangent_composite_m,
+    };
+    let best = printed
+        .iter()
+        .min_by(|a, b| a.1.composite_score_m.total_cmp(&b.1.composite_score_m))
+        .unwrap();
+    assert_eq!(
+        trainer::choose_lag_turn(env, &turns, Some(&rivals(1.0))),
+        Some(best.0)
+    );
+    // a follow-lagged only the blends of lower ε beat: the best composite among those
+    let worst_eps = printed
+        .iter()
+        .map(|p| p.1.curvature_error)
+        .fold(f64::NEG_INFINITY, f64::max);
+    let mut partly = rivals(1.0);
+    partly.follow_lagged.curvature_error = worst_eps;
+    let best_beating = printed
+        .iter()
+        .filter(|p| p.1.curvature_error < worst_eps)
+        .min_by(|a, b| a.1.composite_score_m.total_cmp(&b.1.composite_score_m))
+        .unwrap();
+    assert_eq!(
+        trainer::choose_lag_turn(env, &turns, Some(&partly)),
+        Some(best_beating.0)
+    );
+    // a follow-lagged no blend beats: the best composite still, where it is below follow-tangent's
+    let mut unbeatable = rivals(1.0);
+    unbeatable.follow_lagged.curvature_error = 0.0;
+    assert_eq!(
+        trainer::choose_lag_turn(env, &turns, Some(&unbeatable)),
+        Some(best.0)
+    );
+    // no blend below follow-tangent's composite: follow-tangent alone
+    assert_eq!(
+        trainer::choose_lag_turn(env, &turns, Some(&rivals(0.5 * best.1.composite_score_m))),
+        None
+    );
+    assert_eq!(trainer::choose_lag_turn(env, &turns, None), None);
+    // follow-tangent itself is never a second base
+    assert_eq!(
+        trainer::choose_lag_turn(env, &[1.0], Some(&rivals(1.0))),
+        None
+    );
 }
