@@ -875,7 +875,8 @@ impl Trainer {
     /// [`new`](Self::new), with the pretrained weights a `training.init: pretrained` run may
     /// start from: where they fit, their zero-shot print is rolled out first (the `pretrained`
     /// controller, [`zero_shot`](Self::zero_shot)) and, on the follow-tangent base, V-RACER
-    /// fine-tunes them; [`init`](Self::init) says what was used and why.
+    /// fine-tunes them; where they fit but for the height, the zero-shot print is made and the
+    /// policy trains from scratch; [`init`](Self::init) says what was used and why.
     pub fn with_pretrained(
         cfg: TrainConfig,
         pretrained: Option<&Pretrained>,
@@ -964,9 +965,20 @@ impl Trainer {
         // The writer acts on follow-tangent whatever this run's base is.
         let mut probe = self.cfg.clone();
         probe.base = BaseKind::FollowTangent;
+        // Outside the writer's heights, and only there, its zero-shot print is still made: it
+        // competes for delivery like every other print, and on the held-out bench at 6.5, 8
+        // and 10 cm it is within 1 % of follow-tangent's composite or better on 59 of 60
+        // curves (BENCHMARKS.md "Turning part of the lag"). The policy is not started from
+        // weights trained at other heights.
+        let mut outside_heights = None;
         if let Err(reason) = weights.fits(&probe) {
-            self.init = InitReport::scratch(requested, Some(reason));
-            return Ok(None);
+            let mut inside = probe.clone();
+            inside.env.height_m = weights.manifest().height_range_m[0];
+            if weights.fits(&inside).is_err() {
+                self.init = InitReport::scratch(requested, Some(reason));
+                return Ok(None);
+            }
+            outside_heights = Some(reason);
         }
         let mut env = ResidualEnv::new(
             self.task.printing().clone(),
@@ -1009,8 +1021,9 @@ impl Trainer {
         let summary = evaluate_episode(&mut env, &policy)?;
         let zero_shot = rollout_of(env.inner(), "pretrained", summary.episode_return)?;
         env.inner_mut().set_recording(false);
-        let on_base =
-            self.cfg.base == BaseKind::FollowTangent && self.cfg.action == ActionKind::Residual;
+        let on_base = self.cfg.base == BaseKind::FollowTangent
+            && self.cfg.action == ActionKind::Residual
+            && outside_heights.is_none();
         let loaded = on_base && fresh;
         let filter = choice.fine_tune;
         if loaded {
@@ -1042,9 +1055,15 @@ impl Trainer {
                 InitKind::Scratch
             },
             zero_shot: true,
-            reason: (!on_base).then(|| {
-                "this run's residual is on the refine plan and the pretrained writer acts on follow-tangent: it gave the zero-shot path (controller `pretrained`) and the policy trains from scratch".to_string()
-            }),
+            reason: match (&outside_heights, on_base) {
+                (Some(heights), _) => Some(format!(
+                    "{heights}: its zero-shot path (controller `pretrained`) is still offered, and the policy trains from scratch"
+                )),
+                (None, false) => Some(
+                    "this run's residual is on the refine plan and the pretrained writer acts on follow-tangent: it gave the zero-shot path (controller `pretrained`) and the policy trains from scratch".to_string()
+                ),
+                (None, true) => None,
+            },
             weights_sha256: Some(weights.manifest().weights_sha256.clone()),
             deadband: Some(choice.print.deadband),
             smoothing: Some(choice.print.smoothing),

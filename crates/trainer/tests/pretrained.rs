@@ -749,3 +749,38 @@ fn the_blend_base_tried_is_the_best_scoring_one_that_beats_both_rivals() {
         None
     );
 }
+
+/// Outside the writer's heights (these weights: 2–10 cm) a job still gets the writer's
+/// zero-shot print, and its policy trains from scratch; the reason names the heights. Any
+/// other misfit gives no zero-shot print.
+#[test]
+fn outside_the_writers_heights_the_zero_shot_print_is_made_and_the_policy_trains_from_scratch() {
+    let dir = tempfile::tempdir().unwrap();
+    let weights = write_weights(dir.path(), &job(0.05));
+    let low = job(0.015);
+    assert!(weights.fits(&low).is_err());
+    let trainer = Trainer::with_pretrained(low, Some(&weights)).unwrap();
+    let init = trainer.init();
+    assert!(init.zero_shot);
+    assert!(trainer.zero_shot().is_some());
+    assert_eq!(init.policy_init, InitKind::Scratch);
+    let reason = init.reason.as_deref().unwrap();
+    assert!(
+        reason.contains("heights 2.0–10.0 cm")
+            && reason.contains("1.5 cm")
+            && reason.contains("zero-shot"),
+        "{reason}"
+    );
+    assert!(init.deadband.is_some() && init.lag_turn.is_some());
+    assert_eq!(init.fine_tune_deadband, None);
+    assert_eq!(init.fine_tune_lag_turn, None);
+    // the policy is a fresh one on the base, not the writer's filters
+    assert_eq!(trainer.config().residual.deadband, 0.0);
+    assert_eq!(trainer.config().residual.lag_turn, 1.0);
+    // another misfit as well: no zero-shot print
+    let mut other = job(0.015);
+    other.env.dof = vec![Dof::Vx, Dof::Vy, Dof::Vz];
+    let trainer = Trainer::with_pretrained(other, Some(&weights)).unwrap();
+    assert!(!trainer.init().zero_shot);
+    assert!(trainer.zero_shot().is_none());
+}
