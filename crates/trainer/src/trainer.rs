@@ -1015,7 +1015,6 @@ impl Trainer {
             &ZERO_SHOT_LAG_TURNS,
             rivals.as_ref(),
         )?;
-        env.set_smoothing(choice.print.smoothing)?;
         env.inner_mut().set_recording(true);
         env.begin_evaluation();
         let summary = evaluate_episode(&mut env, &policy)?;
