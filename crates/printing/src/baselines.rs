@@ -15,7 +15,7 @@
 //! (printed length reaches the target's, or the step limit). Past the target's end the path goes
 //! on along the final tangent.
 
-use crate::reference::{Plan, TangentReference, extended_point, run_plan, servo_velocity};
+use crate::reference::{Plan, TangentReference, run_plan, servo_velocity, shifted_goal};
 use crate::task::PrintingEnv;
 use serde::{Deserialize, Serialize};
 
@@ -81,15 +81,15 @@ pub fn velocity(
         return servo_velocity(env, goal);
     }
     let (speed, offset) = plan(env, baseline, follow_speed_m_s);
-    let target = env.target();
     let start = env.start_pose();
-    let anchor = extended_point(target, offset);
     let dt = env.config().control_period_s;
-    let p = extended_point(target, offset + speed * dt * k as f64);
-    servo_velocity(
-        env,
-        [start.x_m + p[0] - anchor[0], start.y_m + p[1] - anchor[1]],
-    )
+    let goal = shifted_goal(
+        env.target(),
+        [start.x_m, start.y_m],
+        offset,
+        speed * dt * k as f64,
+    );
+    servo_velocity(env, goal)
 }
 
 /// Run one baseline episode from the snapshot (recording on); returns its return.

@@ -41,6 +41,15 @@ pub fn extended_point(target: &Polyline, s: f64) -> [f64; 2] {
     [end[0] + (s - length) * t[0], end[1] + (s - length) * t[1]]
 }
 
+/// The goal of a controller that follows the target shifted ahead by `offset_m` along its arc
+/// (`follow` with 0, `follow-lagged` with the lag's length): the nozzle's `start` moved by
+/// target(offset + arc) − target(offset), at carrot arc `arc_m`.
+pub fn shifted_goal(target: &Polyline, start: [f64; 2], offset_m: f64, arc_m: f64) -> [f64; 2] {
+    let anchor = extended_point(target, offset_m);
+    let p = extended_point(target, offset_m + arc_m);
+    [start[0] + p[0] - anchor[0], start[1] + p[1] - anchor[1]]
+}
+
 fn extended_tangent(target: &Polyline, s: f64) -> [f64; 2] {
     target.tangent_at_m(s.clamp(0.0, target.length_m()))
 }
@@ -148,14 +157,7 @@ impl TangentReference {
             // follow-tangent exactly, with no arithmetic on it
             return (turned, t);
         }
-        // follow-lagged's goal: the target ahead by the lag's length, moved with the start
-        let lag = self.lag_length_m();
-        let anchor = extended_point(&self.target, lag);
-        let ahead = extended_point(&self.target, lag + s);
-        let lagged = [
-            self.start_m[0] + ahead[0] - anchor[0],
-            self.start_m[1] + ahead[1] - anchor[1],
-        ];
+        let lagged = shifted_goal(&self.target, self.start_m, self.lag_length_m(), s);
         let a = self.lag_turn;
         (
             [

@@ -138,10 +138,10 @@ pub const ZERO_SHOT_SMOOTHINGS: [f64; 5] = [0.0, 0.3, 0.5, 0.7, 0.85];
 /// follow-tangent's before its zero-shot print ([`choose_lag_turn`]). Where the thread lags far
 /// behind the nozzle (8 cm), follow-tangent swings the whole lag round every bend faster than
 /// the speed bound lets it and kinks, and follow-lagged cuts every bend: on 15 of 20 held-out
-/// curves at 8 cm one of these blends beats follow-lagged on all three measures and
-/// follow-tangent's composite, against 6 for follow-tangent (BENCHMARKS.md "Turning part of
-/// the lag"). At 2 and 5 cm follow-tangent's composite is the best of them on 14 to 17 of 20.
-/// Three prints of the base: well under a second at most.
+/// curves at 8 cm, one of these blends or follow-tangent, chosen per curve, beats follow-lagged
+/// on all three measures at no worse a composite than follow-tangent's, against 6 for
+/// follow-tangent alone (BENCHMARKS.md "Turning part of the lag"). At 2 and 5 cm follow-tangent's composite is the best of them on 14 to 17 of 20.
+/// Three prints of the base without the writer, a small share of the first result's time.
 pub const ZERO_SHOT_LAG_TURNS: [f64; 3] = [0.25, 0.5, 0.75];
 
 /// How the writer's zero-shot print filters its actions (the dead band and the smoothing) and
@@ -822,15 +822,17 @@ pub fn choose_lag_turn(
         })
         .filter(|(_, _, composite_m)| composite_m.is_finite() && *composite_m <= tangent)
         .collect();
-    let best = |list: &mut dyn Iterator<Item = &(f64, pattern::metrics::Metrics, f64)>| {
-        list.min_by(|a, b| a.2.total_cmp(&b.2)).map(|p| p.0)
-    };
+    fn best<'a>(
+        prints: impl Iterator<Item = &'a (f64, pattern::metrics::Metrics, f64)>,
+    ) -> Option<f64> {
+        prints.min_by(|a, b| a.2.total_cmp(&b.2)).map(|p| p.0)
+    }
     best(
-        &mut prints
+        prints
             .iter()
             .filter(|(_, m, _)| beats_on_all_three(m, &rivals.follow_lagged)),
     )
-    .or_else(|| best(&mut prints.iter().filter(|(_, _, c)| *c < tangent)))
+    .or_else(|| best(prints.iter().filter(|(_, _, c)| *c < tangent)))
 }
 
 /// Print the target with `policy` (the writer) through every pair of a dead band from
