@@ -77,7 +77,7 @@ impl Task {
                     other => ("spec".to_string(), other.to_string()),
                 };
                 let mut env = PrintingEnv::new(setup.env.clone()).map_err(config_error)?;
-                let reference = TangentReference::new(&env);
+                let reference = TangentReference::new(&env).with_lag_turn(setup.residual.lag_turn);
                 if !setup.residual_action {
                     return Ok((Stepper::Absolute(Box::new(env)), reference));
                 }

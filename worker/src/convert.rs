@@ -77,6 +77,12 @@ pub fn convert(spec: &JobSpec) -> Result<TrainConfig> {
         },
         refine,
         residual,
+        // a share the spec fixes (in `residual`) is kept; otherwise the job chooses among these
+        // and 1
+        base_lag_turns: match training.base_lag_turn {
+            Some(_) => Vec::new(),
+            None => trainer::ZERO_SHOT_LAG_TURNS.to_vec(),
+        },
         init: match training.init {
             jobs::Init::Pretrained => InitKind::Pretrained,
             jobs::Init::Scratch => InitKind::Scratch,
@@ -151,6 +157,28 @@ mod tests {
         assert_eq!(converted.refine.cma_generations, 7);
         assert_eq!(converted.refine.ilc_iterations, 3);
         assert_eq!(converted.total_steps(), 10);
+    }
+
+    #[test]
+    fn the_base_share_of_the_lag_is_chosen_unless_the_spec_fixes_it() {
+        let chosen = convert(&spec(r#"{"target": {"preset": "sine"}}"#)).unwrap();
+        assert_eq!(chosen.base_lag_turns, trainer::ZERO_SHOT_LAG_TURNS.to_vec());
+        assert_eq!(chosen.residual.lag_turn, 1.0);
+        let fixed = convert(&spec(
+            r#"{"target": {"preset": "sine"}, "training": {"base_lag_turn": 0.5}}"#,
+        ))
+        .unwrap();
+        assert!(fixed.base_lag_turns.is_empty());
+        assert_eq!(fixed.residual.lag_turn, 0.5);
+        for bad in ["1.5", "-0.1"] {
+            let e = JobSpec::from_json(&format!(
+                r#"{{"target": {{"preset": "sine"}}, "training": {{"base_lag_turn": {bad}}}}}"#
+            ))
+            .unwrap()
+            .normalised()
+            .unwrap_err();
+            assert_eq!(e.field, "training.base_lag_turn");
+        }
     }
 
     #[test]

@@ -553,6 +553,13 @@ pub struct TrainingSpec {
     /// The residual's base controller.
     #[serde(default)]
     pub base: Base,
+    /// Share of the lag, in [0, 1], that the base reference (follow-tangent's, and the refine
+    /// plan's start) turns with the target's tangent; the rest follows the target ahead as
+    /// follow-lagged does. `null` (default): the job prints the bases of 0.25, 0.5 and 0.75 and
+    /// takes the best of them where it scores at least 1 % below follow-tangent (1). A policy
+    /// fine-tuned from the pretrained writer acts on the base of the writer's best print.
+    #[serde(default)]
+    pub base_lag_turn: Option<f64>,
     /// Time between two decisions of the policy (s); `null` = 0.05 with the residual action
     /// (the 100 Hz servo runs in between), the control period with the absolute one.
     #[serde(default)]
@@ -660,6 +667,7 @@ impl Default for TrainingSpec {
             observation: None,
             action: Action::Residual,
             base: Base::Refine,
+            base_lag_turn: None,
             decision_period_s: None,
             update_to_data: None,
             collector_thread: false,
@@ -995,6 +1003,9 @@ impl JobSpec {
         )?;
         check_range("training.ref_er_c", t.ref_er_c, 0.0, 1e3, "")?;
         check_range("training.ref_er_d", t.ref_er_d, 0.0, 1.0, "")?;
+        if let Some(share) = t.base_lag_turn {
+            check_range("training.base_lag_turn", share, 0.0, 1.0, "")?;
+        }
         let t = &mut self.training;
         t.observation = Some(observation);
         t.decision_period_s = Some(decision_period_s);

@@ -57,7 +57,7 @@ pub struct TaskSetup {
     pub env: EnvConfig,
     /// Whether the policy's action is a residual on a base plan (else the nozzle velocities).
     pub residual_action: bool,
-    /// The residual task's settings (decision period).
+    /// The residual task's settings (decision period, the base's share of the lag turned).
     pub residual: ResidualConfig,
     /// Refine's budget.
     pub refine: RefineConfig,
@@ -111,6 +111,9 @@ pub fn task_setup(spec: &JobSpec) -> Result<TaskSetup, SetupError> {
         decision_steps: (decision_period_s / nozzle.control_period_s)
             .round()
             .max(1.0) as usize,
+        // a share the spec fixes; otherwise follow-tangent's (a worker's job then chooses its
+        // own among blends, the Python environment keeps this one)
+        lag_turn: training.base_lag_turn.unwrap_or(1.0),
         ..ResidualConfig::default()
     };
     let refine = RefineConfig {

@@ -1,7 +1,7 @@
 //! The pretrained generalist on curves it never saw (BENCHMARKS.md "The pretrained writer"):
 //! `cargo bench -p trainer --bench generalist -- [--weights DIR] [--curves N] [--heights 2,5,8]
 //! [--curve-seed 1000] [--deadbands D,..] [--smoothings S,..] [--lag-turns A,..] [--composite-only 1]
-//! [--finetune-episodes N] [--finetune-cases K] [--out DIR]`.
+//! [--finetune-episodes N] [--finetune-cases K] [--base-lag-turns A,..] [--out DIR]`.
 //!
 //! Held out: `--curves` curves (default 20) of distribution seed `--curve-seed` (default 1000;
 //! training uses seed 0 and its validation seed 1, `ropetrick pretrain`'s defaults) at each
@@ -13,8 +13,9 @@
 //! and follow-tangent (mean deviation, Hausdorff, ε, composite; where it does not beat
 //! follow-lagged on all three, the ones it lost); with `--finetune-episodes N > 0`, for
 //! `--finetune-cases` cases of each height spread evenly over its list (at k·n/K), a job
-//! fine-tuned from the writer and one from scratch (both residuals on follow-tangent, N
-//! episodes each, same seed); and, for the presets, the time from the start of a job's set-up
+//! fine-tuned from the writer (on the base of its best print) and one from scratch (on the best
+//! base print of `--base-lag-turns`, default a job's 0.25, 0.5, 0.75, and follow-tangent; `1`
+//! keeps follow-tangent), N episodes each, same seed; and, for the presets, the time from the start of a job's set-up
 //! (the stabilisation included) to its zero-shot result. Writes `generalist.csv` and one PNG
 //! per case (target grey; zero-shot red, follow-tangent green, follow-lagged orange) under
 //! `--out` (default `target/generalist/`).
@@ -106,14 +107,17 @@ fn png(target: &pattern::Polyline, runs: &[Scored], path: &std::path::Path) {
     pictures::panels_png(target, &panels, path);
 }
 
-/// A default job (residual on follow-tangent) for `target` at `height_m`, `episodes` long.
+/// A default job (residual on follow-tangent, or on the best blend of `base_lag_turns` and
+/// follow-tangent) for `target` at `height_m`, `episodes` long.
 fn job_config(
     target: &pattern::Polyline,
     height_m: f64,
     episodes: usize,
     init: InitKind,
+    base_lag_turns: &[f64],
 ) -> TrainConfig {
     let mut cfg = TrainConfig::job_default(job_env(target.clone(), height_m), 0);
+    cfg.base_lag_turns = base_lag_turns.to_vec();
     cfg.base = BaseKind::FollowTangent;
     cfg.learner.grad_steps_per_env_step = 1.0;
     cfg.episodes = episodes;
@@ -165,6 +169,7 @@ fn main() {
     let deadbands = list("deadbands", &ZERO_SHOT_DEADBANDS);
     let smoothings = list("smoothings", &ZERO_SHOT_SMOOTHINGS);
     let lag_turns = list("lag-turns", &trainer::ZERO_SHOT_LAG_TURNS);
+    let base_lag_turns = list("base-lag-turns", &trainer::ZERO_SHOT_LAG_TURNS);
     let heights: Vec<f64> = arg(&args, "heights", "2,5,8".to_string())
         .split(',')
         .map(|h| h.parse::<f64>().expect("a height in cm") / 100.0)
@@ -211,7 +216,7 @@ fn main() {
                 curve.clone(),
                 max_steps_for(curve.length_m(), thread.config().control_period_s),
             );
-            let probe = job_config(curve, h, 0, InitKind::Pretrained);
+            let probe = job_config(curve, h, 0, InitKind::Pretrained, &base_lag_turns);
             // The writer is evaluated at every asked height, also outside the range its
             // manifest lets jobs use it at: everything else must fit.
             let mut inside = probe.clone();
@@ -249,7 +254,7 @@ fn main() {
                 &weights.manifest().residual,
                 &deadbands,
                 &smoothings,
-                &lag_turns,
+                &trainer::print_bases(&env, &lag_turns),
                 (!args.contains_key("composite-only")).then_some(&rivals),
             )
             .expect("zero-shot filters");
@@ -335,14 +340,26 @@ fn main() {
                 .any(|k| k * cases.len() / finetune_cases == case_index);
             if finetune_episodes > 0 && picked {
                 let (fine, fine_s) = trained_composite(
-                    job_config(curve, h, finetune_episodes, InitKind::Pretrained),
+                    job_config(
+                        curve,
+                        h,
+                        finetune_episodes,
+                        InitKind::Pretrained,
+                        &base_lag_turns,
+                    ),
                     Some(&weights),
                 );
                 let (scratch, scratch_s) = if args.contains_key("no-scratch") {
                     (f64::NAN, 0.0)
                 } else {
                     trained_composite(
-                        job_config(curve, h, finetune_episodes, InitKind::Scratch),
+                        job_config(
+                            curve,
+                            h,
+                            finetune_episodes,
+                            InitKind::Scratch,
+                            &base_lag_turns,
+                        ),
                         None,
                     )
                 };
@@ -426,7 +443,7 @@ fn main() {
         for (name, curve) in presets() {
             let started = Instant::now();
             let trainer = Trainer::with_pretrained(
-                job_config(&curve, h, 0, InitKind::Pretrained),
+                job_config(&curve, h, 0, InitKind::Pretrained, &base_lag_turns),
                 Some(&weights),
             )
             .expect("trainer");

@@ -123,6 +123,7 @@ fn main() {
         refine: trainer::RefineConfig::default(),
         residual: trainer::ResidualConfig::default(),
         init: trainer::InitKind::Scratch,
+        base_lag_turns: Vec::new(),
     };
     if case == "throughput" {
         throughput(cfg);

@@ -40,8 +40,9 @@ pub use printing::{
     unplace_point,
 };
 pub use trainer::{
-    ActionKind, Algorithm, BaseKind, Delivered, EpisodeReport, InitKind, InitReport,
-    RESIDUAL_VALUE_BURN_IN_STEPS, Rollout, TrainConfig, TrainOutcome, Trainer, ZERO_SHOT_DEADBANDS,
-    ZERO_SHOT_LAG_TURNS, ZERO_SHOT_SMOOTHINGS, ZeroShotChoice, ZeroShotFilter, ZeroShotRivals,
-    beats_on_all_three, choose_lag_turn, choose_zero_shot_filter,
+    ActionKind, Algorithm, BASE_LAG_TURN_MARGIN, BaseKind, BasePrint, Delivered, EpisodeReport,
+    InitKind, InitReport, RESIDUAL_VALUE_BURN_IN_STEPS, Rollout, TrainConfig, TrainOutcome,
+    Trainer, ZERO_SHOT_DEADBANDS, ZERO_SHOT_LAG_TURNS, ZERO_SHOT_SMOOTHINGS, ZeroShotChoice,
+    ZeroShotFilter, ZeroShotRivals, beats_on_all_three, choose_base_lag_turn, choose_lag_turn,
+    choose_zero_shot_filter, print_bases,
 };

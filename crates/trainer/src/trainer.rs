@@ -115,6 +115,13 @@ pub struct InitReport {
     /// chosen with [`fine_tune_deadband`](Self::fine_tune_deadband).
     #[serde(default)]
     pub fine_tune_lag_turn: Option<f64>,
+    /// The share of the lag turned by the base this run's policy acts on (and its refine plan
+    /// refines): chosen from the base prints of [`TrainConfig::base_lag_turns`] and
+    /// follow-tangent ([`choose_base_lag_turn`]), or the writer's fine-tune base, or the one the
+    /// configuration fixed; `None` for the absolute action (no base) and in results written
+    /// before it existed.
+    #[serde(default)]
+    pub base_lag_turn: Option<f64>,
 }
 
 /// The dead bands the writer's zero-shot print tries on each target, beside the one its
@@ -171,6 +178,7 @@ impl InitReport {
             fine_tune_smoothing: None,
             lag_turn: None,
             fine_tune_lag_turn: None,
+            base_lag_turn: None,
         }
     }
 }
@@ -212,6 +220,14 @@ pub struct TrainConfig {
     /// Where V-RACER's network starts (scratch in checkpoints written before it existed).
     #[serde(default)]
     pub init: InitKind,
+    /// The shares of the lag whose bases the run prints before it starts, keeping the best
+    /// composite of them and follow-tangent as the base refine refines and a policy trained
+    /// from scratch corrects ([`choose_base_lag_turn`]; it sets
+    /// [`residual.lag_turn`](ResidualConfig::lag_turn)). Empty: `residual.lag_turn` as given
+    /// (and in checkpoints written before it existed). A policy started from the pretrained
+    /// writer fine-tunes on the base of the writer's best print instead.
+    #[serde(default)]
+    pub base_lag_turns: Vec<f64>,
 }
 
 /// Episodes of a default job (two-second windows and whole prints of the residual task).
@@ -264,6 +280,7 @@ impl TrainConfig {
                 ..ResidualConfig::default()
             },
             init: InitKind::Pretrained,
+            base_lag_turns: ZERO_SHOT_LAG_TURNS.to_vec(),
         }
     }
 
@@ -305,6 +322,19 @@ impl TrainConfig {
         }
         self.refine.validate()?;
         self.residual.validate()?;
+        if let Some(i) = self
+            .base_lag_turns
+            .iter()
+            .position(|a| !(a.is_finite() && (0.0..=1.0).contains(a)))
+        {
+            return Err(TrainError::config(
+                "base_lag_turns",
+                format!(
+                    "entry {i} must be in [0, 1] (the share of the lag turned with the tangent), got {}",
+                    self.base_lag_turns[i]
+                ),
+            ));
+        }
         if self.action == ActionKind::Absolute && self.env.observation == Observation::Contact {
             return Err(TrainError::config(
                 "env.observation",
@@ -592,6 +622,8 @@ pub struct Trainer {
     /// lead-in's snapshot and is deterministic, so [`Trainer::finish`] reports these instead
     /// of printing them again.
     baseline_prints: Vec<Rollout>,
+    /// The rivals and base prints of the target, once made ([`Trainer::rivals_and_bases`]).
+    rivals_and_bases: Option<(Option<ZeroShotRivals>, Vec<BasePrint>)>,
     init: InitReport,
 }
 
@@ -794,45 +826,94 @@ fn choose_among(
     }
 }
 
-/// The base the writer's zero-shot print also tries, besides its own (follow-tangent): of the
-/// prints of `env`'s target by the reference turning each share of the lag in `lag_turns`
-/// ([`ResidualConfig::lag_turn`], no residual), the best composite among those that beat
-/// `rivals`' follow-lagged on all three measures and score no worse than follow-tangent, else
-/// the best composite where it is below follow-tangent's; `None` where none is, or without
-/// rivals. The writer's residual was trained on follow-tangent, and on such a base it still
-/// corrects the same lag and coil; its prints on both bases are compared
-/// ([`choose_zero_shot_filter`]), so trying the base can only add candidates.
-pub fn choose_lag_turn(
-    env: &PrintingEnv,
-    lag_turns: &[f64],
-    rivals: Option<&ZeroShotRivals>,
-) -> Option<f64> {
+/// One print of a target by the base reference turning the share `lag_turn` of the lag
+/// ([`ResidualConfig::lag_turn`]), with no residual.
+#[derive(Debug, Clone)]
+pub struct BasePrint {
+    /// The share of the lag the base turns with the target's tangent.
+    pub lag_turn: f64,
+    /// The print's metrics.
+    pub metrics: pattern::metrics::Metrics,
+    /// Its composite score, m (finite).
+    pub composite_m: f64,
+}
+
+/// The prints of `env`'s target by the base turning each share in `lag_turns` other than 1
+/// (follow-tangent, which the rivals print), in order, those that cannot be scored left out.
+/// Each print is deterministic; they run on up to one thread per core.
+pub fn print_bases(env: &PrintingEnv, lag_turns: &[f64]) -> Vec<BasePrint> {
+    let mut turns: Vec<f64> = lag_turns.iter().copied().filter(|&a| a != 1.0).collect();
+    turns.dedup();
+    let print = |lag_turn: f64| {
+        let reference = TangentReference::new(env).with_lag_turn(lag_turn);
+        let mut base = env.clone();
+        base.set_recording(false);
+        run_plan(&mut base, &reference, &Plan::default());
+        let (metrics, composite_m) = base.scored();
+        Some(BasePrint {
+            lag_turn,
+            metrics: metrics.ok()?,
+            composite_m,
+        })
+        .filter(|p| p.composite_m.is_finite())
+    };
+    let threads = std::thread::available_parallelism()
+        .map_or(1, |n| n.get())
+        .clamp(1, turns.len().max(1));
+    let per_thread = turns.len().div_ceil(threads).max(1);
+    std::thread::scope(|scope| {
+        let handles: Vec<_> = turns
+            .chunks(per_thread)
+            .map(|chunk| scope.spawn(move || chunk.iter().map(|&a| print(a)).collect::<Vec<_>>()))
+            .collect();
+        handles
+            .into_iter()
+            .flat_map(|h| {
+                h.join()
+                    .unwrap_or_else(|panic| std::panic::resume_unwind(panic))
+            })
+            .flatten()
+            .collect()
+    })
+}
+
+/// `min_by` keeps the first of equal minima.
+fn best_base<'a>(bases: impl Iterator<Item = &'a BasePrint>) -> Option<&'a BasePrint> {
+    bases.min_by(|a, b| a.composite_m.total_cmp(&b.composite_m))
+}
+
+/// The base the writer's zero-shot print also tries, besides its own (follow-tangent): of
+/// `bases` (the prints of the target by the bases turning other shares of the lag,
+/// [`print_bases`]), the best composite among those that beat `rivals`' follow-lagged on all
+/// three measures and score no worse than follow-tangent, else the best composite where it is
+/// below follow-tangent's; `None` where none is, or without rivals. The writer's residual was
+/// trained on follow-tangent, and on such a base it still corrects the same lag and coil; its
+/// prints on both bases are compared ([`choose_zero_shot_filter`]), so trying the base can
+/// only add candidates.
+pub fn choose_lag_turn(bases: &[BasePrint], rivals: Option<&ZeroShotRivals>) -> Option<f64> {
     let rivals = rivals?;
     let tangent = rivals.follow_tangent_composite_m;
-    let prints: Vec<(f64, pattern::metrics::Metrics, f64)> = lag_turns
-        .iter()
-        .filter(|&&a| a != 1.0)
-        .filter_map(|&lag_turn| {
-            let reference = TangentReference::new(env).with_lag_turn(lag_turn);
-            let mut base = env.clone();
-            base.set_recording(false);
-            run_plan(&mut base, &reference, &Plan::default());
-            let (metrics, composite_m) = base.scored();
-            Some((lag_turn, metrics.ok()?, composite_m))
-        })
-        .filter(|(_, _, composite_m)| composite_m.is_finite() && *composite_m <= tangent)
-        .collect();
-    fn best<'a>(
-        prints: impl Iterator<Item = &'a (f64, pattern::metrics::Metrics, f64)>,
-    ) -> Option<f64> {
-        prints.min_by(|a, b| a.2.total_cmp(&b.2)).map(|p| p.0)
-    }
-    best(
-        prints
-            .iter()
-            .filter(|(_, m, _)| beats_on_all_three(m, &rivals.follow_lagged)),
-    )
-    .or_else(|| best(prints.iter().filter(|(_, _, c)| *c < tangent)))
+    let within = || bases.iter().filter(|p| p.composite_m <= tangent);
+    best_base(within().filter(|p| beats_on_all_three(&p.metrics, &rivals.follow_lagged)))
+        .or_else(|| best_base(within().filter(|p| p.composite_m < tangent)))
+        .map(|p| p.lag_turn)
+}
+
+/// A blend becomes a run's own base only where its print's composite is at most this share of
+/// follow-tangent's: on a straight line every base prints the same to the nanometre, and such
+/// a tie should keep follow-tangent, the base jobs have always had. Where the blends matter
+/// (8 cm) they print 30–70 % below follow-tangent.
+pub const BASE_LAG_TURN_MARGIN: f64 = 0.99;
+
+/// The share of the lag turned by a run's own base (what refine refines and a policy trained
+/// from scratch corrects): the best composite of `bases` where it is at most
+/// [`BASE_LAG_TURN_MARGIN`] × follow-tangent's `tangent_composite_m`, else 1 (follow-tangent).
+/// Both learners start from the base itself and keep the best they find, so a better-printing
+/// base is a better start: at 8 cm the blends print most curves far better than follow-tangent
+/// (BENCHMARKS.md "Turning part of the lag").
+pub fn choose_base_lag_turn(bases: &[BasePrint], tangent_composite_m: f64) -> f64 {
+    let bar = BASE_LAG_TURN_MARGIN * tangent_composite_m;
+    best_base(bases.iter().filter(|p| p.composite_m <= bar)).map_or(1.0, |p| p.lag_turn)
 }
 
 /// Print the target with `policy` (the writer) through every pair of a dead band from
@@ -843,8 +924,10 @@ pub fn choose_lag_turn(
 /// score no worse than its follow-tangent. A print better than the simple controller on every
 /// measure is preferred to one that trades a worse ε for a lower composite, so long as it is no
 /// worse than the writer's base (BENCHMARKS.md "A zero-shot print that beats follow-lagged").
-/// `env` is left acting through the zero-shot print's pair, ready for that print proper. Jobs
-/// pass [`ZERO_SHOT_DEADBANDS`], [`ZERO_SHOT_SMOOTHINGS`] and the two baselines' prints.
+/// Every pair is printed on the writer's own base and on the one [`choose_lag_turn`] picks
+/// from `bases`, if any. `env` is left acting through the zero-shot print's pair and base,
+/// ready for that print proper. Jobs pass [`ZERO_SHOT_DEADBANDS`], [`ZERO_SHOT_SMOOTHINGS`],
+/// the bases of [`ZERO_SHOT_LAG_TURNS`] and the two baselines' prints.
 #[allow(clippy::too_many_arguments)]
 pub fn choose_zero_shot_filter(
     env: &mut ResidualEnv,
@@ -852,12 +935,10 @@ pub fn choose_zero_shot_filter(
     writer: &ResidualConfig,
     deadbands: &[f64],
     smoothings: &[f64],
-    lag_turns: &[f64],
+    bases: &[BasePrint],
     rivals: Option<&ZeroShotRivals>,
 ) -> Result<ZeroShotChoice, TrainError> {
-    let turns: Vec<f64> = choose_lag_turn(env.inner(), lag_turns, rivals)
-        .into_iter()
-        .collect();
+    let turns: Vec<f64> = choose_lag_turn(bases, rivals).into_iter().collect();
     let candidates =
         print_zero_shot_candidates(env, policy, writer, deadbands, smoothings, &turns)?;
     let choice = choose_among(&candidates, rivals);
@@ -885,6 +966,10 @@ impl Trainer {
     ) -> Result<Self, TrainError> {
         let mut trainer = Self::build(cfg)?;
         let started_from_writer = trainer.attach_pretrained(pretrained, true)?;
+        if started_from_writer.is_none() {
+            trainer.adopt_best_base()?;
+        }
+        trainer.init.base_lag_turn = trainer.has_base().then_some(trainer.cfg.residual.lag_turn);
         if trainer.refine_pending() {
             // The untrained policy is evaluated once refine has given the base.
             return Ok(trainer);
@@ -904,7 +989,7 @@ impl Trainer {
         cfg.validate()?;
         apply_threads(&cfg);
         let env = PrintingEnv::new(cfg.env.clone())?;
-        let reference = TangentReference::new(&env);
+        let reference = TangentReference::new(&env).with_lag_turn(cfg.residual.lag_turn);
         let task = match cfg.action {
             ActionKind::Absolute => Task::Absolute(Box::new(env)),
             ActionKind::Residual => Task::Residual(Box::new(ResidualEnv::new(
@@ -939,6 +1024,7 @@ impl Trainer {
             best_episode: None,
             zero_shot: None,
             baseline_prints: Vec::new(),
+            rivals_and_bases: None,
             init: InitReport::scratch(InitKind::Scratch, None),
         })
     }
@@ -1007,14 +1093,18 @@ impl Trainer {
         // The zero-shot print is chosen against follow-lagged's and follow-tangent's prints of
         // the same target. A resumed run gets the same pairs again: the prints are
         // deterministic.
-        let rivals = self.zero_shot_rivals();
+        let (rivals, bases) = self.rivals_and_bases();
+        let bases: Vec<BasePrint> = bases
+            .into_iter()
+            .filter(|p| ZERO_SHOT_LAG_TURNS.contains(&p.lag_turn))
+            .collect();
         let choice = choose_zero_shot_filter(
             &mut env,
             &policy,
             &weights.manifest().residual,
             &ZERO_SHOT_DEADBANDS,
             &ZERO_SHOT_SMOOTHINGS,
-            &ZERO_SHOT_LAG_TURNS,
+            &bases,
             rivals.as_ref(),
         )?;
         env.inner_mut().set_recording(true);
@@ -1032,9 +1122,8 @@ impl Trainer {
             // resumed one through its checkpoint's, which is that pair again)
             self.cfg.residual.deadband = filter.deadband;
             self.cfg.residual.smoothing = filter.smoothing;
-            self.cfg.residual.lag_turn = filter.lag_turn;
+            self.set_base_lag_turn(filter.lag_turn)?;
             if let Task::Residual(task) = &mut self.task {
-                task.set_lag_turn(filter.lag_turn)?;
                 task.set_deadband(filter.deadband)?;
                 task.set_smoothing(filter.smoothing)?;
             }
@@ -1072,9 +1161,65 @@ impl Trainer {
             fine_tune_smoothing: on_base.then_some(filter.smoothing),
             lag_turn: Some(choice.print.lag_turn),
             fine_tune_lag_turn: on_base.then_some(filter.lag_turn),
+            base_lag_turn: None,
         };
         self.zero_shot = Some(zero_shot);
         Ok(loaded.then_some(choice.fine_tune_evaluation))
+    }
+
+    /// Whether the run acts on a base reference: a residual policy, or a refine plan.
+    fn has_base(&self) -> bool {
+        self.cfg.action == ActionKind::Residual || self.cfg.uses_refine()
+    }
+
+    /// Take the best of the base prints of [`TrainConfig::base_lag_turns`] and follow-tangent
+    /// as this run's base ([`choose_base_lag_turn`]), where the run has a base and a list;
+    /// follow-tangent where its print cannot be scored.
+    fn adopt_best_base(&mut self) -> Result<(), TrainError> {
+        if !self.has_base() || self.cfg.base_lag_turns.is_empty() {
+            return Ok(());
+        }
+        let (rivals, bases) = self.rivals_and_bases();
+        let Some(rivals) = rivals else {
+            return Ok(());
+        };
+        let listed: Vec<BasePrint> = bases
+            .into_iter()
+            .filter(|p| self.cfg.base_lag_turns.contains(&p.lag_turn))
+            .collect();
+        let lag_turn = choose_base_lag_turn(&listed, rivals.follow_tangent_composite_m);
+        self.set_base_lag_turn(lag_turn)
+    }
+
+    /// Act on the base turning `lag_turn` of the lag: the residual task and refine's reference.
+    fn set_base_lag_turn(&mut self, lag_turn: f64) -> Result<(), TrainError> {
+        self.cfg.residual.lag_turn = lag_turn;
+        self.reference = self.reference.clone().with_lag_turn(lag_turn);
+        if let Task::Residual(task) = &mut self.task {
+            task.set_lag_turn(lag_turn)?;
+        }
+        Ok(())
+    }
+
+    /// This run's target printed by follow-lagged and follow-tangent
+    /// ([`zero_shot_rivals`](Self::zero_shot_rivals)) and by the bases of
+    /// [`ZERO_SHOT_LAG_TURNS`] and [`TrainConfig::base_lag_turns`] ([`print_bases`]), made
+    /// once: the zero-shot choice and the run's own base both weigh them.
+    fn rivals_and_bases(&mut self) -> (Option<ZeroShotRivals>, Vec<BasePrint>) {
+        if self.rivals_and_bases.is_none() {
+            let rivals = self.zero_shot_rivals();
+            let mut turns = ZERO_SHOT_LAG_TURNS.to_vec();
+            turns.extend(&self.cfg.base_lag_turns);
+            turns.sort_by(f64::total_cmp);
+            turns.dedup();
+            let bases = if rivals.is_some() {
+                print_bases(self.task.printing(), &turns)
+            } else {
+                Vec::new()
+            };
+            self.rivals_and_bases = Some((rivals, bases));
+        }
+        self.rivals_and_bases.clone().unwrap_or_default()
     }
 
     /// Follow-lagged's and follow-tangent's prints of this run's target, as
@@ -1457,6 +1602,11 @@ impl Trainer {
             cfg.residual.smoothing = state.config.residual.smoothing;
             cfg.residual.lag_turn = state.config.residual.lag_turn;
         }
+        // The run's own base was chosen from its base prints, deterministically: the same one
+        // again, which the checkpoint has.
+        if !cfg.base_lag_turns.is_empty() {
+            cfg.residual.lag_turn = state.config.residual.lag_turn;
+        }
         let mut comparable = cfg.clone();
         comparable.episodes = state.config.episodes;
         comparable.eval_every = state.config.eval_every;
@@ -1478,6 +1628,7 @@ impl Trainer {
                 ("refine", saved.refine == cfg.refine),
                 ("residual", saved.residual == cfg.residual),
                 ("init", saved.init == cfg.init),
+                ("base_lag_turns", saved.base_lag_turns == cfg.base_lag_turns),
             ]
             .into_iter()
             .find(|(_, same)| !same)
@@ -1514,6 +1665,7 @@ impl Trainer {
             trainer.refine = state.refine;
         }
         trainer.attach_pretrained(pretrained, false)?;
+        trainer.init.base_lag_turn = trainer.has_base().then_some(trainer.cfg.residual.lag_turn);
         Ok(trainer)
     }
 }

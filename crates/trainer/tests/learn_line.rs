@@ -32,6 +32,7 @@ fn vracer_beats_follow_on_the_straight_line() {
             refine: trainer::RefineConfig::default(),
             residual: trainer::ResidualConfig::default(),
             init: trainer::InitKind::Scratch,
+            base_lag_turns: Vec::new(),
         };
         let mut trainer = Trainer::new(cfg.clone()).unwrap();
         for _ in 0..cfg.episodes {

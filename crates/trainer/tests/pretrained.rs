@@ -698,6 +698,25 @@ fn the_blend_base_tried_is_the_best_scoring_one_that_beats_both_rivals() {
         .collect();
     // the blends print differently, so the choice among them says something
     assert!(printed[0].1.composite_score_m != printed[2].1.composite_score_m);
+    // print_bases makes the same prints (on threads), in order, and leaves follow-tangent out
+    let mut with_tangent = turns.to_vec();
+    with_tangent.push(1.0);
+    let bases = trainer::print_bases(env, &with_tangent);
+    assert_eq!(
+        bases.iter().map(|p| p.lag_turn).collect::<Vec<_>>(),
+        turns.to_vec()
+    );
+    for (made, expected) in bases.iter().zip(&printed) {
+        assert_eq!(made.metrics, expected.1);
+        assert_eq!(made.composite_m, expected.1.composite_score_m);
+    }
+    let only = |a: f64| {
+        bases
+            .iter()
+            .filter(|p| p.lag_turn == a)
+            .cloned()
+            .collect::<Vec<_>>()
+    };
     let mut beaten = printed[0].1.clone();
     beaten.mean_deviation_m = 1.0;
     beaten.hausdorff_m = 1.0;
@@ -711,7 +730,7 @@ fn the_blend_base_tried_is_the_best_scoring_one_that_beats_both_rivals() {
         .min_by(|a, b| a.1.composite_score_m.total_cmp(&b.1.composite_score_m))
         .unwrap();
     assert_eq!(
-        trainer::choose_lag_turn(env, &turns, Some(&rivals(1.0))),
+        trainer::choose_lag_turn(&bases, Some(&rivals(1.0))),
         Some(best.0)
     );
     // a follow-lagged only the blends of lower ε beat: the best composite among those
@@ -727,27 +746,44 @@ fn the_blend_base_tried_is_the_best_scoring_one_that_beats_both_rivals() {
         .min_by(|a, b| a.1.composite_score_m.total_cmp(&b.1.composite_score_m))
         .unwrap();
     assert_eq!(
-        trainer::choose_lag_turn(env, &turns, Some(&partly)),
+        trainer::choose_lag_turn(&bases, Some(&partly)),
         Some(best_beating.0)
     );
     // a follow-lagged no blend beats: the best composite still, where it is below follow-tangent's
     let mut unbeatable = rivals(1.0);
     unbeatable.follow_lagged.curvature_error = 0.0;
     assert_eq!(
-        trainer::choose_lag_turn(env, &turns, Some(&unbeatable)),
+        trainer::choose_lag_turn(&bases, Some(&unbeatable)),
         Some(best.0)
     );
     // no blend below follow-tangent's composite: follow-tangent alone
     assert_eq!(
-        trainer::choose_lag_turn(env, &turns, Some(&rivals(0.5 * best.1.composite_score_m))),
+        trainer::choose_lag_turn(&bases, Some(&rivals(0.5 * best.1.composite_score_m))),
         None
     );
-    assert_eq!(trainer::choose_lag_turn(env, &turns, None), None);
+    assert_eq!(trainer::choose_lag_turn(&bases, None), None);
     // follow-tangent itself is never a second base
+    assert_eq!(trainer::choose_lag_turn(&[], Some(&rivals(1.0))), None);
+    // a run's own base: the best composite where it is below follow-tangent's, else 1
+    assert_eq!(trainer::choose_base_lag_turn(&bases, 1.0), best.0);
     assert_eq!(
-        trainer::choose_lag_turn(env, &[1.0], Some(&rivals(1.0))),
-        None
+        trainer::choose_base_lag_turn(&bases, best.1.composite_score_m),
+        1.0,
+        "a tie with follow-tangent keeps follow-tangent"
     );
+    let margin = trainer::BASE_LAG_TURN_MARGIN;
+    assert_eq!(
+        trainer::choose_base_lag_turn(&bases, best.1.composite_score_m / margin * (1.0 + 1e-12)),
+        best.0,
+        "a blend just inside the margin is taken"
+    );
+    assert_eq!(
+        trainer::choose_base_lag_turn(&bases, 0.999 * best.1.composite_score_m / margin),
+        1.0,
+        "one just outside it is not"
+    );
+    assert_eq!(trainer::choose_base_lag_turn(&only(0.25), 1.0), 0.25);
+    assert_eq!(trainer::choose_base_lag_turn(&[], 1.0), 1.0);
 }
 
 /// Outside the writer's heights (these weights: 2–10 cm) a job still gets the writer's
@@ -774,9 +810,10 @@ fn outside_the_writers_heights_the_zero_shot_print_is_made_and_the_policy_trains
     assert!(init.deadband.is_some() && init.lag_turn.is_some());
     assert_eq!(init.fine_tune_deadband, None);
     assert_eq!(init.fine_tune_lag_turn, None);
-    // the policy is a fresh one on the base, not the writer's filters
+    // the policy is a fresh one on the run's own base (chosen from its base prints), not the
+    // writer's filters
     assert_eq!(trainer.config().residual.deadband, 0.0);
-    assert_eq!(trainer.config().residual.lag_turn, 1.0);
+    assert_eq!(Some(trainer.config().residual.lag_turn), init.base_lag_turn);
     // another misfit as well: no zero-shot print
     let mut other = job(0.015);
     other.env.dof = vec![Dof::Vx, Dof::Vy, Dof::Vz];

@@ -32,6 +32,7 @@ fn config(network: NetworkKind) -> TrainConfig {
         refine: trainer::RefineConfig::default(),
         residual: trainer::ResidualConfig::default(),
         init: trainer::InitKind::Scratch,
+        base_lag_turns: Vec::new(),
     }
 }
 
