@@ -461,12 +461,16 @@ export async function renderJob(main, { id }) {
     }
     const algorithm = typeof result.algorithm === 'string' ? ` Learner: ${ALGORITHM_LABELS[result.algorithm] ?? result.algorithm}.` : '';
     const score = Number.isFinite(d.composite_score_m) ? ` — composite ${inMm(d.composite_score_m)}` : '';
+    const share = result.init?.base_lag_turn;
+    const base = Number.isFinite(share) && share < 1
+      ? ` The learned paths act on a base that turns ${number(share * 100, 2)} % of the lag with the target and follows it ahead by the rest (follow-tangent turns it all): the best of the bases printed on this target.`
+      : '';
     deliveredBox.replaceChildren(
       h('strong', {}, 'Delivered: '),
       h('span', { 'data-controller': d.controller }, controllerLabel(d.controller)),
       controllerLabel(d.controller) === d.controller ? '' : h('span', { class: 'muted' }, ` (${d.controller})`),
       score,
-      h('span', { class: 'muted small' }, `. The G-code download is this controller's path: the lowest composite score of those compared.${algorithm}`));
+      h('span', { class: 'muted small' }, `. The G-code download is this controller's path: the lowest composite score of those compared.${algorithm}${base}`));
     deliveredBox.hidden = false;
   };
 

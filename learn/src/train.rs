@@ -99,6 +99,16 @@ pub fn run(args: TrainArgs) -> Result<()> {
     if let Some(reason) = &trainer.init().reason {
         eprintln!("ropetrick: init: {reason}");
     }
+    if let Some(share) = trainer.init().base_lag_turn {
+        if share < 1.0 {
+            eprintln!(
+                "ropetrick: base: {:.0} % of the lag turned with the target, the rest following it ahead",
+                share * 100.0
+            );
+        } else {
+            eprintln!("ropetrick: base: follow-tangent (the whole lag turned with the target)");
+        }
+    }
 
     let bar = progress_bar("step", total_steps, trainer.steps_done());
     let checkpoint_every = Duration::from_secs(args.checkpoint_every_s);

@@ -81,6 +81,24 @@ def test_the_zero_residual_is_the_base(sine_spec):
     ]
 
 
+@pytest.mark.parametrize("share, baseline", [(0.0, "follow-lagged"), (1.0, "follow-tangent")])
+def test_the_zero_residual_on_a_fixed_share_of_the_lag_is_that_base(sine_spec, share, baseline):
+    spec = dict(sine_spec, training=dict(sine_spec["training"], base_lag_turn=share))
+    env = gym.make("ropetrick/Printing-v0", spec=spec)
+    env.reset(seed=0)
+    zero = np.zeros(env.action_space.shape)
+    while True:
+        _, _, terminated, truncated, info = env.step(zero)
+        if terminated or truncated:
+            break
+    absolute = dict(sine_spec, training={"action": "absolute"})
+    base = gym.make("ropetrick/Printing-v0", spec=absolute).unwrapped
+    base.task.run_baseline(baseline)
+    rust = json.loads(base.task.metrics_json())
+    for key in ("mean_deviation_m", "hausdorff_m", "curvature_error"):
+        assert info["metrics"][key] == rust[key], (key, info["metrics"][key], rust[key])
+
+
 def test_info_carries_the_print_and_the_episode_metrics(line_spec):
     env = gym.make("ropetrick/Printing-v0", spec=line_spec)
     env.reset(seed=0)
@@ -148,6 +166,7 @@ def test_pickle_and_copy_give_independent_environments(line_spec):
             "training.observation",
         ),
         ({"target": {"preset": "line"}, "bogus": 1}, "bogus"),
+        ({"target": {"preset": "line"}, "training": {"base_lag_turn": 1.5}}, "training.base_lag_turn"),
         ({"target": {"points_m": [[0, 0], [0.5, 0]]}}, "target"),
     ],
 )

@@ -1,7 +1,8 @@
 //! The pretrained generalist on curves it never saw (BENCHMARKS.md "The pretrained writer"):
 //! `cargo bench -p trainer --bench generalist -- [--weights DIR] [--curves N] [--heights 2,5,8]
 //! [--curve-seed 1000] [--deadbands D,..] [--smoothings S,..] [--lag-turns A,..] [--composite-only 1]
-//! [--finetune-episodes N] [--finetune-cases K] [--base-lag-turns A,..] [--out DIR]`.
+//! [--finetune-episodes N] [--finetune-cases K] [--base-lag-turns A,..] [--no-finetune 1] [--no-scratch 1]
+//! [--out DIR]`.
 //!
 //! Held out: `--curves` curves (default 20) of distribution seed `--curve-seed` (default 1000;
 //! training uses seed 0 and its validation seed 1, `ropetrick pretrain`'s defaults) at each
@@ -339,16 +340,20 @@ fn main() {
             let picked = (0..finetune_cases.min(cases.len()))
                 .any(|k| k * cases.len() / finetune_cases == case_index);
             if finetune_episodes > 0 && picked {
-                let (fine, fine_s) = trained_composite(
-                    job_config(
-                        curve,
-                        h,
-                        finetune_episodes,
-                        InitKind::Pretrained,
-                        &base_lag_turns,
-                    ),
-                    Some(&weights),
-                );
+                let (fine, fine_s) = if args.contains_key("no-finetune") {
+                    (f64::NAN, 0.0)
+                } else {
+                    trained_composite(
+                        job_config(
+                            curve,
+                            h,
+                            finetune_episodes,
+                            InitKind::Pretrained,
+                            &base_lag_turns,
+                        ),
+                        Some(&weights),
+                    )
+                };
                 let (scratch, scratch_s) = if args.contains_key("no-scratch") {
                     (f64::NAN, 0.0)
                 } else {

@@ -1603,9 +1603,13 @@ impl Trainer {
             cfg.residual.lag_turn = state.config.residual.lag_turn;
         }
         // The run's own base was chosen from its base prints, deterministically: the same one
-        // again, which the checkpoint has.
+        // again, which the checkpoint has. A checkpoint written before runs chose their base
+        // goes on on the base it had.
         if !cfg.base_lag_turns.is_empty() {
             cfg.residual.lag_turn = state.config.residual.lag_turn;
+            if state.config.base_lag_turns.is_empty() {
+                cfg.base_lag_turns.clear();
+            }
         }
         let mut comparable = cfg.clone();
         comparable.episodes = state.config.episodes;

@@ -95,3 +95,27 @@ fn a_share_out_of_range_is_refused_by_name() {
         "{err}"
     );
 }
+
+#[test]
+fn a_checkpoint_written_before_runs_chose_their_base_resumes_on_its_own() {
+    // such a checkpoint has no list, and follow-tangent
+    let mut old = job();
+    old.base_lag_turns = Vec::new();
+    let trainer = Trainer::new(old).unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    trainer.save_checkpoint(dir.path()).unwrap();
+    let mut resumed = Trainer::load_checkpoint(job(), dir.path()).unwrap();
+    assert_eq!(resumed.init().base_lag_turn, Some(1.0));
+    assert_eq!(resumed.config().residual.lag_turn, 1.0);
+    let env = PrintingEnv::new(job().env).unwrap();
+    let mut tangent = env.clone();
+    baselines::run(
+        &mut tangent,
+        Baseline::FollowTangent,
+        job().follow_speed_m_s,
+    );
+    assert_eq!(
+        resumed.finish().unwrap().policy.metrics,
+        tangent.metrics().unwrap()
+    );
+}
