@@ -64,26 +64,14 @@ def test_a_python_baseline_rollout_returns_what_the_rust_baseline_returns(line_s
         assert info["metrics"]["mean_deviation_m"] < 1e-4
 
 
-def test_the_zero_residual_is_the_base(sine_spec):
-    env = gym.make("ropetrick/Printing-v0", spec=sine_spec)
-    env.reset(seed=0)
-    zero = np.zeros(env.action_space.shape)
-    while True:
-        _, _, terminated, truncated, info = env.step(zero)
-        if terminated or truncated:
-            break
-    # follow-tangent on the same target, run on the absolute task in Rust
-    absolute = dict(sine_spec, training={"action": "absolute"})
-    base = gym.make("ropetrick/Printing-v0", spec=absolute).unwrapped
-    base.task.run_baseline("follow-tangent")
-    assert info["metrics"]["mean_deviation_m"] == json.loads(base.task.metrics_json())[
-        "mean_deviation_m"
-    ]
-
-
-@pytest.mark.parametrize("share, baseline", [(0.0, "follow-lagged"), (1.0, "follow-tangent")])
-def test_the_zero_residual_on_a_fixed_share_of_the_lag_is_that_base(sine_spec, share, baseline):
-    spec = dict(sine_spec, training=dict(sine_spec["training"], base_lag_turn=share))
+# None: the spec names no share, and the task's base is follow-tangent
+@pytest.mark.parametrize(
+    "share, baseline", [(None, "follow-tangent"), (0.0, "follow-lagged"), (1.0, "follow-tangent")]
+)
+def test_the_zero_residual_is_the_base_on_its_share_of_the_lag(sine_spec, share, baseline):
+    spec = sine_spec
+    if share is not None:
+        spec = dict(sine_spec, training=dict(sine_spec["training"], base_lag_turn=share))
     env = gym.make("ropetrick/Printing-v0", spec=spec)
     env.reset(seed=0)
     zero = np.zeros(env.action_space.shape)

@@ -340,34 +340,19 @@ fn main() {
             let picked = (0..finetune_cases.min(cases.len()))
                 .any(|k| k * cases.len() / finetune_cases == case_index);
             if finetune_episodes > 0 && picked {
-                let (fine, fine_s) = if args.contains_key("no-finetune") {
-                    (f64::NAN, 0.0)
-                } else {
-                    trained_composite(
-                        job_config(
-                            curve,
-                            h,
-                            finetune_episodes,
-                            InitKind::Pretrained,
-                            &base_lag_turns,
-                        ),
-                        Some(&weights),
-                    )
+                // one job of the case from `init`, unless `skip` names a flag that was given
+                let job = |skip: &str, init: InitKind, weights: Option<&Pretrained>| {
+                    if args.contains_key(skip) {
+                        (f64::NAN, 0.0)
+                    } else {
+                        trained_composite(
+                            job_config(curve, h, finetune_episodes, init, &base_lag_turns),
+                            weights,
+                        )
+                    }
                 };
-                let (scratch, scratch_s) = if args.contains_key("no-scratch") {
-                    (f64::NAN, 0.0)
-                } else {
-                    trained_composite(
-                        job_config(
-                            curve,
-                            h,
-                            finetune_episodes,
-                            InitKind::Scratch,
-                            &base_lag_turns,
-                        ),
-                        None,
-                    )
-                };
+                let (fine, fine_s) = job("no-finetune", InitKind::Pretrained, Some(&weights));
+                let (scratch, scratch_s) = job("no-scratch", InitKind::Scratch, None);
                 finetune_rows.push(format!(
                     "| {name} | {:.0} | {:.3} | {:.3} ({fine_s:.0} s) | {:.3} ({scratch_s:.0} s) | {} |",
                     h * 100.0,

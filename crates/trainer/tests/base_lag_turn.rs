@@ -2,26 +2,14 @@
 //! (`TrainConfig::base_lag_turns`), kept where the configuration fixes it, and the same after a
 //! resume.
 
+mod common;
+
 use trainer::baselines::{self, Baseline};
 use trainer::{BaseKind, EnvConfig, InitKind, Observation, PrintingEnv, TrainConfig, Trainer};
 
-/// A quarter circle of radius 1 cm after 5 mm of straight line, at 8 cm: the thread lags about
-/// 12 mm behind the nozzle there, more than the bend's radius.
+/// The bend at 8 cm, where the thread lags about 12 mm behind the nozzle.
 fn high_bend() -> EnvConfig {
-    let mut points = vec![[0.0, 0.0]];
-    for i in 0..=40 {
-        let a = std::f64::consts::FRAC_PI_2 * i as f64 / 40.0;
-        points.push([0.005 + 0.01 * a.sin(), 0.01 * (1.0 - a.cos())]);
-    }
-    let target = pattern::Polyline::new(points).unwrap();
-    let mut cfg = EnvConfig::straight_line(target.length_m(), 0.05).unwrap();
-    cfg.target = target;
-    cfg.height_m = 0.08;
-    cfg.min_height_m = 0.01;
-    cfg.max_height_m = 0.125;
-    cfg.max_steps = 2000;
-    cfg.observation = Observation::Contact;
-    cfg
+    common::quarter_bend(0.08, Observation::Contact)
 }
 
 /// A default job's residual on follow-tangent, trained from scratch, no episodes.

@@ -2,28 +2,17 @@
 //! exactly, bounds), refine (it improves on follow-tangent, deterministically), the default job
 //! (same seed, same result) and best-of delivery.
 
+mod common;
+
 use trainer::env::Environment;
 use trainer::reference::{Plan, TangentReference, run_plan};
 use trainer::refine::{Refine, RefineConfig, score_plans};
 use trainer::residual::{ResidualConfig, ResidualEnv};
 use trainer::{EnvConfig, Observation, PrintingEnv, TrainConfig, Trainer};
 
-/// A quarter circle of radius 1 cm after 5 mm of straight line: short, curved, at 5 cm.
+/// The quarter bend at 5 cm.
 fn bend(observation: Observation) -> EnvConfig {
-    let mut points = vec![[0.0, 0.0]];
-    for i in 0..=40 {
-        let a = std::f64::consts::FRAC_PI_2 * i as f64 / 40.0;
-        points.push([0.005 + 0.01 * a.sin(), 0.01 * (1.0 - a.cos())]);
-    }
-    let target = pattern::Polyline::new(points).unwrap();
-    let mut cfg = EnvConfig::straight_line(target.length_m(), 0.05).unwrap();
-    cfg.target = target;
-    cfg.height_m = 0.05;
-    cfg.min_height_m = 0.01;
-    cfg.max_height_m = 0.125;
-    cfg.max_steps = 2000;
-    cfg.observation = observation;
-    cfg
+    common::quarter_bend(0.05, observation)
 }
 
 fn nozzle_path(env: &PrintingEnv) -> Vec<[f64; 6]> {
