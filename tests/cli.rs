@@ -601,6 +601,10 @@ fn pretrain_is_reproducible_and_damaged_weights_are_refused() {
             "2",
             "--deadbands",
             "0,0.3",
+            "--lag-turn",
+            "0.75",
+            "--window-s",
+            "3",
             "--torch-threads",
             "1",
         ]);
@@ -609,6 +613,11 @@ fn pretrain_is_reproducible_and_damaged_weights_are_refused() {
         assert!(stderr.contains("sha256"), "{stderr}");
         assert!(stderr.contains("hindsight round 1"), "{stderr}");
         assert!(stderr.contains("dead band 0.3: validation"), "{stderr}");
+        // the validations are against the base the writer was trained on
+        assert!(
+            stderr.contains("of the base turning 0.75 of the lag"),
+            "{stderr}"
+        );
     };
     let (a, b) = (dir.path().join("a"), dir.path().join("b"));
     run(&a);
@@ -634,6 +643,14 @@ fn pretrain_is_reproducible_and_damaged_weights_are_refused() {
             .unwrap()
             .contains("--deadbands 0,0.3")
     );
+    let command = manifest["training"]["command"].as_str().unwrap();
+    assert!(
+        command.contains("--lag-turn 0.75 --window-s 3"),
+        "{command}"
+    );
+    // the writer's base and window travel with it: jobs print it on that base
+    assert_eq!(manifest["residual"]["lag_turn"], 0.75);
+    assert_eq!(manifest["residual"]["window_s"], 3.0);
     let band = manifest["residual"]["deadband"].as_f64().unwrap();
     assert!(band == 0.0 || band == 0.3, "{band}");
     assert!(a.join("LICENSE").is_file());
@@ -674,8 +691,10 @@ fn pretrain_is_reproducible_and_damaged_weights_are_refused() {
 
     // bad settings, each refused by name before anything runs
     let out = dir.path().join("c");
-    let refusals: [(&[&str], &[&str]); 4] = [
+    let refusals: [(&[&str], &[&str]); 6] = [
         (&["--budget-s=-1"], &["--budget-s"]),
+        (&["--lag-turn", "1.5"], &["residual.lag_turn"]),
+        (&["--window-s", "0"], &["residual.window_s"]),
         (&["--heights-cm", "30"], &["heights_m"]),
         (&["--deadbands", "0,1"], &["deadbands", "[0, 1)"]),
         (

@@ -63,6 +63,14 @@ pub struct PretrainArgs {
     /// bound; see `--deadbands` for the one the writer keeps).
     #[arg(long, default_value_t = 0.0)]
     deadband: f64,
+    /// Share of the lag the base turns with the target's tangent, in [0, 1]: 1 is
+    /// follow-tangent (the shipped writer's base), smaller shares the lag blends a job may
+    /// choose as its own base (above 5 cm they print far better than follow-tangent).
+    #[arg(long, default_value_t = 1.0)]
+    lag_turn: f64,
+    /// Length of a training window, s (the residual task's `window_s`).
+    #[arg(long, default_value_t = 2.0)]
+    window_s: f64,
     /// Dead bands (fractions of each residual action's bound) tried on the kept policy after
     /// training, on the validation curves; the best is written into the manifest as the
     /// writer's own (jobs try it beside 0, 0.05, 0.15 and 0.3 on each target). Default: none tried,
@@ -136,9 +144,15 @@ fn command_line(args: &PretrainArgs, episodes: usize, init_source: Option<&str>)
             )
         },
         args.eval_every
-    ) + &init_source
-        .map(|dir| format!(" --init {dir}"))
+    ) + &(args.lag_turn != 1.0)
+        .then(|| format!(" --lag-turn {}", args.lag_turn))
         .unwrap_or_default()
+        + &(args.window_s != 2.0)
+            .then(|| format!(" --window-s {}", args.window_s))
+            .unwrap_or_default()
+        + &init_source
+            .map(|dir| format!(" --init {dir}"))
+            .unwrap_or_default()
         + &args
             .learning_rate
             .map(|rate| format!(" --learning-rate {rate}"))
@@ -181,6 +195,14 @@ pub fn run(args: PretrainArgs) -> Result<()> {
     config.hindsight.epochs = args.hindsight_epochs;
     config.deadbands = args.deadbands.clone();
     config.residual.deadband = args.deadband;
+    config.residual.lag_turn = args.lag_turn;
+    config.residual.window_s = args.window_s;
+    // what the validation ratios are relative to
+    let base = if args.lag_turn == 1.0 {
+        "follow-tangent".to_string()
+    } else {
+        format!("the base turning {} of the lag", args.lag_turn)
+    };
     if let Some(rate) = args.learning_rate {
         config.learner.learning_rate = rate;
     }
@@ -241,7 +263,7 @@ pub fn run(args: PretrainArgs) -> Result<()> {
             .start_from(weights)
             .with_context(|| format!("starting from {}", weights.source()))?;
         eprintln!(
-            "ropetrick: starting from {} (sha256 {}): validation {:.4} of follow-tangent, best {:.4}",
+            "ropetrick: starting from {} (sha256 {}): validation {:.4} of {base}, best {:.4}",
             weights.source(),
             weights.manifest().weights_sha256,
             r.validation_ratio,
@@ -266,7 +288,7 @@ pub fn run(args: PretrainArgs) -> Result<()> {
         bar.finish_and_clear();
         for r in reports {
             eprintln!(
-                "ropetrick: hindsight round {}: {} demonstrations, regression loss {:.4}, gain {}, validation {:.4} of follow-tangent, best {:.4} ({:.0} s)",
+                "ropetrick: hindsight round {}: {} demonstrations, regression loss {:.4}, gain {}, validation {:.4} of {base}, best {:.4} ({:.0} s)",
                 r.hindsight_round.unwrap_or(0) + 1,
                 r.demonstrations,
                 r.regression_loss.unwrap_or(f64::NAN),
@@ -293,7 +315,7 @@ pub fn run(args: PretrainArgs) -> Result<()> {
                 r.validation_ratio, r.best_ratio
             ));
             let line = format!(
-                "episode {:>6}: validation {:.4} of follow-tangent, best {:.4} ({:.0} s)",
+                "episode {:>6}: validation {:.4} of {base}, best {:.4} ({:.0} s)",
                 r.episode, r.validation_ratio, r.best_ratio, r.wall_time_s
             );
             if bar.is_hidden() {
@@ -320,7 +342,7 @@ pub fn run(args: PretrainArgs) -> Result<()> {
     run.save_checkpoint(&checkpoint_dir)?;
     for r in run.choose_deadband().context("trying the dead bands")? {
         eprintln!(
-            "ropetrick: dead band {}: validation {:.4} of follow-tangent, best {:.4} ({:.0} s)",
+            "ropetrick: dead band {}: validation {:.4} of {base}, best {:.4} ({:.0} s)",
             r.deadband.unwrap_or(0.0),
             r.validation_ratio,
             r.best_ratio,
@@ -405,7 +427,7 @@ pub fn run(args: PretrainArgs) -> Result<()> {
     )
     .context("writing the weights' licence")?;
     eprintln!(
-        "ropetrick: {} episodes in {:.0} s; kept policy at {:.4} of follow-tangent on the validation curves",
+        "ropetrick: {} episodes in {:.0} s; kept policy at {:.4} of {base} on the validation curves",
         run.episodes_done(),
         started.elapsed().as_secs_f64(),
         run.best_ratio()

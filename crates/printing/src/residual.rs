@@ -92,9 +92,9 @@ pub struct ResidualConfig {
     /// Share of the lag that the base reference turns with the target's tangent, in [0, 1]
     /// (`TangentReference::with_lag_turn`): 1 is follow-tangent, the base the writer was
     /// trained on; 0 is follow-lagged. Where the thread lags far behind the nozzle, a share
-    /// between lays many curves better than either, so a job's zero-shot print chooses it on
-    /// its target from follow-tangent's and three blends' prints (a job trained from scratch
-    /// keeps 1). Missing from settings written before it existed: 1.
+    /// between lays many curves better than either, so a job chooses it on its target from
+    /// follow-tangent's and three blends' prints, for its zero-shot print and as the base its
+    /// own learners correct. Missing from settings written before it existed: 1.
     pub lag_turn: f64,
     /// Target points in the observation.
     pub lookahead_points: usize,
