@@ -144,15 +144,17 @@ fn command_line(args: &PretrainArgs, episodes: usize, init_source: Option<&str>)
             )
         },
         args.eval_every
-    ) + &(args.lag_turn != 1.0)
-        .then(|| format!(" --lag-turn {}", args.lag_turn))
+    ) + &if args.lag_turn != 1.0 {
+        format!(" --lag-turn {}", args.lag_turn)
+    } else {
+        String::new()
+    } + &if args.window_s != 2.0 {
+        format!(" --window-s {}", args.window_s)
+    } else {
+        String::new()
+    } + &init_source
+        .map(|dir| format!(" --init {dir}"))
         .unwrap_or_default()
-        + &(args.window_s != 2.0)
-            .then(|| format!(" --window-s {}", args.window_s))
-            .unwrap_or_default()
-        + &init_source
-            .map(|dir| format!(" --init {dir}"))
-            .unwrap_or_default()
         + &args
             .learning_rate
             .map(|rate| format!(" --learning-rate {rate}"))

@@ -63,27 +63,26 @@ pub fn run(args: TrainArgs) -> Result<()> {
     let total_steps = config.total_steps();
     let checkpoint_dir = args.out.join(CHECKPOINT_DIR);
 
-    let pretrained = worker::load_pretrained(args.pretrained.as_deref())?;
+    let writers = worker::load_pretrained(args.pretrained.as_deref())?;
     for warning in worker::printability_of(&spec)
         .map(|advice| advice.warnings)
         .unwrap_or_default()
     {
         eprintln!("ropetrick: warning: {}", warning.message);
     }
+    // the writer for the job's height
+    let pretrained = writers
+        .as_deref()
+        .and_then(|w| w.for_height(config.env.height_m));
     let started = Instant::now();
     eprintln!("ropetrick: stabilising the thread and building the learner...");
     let mut trainer = if args.resume && checkpoint_dir.is_dir() {
-        let trainer = Trainer::load_checkpoint_with_pretrained(
-            config,
-            &checkpoint_dir,
-            pretrained.as_deref(),
-        )
-        .with_context(|| format!("resuming from {}", checkpoint_dir.display()))?;
+        let trainer = Trainer::load_checkpoint_with_pretrained(config, &checkpoint_dir, pretrained)
+            .with_context(|| format!("resuming from {}", checkpoint_dir.display()))?;
         eprintln!("ropetrick: resumed at step {}", trainer.steps_done());
         trainer
     } else {
-        Trainer::with_pretrained(config, pretrained.as_deref())
-            .context("setting up the training")?
+        Trainer::with_pretrained(config, pretrained).context("setting up the training")?
     };
     if let Some(zero_shot) = trainer.zero_shot() {
         let m = &zero_shot.metrics;

@@ -19,7 +19,7 @@ use jobs::{
 use tokio::runtime::Handle;
 use tokio::sync::watch;
 use tracing::{Instrument, info, warn};
-use trainer::pretrained::Pretrained;
+use trainer::pretrained::{Pretrained, Writers};
 use trainer::{TrainConfig, Trainer};
 
 use crate::artifacts::{
@@ -51,7 +51,7 @@ pub struct WorkerConfig {
     pub torch_threads: Option<usize>,
     /// The pretrained writer `training.init: "pretrained"` jobs start from (`None`: every job
     /// trains from scratch, and its result says so).
-    pub pretrained: Option<Arc<Pretrained>>,
+    pub pretrained: Option<Arc<Writers>>,
 }
 
 impl WorkerConfig {
@@ -72,19 +72,20 @@ impl WorkerConfig {
     }
 }
 
-/// The pretrained writer jobs start from: the weights in `dir` when given (a refusal is an
-/// error: the operator asked for them), else the ones shipped in the binary (a refusal is
+/// The pretrained writers jobs start from, each job from the one for its height
+/// ([`Writers::for_height`]): the weights in `dir` alone, at every height, when given (a refusal
+/// is an error: the operator asked for them), else the ones shipped in the binary (a refusal is
 /// logged and jobs train from scratch, saying so in their results).
-pub fn load_pretrained(dir: Option<&Path>) -> Result<Option<Arc<Pretrained>>> {
+pub fn load_pretrained(dir: Option<&Path>) -> Result<Option<Arc<Writers>>> {
     match dir {
         Some(dir) => {
             let weights = Pretrained::load_dir(dir)
                 .with_context(|| format!("loading the pretrained weights in {}", dir.display()))?;
             info!(from = %dir.display(), sha256 = %weights.manifest().weights_sha256, "pretrained weights loaded");
-            Ok(Some(Arc::new(weights)))
+            Ok(Some(Arc::new(Writers::one(weights))))
         }
-        None => match Pretrained::shipped() {
-            Ok(weights) => Ok(Some(Arc::new(weights))),
+        None => match Writers::shipped() {
+            Ok(writers) => Ok(Some(Arc::new(writers))),
             Err(error) => {
                 warn!(%error, "the shipped pretrained weights are unusable: jobs train from scratch");
                 Ok(None)
@@ -569,7 +570,7 @@ struct JobContext {
     flags: Arc<JobFlags>,
     shutdown: watch::Receiver<bool>,
     checkpoint_every: Duration,
-    pretrained: Option<Arc<Pretrained>>,
+    pretrained: Option<Arc<Writers>>,
 }
 
 /// The training itself, on a blocking thread.
@@ -587,7 +588,9 @@ fn train_job(context: JobContext) -> Result<JobEnd> {
         checkpoint_every,
         pretrained,
     } = context;
-    let pretrained = pretrained.as_deref();
+    let pretrained = pretrained
+        .as_deref()
+        .and_then(|writers| writers.for_height(train_config.env.height_m));
     let dir = jobs::artifact_dir(&data_dir, lease.job_id, lease.attempt);
     let checkpoint_dir = dir.join(CHECKPOINT_DIR);
     let total_steps = train_config.total_steps();

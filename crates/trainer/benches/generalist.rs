@@ -1,5 +1,5 @@
 //! The pretrained generalist on curves it never saw (BENCHMARKS.md "The pretrained writer"):
-//! `cargo bench -p trainer --bench generalist -- [--weights DIR] [--curves N] [--heights 2,5,8]
+//! `cargo bench -p trainer --bench generalist -- [--weights DIR (default: the shipped writers, each at its heights)] [--curves N] [--heights 2,5,8]
 //! [--curve-seed 1000] [--deadbands D,..] [--smoothings S,..] [--lag-turns A,..] [--composite-only 1]
 //! [--finetune-episodes N] [--finetune-cases K] [--base-lag-turns A,..] [--no-finetune 1] [--no-scratch 1]
 //! [--out DIR]`.
@@ -31,7 +31,7 @@ use std::collections::HashMap;
 use std::time::Instant;
 use trainer::env::evaluate_episode;
 use trainer::generalist::{max_steps_for, min_turn_radius_m, stabilise_heights};
-use trainer::pretrained::Pretrained;
+use trainer::pretrained::{Pretrained, Writers};
 use trainer::{
     BaseKind, EnvConfig, InitKind, PrintingEnv, TrainConfig, Trainer, ZERO_SHOT_DEADBANDS,
     ZERO_SHOT_SMOOTHINGS, choose_zero_shot_filter,
@@ -153,9 +153,11 @@ fn main() {
             i += 1;
         }
     }
-    let weights = match args.get("weights") {
-        Some(dir) => Pretrained::load_dir(std::path::Path::new(dir)).expect("weights"),
-        None => Pretrained::shipped().expect("the shipped weights"),
+    let writers = match args.get("weights") {
+        Some(dir) => {
+            Writers::one(Pretrained::load_dir(std::path::Path::new(dir)).expect("weights"))
+        }
+        None => Writers::shipped().expect("the shipped weights"),
     };
     let curves: u64 = arg(&args, "curves", 20);
     let curve_seed: u64 = arg(&args, "curve-seed", HELD_OUT_SEED);
@@ -181,12 +183,18 @@ fn main() {
         std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../target/generalist");
     let out = std::path::PathBuf::from(arg(&args, "out", default_out.display().to_string()));
     std::fs::create_dir_all(&out).unwrap();
-    println!(
-        "weights sha256 {} ({} episodes, validation {:.4} of follow-tangent)",
-        weights.manifest().weights_sha256,
-        weights.manifest().training.episodes,
-        weights.manifest().training.validation_ratio
-    );
+    for weights in writers.all() {
+        let m = weights.manifest();
+        println!(
+            "weights sha256 {} ({:.1}–{:.1} cm, base turning {} of the lag, {} episodes, validation {:.4} of its base)",
+            m.weights_sha256,
+            m.height_range_m[0] * 100.0,
+            m.height_range_m[1] * 100.0,
+            m.residual.lag_turn,
+            m.training.episodes,
+            m.training.validation_ratio
+        );
+    }
     let template = job_env(
         pattern::Polyline::new(vec![[0.0, 0.0], [0.05, 0.0]]).unwrap(),
         0.05,
@@ -204,6 +212,8 @@ fn main() {
     let mut finetune_rows = Vec::new();
     for (t, thread) in threads.iter().enumerate() {
         let h = heights[t];
+        // the writer a job at this height starts from
+        let weights = writers.for_height(h).expect("a writer");
         let r = min_turn_radius_m(thread);
         let mut cases: Vec<(String, bool, pattern::Polyline)> = (0..curves)
             .map(|k| {
@@ -223,7 +233,7 @@ fn main() {
             let mut inside = probe.clone();
             inside.env.height_m = weights.manifest().height_range_m[0];
             if let Err(reason) = weights.fits(&inside) {
-                println!("| {name} | {:.0} | refused: {reason} | | | | |", h * 100.0);
+                println!("| {name} | {} | refused: {reason} | | | | |", cm(h));
                 continue;
             }
             let mut residual =
@@ -306,8 +316,8 @@ fn main() {
                 )
             };
             println!(
-                "| {name} | {:.0} | {} | {} | {} | {} | {} ({:.3}×) |",
-                h * 100.0,
+                "| {name} | {} | {} | {} | {} | {} | {} ({:.3}×) |",
+                cm(h),
                 cell(z),
                 cell(ft),
                 cell(fl),
@@ -333,7 +343,7 @@ fn main() {
             png(
                 residual.inner().target(),
                 &[zero, tangent, lagged],
-                &out.join(format!("{name}-{:.0}cm.png", h * 100.0)),
+                &out.join(format!("{name}-{}cm.png", cm(h))),
             );
             // exactly `finetune_cases` cases, at k·n/K: a stride of n/K would alias with the
             // six families' cycle (every sixth case is the same family)
@@ -351,11 +361,11 @@ fn main() {
                         )
                     }
                 };
-                let (fine, fine_s) = job("no-finetune", InitKind::Pretrained, Some(&weights));
+                let (fine, fine_s) = job("no-finetune", InitKind::Pretrained, Some(weights));
                 let (scratch, scratch_s) = job("no-scratch", InitKind::Scratch, None);
                 finetune_rows.push(format!(
-                    "| {name} | {:.0} | {:.3} | {:.3} ({fine_s:.0} s) | {:.3} ({scratch_s:.0} s) | {} |",
-                    h * 100.0,
+                    "| {name} | {} | {:.3} | {:.3} ({fine_s:.0} s) | {:.3} ({scratch_s:.0} s) | {} |",
+                    cm(h),
                     z.composite_score_m * 1e3,
                     fine * 1e3,
                     scratch * 1e3,
@@ -428,13 +438,17 @@ fn main() {
     // Time to the first result: what a job does before its first event (set-up with the
     // stabilisation, the zero-shot roll-out), on the presets at each height.
     let mut times = Vec::new();
-    let [lo, hi] = weights.manifest().height_range_m;
-    for &h in heights.iter().filter(|h| (lo..=hi).contains(*h)) {
+    for &h in &heights {
+        let weights = writers.for_height(h).expect("a writer");
+        let [lo, hi] = weights.manifest().height_range_m;
+        if !(lo..=hi).contains(&h) {
+            continue;
+        }
         for (name, curve) in presets() {
             let started = Instant::now();
             let trainer = Trainer::with_pretrained(
                 job_config(&curve, h, 0, InitKind::Pretrained, &base_lag_turns),
-                Some(&weights),
+                Some(weights),
             )
             .expect("trainer");
             let took = started.elapsed().as_secs_f64();
@@ -442,7 +456,7 @@ fn main() {
                 trainer.zero_shot().is_some(),
                 "{name} at {h} m had no zero-shot path"
             );
-            times.push((took, format!("{name} at {:.0} cm", h * 100.0)));
+            times.push((took, format!("{name} at {} cm", cm(h))));
         }
     }
     if times.is_empty() {
@@ -459,4 +473,9 @@ fn main() {
         times.len()
     );
     println!("pictures and generalist.csv in {}", out.display());
+}
+
+/// A height in cm as written in tables and file names: 6.5, 8 (to the millimetre).
+fn cm(height_m: f64) -> f64 {
+    (height_m * 1000.0).round() / 10.0
 }

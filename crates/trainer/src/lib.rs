@@ -44,5 +44,5 @@ pub use trainer::{
     InitKind, InitReport, RESIDUAL_VALUE_BURN_IN_STEPS, Rollout, TrainConfig, TrainOutcome,
     Trainer, ZERO_SHOT_DEADBANDS, ZERO_SHOT_LAG_TURNS, ZERO_SHOT_SMOOTHINGS, ZeroShotChoice,
     ZeroShotFilter, ZeroShotRivals, beats_on_all_three, choose_base_lag_turn, choose_lag_turn,
-    choose_zero_shot_filter, print_bases,
+    choose_zero_shot_filter, print_bases, second_zero_shot_lag_turn,
 };

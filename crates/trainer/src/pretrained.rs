@@ -9,8 +9,10 @@
 //! every tensor's name and shape against the network the manifest describes.
 //! [`Pretrained::fits`] then says whether a job's configuration can use them, and why not.
 //!
-//! The weights shipped with ropetrick (`models/generalist/`, trained by `ropetrick pretrain`)
-//! are compiled into the binary ([`Pretrained::shipped`]) and go through the same checks.
+//! The writers shipped with ropetrick (`models/generalist/` for 2–5 cm on follow-tangent,
+//! `models/generalist-high/` for 6.5–10 cm on the base turning half the lag, both trained by
+//! `ropetrick pretrain`) are compiled into the binary ([`Writers::shipped`]) and go through the
+//! same checks; a job starts from the one for its height ([`Writers::for_height`]).
 
 use crate::net::{NetShape, NetworkKind, PolicyNet};
 use crate::norm::Normaliser;
@@ -147,14 +149,27 @@ pub fn sha256_hex(bytes: &[u8]) -> String {
 
 const SHIPPED_MANIFEST: &[u8] = include_bytes!("../../../models/generalist/manifest.json");
 const SHIPPED_WEIGHTS: &[u8] = include_bytes!("../../../models/generalist/weights.json");
+const SHIPPED_HIGH_MANIFEST: &[u8] =
+    include_bytes!("../../../models/generalist-high/manifest.json");
+const SHIPPED_HIGH_WEIGHTS: &[u8] = include_bytes!("../../../models/generalist-high/weights.json");
 
 impl Pretrained {
-    /// The weights shipped with ropetrick (`models/generalist/`, compiled in), checked.
+    /// The 2–5 cm writer shipped with ropetrick (`models/generalist/`, compiled in), checked.
     pub fn shipped() -> Result<Self, TrainError> {
         Self::from_bytes(
             SHIPPED_MANIFEST,
             SHIPPED_WEIGHTS,
             "the shipped weights (models/generalist)",
+        )
+    }
+
+    /// The 6.5–10 cm writer shipped with ropetrick (`models/generalist-high/`, compiled in),
+    /// checked.
+    pub fn shipped_high() -> Result<Self, TrainError> {
+        Self::from_bytes(
+            SHIPPED_HIGH_MANIFEST,
+            SHIPPED_HIGH_WEIGHTS,
+            "the shipped weights (models/generalist-high)",
         )
     }
 
@@ -422,5 +437,50 @@ impl Pretrained {
         let path = dir.join(MANIFEST_FILE);
         std::fs::write(&path, &json).map_err(|e| TrainError::checkpoint(&path, e))?;
         Self::load_dir(dir)
+    }
+}
+
+/// The writers a run may start from, each trained for its manifest's `height_range_m`. One
+/// network did not learn across 2–10 cm (BENCHMARKS.md "The shipped writer is now the 2–5 cm
+/// one"), and above 5 cm a writer learns only on a base that turns part of the lag, so the
+/// heights are split between writers.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Writers {
+    writers: Vec<Pretrained>,
+}
+
+impl Writers {
+    /// The writers shipped with ropetrick: 2–5 cm (`models/generalist/`) and 6.5–10 cm
+    /// (`models/generalist-high/`), checked.
+    pub fn shipped() -> Result<Self, TrainError> {
+        Ok(Writers {
+            writers: vec![Pretrained::shipped()?, Pretrained::shipped_high()?],
+        })
+    }
+
+    /// Only `writer` (e.g. `--pretrained DIR`), at every height.
+    pub fn one(writer: Pretrained) -> Self {
+        Writers {
+            writers: vec![writer],
+        }
+    }
+
+    /// The writers, in order.
+    pub fn all(&self) -> &[Pretrained] {
+        &self.writers
+    }
+
+    /// The writer for a run at `height_m`: the first whose height range holds it, else the one
+    /// whose range is nearest (the earlier of two as near). Outside every range a run still
+    /// gets that writer's zero-shot print and its policy trains from scratch
+    /// ([`Pretrained::fits`] says why).
+    pub fn for_height(&self, height_m: f64) -> Option<&Pretrained> {
+        let distance = |w: &Pretrained| {
+            let [lo, hi] = w.manifest().height_range_m;
+            (lo - height_m).max(height_m - hi).max(0.0)
+        };
+        self.writers
+            .iter()
+            .min_by(|a, b| distance(a).total_cmp(&distance(b)))
     }
 }

@@ -899,6 +899,24 @@ pub fn choose_lag_turn(bases: &[BasePrint], rivals: Option<&ZeroShotRivals>) -> 
         .map(|p| p.lag_turn)
 }
 
+/// The base the writer's zero-shot prints try besides its own (`writer_lag_turn`): the one
+/// [`choose_lag_turn`] picks from the other `bases`; where it picks none, follow-tangent for a
+/// writer trained on a blend (the 6.5–10 cm one: at 6.5 cm follow-tangent still prints many
+/// curves best), else none. `None` without rivals.
+pub fn second_zero_shot_lag_turn(
+    writer_lag_turn: f64,
+    bases: &[BasePrint],
+    rivals: Option<&ZeroShotRivals>,
+) -> Option<f64> {
+    let others: Vec<BasePrint> = bases
+        .iter()
+        .filter(|p| p.lag_turn != writer_lag_turn)
+        .cloned()
+        .collect();
+    choose_lag_turn(&others, rivals)
+        .or_else(|| (writer_lag_turn != 1.0 && rivals.is_some()).then_some(1.0))
+}
+
 /// A blend becomes a run's own base only where its print's composite is at most this share of
 /// follow-tangent's: on a straight line every base prints the same to the nanometre, and such
 /// a tie should keep follow-tangent, the base jobs have always had. Where the blends matter
@@ -925,7 +943,7 @@ pub fn choose_base_lag_turn(bases: &[BasePrint], tangent_composite_m: f64) -> f6
 /// measure is preferred to one that trades a worse ε for a lower composite, so long as it is no
 /// worse than the writer's base (BENCHMARKS.md "A zero-shot print that beats follow-lagged").
 /// Every pair is printed on the writer's own base and on the one [`choose_lag_turn`] picks
-/// from `bases`, if any. `env` is left acting through the zero-shot print's pair and base,
+/// besides ([`second_zero_shot_lag_turn`]), if any. `env` is left acting through the zero-shot print's pair and base,
 /// ready for that print proper. Jobs pass [`ZERO_SHOT_DEADBANDS`], [`ZERO_SHOT_SMOOTHINGS`],
 /// the bases of [`ZERO_SHOT_LAG_TURNS`] and the two baselines' prints.
 #[allow(clippy::too_many_arguments)]
@@ -938,7 +956,9 @@ pub fn choose_zero_shot_filter(
     bases: &[BasePrint],
     rivals: Option<&ZeroShotRivals>,
 ) -> Result<ZeroShotChoice, TrainError> {
-    let turns: Vec<f64> = choose_lag_turn(bases, rivals).into_iter().collect();
+    let turns: Vec<f64> = second_zero_shot_lag_turn(writer.lag_turn, bases, rivals)
+        .into_iter()
+        .collect();
     let candidates =
         print_zero_shot_candidates(env, policy, writer, deadbands, smoothings, &turns)?;
     let choice = choose_among(&candidates, rivals);

@@ -7,6 +7,7 @@
 use trainer::generalist::max_steps_for;
 use trainer::pretrained::{
     FORMAT, FORMAT_VERSION, MANIFEST_FILE, Manifest, Pretrained, TrainingRecord, WEIGHTS_FILE,
+    Writers,
 };
 use trainer::{
     BaseKind, Dof, EnvConfig, InitKind, TrainConfig, TrainError, Trainer, Vracer,
@@ -446,6 +447,65 @@ fn the_shipped_weights_pass_every_check_and_fit_a_default_job() {
     assert!(weights.manifest().training.episodes > 0);
 }
 
+/// The shipped writers split the heights: 2–5 cm on follow-tangent, 6.5–10 cm on the base
+/// turning half the lag. A job gets the writer whose range holds its height, else the nearest
+/// (the lower of two as near); `Writers::one` serves every height.
+#[test]
+fn each_height_gets_the_shipped_writer_made_for_it() {
+    let writers = Writers::shipped().expect("both shipped writers load");
+    let [low, high] = writers.all() else {
+        panic!("two shipped writers, got {}", writers.all().len())
+    };
+    assert_eq!(low.manifest().height_range_m, [0.02, 0.05]);
+    assert_eq!(low.manifest().residual.lag_turn, 1.0);
+    assert_eq!(high.manifest().height_range_m, [0.065, 0.1]);
+    assert_eq!(high.manifest().residual.lag_turn, 0.5);
+    for weights in [low, high] {
+        let h = weights.manifest().height_range_m[1];
+        assert_eq!(weights.fits(&job(h)), Ok(()), "{}", weights.source());
+    }
+    let sha = |w: &Pretrained| w.manifest().weights_sha256.clone();
+    for (height_m, expected) in [
+        (0.015, low),
+        (0.02, low),
+        (0.05, low),
+        (0.055, low),
+        (0.0575, low),
+        (0.06, high),
+        (0.065, high),
+        (0.08, high),
+        (0.1, high),
+        (0.12, high),
+    ] {
+        assert_eq!(
+            sha(writers.for_height(height_m).unwrap()),
+            sha(expected),
+            "{height_m} m"
+        );
+    }
+    let one = Writers::one(high.clone());
+    assert_eq!(sha(one.for_height(0.02).unwrap()), sha(high));
+}
+
+/// A job at 8 cm starts its policy from the 6.5–10 cm writer: inside its heights, so it
+/// fine-tunes (on the base of the writer's best print) rather than training from scratch.
+#[test]
+fn a_job_at_8_cm_fine_tunes_the_high_writer() {
+    let writers = Writers::shipped().unwrap();
+    let weights = writers.for_height(0.08).unwrap();
+    let trainer = Trainer::with_pretrained(job(0.08), Some(weights)).unwrap();
+    let init = trainer.init();
+    assert!(init.zero_shot && trainer.zero_shot().is_some());
+    assert_eq!(init.policy_init, InitKind::Pretrained, "{init:?}");
+    assert_eq!(init.reason, None);
+    assert_eq!(
+        init.weights_sha256.as_deref(),
+        Some(weights.manifest().weights_sha256.as_str())
+    );
+    let lag_turn = init.fine_tune_lag_turn.expect("a fine-tune base");
+    assert_eq!(trainer.config().residual.lag_turn, lag_turn);
+}
+
 /// The nudged writer of [`write_weights`] on [`job`]'s line at 5 cm, with a fresh residual task
 /// for each print.
 struct NudgedWriter {
@@ -784,6 +844,28 @@ fn the_blend_base_tried_is_the_best_scoring_one_that_beats_both_rivals() {
     );
     assert_eq!(trainer::choose_base_lag_turn(&only(0.25), 1.0), 0.25);
     assert_eq!(trainer::choose_base_lag_turn(&[], 1.0), 1.0);
+    // The writer's second base: a follow-tangent writer's is choose_lag_turn's pick.
+    let second = trainer::second_zero_shot_lag_turn;
+    let r = rivals(1.0);
+    assert_eq!(second(1.0, &bases, Some(&r)), Some(best.0));
+    assert_eq!(
+        second(1.0, &bases, Some(&rivals(0.5 * best.1.composite_score_m))),
+        None
+    );
+    // A writer trained on a blend: the best of the other blends, never its own, ...
+    let other_best = printed
+        .iter()
+        .filter(|p| p.0 != best.0)
+        .min_by(|a, b| a.1.composite_score_m.total_cmp(&b.1.composite_score_m))
+        .unwrap();
+    assert_eq!(second(best.0, &bases, Some(&r)), Some(other_best.0));
+    // ... and follow-tangent where no other blend is picked
+    assert_eq!(second(0.25, &only(0.25), Some(&r)), Some(1.0));
+    assert_eq!(
+        second(0.25, &bases, Some(&rivals(0.5 * best.1.composite_score_m))),
+        Some(1.0)
+    );
+    assert_eq!(second(0.25, &bases, None), None);
 }
 
 /// Outside the writer's heights (these weights: 2–10 cm) a job still gets the writer's
