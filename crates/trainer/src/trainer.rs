@@ -1170,7 +1170,7 @@ impl Trainer {
                     "{heights}: its zero-shot path (controller `pretrained`) is still offered, and the policy trains from scratch"
                 )),
                 (None, false) => Some(
-                    "this run's residual is on the refine plan and the pretrained writer acts on follow-tangent: it gave the zero-shot path (controller `pretrained`) and the policy trains from scratch".to_string()
+                    "this run's residual is on the refine plan and the pretrained writer acts on a base that follows the target (follow-tangent or a blend of the lag): it gave the zero-shot path (controller `pretrained`) and the policy trains from scratch".to_string()
                 ),
                 (None, true) => None,
             },
