@@ -49,8 +49,8 @@ pub struct WorkerConfig {
     pub checkpoint_every: Duration,
     /// libtorch intra-op threads (`None` = the trainer's default).
     pub torch_threads: Option<usize>,
-    /// The pretrained writer `training.init: "pretrained"` jobs start from (`None`: every job
-    /// trains from scratch, and its result says so).
+    /// The pretrained writers `training.init: "pretrained"` jobs start from, each job taking
+    /// the one for its height (`None`: every job trains from scratch, and its result says so).
     pub pretrained: Option<Arc<Writers>>,
 }
 
