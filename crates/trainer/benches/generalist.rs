@@ -2,7 +2,8 @@
 //! `cargo bench -p trainer --bench generalist -- [--weights DIR (default: the shipped writers, each at its heights)] [--curves N] [--heights 2,5,8]
 //! [--curve-seed 1000] [--deadbands D,..] [--smoothings S,..] [--lag-turns A,..] [--composite-only 1]
 //! [--finetune-episodes N] [--finetune-cases K] [--base-lag-turns A,..] [--no-finetune 1] [--no-scratch 1]
-//! [--out DIR]`.
+//! [--out DIR]`. Cargo runs a bench in its package's directory, so a relative `--weights` or
+//! `--out` is relative to `crates/trainer/`.
 //!
 //! Held out: `--curves` curves (default 20) of distribution seed `--curve-seed` (default 1000;
 //! training uses seed 0 and its validation seed 1, `ropetrick pretrain`'s defaults) at each
@@ -154,9 +155,11 @@ fn main() {
         }
     }
     let writers = match args.get("weights") {
-        Some(dir) => {
-            Writers::one(Pretrained::load_dir(std::path::Path::new(dir)).expect("weights"))
-        }
+        Some(dir) => Writers::one(
+            Pretrained::load_dir(std::path::Path::new(dir)).unwrap_or_else(|e| {
+                panic!("--weights {dir} (relative paths start at crates/trainer/): {e}")
+            }),
+        ),
         None => Writers::shipped().expect("the shipped weights"),
     };
     let curves: u64 = arg(&args, "curves", 20);
