@@ -165,7 +165,7 @@ export async function renderJob(main, { id }) {
   const zeroShotDownload = h('p', { id: 'zero-shot-download' });
   const zeroShotPanel = h('section', { class: 'panel', 'aria-labelledby': 'h-zero-shot', id: 'zero-shot', hidden: true },
     h('h2', { id: 'h-zero-shot' }, 'Zero-shot path'),
-    h('p', { class: 'help' }, 'The pretrained writer (one policy trained across many curves) printing this target before any training on it. Usable at once; the job then fine-tunes and delivers the best path it finds.'),
+    h('p', { class: 'help' }, 'The pretrained writer for this height (one policy trained across many curves: ropetrick ships one for 2–5 cm and one for 6.5–10 cm) printing this target before any training on it. Usable at once; the job then trains on this target and delivers the best path it finds, this one included.'),
     zeroShotFacts, zeroShotDownload);
   let zeroShotUrl = null;
   const showZeroShot = (r) => {
