@@ -559,6 +559,29 @@ struct TrainerState {
     best_norm: Option<Normaliser>,
     #[serde(default)]
     action_density: Vec<ActionDensityEpisode>,
+    /// What the policy's network started from (`None` in checkpoints written before it was
+    /// kept): a resumed run reports that, not whichever writer it resumes beside.
+    #[serde(default)]
+    policy_start: Option<PolicyStart>,
+}
+
+impl InitReport {
+    /// Where this run's policy started, as a checkpoint records it.
+    fn policy_start(&self) -> PolicyStart {
+        match (&self.policy_init, &self.weights_sha256) {
+            (InitKind::Pretrained, Some(sha)) => PolicyStart::Writer(sha.clone()),
+            _ => PolicyStart::Scratch,
+        }
+    }
+}
+
+/// Where a checkpointed policy's network started.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+enum PolicyStart {
+    Scratch,
+    /// The writer whose weights file has this SHA-256.
+    Writer(String),
 }
 
 fn infinite() -> f64 {
@@ -625,6 +648,8 @@ pub struct Trainer {
     /// The rivals and base prints of the target, once made ([`Trainer::rivals_and_bases`]).
     rivals_and_bases: Option<(Option<ZeroShotRivals>, Vec<BasePrint>)>,
     init: InitReport,
+    /// Where the policy's network started, as checkpoints record it.
+    policy_start: PolicyStart,
 }
 
 fn apply_threads(cfg: &TrainConfig) {
@@ -985,7 +1010,8 @@ impl Trainer {
         pretrained: Option<&Pretrained>,
     ) -> Result<Self, TrainError> {
         let mut trainer = Self::build(cfg)?;
-        let started_from_writer = trainer.attach_pretrained(pretrained, true)?;
+        let started_from_writer = trainer.attach_pretrained(pretrained, None)?;
+        trainer.policy_start = trainer.init.policy_start();
         if started_from_writer.is_none() {
             trainer.adopt_best_base()?;
         }
@@ -1046,17 +1072,19 @@ impl Trainer {
             baseline_prints: Vec::new(),
             rivals_and_bases: None,
             init: InitReport::scratch(InitKind::Scratch, None),
+            policy_start: PolicyStart::Scratch,
         })
     }
 
-    /// Decide the run's start (see [`with_pretrained`](Self::with_pretrained)); `fresh`: load
-    /// the weights into the learner too (not when resuming, where the checkpoint has its own).
+    /// Decide the run's start (see [`with_pretrained`](Self::with_pretrained)); `resumed`:
+    /// the checkpoint's record of where its policy started, when resuming (the weights are then
+    /// not loaded: the checkpoint has its own; `Some(None)` for a checkpoint without a record).
     /// Returns the zero-shot print's evaluation when the learner now holds the weights (it is
     /// then the untrained policy's evaluation too).
     fn attach_pretrained(
         &mut self,
         pretrained: Option<&Pretrained>,
-        fresh: bool,
+        resumed: Option<Option<&PolicyStart>>,
     ) -> Result<Option<Evaluation>, TrainError> {
         let requested = self.cfg.init;
         if requested == InitKind::Scratch {
@@ -1070,13 +1098,14 @@ impl Trainer {
             );
             return Ok(None);
         };
-        // The writer acts on follow-tangent whatever this run's base is.
+        // The writer acts on the target's tangent reference (follow-tangent or a blend of the
+        // lag) whatever this run's base is.
         let mut probe = self.cfg.clone();
         probe.base = BaseKind::FollowTangent;
         // Outside the writer's heights, and only there, its zero-shot print is still made: it
-        // competes for delivery like every other print, and on the held-out bench at 6.5, 8
-        // and 10 cm it is within 1 % of follow-tangent's composite or better on 59 of 60
-        // curves (BENCHMARKS.md "Turning part of the lag"). The policy is not started from
+        // competes for delivery like every other print: the 2–5 cm writer's, on the held-out
+        // bench at 6.5, 8 and 10 cm, was within 1 % of follow-tangent's composite or better on
+        // 59 of 60 curves (BENCHMARKS.md "Turning part of the lag"). The policy is not started from
         // weights trained at other heights.
         let mut outside_heights = None;
         if let Err(reason) = weights.fits(&probe) {
@@ -1132,10 +1161,21 @@ impl Trainer {
         let summary = evaluate_episode(&mut env, &policy)?;
         let zero_shot = rollout_of(env.inner(), "pretrained", summary.episode_return)?;
         env.inner_mut().set_recording(false);
-        let on_base = self.cfg.base == BaseKind::FollowTangent
+        let would_fine_tune = self.cfg.base == BaseKind::FollowTangent
             && self.cfg.action == ActionKind::Residual
             && outside_heights.is_none();
-        let loaded = on_base && fresh;
+        // A resumed policy that started from scratch or from another writer (the shipped ones
+        // changed under a running job, or `--pretrained` did) goes on as it was.
+        let weights_sha = &weights.manifest().weights_sha256;
+        let started_elsewhere = match resumed.flatten() {
+            Some(PolicyStart::Scratch) => Some("scratch".to_string()),
+            Some(PolicyStart::Writer(sha)) if sha != weights_sha => {
+                Some(format!("another writer (weights sha256 {sha})"))
+            }
+            _ => None,
+        };
+        let on_base = would_fine_tune && started_elsewhere.is_none();
+        let loaded = on_base && resumed.is_none();
         let filter = choice.fine_tune;
         if loaded {
             // the policy started from the writer acts through the best-composite pair (a
@@ -1165,14 +1205,17 @@ impl Trainer {
                 InitKind::Scratch
             },
             zero_shot: true,
-            reason: match (&outside_heights, on_base) {
-                (Some(heights), _) => Some(format!(
+            reason: match (&outside_heights, would_fine_tune, &started_elsewhere) {
+                (Some(heights), _, _) => Some(format!(
                     "{heights}: its zero-shot path (controller `pretrained`) is still offered, and the policy trains from scratch"
                 )),
-                (None, false) => Some(
+                (None, true, Some(start)) => Some(format!(
+                    "the checkpoint's policy started from {start}, and it goes on from there; the zero-shot path (controller `pretrained`) is this writer's"
+                )),
+                (None, false, _) => Some(
                     "this run's residual is on the refine plan and the pretrained writer acts on a base that follows the target (follow-tangent or a blend of the lag): it gave the zero-shot path (controller `pretrained`) and the policy trains from scratch".to_string()
                 ),
-                (None, true) => None,
+                (None, true, None) => None,
             },
             weights_sha256: Some(weights.manifest().weights_sha256.clone()),
             deadband: Some(choice.print.deadband),
@@ -1580,6 +1623,7 @@ impl Trainer {
             refine: self.refine.clone(),
             best_norm: Some(self.best_norm.clone()),
             action_density: self.action_density.clone(),
+            policy_start: Some(self.policy_start.clone()),
         };
         let path = tmp.join(TRAINER_STATE);
         let json = serde_json::to_vec(&state).map_err(|e| TrainError::checkpoint(&path, e))?;
@@ -1688,7 +1732,10 @@ impl Trainer {
         if trainer.cfg.uses_refine() {
             trainer.refine = state.refine;
         }
-        trainer.attach_pretrained(pretrained, false)?;
+        trainer.attach_pretrained(pretrained, Some(state.policy_start.as_ref()))?;
+        trainer.policy_start = state
+            .policy_start
+            .unwrap_or_else(|| trainer.init.policy_start());
         trainer.init.base_lag_turn = trainer.has_base().then_some(trainer.cfg.residual.lag_turn);
         Ok(trainer)
     }

@@ -440,6 +440,54 @@ fn the_zero_shot_print_keeps_the_best_dead_band_and_smoothing_and_the_policy_act
     assert_eq!(resumed.episodes_done(), 1);
 }
 
+/// A checkpoint records where its policy started: resumed beside another writer (the shipped
+/// ones changed under a running job, or `--pretrained` did), the policy goes on as it was and
+/// the result does not claim it fine-tunes the new writer; beside its own writer it does.
+#[test]
+fn a_resumed_policy_keeps_the_writer_it_started_from() {
+    let dir = tempfile::tempdir().unwrap();
+    let first_writer = write_weights(&dir.path().join("first"), &job(0.05));
+    let other_writer = write_weights_with_std(&dir.path().join("other"), &job(0.05), Some(0.1));
+    let first_sha = first_writer.manifest().weights_sha256.clone();
+    let other_sha = other_writer.manifest().weights_sha256.clone();
+    assert_ne!(first_sha, other_sha);
+    let mut fine = job(0.05);
+    fine.episodes = 2;
+    let mut run = Trainer::with_pretrained(fine.clone(), Some(&first_writer)).unwrap();
+    assert_eq!(run.init().policy_init, InitKind::Pretrained);
+    run.run_episode().unwrap();
+    let checkpoint = dir.path().join("checkpoint");
+    run.save_checkpoint(&checkpoint).unwrap();
+
+    let same =
+        Trainer::load_checkpoint_with_pretrained(fine.clone(), &checkpoint, Some(&first_writer))
+            .unwrap();
+    assert_eq!(same.init().policy_init, InitKind::Pretrained);
+    assert_eq!(same.init().reason, None);
+    assert!(same.init().fine_tune_deadband.is_some());
+
+    let moved =
+        Trainer::load_checkpoint_with_pretrained(fine, &checkpoint, Some(&other_writer)).unwrap();
+    let init = moved.init();
+    assert_eq!(init.policy_init, InitKind::Scratch, "{init:?}");
+    let reason = init.reason.as_deref().unwrap();
+    assert!(
+        reason.contains("another writer") && reason.contains(&first_sha),
+        "{reason}"
+    );
+    assert_eq!(init.fine_tune_deadband, None);
+    assert_eq!(init.fine_tune_lag_turn, None);
+    // the zero-shot print is the writer's it resumed beside, and says so
+    assert!(init.zero_shot && moved.zero_shot().is_some());
+    assert_eq!(init.weights_sha256.as_deref(), Some(other_sha.as_str()));
+    assert_eq!(moved.episodes_done(), 1);
+    // saved again, it still records the first writer
+    let again = dir.path().join("again");
+    moved.save_checkpoint(&again).unwrap();
+    let state = std::fs::read_to_string(again.join("trainer_state.json")).unwrap();
+    assert!(state.contains(&first_sha), "{state:.300}");
+}
+
 #[test]
 fn the_shipped_weights_pass_every_check_and_fit_a_default_job() {
     let weights = Pretrained::shipped().expect("the shipped weights load");
