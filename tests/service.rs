@@ -479,6 +479,12 @@ fn a_pretrained_job_sends_the_writers_zero_shot_path_first_then_fine_tunes() {
                 .unwrap_or_else(|| panic!("init.{key}"));
             assert!([1.0, 0.25, 0.5, 0.75].contains(&share), "{key} {share}");
         }
+        // and whether the zero-shot writer was averaged with its mirror image
+        assert!(
+            result["init"]["mirror_averaged"].is_boolean(),
+            "{}",
+            result["init"]
+        );
         assert_eq!(
             result["init"]["policy_init"], "pretrained",
             "{}",

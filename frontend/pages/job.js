@@ -192,6 +192,11 @@ export async function renderJob(main, { id }) {
         ? 'follow-tangent: the whole lag turned with the target (chosen among the bases tried on this target)'
         : `${number(r.init.lag_turn * 100, 2)} % of the lag turned with the target, the rest following it ahead (chosen among the bases tried on this target)`]);
     }
+    if (typeof r.init?.mirror_averaged === 'boolean') {
+      rows.push(['Writer', r.init.mirror_averaged
+        ? 'averaged with its mirror image, so that it has no handedness (chosen among both ways tried on this target)'
+        : 'as trained (chosen among both ways tried on this target: as trained, and averaged with its mirror image)']);
+    }
     if (r.init?.reason) rows.push(['Fine-tuning', r.init.reason]);
     zeroShotFacts.replaceChildren(...rows.flatMap(([k, v]) => [h('dt', {}, k), h('dd', {}, v)]));
     if (typeof r.gcode === 'string' && r.gcode.length > 0) {

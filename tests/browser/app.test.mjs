@@ -442,8 +442,10 @@ test('a running job shows the latest deposit live and the zero-shot path; Cancel
   assert.match(await p.page.getAttribute('#zero-shot-gcode', 'href'), /^blob:/);
   assert.match(await p.page.textContent('#zero-shot-facts'), /Composite score\s*[0-9.]+ mm/);
   // and the dead band and smoothing its print was chosen with
-  assert.match(await p.page.textContent('#zero-shot-facts'), /Dead band\s*(none|5 %|15 %)/);
+  assert.match(await p.page.textContent('#zero-shot-facts'), /Dead band\s*(none|5 %|15 %|30 %)/);
   assert.match(await p.page.textContent('#zero-shot-facts'), /Smoothing\s*(none|30 %|50 %|70 %|85 %)/);
+  // and whether the writer acted as trained or averaged with its mirror image
+  assert.match(await p.page.textContent('#zero-shot-facts'), /Writer\s*(as trained|averaged with its mirror image)/);
   await shot(p.page, 'desktop-job-running');
   await p.page.click('#cancel-job');
   const state = await waitForState(p.page, ['cancelled', 'failed', 'succeeded'], 90_000);

@@ -399,6 +399,15 @@ impl ResidualEnv {
         Ok(())
     }
 
+    /// The reflection of this task across the trace's tangent, for the contact observation
+    /// (`None` for the others, which are in the plate's frame). The physics has no handedness,
+    /// so a target's mirror image is printed by the mirror image of a print of it.
+    pub fn contact_mirror(&self) -> Option<ContactMirror> {
+        (self.env.config().observation == Observation::Contact).then_some(ContactMirror {
+            lookahead_points: self.cfg.lookahead_points,
+        })
+    }
+
     /// The residual's state: plan time and normal offset.
     pub fn tracker(&self) -> Tracker {
         self.tracker
@@ -569,6 +578,37 @@ impl ResidualEnv {
             })
             .sum();
         total / points.len() as f64
+    }
+}
+
+/// The reflection of the contact observation and of the residual's action across the
+/// deposited trace's tangent ([`ResidualEnv::contact_mirror`]): every lateral length, signed
+/// curvature and normal offset changes sign, everything along the tangent (and the height)
+/// stays. A policy acting on a mirrored observation and mirrored back acts as it would on the
+/// mirror image of the task.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct ContactMirror {
+    lookahead_points: usize,
+}
+
+impl ContactMirror {
+    /// Reflect one contact observation in place (its layout: the module's doc).
+    pub fn observation(&self, obs: &mut [f64]) {
+        let points = self.lookahead_points + 1; // the target's points ahead, then the nozzle
+        for k in 0..points {
+            obs[2 * k + 1] = -obs[2 * k + 1];
+        }
+        let rest = 2 * points;
+        // target and laid curvature, along error (kept), across error, S/L and progress error
+        // (kept), n, then the last action's normal rate (its progress and vz are kept)
+        for i in [rest, rest + 1, rest + 3, rest + 6, rest + 7] {
+            obs[i] = -obs[i];
+        }
+    }
+
+    /// Reflect one action in place: the normal offset's rate changes sign.
+    pub fn action(&self, action: &mut [f64]) {
+        action[0] = -action[0];
     }
 }
 

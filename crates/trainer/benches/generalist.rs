@@ -1,6 +1,6 @@
 //! The pretrained generalist on curves it never saw (BENCHMARKS.md "The pretrained writer"):
 //! `cargo bench -p trainer --bench generalist -- [--weights DIR (default: the shipped writers, each at its heights)] [--curves N] [--heights 2,5,8]
-//! [--curve-seed 1000] [--deadbands D,..] [--smoothings S,..] [--lag-turns A,..] [--composite-only 1]
+//! [--curve-seed 1000] [--deadbands D,..] [--smoothings S,..] [--lag-turns A,..] [--composite-only 1] [--no-mirror 1]
 //! [--finetune-episodes N] [--finetune-cases K] [--base-lag-turns A,..] [--no-finetune 1] [--no-scratch 1]
 //! [--out DIR]`. Cargo runs a bench in its package's directory, so a relative `--weights` or
 //! `--out` is relative to `crates/trainer/`.
@@ -11,7 +11,8 @@
 //! dead bands and smoothings, the best composite among the prints that beat follow-lagged on
 //! all three measures and score no worse than follow-tangent, else the best of all,
 //! `trainer::choose_zero_shot_filter`; `--deadbands` and `--smoothings` replace the job's
-//! lists, `--composite-only` drops the preference for beating follow-lagged), follow-lagged
+//! lists, `--composite-only` drops the preference for beating follow-lagged, `--no-mirror`
+//! the writer averaged with its mirror image), follow-lagged
 //! and follow-tangent (mean deviation, Hausdorff, ε, composite; where it does not beat
 //! follow-lagged on all three, the ones it lost); with `--finetune-episodes N > 0`, for
 //! `--finetune-cases` cases of each height spread evenly over its list (at k·n/K), a job
@@ -30,7 +31,6 @@ use printing::reference::Plan;
 use printing::residual::ResidualEnv;
 use std::collections::HashMap;
 use std::time::Instant;
-use trainer::env::evaluate_episode;
 use trainer::generalist::{max_steps_for, min_turn_radius_m, stabilise_heights};
 use trainer::pretrained::{Pretrained, Writers};
 use trainer::{
@@ -166,6 +166,7 @@ fn main() {
     let curve_seed: u64 = arg(&args, "curve-seed", HELD_OUT_SEED);
     let mut filters_chosen: Vec<(f64, f64)> = Vec::new();
     let mut lag_turns_chosen: Vec<f64> = Vec::new();
+    let mut mirror_averaged_chosen = 0usize;
     let mut writer_against_base: Vec<std::cmp::Ordering> = Vec::new();
     let list = |key: &str, default: &[f64]| -> Vec<f64> {
         args.get(key).map_or(default.to_vec(), |v| {
@@ -268,6 +269,11 @@ fn main() {
                 &weights.manifest().residual,
                 &deadbands,
                 &smoothings,
+                if args.contains_key("no-mirror") {
+                    &[false]
+                } else {
+                    &trainer::ZERO_SHOT_MIRRORINGS
+                },
                 &trainer::print_bases(&env, &lag_turns),
                 (!args.contains_key("composite-only")).then_some(&rivals),
             )
@@ -275,8 +281,8 @@ fn main() {
             let filter = choice.print;
             filters_chosen.push((filter.deadband, filter.smoothing));
             lag_turns_chosen.push(filter.lag_turn);
-            residual.begin_evaluation();
-            evaluate_episode(&mut residual, &policy).expect("zero-shot");
+            mirror_averaged_chosen += usize::from(filter.mirror_averaged);
+            trainer::print_zero_shot(&mut residual, &policy, filter).expect("zero-shot");
             let zero = scored(residual.inner(), "zero-shot");
             // the zero-shot print's base alone (the writer silenced), to say what the writer
             // adds to the base it chose
@@ -421,6 +427,10 @@ fn main() {
             ))
             .collect::<Vec<_>>()
             .join(", ")
+    );
+    println!(
+        "zero-shot print by the writer averaged with its mirror image: {mirror_averaged_chosen} of {}",
+        lag_turns_chosen.len()
     );
     let tally_of = |o: std::cmp::Ordering| writer_against_base.iter().filter(|c| **c == o).count();
     println!(

@@ -281,6 +281,15 @@ impl Vracer {
         self.input_view().evaluate(history)
     }
 
+    /// How many of the last observations the network reads: 1 for the MLP, the BPTT window
+    /// and the current one for the LSTM.
+    pub fn input_frames(&self) -> usize {
+        match self.net.shape().kind {
+            NetworkKind::Mlp => 1,
+            NetworkKind::Lstm => self.cfg.bptt_window + 1,
+        }
+    }
+
     /// Deterministic action (the mean through tanh) for evaluation.
     pub fn act_deterministic(&self, history: &[f64]) -> Vec<f64> {
         let (_, mean, _) = self.evaluate_policy(history);

@@ -21,7 +21,7 @@ use pattern::metrics::Metrics;
 use printing::baselines::{self, Baseline};
 use printing::reference::{Plan, TangentReference, run_plan};
 use printing::refine::{Refine, RefineConfig, RefinePhase};
-use printing::residual::{ResidualConfig, ResidualEnv};
+use printing::residual::{ContactMirror, ResidualConfig, ResidualEnv};
 use printing::{EnvConfig, LeadIn, Observation, PrintingEnv, PrintingError, null_as_inf};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
@@ -97,8 +97,9 @@ pub struct InitReport {
     #[serde(default)]
     pub smoothing: Option<f64>,
     /// The dead band a policy started from the writer fine-tunes through: that of the writer's
-    /// best-composite print on this target (the zero-shot print's too, unless that one was
-    /// chosen for beating follow-lagged); `None` when the policy did not start from the writer.
+    /// best-composite print on this target acting as it is, not mirror-averaged (the zero-shot
+    /// print's too, unless that one was chosen for beating follow-lagged or was
+    /// mirror-averaged); `None` when the policy did not start from the writer.
     #[serde(default)]
     pub fine_tune_deadband: Option<f64>,
     /// The smoothing a policy started from the writer fine-tunes through, chosen with
@@ -115,6 +116,12 @@ pub struct InitReport {
     /// chosen with [`fine_tune_deadband`](Self::fine_tune_deadband).
     #[serde(default)]
     pub fine_tune_lag_turn: Option<f64>,
+    /// Whether the zero-shot print's writer acted by the mean of its action and its mirror
+    /// image's ([`ZeroShotFilter::mirror_averaged`]); every pair and base is printed both ways.
+    /// A policy started from the writer fine-tunes it as it is. `None` without a zero-shot
+    /// print and in results written before it existed.
+    #[serde(default)]
+    pub mirror_averaged: Option<bool>,
     /// The share of the lag turned by the base this run's policy acts on (and its refine plan
     /// refines): chosen from the base prints of [`TrainConfig::base_lag_turns`] and
     /// follow-tangent ([`choose_base_lag_turn`]), or the writer's fine-tune base, or the one the
@@ -151,6 +158,14 @@ pub const ZERO_SHOT_SMOOTHINGS: [f64; 5] = [0.0, 0.3, 0.5, 0.7, 0.85];
 /// Three prints of the base without the writer, a small share of the first result's time.
 pub const ZERO_SHOT_LAG_TURNS: [f64; 3] = [0.25, 0.5, 0.75];
 
+/// Whether the zero-shot print tries the writer as it is, and averaged with its mirror image
+/// ([`ZeroShotFilter::mirror_averaged`]), through every pair and base: the averaged writer
+/// lays a straight line straight where the writer drifts, and its print was the zero-shot one
+/// on 42 of 54 held-out cases at 2 and 5 cm and 44 of 81 at 6.5–10 cm (BENCHMARKS.md "The
+/// writer averaged with its mirror image"). It doubles the writer's prints; the stabilisation
+/// and the base prints before them stay.
+pub const ZERO_SHOT_MIRRORINGS: [bool; 2] = [false, true];
+
 /// How the writer's zero-shot print filters its actions (the dead band and the smoothing) and
 /// the base it acts on (the share of the lag turned), chosen on the target
 /// ([`choose_zero_shot_filter`]).
@@ -162,6 +177,13 @@ pub struct ZeroShotFilter {
     pub smoothing: f64,
     /// [`ResidualConfig::lag_turn`].
     pub lag_turn: f64,
+    /// Whether the writer acts by the mean of its action and its mirror image's: the action it
+    /// takes on the task reflected across the trace's tangent, reflected back
+    /// ([`ContactMirror`]). Nothing in the physics has a handedness, but the writer learnt a
+    /// little of one: on a straight line its mean normal rate is not zero and the trace drifts
+    /// sideways. Averaged with its mirror image it acts exactly symmetrically, so on a target
+    /// that is its own mirror image (a line) the print is too.
+    pub mirror_averaged: bool,
 }
 
 impl InitReport {
@@ -178,6 +200,7 @@ impl InitReport {
             fine_tune_smoothing: None,
             lag_turn: None,
             fine_tune_lag_turn: None,
+            mirror_averaged: None,
             base_lag_turn: None,
         }
     }
@@ -698,8 +721,9 @@ pub struct ZeroShotChoice {
     /// the best by composite score; where none does, or no rivals were given, the best by
     /// composite of all.
     pub print: ZeroShotFilter,
-    /// The filter whose print has the best composite score of all: a policy started from the
-    /// writer fine-tunes through it, since its training keeps the best composite.
+    /// The filter whose print has the best composite score of the writer's prints as it is (not
+    /// mirror-averaged: a network cannot act so): a policy started from the writer fine-tunes
+    /// through it, since its training keeps the best composite.
     pub fine_tune: ZeroShotFilter,
     /// The evaluation of the writer through `fine_tune` (the started policy's first).
     fine_tune_evaluation: Evaluation,
@@ -719,12 +743,14 @@ struct ZeroShotCandidate {
 /// run on one copy of `env` per core, in order within each, and come back in pair order: the
 /// same candidates as one after the other, in about half the time on 2 cores (the first result
 /// of a job waits for all of them).
+#[allow(clippy::too_many_arguments)]
 fn print_zero_shot_candidates(
     env: &mut ResidualEnv,
     policy: &Vracer,
     writer: &ResidualConfig,
     deadbands: &[f64],
     smoothings: &[f64],
+    mirrorings: &[bool],
     lag_turns: &[f64],
 ) -> Result<Vec<ZeroShotCandidate>, TrainError> {
     let with_own = |own: f64, list: &[f64]| {
@@ -740,19 +766,34 @@ fn print_zero_shot_candidates(
     let mut turns = vec![writer.lag_turn];
     turns.extend(lag_turns.iter().filter(|&&a| a != writer.lag_turn));
     turns.dedup();
-    let filters: Vec<ZeroShotFilter> = turns
+    // the writer as it is first (a tie keeps it), and mirror-averaged only where the task has
+    // a mirror (the contact observation)
+    let mut mirrorings: Vec<bool> = std::iter::once(false)
+        .chain(
+            mirrorings
+                .iter()
+                .copied()
+                .filter(|&m| m && env.contact_mirror().is_some()),
+        )
+        .collect();
+    mirrorings.dedup();
+    let filters: Vec<ZeroShotFilter> = mirrorings
         .iter()
-        .flat_map(|&lag_turn| {
-            let smoothings = &smoothings;
-            deadbands.iter().flat_map(move |&deadband| {
-                smoothings.iter().map(move |&smoothing| ZeroShotFilter {
-                    deadband,
-                    smoothing,
-                    lag_turn,
+        .flat_map(|&mirror_averaged| {
+            let (deadbands, smoothings) = (&deadbands, &smoothings);
+            turns.iter().flat_map(move |&lag_turn| {
+                deadbands.iter().flat_map(move |&deadband| {
+                    smoothings.iter().map(move |&smoothing| ZeroShotFilter {
+                        deadband,
+                        smoothing,
+                        lag_turn,
+                        mirror_averaged,
+                    })
                 })
             })
         })
         .collect();
+    let frames = policy.input_frames();
     let threads = std::thread::available_parallelism()
         .map_or(1, |n| n.get())
         .min(filters.len());
@@ -776,6 +817,7 @@ fn print_zero_shot_candidates(
                                 &mut own,
                                 |h| actor.act_deterministic(h),
                                 filter,
+                                frames,
                             )
                         })
                         .collect::<Result<Vec<_>, TrainError>>()
@@ -784,7 +826,9 @@ fn print_zero_shot_candidates(
             .collect();
         let mut candidates = here
             .iter()
-            .map(|&filter| print_zero_shot_candidate(env, |h| policy.act_deterministic(h), filter))
+            .map(|&filter| {
+                print_zero_shot_candidate(env, |h| policy.act_deterministic(h), filter, frames)
+            })
             .collect::<Result<Vec<_>, TrainError>>()?;
         for handle in handles {
             let printed = handle
@@ -796,17 +840,15 @@ fn print_zero_shot_candidates(
     })
 }
 
-/// One print of the target through `filter`, acting by `act`.
+/// One print of the target through `filter`, acting by `act` (a policy that reads the last
+/// `frames` observations).
 fn print_zero_shot_candidate(
     env: &mut ResidualEnv,
     act: impl Fn(&[f64]) -> Vec<f64>,
     filter: ZeroShotFilter,
+    frames: usize,
 ) -> Result<ZeroShotCandidate, TrainError> {
-    env.set_lag_turn(filter.lag_turn)?;
-    env.set_deadband(filter.deadband)?;
-    env.set_smoothing(filter.smoothing)?;
-    env.begin_evaluation();
-    let summary = evaluate_episode_with(env, act)?;
+    let summary = print_through(env, act, filter, frames)?;
     let (metrics, composite_score_m) = env.inner().scored();
     Ok(ZeroShotCandidate {
         filter,
@@ -817,6 +859,59 @@ fn print_zero_shot_candidate(
         },
         metrics: metrics.ok(),
     })
+}
+
+/// Set `env` to act through `filter` and print the whole target by `act` (a policy reading
+/// the last `frames` observations), averaged with its mirror image where the filter says so.
+fn print_through(
+    env: &mut ResidualEnv,
+    act: impl Fn(&[f64]) -> Vec<f64>,
+    filter: ZeroShotFilter,
+    frames: usize,
+) -> Result<crate::env::EpisodeSummary, TrainError> {
+    env.set_lag_turn(filter.lag_turn)?;
+    env.set_deadband(filter.deadband)?;
+    env.set_smoothing(filter.smoothing)?;
+    env.begin_evaluation();
+    let mirror = env.contact_mirror().filter(|_| filter.mirror_averaged);
+    let dim = env.obs_dim();
+    match mirror {
+        None => evaluate_episode_with(env, act),
+        Some(mirror) => evaluate_episode_with(env, |h| {
+            mirror_averaged_action(&act, mirror, dim, frames, h)
+        }),
+    }
+}
+
+/// The mean of `act`'s action on `history` (observations of `dim` values) and of its action
+/// on the mirror image of the last `frames` of them, mirrored back.
+fn mirror_averaged_action(
+    act: &impl Fn(&[f64]) -> Vec<f64>,
+    mirror: ContactMirror,
+    dim: usize,
+    frames: usize,
+    history: &[f64],
+) -> Vec<f64> {
+    let own = act(history);
+    let start = history.len().saturating_sub(frames * dim);
+    let mut reflected = history[start..].to_vec();
+    for obs in reflected.chunks_mut(dim) {
+        mirror.observation(obs);
+    }
+    let mut image = act(&reflected);
+    mirror.action(&mut image);
+    own.iter().zip(&image).map(|(a, b)| 0.5 * (a + b)).collect()
+}
+
+/// The writer's zero-shot print of `env`'s target by `policy` through `filter` (the
+/// [`ZeroShotChoice::print`] of [`choose_zero_shot_filter`]); `env` is left acting through it.
+pub fn print_zero_shot(
+    env: &mut ResidualEnv,
+    policy: &Vracer,
+    filter: ZeroShotFilter,
+) -> Result<crate::env::EpisodeSummary, TrainError> {
+    let frames = policy.input_frames();
+    print_through(env, |h| policy.act_deterministic(h), filter, frames)
 }
 
 /// The two pairs of [`ZeroShotChoice`] among `candidates` (not empty): the first of the best
@@ -836,6 +931,9 @@ fn choose_among(
         })
     }
     let overall = best(candidates.iter()).expect("at least the writer's own pair");
+    // a policy fine-tunes the writer as it is: the network cannot act mirror-averaged
+    let plain = best(candidates.iter().filter(|c| !c.filter.mirror_averaged))
+        .expect("at least the writer's own pair");
     let beating = rivals.and_then(|rivals| {
         best(candidates.iter().filter(|c| {
             c.evaluation.composite_score_m <= rivals.follow_tangent_composite_m
@@ -846,8 +944,8 @@ fn choose_among(
     });
     ZeroShotChoice {
         print: beating.unwrap_or(overall).filter,
-        fine_tune: overall.filter,
-        fine_tune_evaluation: overall.evaluation,
+        fine_tune: plain.filter,
+        fine_tune_evaluation: plain.evaluation,
     }
 }
 
@@ -968,9 +1066,12 @@ pub fn choose_base_lag_turn(bases: &[BasePrint], tangent_composite_m: f64) -> f6
 /// measure is preferred to one that trades a worse ε for a lower composite, so long as it is no
 /// worse than the writer's base (BENCHMARKS.md "A zero-shot print that beats follow-lagged").
 /// Every pair is printed on the writer's own base and on the one [`choose_lag_turn`] picks
-/// besides ([`second_zero_shot_lag_turn`]), if any. `env` is left acting through the zero-shot print's pair and base,
-/// ready for that print proper. Jobs pass [`ZERO_SHOT_DEADBANDS`], [`ZERO_SHOT_SMOOTHINGS`],
-/// the bases of [`ZERO_SHOT_LAG_TURNS`] and the two baselines' prints.
+/// besides ([`second_zero_shot_lag_turn`]), if any, and, where `mirrorings` holds `true`, also
+/// by the writer averaged with its mirror image ([`ZeroShotFilter::mirror_averaged`]; the
+/// fine-tune's pair is of the writer's prints as it is). `env` is left acting through the
+/// zero-shot print's pair and base ([`print_zero_shot`] makes that print proper). Jobs pass
+/// [`ZERO_SHOT_DEADBANDS`], [`ZERO_SHOT_SMOOTHINGS`], [`ZERO_SHOT_MIRRORINGS`], the bases of
+/// [`ZERO_SHOT_LAG_TURNS`] and the two baselines' prints.
 #[allow(clippy::too_many_arguments)]
 pub fn choose_zero_shot_filter(
     env: &mut ResidualEnv,
@@ -978,14 +1079,16 @@ pub fn choose_zero_shot_filter(
     writer: &ResidualConfig,
     deadbands: &[f64],
     smoothings: &[f64],
+    mirrorings: &[bool],
     bases: &[BasePrint],
     rivals: Option<&ZeroShotRivals>,
 ) -> Result<ZeroShotChoice, TrainError> {
     let turns: Vec<f64> = second_zero_shot_lag_turn(writer.lag_turn, bases, rivals)
         .into_iter()
         .collect();
-    let candidates =
-        print_zero_shot_candidates(env, policy, writer, deadbands, smoothings, &turns)?;
+    let candidates = print_zero_shot_candidates(
+        env, policy, writer, deadbands, smoothings, mirrorings, &turns,
+    )?;
     let choice = choose_among(&candidates, rivals);
     env.set_lag_turn(choice.print.lag_turn)?;
     env.set_deadband(choice.print.deadband)?;
@@ -1153,12 +1256,12 @@ impl Trainer {
             &weights.manifest().residual,
             &ZERO_SHOT_DEADBANDS,
             &ZERO_SHOT_SMOOTHINGS,
+            &ZERO_SHOT_MIRRORINGS,
             &bases,
             rivals.as_ref(),
         )?;
         env.inner_mut().set_recording(true);
-        env.begin_evaluation();
-        let summary = evaluate_episode(&mut env, &policy)?;
+        let summary = print_zero_shot(&mut env, &policy, choice.print)?;
         let zero_shot = rollout_of(env.inner(), "pretrained", summary.episode_return)?;
         env.inner_mut().set_recording(false);
         let would_fine_tune = self.cfg.base == BaseKind::FollowTangent
@@ -1224,6 +1327,7 @@ impl Trainer {
             fine_tune_smoothing: on_base.then_some(filter.smoothing),
             lag_turn: Some(choice.print.lag_turn),
             fine_tune_lag_turn: on_base.then_some(filter.lag_turn),
+            mirror_averaged: Some(choice.print.mirror_averaged),
             base_lag_turn: None,
         };
         self.zero_shot = Some(zero_shot);

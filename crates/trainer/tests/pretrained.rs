@@ -226,10 +226,11 @@ fn fits_names_why_a_job_cannot_start_from_the_weights() {
 }
 
 /// With zero episodes the kept policy is the writer through the best-composite pair
-/// (`fine_tune_deadband`, `fine_tune_smoothing`, on the base of `fine_tune_lag_turn`). The zero-shot print is that same print,
-/// unless its own pair was chosen for beating follow-lagged on all three measures: then it
-/// does beat it, its composite is no better than the kept policy's and no worse than
-/// follow-tangent's.
+/// (`fine_tune_deadband`, `fine_tune_smoothing`, on the base of `fine_tune_lag_turn`). The
+/// zero-shot print is that same print, unless its own pair was chosen for beating
+/// follow-lagged on all three measures, or it was mirror-averaged: then it beats
+/// follow-lagged on all three or has a composite below the kept policy's, and it is no worse
+/// than follow-tangent's.
 fn assert_kept_writer_and_zero_shot_agree(
     init: &trainer::InitReport,
     outcome: &trainer::TrainOutcome,
@@ -249,17 +250,24 @@ fn assert_kept_writer_and_zero_shot_agree(
             init.fine_tune_deadband,
             init.fine_tune_smoothing,
             init.fine_tune_lag_turn,
-        );
+        )
+        && init.mirror_averaged == Some(false);
     if same_pair {
         assert_eq!(outcome.policy.deposited, zero_shot.deposited);
-    } else {
-        assert!(trainer::beats_on_all_three(
-            &zero_shot.metrics,
-            &baseline("follow-lagged")
-        ));
-        let composite = zero_shot.metrics.composite_score_m;
-        assert!(outcome.policy.metrics.composite_score_m <= composite);
+        return;
+    }
+    let composite = zero_shot.metrics.composite_score_m;
+    let kept = outcome.policy.metrics.composite_score_m;
+    if trainer::beats_on_all_three(&zero_shot.metrics, &baseline("follow-lagged")) {
         assert!(composite <= baseline("follow-tangent").composite_score_m);
+        if init.mirror_averaged == Some(false) {
+            assert!(kept <= composite);
+        }
+    } else {
+        // no print beat follow-lagged: the zero-shot print is the best composite of all, the
+        // mirror-averaged writer's, below the writer's own best
+        assert_eq!(init.mirror_averaged, Some(true));
+        assert!(composite <= kept);
     }
 }
 
@@ -639,6 +647,7 @@ impl NudgedWriter {
             &self.cfg.residual,
             bands,
             smoothings,
+            &[false],
             &[],
             rivals,
         )
@@ -674,6 +683,32 @@ fn the_zero_shot_filter_is_the_best_scoring_pair_of_band_and_smoothing() {
     assert_ne!(prints[0], prints[1]);
     // inside the band it never acts, whatever the smoothing
     assert_eq!(prints[2], prints[3]);
+}
+
+/// The nudged writer acts with a handedness: the same normal-offset rate whatever it
+/// observes. Averaged with its mirror image that rate cancels exactly, so it prints its base
+/// bit for bit (a zero action is the base, exactly); as it is, it moves off the base.
+#[test]
+fn the_writer_averaged_with_its_mirror_image_loses_its_handedness() {
+    use trainer::env::evaluate_episode_with;
+    let writer = NudgedWriter::new();
+    let print = |mirror_averaged: bool| {
+        let mut task = writer.task();
+        let filter = trainer::ZeroShotFilter {
+            deadband: 0.0,
+            smoothing: 0.0,
+            lag_turn: 1.0,
+            mirror_averaged,
+        };
+        trainer::print_zero_shot(&mut task, &writer.policy, filter).unwrap();
+        task.inner().printed().to_vec()
+    };
+    let mut base = writer.task();
+    base.begin_evaluation();
+    evaluate_episode_with(&mut base, |_| vec![0.0, 0.0]).unwrap();
+    let base = base.inner().printed().to_vec();
+    assert_eq!(print(true), base);
+    assert_ne!(print(false), base);
 }
 
 /// With rivals, the zero-shot print's pair is the best composite among the pairs whose print
