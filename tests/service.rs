@@ -133,9 +133,19 @@ fn check_result(result: &Value, baselines: &[&str]) {
         assert!(!rollout["nozzle"].as_array().unwrap().is_empty());
     }
     assert!(result["target"]["points_m"].as_array().unwrap().len() >= 2);
-    // Delivered: the controller with the lowest composite score.
-    let best = std::iter::once(policy)
+    // Delivered: the controller with the lowest composite score, ties to the first: the
+    // policy, or the zero-shot path in a job that trained no episode
+    let mut candidates: Vec<&Value> = std::iter::once(policy)
         .chain(result["baselines"].as_array().unwrap())
+        .collect();
+    if result["episodes_done"] == 0
+        && let Some(at) = candidates.iter().position(|r| r["name"] == "pretrained")
+    {
+        let zero_shot = candidates.remove(at);
+        candidates.insert(0, zero_shot);
+    }
+    let best = candidates
+        .into_iter()
         .min_by(|a, b| {
             let score = |r: &Value| r["metrics"]["composite_score_m"].as_f64().unwrap();
             score(a).total_cmp(&score(b))

@@ -429,6 +429,7 @@ export async function renderJob(main, { id }) {
     }));
     const kept = ro?.name === 'policy' && result && 'best_episode' in result
       ? (result.best_episode === null ? ' The kept policy is the untrained one (no evaluation beat it).' : ` The kept policy was evaluated after episode ${result.best_episode + 1}.`)
+        + (result.policy_mirror_averaged === true ? ' This path is the kept policy averaged with its mirror image, which printed better than the policy as it is.' : '')
       : '';
     const isDelivered = ro && deliveredOf(result)?.controller === ro.name ? ' The delivered controller.' : '';
     overlayNote.textContent = ro

@@ -83,6 +83,7 @@ pub fn convert(spec: &JobSpec) -> Result<TrainConfig> {
             Some(_) => Vec::new(),
             None => trainer::ZERO_SHOT_LAG_TURNS.to_vec(),
         },
+        mirror_averaged_policy: true,
         init: match training.init {
             jobs::Init::Pretrained => InitKind::Pretrained,
             jobs::Init::Scratch => InitKind::Scratch,

@@ -124,6 +124,7 @@ fn main() {
         residual: trainer::ResidualConfig::default(),
         init: trainer::InitKind::Scratch,
         base_lag_turns: Vec::new(),
+        mirror_averaged_policy: false,
     };
     if case == "throughput" {
         throughput(cfg);

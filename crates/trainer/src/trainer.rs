@@ -251,6 +251,16 @@ pub struct TrainConfig {
     /// writer fine-tunes on the base of the writer's best print instead.
     #[serde(default)]
     pub base_lag_turns: Vec<f64>,
+    /// Whether the kept policy's final print is also made averaged with its mirror image, the
+    /// better of the two by composite being the `policy` path (residual task, contact
+    /// observation; [`TrainOutcome::policy_mirror_averaged`]). True in a job, and in
+    /// checkpoints written before it existed.
+    #[serde(default = "mirror_averaged_policy_default")]
+    pub mirror_averaged_policy: bool,
+}
+
+fn mirror_averaged_policy_default() -> bool {
+    true
 }
 
 /// Episodes of a default job (two-second windows and whole prints of the residual task).
@@ -304,6 +314,7 @@ impl TrainConfig {
             },
             init: InitKind::Pretrained,
             base_lag_turns: ZERO_SHOT_LAG_TURNS.to_vec(),
+            mirror_averaged_policy: true,
         }
     }
 
@@ -492,6 +503,11 @@ pub struct TrainOutcome {
     /// What the run started from (`None` in results written before pretrained weights).
     #[serde(default)]
     pub init: Option<InitReport>,
+    /// Whether `policy` is the kept policy averaged with its mirror image (that print scored
+    /// better than the policy's own; [`TrainConfig::mirror_averaged_policy`]); false in results
+    /// written before it existed.
+    #[serde(default)]
+    pub policy_mirror_averaged: bool,
 }
 
 /// How many V-RACER episodes the action density samples (evenly spread, the last included).
@@ -673,6 +689,8 @@ pub struct Trainer {
     init: InitReport,
     /// Where the policy's network started, as checkpoints record it.
     policy_start: PolicyStart,
+    /// Whether the final print of the kept policy was the mirror-averaged one.
+    policy_mirror_averaged: bool,
 }
 
 fn apply_threads(cfg: &TrainConfig) {
@@ -1176,6 +1194,7 @@ impl Trainer {
             rivals_and_bases: None,
             init: InitReport::scratch(InitKind::Scratch, None),
             policy_start: PolicyStart::Scratch,
+            policy_mirror_averaged: false,
         })
     }
 
@@ -1640,14 +1659,12 @@ impl Trainer {
                 let current_norm = self.learner.normaliser().clone();
                 self.learner.net_mut().load(&self.best_params)?;
                 self.learner.set_normaliser(self.best_norm.clone());
-                self.task.printing_mut().set_recording(true);
-                if let Task::Residual(env) = &mut self.task {
-                    env.begin_evaluation();
-                }
-                let summary = evaluate_episode(self.task.environment(), &self.learner);
+                let prints = self.print_kept_policy();
                 self.learner.net_mut().load(&current)?;
                 self.learner.set_normaliser(current_norm);
-                self.rollout("policy", summary?.episode_return)?
+                let (policy, mirror_averaged) = prints?;
+                self.policy_mirror_averaged = mirror_averaged;
+                policy
             }
         };
         let mut baselines = Vec::new();
@@ -1671,7 +1688,7 @@ impl Trainer {
             baselines.push(zero_shot.clone());
         }
         self.task.printing_mut().set_recording(false);
-        let delivered = deliver(std::iter::once(&policy).chain(&baselines));
+        let delivered = deliver_run(&policy, &baselines, self.episodes_done > 0);
         let delivered_nozzle = std::iter::once(&policy)
             .chain(&baselines)
             .find(|r| r.name == delivered.controller)
@@ -1703,11 +1720,52 @@ impl Trainer {
                 episodes: self.action_density.clone(),
             }),
             init: Some(self.init.clone()),
+            policy_mirror_averaged: self.policy_mirror_averaged,
         })
     }
 
     fn rollout(&self, name: &str, episode_return: f64) -> Result<Rollout, TrainError> {
         rollout_of(self.task.printing(), name, episode_return)
+    }
+
+    /// The learner's policy (the kept one, loaded) printing the whole target, and on the
+    /// residual task with the contact observation also averaged with its mirror image
+    /// ([`ZeroShotFilter::mirror_averaged`]): the better print by composite score (a tie: the
+    /// policy as it is), and whether it is the averaged one. A policy learns a handedness
+    /// the physics does not have, the writer's or its own; the averaged one has none.
+    fn print_kept_policy(&mut self) -> Result<(Rollout, bool), TrainError> {
+        let mirror = match &self.task {
+            Task::Residual(env) => env.contact_mirror().map(|m| (m, env.obs_dim())),
+            Task::Absolute(_) => None,
+        };
+        let frames = self.learner.input_frames();
+        let print = |trainer: &mut Self, mirror_averaged: bool| {
+            trainer.task.printing_mut().set_recording(true);
+            if let Task::Residual(env) = &mut trainer.task {
+                env.begin_evaluation();
+            }
+            let learner = &trainer.learner;
+            let act = |h: &[f64]| learner.act_deterministic(h);
+            let summary = match mirror.filter(|_| mirror_averaged) {
+                Some((m, dim)) => evaluate_episode_with(trainer.task.environment(), |h| {
+                    mirror_averaged_action(&act, m, dim, frames, h)
+                }),
+                None => evaluate_episode_with(trainer.task.environment(), act),
+            }?;
+            trainer.rollout("policy", summary.episode_return)
+        };
+        let plain = print(self, false)?;
+        if mirror.is_none() || !self.cfg.mirror_averaged_policy {
+            return Ok((plain, false));
+        }
+        let averaged = print(self, true)?;
+        Ok(
+            if averaged.metrics.composite_score_m < plain.metrics.composite_score_m {
+                (averaged, true)
+            } else {
+                (plain, false)
+            },
+        )
     }
 
     /// Write a checkpoint into `dir` atomically (a sibling temporary directory renamed over it).
@@ -1913,6 +1971,19 @@ pub fn deliver<'a>(rollouts: impl IntoIterator<Item = &'a Rollout>) -> Delivered
         }
     }
     best.unwrap_or_else(delivered_policy)
+}
+
+/// What a run delivers ([`deliver`]) of its `policy` and `baselines`: ties go to the policy,
+/// except in a run that `trained` no episode, where the zero-shot path (`pretrained`) comes
+/// first: that run's policy is the untrained writer, and a user who asked for the zero-shot
+/// path alone (`episodes: 0`) gets it named as such.
+pub fn deliver_run(policy: &Rollout, baselines: &[Rollout], trained: bool) -> Delivered {
+    let mut candidates: Vec<&Rollout> = std::iter::once(policy).chain(baselines).collect();
+    if !trained && let Some(at) = candidates.iter().position(|r| r.name == "pretrained") {
+        let zero_shot = candidates.remove(at);
+        candidates.insert(0, zero_shot);
+    }
+    deliver(candidates)
 }
 
 fn sibling(dir: &Path, suffix: &str) -> PathBuf {

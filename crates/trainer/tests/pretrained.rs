@@ -711,6 +711,71 @@ fn the_writer_averaged_with_its_mirror_image_loses_its_handedness() {
     assert_ne!(print(false), base);
 }
 
+/// The kept policy's final print is made both ways, as it is and averaged with its mirror
+/// image, and the better by composite is the `policy` path. With zero episodes the kept
+/// policy is the nudged writer, whose handedness drifts it off the line as it is; averaged it
+/// prints the base, which is better, and the result says so.
+#[test]
+fn the_policy_path_is_the_better_of_the_kept_policy_and_its_mirror_average() {
+    let dir = tempfile::tempdir().unwrap();
+    let weights = write_weights(dir.path(), &job(0.05));
+    let outcome = |mirror_averaged_policy: bool| {
+        let mut cfg = job(0.05);
+        cfg.mirror_averaged_policy = mirror_averaged_policy;
+        Trainer::with_pretrained(cfg, Some(&weights))
+            .unwrap()
+            .finish()
+            .unwrap()
+    };
+    let (both, plain) = (outcome(true), outcome(false));
+    assert!(!plain.policy_mirror_averaged);
+    assert!(both.policy_mirror_averaged);
+    assert!(both.policy.metrics.composite_score_m < plain.policy.metrics.composite_score_m);
+    assert_ne!(both.policy.deposited, plain.policy.deposited);
+    // everything else is the same run
+    assert_eq!(both.baselines.len(), plain.baselines.len());
+    for (a, b) in both.baselines.iter().zip(&plain.baselines) {
+        assert_eq!(a.deposited, b.deposited, "{}", a.name);
+    }
+}
+
+/// A tie between the policy and the zero-shot path goes to the policy, unless the run trained
+/// no episode (its policy is the untrained writer): then to the zero-shot path. A lower score
+/// wins either way.
+#[test]
+fn a_tie_goes_to_the_zero_shot_path_only_where_nothing_was_trained() {
+    let dir = tempfile::tempdir().unwrap();
+    let weights = write_weights(dir.path(), &job(0.05));
+    let outcome = Trainer::with_pretrained(job(0.05), Some(&weights))
+        .unwrap()
+        .finish()
+        .unwrap();
+    // the same print under three names, scored 1, 1 and 2 mm
+    let scored = |name: &str, composite_m: f64| {
+        let mut r = outcome.policy.clone();
+        r.name = name.into();
+        r.metrics.composite_score_m = composite_m;
+        r
+    };
+    let policy = scored("policy", 1e-3);
+    let mut others = vec![scored("follow-tangent", 2e-3), scored("pretrained", 1e-3)];
+    let deliver = |others: &[trainer::Rollout], trained| {
+        trainer::trainer::deliver_run(&policy, others, trained).controller
+    };
+    assert_eq!(deliver(&others, true), "policy");
+    assert_eq!(deliver(&others, false), "pretrained");
+    // a better zero-shot path wins, trained or not; a worse one loses either way
+    others[1].metrics.composite_score_m = 0.5e-3;
+    assert_eq!(deliver(&others, true), "pretrained");
+    others[1].metrics.composite_score_m = 1.5e-3;
+    assert_eq!(deliver(&others, false), "policy");
+    // and the run itself, with zero episodes, delivers by that rule
+    assert_eq!(
+        outcome.delivered.controller,
+        trainer::trainer::deliver_run(&outcome.policy, &outcome.baselines, false).controller
+    );
+}
+
 /// With rivals, the zero-shot print's pair is the best composite among the pairs whose print
 /// beats follow-lagged's on mean deviation, Hausdorff and ε, each strictly, and scores no worse
 /// than follow-tangent's composite; the fine-tune's is still the best composite of all; with

@@ -33,6 +33,7 @@ fn config(network: NetworkKind) -> TrainConfig {
         residual: trainer::ResidualConfig::default(),
         init: trainer::InitKind::Scratch,
         base_lag_turns: Vec::new(),
+        mirror_averaged_policy: false,
     }
 }
 
