@@ -97,9 +97,10 @@ pub struct InitReport {
     #[serde(default)]
     pub smoothing: Option<f64>,
     /// The dead band a policy started from the writer fine-tunes through: that of the writer's
-    /// best-composite print on this target acting as it is, not mirror-averaged (the zero-shot
-    /// print's too, unless that one was chosen for beating follow-lagged or was
-    /// mirror-averaged); `None` when the policy did not start from the writer.
+    /// best-composite print on this target, as it is or averaged with its mirror image (the
+    /// network trains as it is through it, from that print's score; the zero-shot print's too,
+    /// unless that one was chosen for beating follow-lagged); `None` when the policy did not
+    /// start from the writer.
     #[serde(default)]
     pub fine_tune_deadband: Option<f64>,
     /// The smoothing a policy started from the writer fine-tunes through, chosen with
@@ -739,12 +740,21 @@ pub struct ZeroShotChoice {
     /// the best by composite score; where none does, or no rivals were given, the best by
     /// composite of all.
     pub print: ZeroShotFilter,
-    /// The filter whose print has the best composite score of the writer's prints as it is (not
-    /// mirror-averaged: a network cannot act so): a policy started from the writer fine-tunes
-    /// through it, since its training keeps the best composite.
+    /// The filter of the print with the best composite score of all, with `mirror_averaged`
+    /// false: a policy started from the writer fine-tunes through it (the network acts as it
+    /// is), since its training keeps the best composite, and starts from that print's score.
     pub fine_tune: ZeroShotFilter,
-    /// The evaluation of the writer through `fine_tune` (the started policy's first).
+    /// The evaluation of the best print (the started policy's first candidate), as it is or
+    /// averaged with its mirror image.
     fine_tune_evaluation: Evaluation,
+}
+
+impl ZeroShotChoice {
+    /// The composite score, m, of a policy started from the writer at its start: the writer's
+    /// best print, through [`fine_tune`](Self::fine_tune) as it is or averaged.
+    pub fn fine_tune_start_composite_m(&self) -> f64 {
+        self.fine_tune_evaluation.composite_score_m
+    }
 }
 
 /// One print of the writer through one pair of dead band and smoothing.
@@ -949,9 +959,6 @@ fn choose_among(
         })
     }
     let overall = best(candidates.iter()).expect("at least the writer's own pair");
-    // a policy fine-tunes the writer as it is: the network cannot act mirror-averaged
-    let plain = best(candidates.iter().filter(|c| !c.filter.mirror_averaged))
-        .expect("at least the writer's own pair");
     let beating = rivals.and_then(|rivals| {
         best(candidates.iter().filter(|c| {
             c.evaluation.composite_score_m <= rivals.follow_tangent_composite_m
@@ -962,8 +969,15 @@ fn choose_among(
     });
     ZeroShotChoice {
         print: beating.unwrap_or(overall).filter,
-        fine_tune: plain.filter,
-        fine_tune_evaluation: plain.evaluation,
+        // The network trains as it is (it cannot act mirror-averaged) through the best print's
+        // filter, and starts from that print's score: the kept policy's final print is made
+        // both ways ([`Trainer::finish`]), so where no evaluation beats it, the policy
+        // delivers the writer's best print.
+        fine_tune: ZeroShotFilter {
+            mirror_averaged: false,
+            ..overall.filter
+        },
+        fine_tune_evaluation: overall.evaluation,
     }
 }
 
@@ -1085,8 +1099,8 @@ pub fn choose_base_lag_turn(bases: &[BasePrint], tangent_composite_m: f64) -> f6
 /// worse than the writer's base (BENCHMARKS.md "A zero-shot print that beats follow-lagged").
 /// Every pair is printed on the writer's own base and on the one [`choose_lag_turn`] picks
 /// besides ([`second_zero_shot_lag_turn`]), if any, and, where `mirrorings` holds `true`, also
-/// by the writer averaged with its mirror image ([`ZeroShotFilter::mirror_averaged`]; the
-/// fine-tune's pair is of the writer's prints as it is). `env` is left acting through the
+/// by the writer averaged with its mirror image ([`ZeroShotFilter::mirror_averaged`]; a
+/// fine-tune's network acts as it is, through the best print's pair). `env` is left acting through the
 /// zero-shot print's pair and base ([`print_zero_shot`] makes that print proper). Jobs pass
 /// [`ZERO_SHOT_DEADBANDS`], [`ZERO_SHOT_SMOOTHINGS`], [`ZERO_SHOT_MIRRORINGS`], the bases of
 /// [`ZERO_SHOT_LAG_TURNS`] and the two baselines' prints.

@@ -739,6 +739,41 @@ fn the_policy_path_is_the_better_of_the_kept_policy_and_its_mirror_average() {
     }
 }
 
+/// A policy fine-tuned from the writer starts from the score of the writer's best print, as it
+/// is or averaged with its mirror image (the kept policy's final print is made both ways), and
+/// trains the network as it is through that print's pair: with the nudged writer, the averaged
+/// print (its base) scores below its drifting print through the same pair, and that is the
+/// start's score; without the averaged prints, the writer's own.
+#[test]
+fn a_fine_tune_starts_from_the_writer_averaged_where_that_prints_better() {
+    use trainer::env::evaluate_episode_with;
+    let writer = NudgedWriter::new();
+    let choose = |mirrorings: &[bool]| {
+        let mut env = writer.task();
+        trainer::choose_zero_shot_filter(
+            &mut env,
+            &writer.policy,
+            &writer.cfg.residual,
+            &[0.0],
+            &[0.0],
+            mirrorings,
+            &[],
+            None,
+        )
+        .unwrap()
+    };
+    let (both, plain) = (choose(&[false, true]), choose(&[false]));
+    // the fine-tune's pair is the writer's own either way
+    assert_eq!(both.fine_tune, plain.fine_tune);
+    assert!(!both.fine_tune.mirror_averaged);
+    let mut base = writer.task();
+    base.begin_evaluation();
+    evaluate_episode_with(&mut base, |_| vec![0.0, 0.0]).unwrap();
+    let base_composite_m = base.inner().scored().1;
+    assert_eq!(both.fine_tune_start_composite_m(), base_composite_m);
+    assert!(plain.fine_tune_start_composite_m() > base_composite_m);
+}
+
 /// A tie between the policy and the zero-shot path goes to the policy, unless the run trained
 /// no episode (its policy is the untrained writer): then to the zero-shot path. A lower score
 /// wins either way.
