@@ -747,6 +747,9 @@ pub struct ZeroShotChoice {
     /// The evaluation of the best print (the started policy's first candidate), as it is or
     /// averaged with its mirror image.
     fine_tune_evaluation: Evaluation,
+    /// The evaluation of the writer as it is through `fine_tune`: the first candidate of a run
+    /// that does not print its kept policy averaged ([`TrainConfig::mirror_averaged_policy`]).
+    fine_tune_plain_evaluation: Evaluation,
 }
 
 impl ZeroShotChoice {
@@ -901,11 +904,25 @@ fn print_through(
     env.set_deadband(filter.deadband)?;
     env.set_smoothing(filter.smoothing)?;
     env.begin_evaluation();
-    let mirror = env.contact_mirror().filter(|_| filter.mirror_averaged);
-    let dim = env.obs_dim();
+    let mirror = env
+        .contact_mirror()
+        .filter(|_| filter.mirror_averaged)
+        .map(|m| (m, env.obs_dim()));
+    evaluate_acting(env, act, mirror, frames)
+}
+
+/// A whole deterministic print of `env` by `act` (a policy reading the last `frames`
+/// observations), averaged with its mirror image where `mirror` (with the observation's
+/// length) is given.
+fn evaluate_acting<E: Environment + ?Sized>(
+    env: &mut E,
+    act: impl Fn(&[f64]) -> Vec<f64>,
+    mirror: Option<(ContactMirror, usize)>,
+    frames: usize,
+) -> Result<crate::env::EpisodeSummary, TrainError> {
     match mirror {
         None => evaluate_episode_with(env, act),
-        Some(mirror) => evaluate_episode_with(env, |h| {
+        Some((mirror, dim)) => evaluate_episode_with(env, |h| {
             mirror_averaged_action(&act, mirror, dim, frames, h)
         }),
     }
@@ -967,17 +984,22 @@ fn choose_among(
                     .is_some_and(|m| beats_on_all_three(m, &rivals.follow_lagged))
         }))
     });
+    let fine_tune = ZeroShotFilter {
+        mirror_averaged: false,
+        ..overall.filter
+    };
     ZeroShotChoice {
         print: beating.unwrap_or(overall).filter,
         // The network trains as it is (it cannot act mirror-averaged) through the best print's
         // filter, and starts from that print's score: the kept policy's final print is made
         // both ways ([`Trainer::finish`]), so where no evaluation beats it, the policy
         // delivers the writer's best print.
-        fine_tune: ZeroShotFilter {
-            mirror_averaged: false,
-            ..overall.filter
-        },
+        fine_tune,
         fine_tune_evaluation: overall.evaluation,
+        fine_tune_plain_evaluation: candidates
+            .iter()
+            .find(|c| c.filter == fine_tune)
+            .map_or(overall.evaluation, |c| c.evaluation),
     }
 }
 
@@ -1364,7 +1386,12 @@ impl Trainer {
             base_lag_turn: None,
         };
         self.zero_shot = Some(zero_shot);
-        Ok(loaded.then_some(choice.fine_tune_evaluation))
+        let start = if self.cfg.mirror_averaged_policy {
+            choice.fine_tune_evaluation
+        } else {
+            choice.fine_tune_plain_evaluation
+        };
+        Ok(loaded.then_some(start))
     }
 
     /// Whether the run acts on a base reference: a residual policy, or a refine plan.
@@ -1759,13 +1786,12 @@ impl Trainer {
                 env.begin_evaluation();
             }
             let learner = &trainer.learner;
-            let act = |h: &[f64]| learner.act_deterministic(h);
-            let summary = match mirror.filter(|_| mirror_averaged) {
-                Some((m, dim)) => evaluate_episode_with(trainer.task.environment(), |h| {
-                    mirror_averaged_action(&act, m, dim, frames, h)
-                }),
-                None => evaluate_episode_with(trainer.task.environment(), act),
-            }?;
+            let summary = evaluate_acting(
+                trainer.task.environment(),
+                |h| learner.act_deterministic(h),
+                mirror.filter(|_| mirror_averaged),
+                frames,
+            )?;
             trainer.rollout("policy", summary.episode_return)
         };
         let plain = print(self, false)?;
