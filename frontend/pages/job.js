@@ -192,6 +192,9 @@ export async function renderJob(main, { id }) {
         ? 'follow-tangent: the whole lag turned with the target (chosen among the bases tried on this target)'
         : `${number(r.init.lag_turn * 100, 2)} % of the lag turned with the target, the rest following it ahead (chosen among the bases tried on this target)`]);
     }
+    if (r.init?.steady_lag === true) {
+      rows.push(['Lag', 'the steady lag, along the lead-in only: the thread lays on the nozzle\'s own line, and the lateral part measured at the snapshot is not kept (chosen among both tried on this target)']);
+    }
     if (typeof r.init?.mirror_averaged === 'boolean') {
       rows.push(['Writer', r.init.mirror_averaged
         ? 'averaged with its mirror image, so that it has no handedness (chosen among both ways tried on this target)'

@@ -3,7 +3,8 @@
 //!
 //! - [`TangentReference`] is `follow-tangent` (design note on learning, §6.1): a carrot runs along
 //!   the target at the lead-in speed v0, s = v0·dt·τ (τ the plan time in control steps), and the
-//!   nozzle goal is the carrot plus the steady nozzle-to-contact lag measured in the lead-in,
+//!   nozzle goal is the carrot plus the nozzle-to-contact lag measured in the lead-in (the
+//!   snapshot's, or optionally the steady lag [`steady_lag_m`] without its lateral part),
 //!   rotated with the target's tangent (averaged over s ± lag/2). The contact point trails the
 //!   nozzle by that lag, so it lands on the carrot; `follow-lagged` instead shifts the whole
 //!   target ahead along its own arc, which cuts every corner by the lag.
@@ -50,6 +51,21 @@ pub fn shifted_goal(target: &Polyline, start: [f64; 2], offset_m: f64, arc_m: f6
     [start[0] + p[0] - anchor[0], start[1] + p[1] - anchor[1]]
 }
 
+/// The lag the thread keeps behind a nozzle moving steadily along +x, m: the lead-in's along
+/// +x. Across it, on a plate at rest or moving along the lead-in, the set-up is its own mirror
+/// image about the lead-in's line, so the thread lays on the nozzle's own line and the steady
+/// lag has no lateral part; the snapshot's (40 µm at 2 cm, 45 µm at 10 cm) is the phase of the
+/// thread's residual wobble (`tests/steady_lag.rs`). A plate moving across the lead-in drags
+/// the thread sideways, and there the snapshot's lateral lag is kept.
+pub fn steady_lag_m(env: &PrintingEnv) -> [f64; 2] {
+    let lag = env.lead_in().lag_m;
+    if env.config().sim.substrate_velocity_m_s[1] == 0.0 {
+        [lag[0], 0.0]
+    } else {
+        lag
+    }
+}
+
 fn extended_tangent(target: &Polyline, s: f64) -> [f64; 2] {
     target.tangent_at_m(s.clamp(0.0, target.length_m()))
 }
@@ -61,6 +77,8 @@ pub struct TangentReference {
     speed_m_s: f64,
     dt_s: f64,
     lag_m: [f64; 2],
+    snapshot_lag_m: [f64; 2],
+    steady_lag_m: [f64; 2],
     smoothing_m: f64,
     lag_turn: f64,
     start_m: [f64; 2],
@@ -76,6 +94,8 @@ impl TangentReference {
             speed_m_s: lead.lead_in_speed_m_s.min(env.config().max_speed_m_s),
             dt_s: env.config().control_period_s,
             lag_m: lead.lag_m,
+            snapshot_lag_m: lead.lag_m,
+            steady_lag_m: steady_lag_m(env),
             smoothing_m: 0.5 * lead.lag_m[0].hypot(lead.lag_m[1]),
             lag_turn: 1.0,
             start_m: [env.start_pose().x_m, env.start_pose().y_m],
@@ -93,6 +113,34 @@ impl TangentReference {
     pub fn with_lag_turn(mut self, lag_turn: f64) -> Self {
         self.lag_turn = lag_turn;
         self
+    }
+
+    /// The same reference on the steady lag ([`steady_lag_m`]: no lateral part on a plate at
+    /// rest) where `steady` holds, else on the snapshot's lag (the default, and what the
+    /// shipped writers were trained on). On the snapshot's lag every controller lays a
+    /// straight stretch at 2 cm 40 µm beside the target, which the target's start placed at
+    /// the snapshot's contact; on the steady lag, on it. Over curves the two are level within
+    /// noise (BENCHMARKS.md "The lateral lag at the snapshot"), so a job's zero-shot print tries
+    /// both. The part not turned ([`with_lag_turn`](Self::with_lag_turn)) follows the target
+    /// shifted by the snapshot lag's length either way, as follow-lagged does.
+    pub fn with_steady_lag(mut self, steady: bool) -> Self {
+        self.lag_m = if steady {
+            self.steady_lag_m
+        } else {
+            self.snapshot_lag_m
+        };
+        self
+    }
+
+    /// Whether the reference is on the steady lag ([`with_steady_lag`](Self::with_steady_lag)).
+    pub fn on_steady_lag(&self) -> bool {
+        self.lag_m == self.steady_lag_m && self.lag_m != self.snapshot_lag_m
+    }
+
+    /// Whether the steady lag differs from the snapshot's (it does wherever the snapshot's
+    /// contact is not exactly on the lead-in's line).
+    pub fn steady_lag_differs(&self) -> bool {
+        self.steady_lag_m != self.snapshot_lag_m
     }
 
     /// The share of the lag that turns with the target's tangent ([`with_lag_turn`](Self::with_lag_turn)).
@@ -157,7 +205,8 @@ impl TangentReference {
             // follow-tangent exactly, with no arithmetic on it
             return (turned, t);
         }
-        let lagged = shifted_goal(&self.target, self.start_m, self.lag_length_m(), s);
+        let snapshot_length_m = self.snapshot_lag_m[0].hypot(self.snapshot_lag_m[1]);
+        let lagged = shifted_goal(&self.target, self.start_m, snapshot_length_m, s);
         let a = self.lag_turn;
         (
             [

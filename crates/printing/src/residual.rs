@@ -96,6 +96,11 @@ pub struct ResidualConfig {
     /// follow-tangent's and three blends' prints, for its zero-shot print and as the base its
     /// own learners correct. Missing from settings written before it existed: 1.
     pub lag_turn: f64,
+    /// Whether the base reference keeps the steady lag, without the snapshot's lateral part
+    /// (`TangentReference::with_steady_lag`). False in training (the shipped writers were
+    /// trained on the snapshot's lag) and by default; a job's zero-shot print tries both on the
+    /// writer's own base. Missing from settings written before it existed: false.
+    pub steady_lag: bool,
     /// Target points in the observation.
     pub lookahead_points: usize,
     /// Their spacing, m.
@@ -118,6 +123,7 @@ impl Default for ResidualConfig {
             deadband: 0.0,
             smoothing: 0.0,
             lag_turn: 1.0,
+            steady_lag: false,
             lookahead_points: 8,
             lookahead_spacing_m: 2e-3,
         }
@@ -255,7 +261,9 @@ impl ResidualEnv {
                 "the residual action moves the reference in the plane: it needs vx and vy",
             ));
         }
-        let reference = TangentReference::new(&env).with_lag_turn(cfg.lag_turn);
+        let reference = TangentReference::new(&env)
+            .with_lag_turn(cfg.lag_turn)
+            .with_steady_lag(cfg.steady_lag);
         let n_act = 2 + usize::from(env.config().dof.contains(&Dof::Vz));
         let mut this = ResidualEnv {
             env,
@@ -388,6 +396,21 @@ impl ResidualEnv {
             ..self.cfg.clone()
         })?;
         self.reference = self.reference.clone().with_lag_turn(lag_turn);
+        self.set_plan(self.plan.clone());
+        Ok(())
+    }
+
+    /// Act on a base reference on the steady lag where `steady` holds
+    /// ([`ResidualConfig::steady_lag`]); the base roll-out's start states are recorded anew.
+    pub fn set_steady_lag(&mut self, steady: bool) -> Result<(), PrintingError> {
+        if steady == self.cfg.steady_lag {
+            return Ok(());
+        }
+        self.replace_config(ResidualConfig {
+            steady_lag: steady,
+            ..self.cfg.clone()
+        })?;
+        self.reference = self.reference.clone().with_steady_lag(steady);
         self.set_plan(self.plan.clone());
         Ok(())
     }

@@ -167,6 +167,7 @@ fn main() {
     let mut filters_chosen: Vec<(f64, f64)> = Vec::new();
     let mut lag_turns_chosen: Vec<f64> = Vec::new();
     let mut mirror_averaged_chosen = 0usize;
+    let mut steady_lag_chosen = 0usize;
     let mut writer_against_base: Vec<std::cmp::Ordering> = Vec::new();
     let list = |key: &str, default: &[f64]| -> Vec<f64> {
         args.get(key).map_or(default.to_vec(), |v| {
@@ -282,6 +283,7 @@ fn main() {
             filters_chosen.push((filter.deadband, filter.smoothing));
             lag_turns_chosen.push(filter.lag_turn);
             mirror_averaged_chosen += usize::from(filter.mirror_averaged);
+            steady_lag_chosen += usize::from(filter.steady_lag);
             trainer::print_zero_shot(&mut residual, &policy, filter).expect("zero-shot");
             let zero = scored(residual.inner(), "zero-shot");
             // the zero-shot print's base alone (the writer silenced), to say what the writer
@@ -289,7 +291,9 @@ fn main() {
             let mut alone = env.clone();
             printing::reference::run_plan(
                 &mut alone,
-                &printing::reference::TangentReference::new(&env).with_lag_turn(filter.lag_turn),
+                &printing::reference::TangentReference::new(&env)
+                    .with_lag_turn(filter.lag_turn)
+                    .with_steady_lag(filter.steady_lag),
                 &Plan::default(),
             );
             let base_composite = alone.metrics().expect("scored base").composite_score_m;
@@ -430,6 +434,10 @@ fn main() {
     );
     println!(
         "zero-shot print by the writer averaged with its mirror image: {mirror_averaged_chosen} of {}",
+        lag_turns_chosen.len()
+    );
+    println!(
+        "zero-shot print on the steady lag (no lateral part): {steady_lag_chosen} of {}",
         lag_turns_chosen.len()
     );
     let tally_of = |o: std::cmp::Ordering| writer_against_base.iter().filter(|c| **c == o).count();

@@ -123,6 +123,15 @@ pub struct InitReport {
     /// print and in results written before it existed.
     #[serde(default)]
     pub mirror_averaged: Option<bool>,
+    /// Whether the zero-shot print's base kept the steady lag, without the snapshot's lateral
+    /// part ([`ZeroShotFilter::steady_lag`]); `None` without a zero-shot print and in results
+    /// written before it existed.
+    #[serde(default)]
+    pub steady_lag: Option<bool>,
+    /// Whether the base a policy started from the writer fine-tunes on keeps the steady lag,
+    /// chosen with [`fine_tune_deadband`](Self::fine_tune_deadband).
+    #[serde(default)]
+    pub fine_tune_steady_lag: Option<bool>,
     /// The share of the lag turned by the base this run's policy acts on (and its refine plan
     /// refines): chosen from the base prints of [`TrainConfig::base_lag_turns`] and
     /// follow-tangent ([`choose_base_lag_turn`]), or the writer's fine-tune base, or the one the
@@ -185,6 +194,12 @@ pub struct ZeroShotFilter {
     /// sideways. Averaged with its mirror image it acts exactly symmetrically, so on a target
     /// that is its own mirror image (a line) the print is too.
     pub mirror_averaged: bool,
+    /// Whether the base keeps the steady lag ([`ResidualConfig::steady_lag`]): the lead-in's
+    /// along its line, without the snapshot's lateral part, which the thread does not keep
+    /// (at 2 cm the writer on the snapshot's lag lays a line 40 µm beside the target, like
+    /// every controller on it). The writer was trained on the snapshot's lag, and over curves
+    /// the two are level within noise, so its own base is printed on both.
+    pub steady_lag: bool,
 }
 
 impl InitReport {
@@ -202,6 +217,8 @@ impl InitReport {
             lag_turn: None,
             fine_tune_lag_turn: None,
             mirror_averaged: None,
+            steady_lag: None,
+            fine_tune_steady_lag: None,
             base_lag_turn: None,
         }
     }
@@ -808,17 +825,27 @@ fn print_zero_shot_candidates(
         )
         .collect();
     mirrorings.dedup();
+    // every base on the snapshot's lag (what the writer was trained on) first, then, for a
+    // writer on follow-tangent, that base on the steady lag too, where that differs. For the
+    // 6.5–10 cm writer, on half the lag, the steady lag raised one held-out curve of 60 and no
+    // preset while its 50 % more prints took the first result at 10 cm from 9 to 17 s on 2
+    // cores (BENCHMARKS.md "The lateral lag at the snapshot"), so it is not printed there.
+    let mut bases: Vec<(f64, bool)> = turns.iter().map(|&a| (a, false)).collect();
+    if writer.lag_turn == 1.0 && env.reference().steady_lag_differs() {
+        bases.push((writer.lag_turn, true));
+    }
     let filters: Vec<ZeroShotFilter> = mirrorings
         .iter()
         .flat_map(|&mirror_averaged| {
             let (deadbands, smoothings) = (&deadbands, &smoothings);
-            turns.iter().flat_map(move |&lag_turn| {
+            bases.iter().flat_map(move |&(lag_turn, steady_lag)| {
                 deadbands.iter().flat_map(move |&deadband| {
                     smoothings.iter().map(move |&smoothing| ZeroShotFilter {
                         deadband,
                         smoothing,
                         lag_turn,
                         mirror_averaged,
+                        steady_lag,
                     })
                 })
             })
@@ -901,6 +928,7 @@ fn print_through(
     frames: usize,
 ) -> Result<crate::env::EpisodeSummary, TrainError> {
     env.set_lag_turn(filter.lag_turn)?;
+    env.set_steady_lag(filter.steady_lag)?;
     env.set_deadband(filter.deadband)?;
     env.set_smoothing(filter.smoothing)?;
     env.begin_evaluation();
@@ -1145,6 +1173,7 @@ pub fn choose_zero_shot_filter(
     )?;
     let choice = choose_among(&candidates, rivals);
     env.set_lag_turn(choice.print.lag_turn)?;
+    env.set_steady_lag(choice.print.steady_lag)?;
     env.set_deadband(choice.print.deadband)?;
     env.set_smoothing(choice.print.smoothing)?;
     Ok(choice)
@@ -1192,7 +1221,9 @@ impl Trainer {
         cfg.validate()?;
         apply_threads(&cfg);
         let env = PrintingEnv::new(cfg.env.clone())?;
-        let reference = TangentReference::new(&env).with_lag_turn(cfg.residual.lag_turn);
+        let reference = TangentReference::new(&env)
+            .with_lag_turn(cfg.residual.lag_turn)
+            .with_steady_lag(cfg.residual.steady_lag);
         let task = match cfg.action {
             ActionKind::Absolute => Task::Absolute(Box::new(env)),
             ActionKind::Residual => Task::Residual(Box::new(ResidualEnv::new(
@@ -1341,6 +1372,7 @@ impl Trainer {
             self.cfg.residual.deadband = filter.deadband;
             self.cfg.residual.smoothing = filter.smoothing;
             self.set_base_lag_turn(filter.lag_turn)?;
+            self.set_base_steady_lag(filter.steady_lag)?;
             if let Task::Residual(task) = &mut self.task {
                 task.set_deadband(filter.deadband)?;
                 task.set_smoothing(filter.smoothing)?;
@@ -1383,6 +1415,8 @@ impl Trainer {
             lag_turn: Some(choice.print.lag_turn),
             fine_tune_lag_turn: on_base.then_some(filter.lag_turn),
             mirror_averaged: Some(choice.print.mirror_averaged),
+            steady_lag: Some(choice.print.steady_lag),
+            fine_tune_steady_lag: on_base.then_some(filter.steady_lag),
             base_lag_turn: None,
         };
         self.zero_shot = Some(zero_shot);
@@ -1424,6 +1458,17 @@ impl Trainer {
         self.reference = self.reference.clone().with_lag_turn(lag_turn);
         if let Task::Residual(task) = &mut self.task {
             task.set_lag_turn(lag_turn)?;
+        }
+        Ok(())
+    }
+
+    /// Act on the base on the steady lag where `steady` holds ([`ResidualConfig::steady_lag`]):
+    /// the residual task and refine's reference.
+    fn set_base_steady_lag(&mut self, steady: bool) -> Result<(), TrainError> {
+        self.cfg.residual.steady_lag = steady;
+        self.reference = self.reference.clone().with_steady_lag(steady);
+        if let Task::Residual(task) = &mut self.task {
+            task.set_steady_lag(steady)?;
         }
         Ok(())
     }
@@ -1867,6 +1912,7 @@ impl Trainer {
             cfg.residual.deadband = state.config.residual.deadband;
             cfg.residual.smoothing = state.config.residual.smoothing;
             cfg.residual.lag_turn = state.config.residual.lag_turn;
+            cfg.residual.steady_lag = state.config.residual.steady_lag;
         }
         // The run's own base was chosen from its base prints, deterministically: the same one
         // again, which the checkpoint has. A checkpoint written before runs chose their base

@@ -2,7 +2,8 @@
 //! file, another observation layout, another manifest version and tensors that do not match
 //! the manifest's network, each with a message that says so; `fits` names why a job cannot use
 //! them; a job started from them rolls out their zero-shot path first and, on follow-tangent,
-//! starts its policy from them, through their dead band; the shipped weights pass every check.
+//! starts its policy from them, through their dead band; the shipped weights pass every check;
+//! at 2 cm the zero-shot line is printed on the steady lag and beats follow-lagged.
 
 use trainer::generalist::max_steps_for;
 use trainer::pretrained::{
@@ -699,6 +700,7 @@ fn the_writer_averaged_with_its_mirror_image_loses_its_handedness() {
             smoothing: 0.0,
             lag_turn: 1.0,
             mirror_averaged,
+            steady_lag: false,
         };
         trainer::print_zero_shot(&mut task, &writer.policy, filter).unwrap();
         task.inner().printed().to_vec()
@@ -766,7 +768,9 @@ fn a_fine_tune_starts_from_the_writer_averaged_where_that_prints_better() {
     // the fine-tune's pair is the writer's own either way
     assert_eq!(both.fine_tune, plain.fine_tune);
     assert!(!both.fine_tune.mirror_averaged);
+    // averaged, the nudged writer prints its base exactly: on the lag of its best print
     let mut base = writer.task();
+    base.set_steady_lag(both.fine_tune.steady_lag).unwrap();
     base.begin_evaluation();
     evaluate_episode_with(&mut base, |_| vec![0.0, 0.0]).unwrap();
     let base_composite_m = base.inner().scored().1;
@@ -1085,4 +1089,36 @@ fn outside_the_writers_heights_the_zero_shot_print_is_made_and_the_policy_trains
     let trainer = Trainer::with_pretrained(other, Some(&weights)).unwrap();
     assert!(!trainer.init().zero_shot);
     assert!(trainer.zero_shot().is_none());
+}
+
+/// At 2 cm the snapshot's contact lies 40 µm beside the lead-in's line (the thread lays on the
+/// nozzle's own line: printing's `tests/steady_lag.rs`), and on the snapshot's lag every
+/// controller lays a line that far beside the target: the shipped writer there, which lost to
+/// follow-lagged on the line by 0.04 µm of mean deviation. Its own base is now printed on the
+/// steady lag too; on a line that print is chosen, lies nearer the target than follow-lagged's
+/// on mean deviation, Hausdorff and ε, and a fine-tune from it acts on that base.
+#[test]
+fn at_2_cm_the_zero_shot_line_is_printed_on_the_steady_lag_and_beats_follow_lagged() {
+    use printing::baselines::{self, Baseline};
+    let writers = Writers::shipped().unwrap();
+    let weights = writers.for_height(0.02).unwrap();
+    // the `line` preset's 8 cm
+    let mut cfg = job(0.02);
+    cfg.env.target = pattern::Polyline::new(vec![[0.0, 0.0], [0.08, 0.0]]).unwrap();
+    cfg.env.max_steps = max_steps_for(0.08, cfg.env.control_period_s);
+    let mut lagged = trainer::PrintingEnv::new(cfg.env.clone()).unwrap();
+    baselines::run(&mut lagged, Baseline::FollowLagged, cfg.follow_speed_m_s);
+    let lagged = lagged.metrics().unwrap();
+    let trainer = Trainer::with_pretrained(cfg, Some(weights)).unwrap();
+    let init = trainer.init();
+    assert_eq!(init.steady_lag, Some(true), "{init:?}");
+    let zero = &trainer.zero_shot().unwrap().metrics;
+    assert!(
+        trainer::beats_on_all_three(zero, &lagged),
+        "zero-shot {zero:?}\nfollow-lagged {lagged:?}"
+    );
+    assert_eq!(
+        Some(trainer.config().residual.steady_lag),
+        init.fine_tune_steady_lag
+    );
 }
