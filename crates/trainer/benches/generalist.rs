@@ -1,6 +1,6 @@
 //! The pretrained generalist on curves it never saw (BENCHMARKS.md "The pretrained writer"):
 //! `cargo bench -p trainer --bench generalist -- [--weights DIR (default: the shipped writers, each at its heights)] [--curves N] [--heights 2,5,8]
-//! [--curve-seed 1000] [--deadbands D,..] [--smoothings S,..] [--lag-turns A,..] [--composite-only 1] [--no-mirror 1]
+//! [--curve-seed 1000] [--deadbands D,..] [--smoothings S,..] [--lag-turns A,..] [--composite-only 1] [--no-mirror 1] [--no-steady-lag 1]
 //! [--finetune-episodes N] [--finetune-cases K] [--base-lag-turns A,..] [--no-finetune 1] [--no-scratch 1]
 //! [--out DIR]`. Cargo runs a bench in its package's directory, so a relative `--weights` or
 //! `--out` is relative to `crates/trainer/`.
@@ -12,7 +12,8 @@
 //! all three measures and score no worse than follow-tangent, else the best of all,
 //! `trainer::choose_zero_shot_filter`; `--deadbands` and `--smoothings` replace the job's
 //! lists, `--composite-only` drops the preference for beating follow-lagged, `--no-mirror`
-//! the writer averaged with its mirror image), follow-lagged
+//! the writer averaged with its mirror image, `--no-steady-lag` its base on the steady lag),
+//! follow-lagged
 //! and follow-tangent (mean deviation, Hausdorff, ε, composite; where it does not beat
 //! follow-lagged on all three, the ones it lost); with `--finetune-episodes N > 0`, for
 //! `--finetune-cases` cases of each height spread evenly over its list (at k·n/K), a job
@@ -274,6 +275,11 @@ fn main() {
                     &[false]
                 } else {
                     &trainer::ZERO_SHOT_MIRRORINGS
+                },
+                if args.contains_key("no-steady-lag") {
+                    &[false]
+                } else {
+                    &trainer::ZERO_SHOT_STEADY_LAGS
                 },
                 &trainer::print_bases(&env, &lag_turns),
                 (!args.contains_key("composite-only")).then_some(&rivals),

@@ -176,6 +176,13 @@ pub const ZERO_SHOT_LAG_TURNS: [f64; 3] = [0.25, 0.5, 0.75];
 /// and the base prints before them stay.
 pub const ZERO_SHOT_MIRRORINGS: [bool; 2] = [false, true];
 
+/// Whether the zero-shot print tries the writer's own base on the snapshot's lag and, for a
+/// writer on follow-tangent, on the steady lag ([`ZeroShotFilter::steady_lag`]), through every
+/// pair, both ways. On the held-out bench this made the zero-shot path beat follow-lagged on all
+/// three measures on every preset at 2 and 5 cm (BENCHMARKS.md "The lateral lag at the
+/// snapshot"); it adds half as many prints again.
+pub const ZERO_SHOT_STEADY_LAGS: [bool; 2] = [false, true];
+
 /// How the writer's zero-shot print filters its actions (the dead band and the smoothing) and
 /// the base it acts on (the share of the lag turned), chosen on the target
 /// ([`choose_zero_shot_filter`]).
@@ -799,6 +806,7 @@ fn print_zero_shot_candidates(
     deadbands: &[f64],
     smoothings: &[f64],
     mirrorings: &[bool],
+    steady_lags: &[bool],
     lag_turns: &[f64],
 ) -> Result<Vec<ZeroShotCandidate>, TrainError> {
     let with_own = |own: f64, list: &[f64]| {
@@ -831,7 +839,8 @@ fn print_zero_shot_candidates(
     // preset while its 50 % more prints took the first result at 10 cm from 9 to 17 s on 2
     // cores (BENCHMARKS.md "The lateral lag at the snapshot"), so it is not printed there.
     let mut bases: Vec<(f64, bool)> = turns.iter().map(|&a| (a, false)).collect();
-    if writer.lag_turn == 1.0 && env.reference().steady_lag_differs() {
+    if steady_lags.contains(&true) && writer.lag_turn == 1.0 && env.reference().steady_lag_differs()
+    {
         bases.push((writer.lag_turn, true));
     }
     let filters: Vec<ZeroShotFilter> = mirrorings
@@ -1150,10 +1159,12 @@ pub fn choose_base_lag_turn(bases: &[BasePrint], tangent_composite_m: f64) -> f6
 /// Every pair is printed on the writer's own base and on the one [`choose_lag_turn`] picks
 /// besides ([`second_zero_shot_lag_turn`]), if any, and, where `mirrorings` holds `true`, also
 /// by the writer averaged with its mirror image ([`ZeroShotFilter::mirror_averaged`]; a
-/// fine-tune's network acts as it is, through the best print's pair). `env` is left acting through the
+/// fine-tune's network acts as it is, through the best print's pair), and, where `steady_lags`
+/// holds `true` and the writer's own base is follow-tangent, on that base on the steady lag
+/// ([`ZeroShotFilter::steady_lag`]). `env` is left acting through the
 /// zero-shot print's pair and base ([`print_zero_shot`] makes that print proper). Jobs pass
-/// [`ZERO_SHOT_DEADBANDS`], [`ZERO_SHOT_SMOOTHINGS`], [`ZERO_SHOT_MIRRORINGS`], the bases of
-/// [`ZERO_SHOT_LAG_TURNS`] and the two baselines' prints.
+/// [`ZERO_SHOT_DEADBANDS`], [`ZERO_SHOT_SMOOTHINGS`], [`ZERO_SHOT_MIRRORINGS`],
+/// [`ZERO_SHOT_STEADY_LAGS`], the bases of [`ZERO_SHOT_LAG_TURNS`] and the two baselines' prints.
 #[allow(clippy::too_many_arguments)]
 pub fn choose_zero_shot_filter(
     env: &mut ResidualEnv,
@@ -1162,6 +1173,7 @@ pub fn choose_zero_shot_filter(
     deadbands: &[f64],
     smoothings: &[f64],
     mirrorings: &[bool],
+    steady_lags: &[bool],
     bases: &[BasePrint],
     rivals: Option<&ZeroShotRivals>,
 ) -> Result<ZeroShotChoice, TrainError> {
@@ -1169,7 +1181,14 @@ pub fn choose_zero_shot_filter(
         .into_iter()
         .collect();
     let candidates = print_zero_shot_candidates(
-        env, policy, writer, deadbands, smoothings, mirrorings, &turns,
+        env,
+        policy,
+        writer,
+        deadbands,
+        smoothings,
+        mirrorings,
+        steady_lags,
+        &turns,
     )?;
     let choice = choose_among(&candidates, rivals);
     env.set_lag_turn(choice.print.lag_turn)?;
@@ -1343,6 +1362,7 @@ impl Trainer {
             &ZERO_SHOT_DEADBANDS,
             &ZERO_SHOT_SMOOTHINGS,
             &ZERO_SHOT_MIRRORINGS,
+            &ZERO_SHOT_STEADY_LAGS,
             &bases,
             rivals.as_ref(),
         )?;

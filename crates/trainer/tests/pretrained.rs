@@ -649,6 +649,7 @@ impl NudgedWriter {
             bands,
             smoothings,
             &[false],
+            &[false],
             &[],
             rivals,
         )
@@ -759,6 +760,7 @@ fn a_fine_tune_starts_from_the_writer_averaged_where_that_prints_better() {
             &[0.0],
             &[0.0],
             mirrorings,
+            &[false],
             &[],
             None,
         )
@@ -768,9 +770,7 @@ fn a_fine_tune_starts_from_the_writer_averaged_where_that_prints_better() {
     // the fine-tune's pair is the writer's own either way
     assert_eq!(both.fine_tune, plain.fine_tune);
     assert!(!both.fine_tune.mirror_averaged);
-    // averaged, the nudged writer prints its base exactly: on the lag of its best print
     let mut base = writer.task();
-    base.set_steady_lag(both.fine_tune.steady_lag).unwrap();
     base.begin_evaluation();
     evaluate_episode_with(&mut base, |_| vec![0.0, 0.0]).unwrap();
     let base_composite_m = base.inner().scored().1;
