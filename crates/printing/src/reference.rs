@@ -76,9 +76,12 @@ pub struct TangentReference {
     target: Polyline,
     speed_m_s: f64,
     dt_s: f64,
-    lag_m: [f64; 2],
+    /// The lead-in's lag at the snapshot, m.
     snapshot_lag_m: [f64; 2],
+    /// [`steady_lag_m`] of the same lead-in, m.
     steady_lag_m: [f64; 2],
+    /// Whether the goal keeps the steady lag instead of the snapshot's.
+    steady: bool,
     smoothing_m: f64,
     lag_turn: f64,
     start_m: [f64; 2],
@@ -93,9 +96,9 @@ impl TangentReference {
             target: env.target().clone(),
             speed_m_s: lead.lead_in_speed_m_s.min(env.config().max_speed_m_s),
             dt_s: env.config().control_period_s,
-            lag_m: lead.lag_m,
             snapshot_lag_m: lead.lag_m,
             steady_lag_m: steady_lag_m(env),
+            steady: false,
             smoothing_m: 0.5 * lead.lag_m[0].hypot(lead.lag_m[1]),
             lag_turn: 1.0,
             start_m: [env.start_pose().x_m, env.start_pose().y_m],
@@ -124,17 +127,22 @@ impl TangentReference {
     /// both. The part not turned ([`with_lag_turn`](Self::with_lag_turn)) follows the target
     /// shifted by the snapshot lag's length either way, as follow-lagged does.
     pub fn with_steady_lag(mut self, steady: bool) -> Self {
-        self.lag_m = if steady {
-            self.steady_lag_m
-        } else {
-            self.snapshot_lag_m
-        };
+        self.steady = steady;
         self
     }
 
     /// Whether the reference is on the steady lag ([`with_steady_lag`](Self::with_steady_lag)).
     pub fn on_steady_lag(&self) -> bool {
-        self.lag_m == self.steady_lag_m && self.lag_m != self.snapshot_lag_m
+        self.steady
+    }
+
+    /// The lag the goal keeps, m: the steady one or the snapshot's.
+    fn lag_m(&self) -> [f64; 2] {
+        if self.steady {
+            self.steady_lag_m
+        } else {
+            self.snapshot_lag_m
+        }
     }
 
     /// Whether the steady lag differs from the snapshot's (it does wherever the snapshot's
@@ -155,7 +163,8 @@ impl TangentReference {
 
     /// Length of the steady lag, m.
     pub fn lag_length_m(&self) -> f64 {
-        self.lag_m[0].hypot(self.lag_m[1])
+        let lag = self.lag_m();
+        lag[0].hypot(lag[1])
     }
 
     /// The placed target.
@@ -196,7 +205,7 @@ impl TangentReference {
         let s = self.carrot_arc_m(tau);
         let carrot = extended_point(&self.target, s);
         let t = self.smoothed_tangent(s);
-        let [lx, ly] = self.lag_m;
+        let [lx, ly] = self.lag_m();
         let turned = [
             carrot[0] + t[0] * lx - t[1] * ly,
             carrot[1] + t[1] * lx + t[0] * ly,

@@ -99,7 +99,7 @@ pub struct ResidualConfig {
     /// Whether the base reference keeps the steady lag, without the snapshot's lateral part
     /// (`TangentReference::with_steady_lag`). False in training (the shipped writers were
     /// trained on the snapshot's lag) and by default; a job's zero-shot print tries both on the
-    /// writer's own base. Missing from settings written before it existed: false.
+    /// own base of a writer on follow-tangent. Missing from settings written before it existed: false.
     pub steady_lag: bool,
     /// Target points in the observation.
     pub lookahead_points: usize,
