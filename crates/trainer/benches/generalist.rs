@@ -1,7 +1,7 @@
 //! The pretrained generalist on curves it never saw (BENCHMARKS.md "The pretrained writer"):
 //! `cargo bench -p trainer --bench generalist -- [--weights DIR (default: the shipped writers, each at its heights)] [--curves N] [--heights 2,5,8]
 //! [--curve-seed 1000] [--deadbands D,..] [--smoothings S,..] [--lag-turns A,..] [--composite-only 1] [--no-mirror 1] [--no-steady-lag 1]
-//! [--finetune-episodes N] [--finetune-cases K] [--base-lag-turns A,..] [--no-finetune 1] [--no-scratch 1]
+//! [--finetune-episodes N] [--finetune-cases K] [--finetune-held-out 1] [--base-lag-turns A,..] [--no-finetune 1] [--no-scratch 1]
 //! [--out DIR]`. Cargo runs a bench in its package's directory, so a relative `--weights` or
 //! `--out` is relative to `crates/trainer/`.
 //!
@@ -16,7 +16,9 @@
 //! follow-lagged
 //! and follow-tangent (mean deviation, Hausdorff, ε, composite; where it does not beat
 //! follow-lagged on all three, the ones it lost); with `--finetune-episodes N > 0`, for
-//! `--finetune-cases` cases of each height spread evenly over its list (at k·n/K), a job
+//! `--finetune-cases` cases of each height spread evenly over its list (at k·n/K; with
+//! `--finetune-held-out 1` over its held-out curves alone, so `--finetune-cases 20` is every
+//! held-out curve), a job
 //! fine-tuned from the writer (on the base of its best print) and one from scratch (on the best
 //! base print of `--base-lag-turns`, default a job's 0.25, 0.5, 0.75, and follow-tangent; `1`
 //! keeps follow-tangent), N episodes each, same seed; and, for the presets, the time from the start of a job's set-up
@@ -185,6 +187,7 @@ fn main() {
         .collect();
     let finetune_episodes: usize = arg(&args, "finetune-episodes", 0);
     let finetune_cases: usize = arg(&args, "finetune-cases", 3);
+    let finetune_held_out_only = args.contains_key("finetune-held-out");
     let default_out =
         std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../target/generalist");
     let out = std::path::PathBuf::from(arg(&args, "out", default_out.display().to_string()));
@@ -216,6 +219,8 @@ fn main() {
     // (is a preset, beats follow-lagged on all three, matches-or-beats follow-tangent)
     let mut tally: Vec<(bool, bool, bool)> = Vec::new();
     let mut finetune_rows = Vec::new();
+    // (height, fine-tuned composite below scratch's)
+    let mut finetune_better: Vec<(f64, bool)> = Vec::new();
     for (t, thread) in threads.iter().enumerate() {
         let h = heights[t];
         // the writer a job at this height starts from
@@ -366,8 +371,13 @@ fn main() {
             );
             // exactly `finetune_cases` cases, at k·n/K: a stride of n/K would alias with the
             // six families' cycle (every sixth case is the same family)
-            let picked = (0..finetune_cases.min(cases.len()))
-                .any(|k| k * cases.len() / finetune_cases == case_index);
+            let pool = if finetune_held_out_only {
+                curves as usize
+            } else {
+                cases.len()
+            };
+            let picked =
+                (0..finetune_cases.min(pool)).any(|k| k * pool / finetune_cases == case_index);
             if finetune_episodes > 0 && picked {
                 // one job of the case from `init`, unless `skip` names a flag that was given
                 let job = |skip: &str, init: InitKind, weights: Option<&Pretrained>| {
@@ -382,6 +392,7 @@ fn main() {
                 };
                 let (fine, fine_s) = job("no-finetune", InitKind::Pretrained, Some(weights));
                 let (scratch, scratch_s) = job("no-scratch", InitKind::Scratch, None);
+                finetune_better.push((h, fine < scratch));
                 finetune_rows.push(format!(
                     "| {name} | {} | {:.3} | {:.3} ({fine_s:.0} s) | {:.3} ({scratch_s:.0} s) | {} |",
                     cm(h),
@@ -460,6 +471,19 @@ fn main() {
         println!("|---|---|---|---|---|---|");
         for row in &finetune_rows {
             println!("{row}");
+        }
+        for &h in &heights {
+            let at: Vec<bool> = finetune_better
+                .iter()
+                .filter(|(height, _)| *height == h)
+                .map(|(_, better)| *better)
+                .collect();
+            println!(
+                "fine-tuned beats scratch at {} cm on {} of {}",
+                cm(h),
+                at.iter().filter(|b| **b).count(),
+                at.len()
+            );
         }
     }
     // Time to the first result: what a job does before its first event (set-up with the
