@@ -1,7 +1,7 @@
 //! The pretrained generalist on curves it never saw (BENCHMARKS.md "The pretrained writer"):
 //! `cargo bench -p trainer --bench generalist -- [--weights DIR (default: the shipped writers, each at its heights)] [--curves N] [--heights 2,5,8]
 //! [--curve-seed 1000] [--deadbands D,..] [--smoothings S,..] [--lag-turns A,..] [--composite-only 1] [--no-mirror 1] [--no-steady-lag 1]
-//! [--finetune-episodes N] [--finetune-cases K] [--finetune-held-out 1] [--base-lag-turns A,..] [--no-finetune 1] [--no-scratch 1]
+//! [--finetune-episodes N] [--finetune-cases K] [--finetune-held-out 1] [--finetune-std S] [--base-lag-turns A,..] [--no-finetune 1] [--no-scratch 1]
 //! [--out DIR]`. Cargo runs a bench in its package's directory, so a relative `--weights` or
 //! `--out` is relative to `crates/trainer/`.
 //!
@@ -21,7 +21,8 @@
 //! held-out curve), a job
 //! fine-tuned from the writer (on the base of its best print) and one from scratch (on the best
 //! base print of `--base-lag-turns`, default a job's 0.25, 0.5, 0.75, and follow-tangent; `1`
-//! keeps follow-tangent), N episodes each, same seed; and, for the presets, the time from the start of a job's set-up
+//! keeps follow-tangent), N episodes each, same seed (`--finetune-std` replaces the σ the
+//! fine-tune explores with, a fresh run's √0.2; scratch keeps it); and, for the presets, the time from the start of a job's set-up
 //! (the stabilisation included) to its zero-shot result. Writes `generalist.csv` and one PNG
 //! per case (target grey; zero-shot red, follow-tangent green, follow-lagged orange) under
 //! `--out` (default `target/generalist/`).
@@ -188,6 +189,10 @@ fn main() {
     let finetune_episodes: usize = arg(&args, "finetune-episodes", 0);
     let finetune_cases: usize = arg(&args, "finetune-cases", 3);
     let finetune_held_out_only = args.contains_key("finetune-held-out");
+    // σ a fine-tune explores with from its first episode (a job's: a fresh run's, √0.2)
+    let finetune_std: Option<f64> = args
+        .get("finetune-std")
+        .map(|v| v.parse().expect("a standard deviation"));
     let default_out =
         std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../target/generalist");
     let out = std::path::PathBuf::from(arg(&args, "out", default_out.display().to_string()));
@@ -384,10 +389,13 @@ fn main() {
                     if args.contains_key(skip) {
                         (f64::NAN, 0.0)
                     } else {
-                        trained_composite(
-                            job_config(curve, h, finetune_episodes, init, &base_lag_turns),
-                            weights,
-                        )
+                        let mut cfg =
+                            job_config(curve, h, finetune_episodes, init, &base_lag_turns);
+                        if init == InitKind::Pretrained {
+                            cfg.learner.initial_std =
+                                finetune_std.unwrap_or(cfg.learner.initial_std);
+                        }
+                        trained_composite(cfg, weights)
                     }
                 };
                 let (fine, fine_s) = job("no-finetune", InitKind::Pretrained, Some(weights));
