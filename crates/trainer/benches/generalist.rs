@@ -480,7 +480,9 @@ fn main() {
         for row in &finetune_rows {
             println!("{row}");
         }
-        for &h in &heights {
+        // a skipped job's composite is NaN, and a count against it would say nothing
+        let both_ran = !args.contains_key("no-finetune") && !args.contains_key("no-scratch");
+        for &h in heights.iter().filter(|_| both_ran) {
             let at: Vec<bool> = finetune_better
                 .iter()
                 .filter(|(height, _)| *height == h)
