@@ -125,6 +125,7 @@ fn main() {
         init: trainer::InitKind::Scratch,
         base_lag_turns: Vec::new(),
         mirror_averaged_policy: false,
+        fine_tune_critic_first: false,
     };
     if case == "throughput" {
         throughput(cfg);

@@ -90,6 +90,11 @@ pub struct VracerConfig {
     pub zero_mean_head: bool,
     /// Gradient steps at the start with the policy loss off (the critic's burn-in).
     pub value_burn_in_steps: u64,
+    /// During the burn-in only the value row of the output head learns: the shared layers, the
+    /// means and σ are held, so a policy loaded from trained weights acts unchanged until its
+    /// critic has learned this task's values (with a zero mean head the shared layers do not
+    /// move the policy anyway).
+    pub critic_first: bool,
     /// Act each training episode on a collector thread beside the gradient steps
     /// ([`crate::env::train_episode_with_collector`]): the acting policy is one episode behind
     /// the learner. Off: one thread, acting with the newest policy (the reference code's order).
@@ -126,6 +131,7 @@ impl Default for VracerConfig {
             refresh_every_steps: 1000,
             zero_mean_head: false,
             value_burn_in_steps: 0,
+            critic_first: false,
             collector_thread: false,
         }
     }

@@ -212,6 +212,12 @@ impl Vracer {
         self.adopted_normaliser = true;
     }
 
+    /// Hold the policy (shared layers, means, σ) through the value burn-in from now on
+    /// ([`VracerConfig::critic_first`]).
+    pub fn hold_policy_through_burn_in(&mut self) {
+        self.cfg.critic_first = true;
+    }
+
     /// Current β.
     pub fn beta(&self) -> f64 {
         self.beta
@@ -578,6 +584,9 @@ impl Vracer {
             ));
         }
         loss.backward();
+        if cfg.critic_first && self.grad_steps < cfg.value_burn_in_steps {
+            self.net.keep_value_row_gradient_only();
+        }
         self.adam.step(self.net.params(), lr);
 
         // Write back V_t, ρ_t, far flags and KL_t (rl.md §1.5).

@@ -190,6 +190,26 @@ impl PolicyNet {
         });
     }
 
+    /// Zero every gradient but the value row's of the output head (after a backward pass):
+    /// the step that follows trains the critic's last layer alone and leaves the policy as it
+    /// is (Adam moves nothing whose gradient and moments are zero).
+    pub fn keep_value_row_gradient_only(&mut self) {
+        tch::no_grad(|| {
+            for (name, p) in self.names.iter().zip(self.params.iter()) {
+                let mut g = p.grad();
+                if !g.defined() {
+                    continue;
+                }
+                if name == "head.weight" || name == "head.bias" {
+                    let rows = g.size()[0];
+                    let _ = g.narrow(0, 1, rows - 1).zero_();
+                } else {
+                    let _ = g.zero_();
+                }
+            }
+        });
+    }
+
     /// Deep copies of the parameters (for the kept best policy and checkpoints).
     pub fn snapshot(&self) -> Vec<Tensor> {
         self.params.iter().map(|p| p.detach().copy()).collect()
@@ -341,6 +361,29 @@ mod tests {
         let again = PolicyNet::new(shape(NetworkKind::Mlp), 0.2f64.sqrt(), 0.1, 1);
         for (a, b) in net.params().iter().zip(again.params()) {
             assert_eq!(values(a), values(b));
+        }
+    }
+
+    #[test]
+    fn only_the_value_rows_gradient_is_kept() {
+        let mut net = PolicyNet::new(shape(NetworkKind::Mlp), 0.3, 1.0, 1);
+        let x = Tensor::from_slice(&[0.1f32, -0.2, 0.3]).reshape([1, 3]);
+        let (v, mean) = net.forward(&NetInput::Flat(x));
+        (v.sum(tch::Kind::Float) + mean.sum(tch::Kind::Float) + net.sigma().sum(tch::Kind::Float))
+            .backward();
+        net.keep_value_row_gradient_only();
+        for (name, p) in net.names().iter().zip(net.params()) {
+            let g = values(&p.grad());
+            if name.starts_with("head.") {
+                let per_row = g.len() / 3; // V and two means
+                assert!(g[..per_row].iter().any(|x| *x != 0.0), "{name}: V row lost");
+                assert!(
+                    g[per_row..].iter().all(|x| *x == 0.0),
+                    "{name}: mean rows kept"
+                );
+            } else {
+                assert!(g.iter().all(|x| *x == 0.0), "{name} kept a gradient");
+            }
         }
     }
 }

@@ -282,6 +282,12 @@ pub struct TrainConfig {
     /// checkpoints written before it existed.
     #[serde(default = "mirror_averaged_policy_default")]
     pub mirror_averaged_policy: bool,
+    /// Whether a policy started from the pretrained writer holds still through the value
+    /// burn-in ([`VracerConfig::critic_first`], with the writer's input normalisation kept):
+    /// its critic learns this target's values of the writer's own roll-outs before the policy
+    /// moves. True in a job; false in checkpoints written before it existed.
+    #[serde(default)]
+    pub fine_tune_critic_first: bool,
 }
 
 fn mirror_averaged_policy_default() -> bool {
@@ -340,6 +346,7 @@ impl TrainConfig {
             init: InitKind::Pretrained,
             base_lag_turns: ZERO_SHOT_LAG_TURNS.to_vec(),
             mirror_averaged_policy: true,
+            fine_tune_critic_first: true,
         }
     }
 
@@ -1398,6 +1405,16 @@ impl Trainer {
                 task.set_smoothing(filter.smoothing)?;
             }
             weights.load_into(&mut self.learner)?;
+            if self.cfg.fine_tune_critic_first {
+                // Through the burn-in the writer acts as it printed (its layers and its input
+                // normalisation held) while only its value row learns this target's values;
+                // its shared layers otherwise move with the critic's loss and the policy with
+                // them (BENCHMARKS.md "The critic first").
+                self.cfg.learner.critic_first = true;
+                self.learner.hold_policy_through_burn_in();
+                let norm = self.learner.normaliser().clone();
+                self.learner.adopt_normaliser(norm);
+            }
             // The writer's σ shrank over pretraining (about 0.13 of each bound in the shipped
             // one); a fine-tune with it explores too little around the writer in its few
             // hundred episodes. It explores like a fresh run instead (BENCHMARKS.md

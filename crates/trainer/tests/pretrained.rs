@@ -921,6 +921,66 @@ fn a_fine_tune_from_the_writer_explores_with_a_fresh_runs_std() {
     }
 }
 
+/// Through the value burn-in a policy started from the writer acts as the writer (every layer
+/// but the value row of the head, and the input normalisation, held) while its critic learns;
+/// without `fine_tune_critic_first` the critic's loss moves the shared layers, and the policy.
+#[test]
+fn a_fine_tune_holds_the_writer_still_while_its_critic_burns_in() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut cfg = job(0.05);
+    cfg.episodes = 200;
+    let weights = write_weights(dir.path(), &cfg);
+    let burn_in = cfg.learner.value_burn_in_steps;
+    let trained = |critic_first: bool| {
+        let mut cfg = cfg.clone();
+        cfg.fine_tune_critic_first = critic_first;
+        let mut trainer = Trainer::with_pretrained(cfg, Some(&weights)).unwrap();
+        assert_eq!(trainer.init().policy_init, InitKind::Pretrained);
+        let writer = trainer.learner().net().snapshot();
+        let writer_norm = trainer.learner().normaliser().clone();
+        while trainer.learner().grad_steps() < 100 {
+            trainer.run_episode().unwrap();
+        }
+        assert!(trainer.learner().grad_steps() < burn_in);
+        let names = trainer.learner().net().names().to_vec();
+        let now = trainer.learner().net().snapshot();
+        let moved: Vec<String> = names
+            .iter()
+            .zip(&now)
+            .zip(&writer)
+            .filter(|((name, now), before)| {
+                if name.starts_with("head.") {
+                    // row 0 is V, the rows after it the means
+                    let rows = now.size()[0];
+                    !now.narrow(0, 1, rows - 1)
+                        .equal(&before.narrow(0, 1, rows - 1))
+                } else {
+                    !now.equal(before)
+                }
+            })
+            .map(|((name, _), _)| name.clone())
+            .collect();
+        let head = names.iter().position(|n| n == "head.weight").unwrap();
+        let value_row_moved = !now[head].get(0).equal(&writer[head].get(0));
+        (
+            moved,
+            value_row_moved,
+            // the reward scale is this target's own
+            trainer.learner().normaliser().mean == writer_norm.mean
+                && trainer.learner().normaliser().std == writer_norm.std,
+        )
+    };
+    let (moved, value_row_moved, same_norm) = trained(true);
+    assert!(moved.is_empty(), "{moved:?} moved in the burn-in");
+    assert!(value_row_moved, "the critic did not learn");
+    assert!(same_norm, "the writer's input normalisation was replaced");
+    let (moved, _, same_norm) = trained(false);
+    assert!(
+        !moved.is_empty() && !same_norm,
+        "nothing held, yet nothing moved"
+    );
+}
+
 /// The base a zero-shot print also tries is the blend whose print (no writer) scores best among
 /// those beating follow-lagged on all three measures and no worse than follow-tangent; none
 /// where no blend is below follow-tangent's composite, and none without rivals.
