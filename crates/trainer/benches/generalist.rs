@@ -1,7 +1,7 @@
 //! The pretrained generalist on curves it never saw (BENCHMARKS.md "The pretrained writer"):
 //! `cargo bench -p trainer --bench generalist -- [--weights DIR (default: the shipped writers, each at its heights)] [--curves N] [--heights 2,5,8]
 //! [--curve-seed 1000] [--deadbands D,..] [--smoothings S,..] [--lag-turns A,..] [--composite-only 1] [--no-mirror 1] [--no-steady-lag 1]
-//! [--finetune-episodes N] [--finetune-cases K] [--finetune-held-out 1] [--finetune-std S] [--no-critic-first 1] [--base-lag-turns A,..] [--no-finetune 1] [--no-scratch 1]
+//! [--finetune-episodes N] [--finetune-cases K] [--finetune-held-out 1] [--finetune-std S] [--finetune-critic-first 1] [--base-lag-turns A,..] [--no-finetune 1] [--no-scratch 1]
 //! [--out DIR]`. Cargo runs a bench in its package's directory, so a relative `--weights` or
 //! `--out` is relative to `crates/trainer/`.
 //!
@@ -22,8 +22,8 @@
 //! fine-tuned from the writer (on the base of its best print) and one from scratch (on the best
 //! base print of `--base-lag-turns`, default a job's 0.25, 0.5, 0.75, and follow-tangent; `1`
 //! keeps follow-tangent), N episodes each, same seed (`--finetune-std` replaces the σ the
-//! fine-tune explores with, a fresh run's √0.2, scratch keeps it; `--no-critic-first` lets the
-//! fine-tune's policy move through the value burn-in, `trainer::TrainConfig::fine_tune_critic_first`); and, for the presets, the time from the start of a job's set-up
+//! fine-tune explores with, a fresh run's √0.2, scratch keeps it; `--finetune-critic-first` holds the
+//! fine-tune's policy still through the value burn-in, `trainer::TrainConfig::fine_tune_critic_first`); and, for the presets, the time from the start of a job's set-up
 //! (the stabilisation included) to its zero-shot result. Writes `generalist.csv` and one PNG
 //! per case (target grey; zero-shot red, follow-tangent green, follow-lagged orange) under
 //! `--out` (default `target/generalist/`).
@@ -408,7 +408,8 @@ fn main() {
                         if init == InitKind::Pretrained {
                             cfg.learner.initial_std =
                                 finetune_std.unwrap_or(cfg.learner.initial_std);
-                            cfg.fine_tune_critic_first = !args.contains_key("no-critic-first");
+                            cfg.fine_tune_critic_first |=
+                                args.contains_key("finetune-critic-first");
                         }
                         trained_composite(cfg, weights)
                     }

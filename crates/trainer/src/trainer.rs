@@ -285,7 +285,9 @@ pub struct TrainConfig {
     /// Whether a policy started from the pretrained writer holds still through the value
     /// burn-in ([`VracerConfig::critic_first`], with the writer's input normalisation kept):
     /// its critic learns this target's values of the writer's own roll-outs before the policy
-    /// moves. True in a job; false in checkpoints written before it existed.
+    /// moves. Off in a job for now: measured on every held-out curve at 8 cm only (15 of 20
+    /// fine-tunes beat scratch with it, 14 without; BENCHMARKS.md "The critic first"), not yet
+    /// at 2 and 5 cm. Off in checkpoints written before it existed.
     #[serde(default)]
     pub fine_tune_critic_first: bool,
 }
@@ -346,7 +348,7 @@ impl TrainConfig {
             init: InitKind::Pretrained,
             base_lag_turns: ZERO_SHOT_LAG_TURNS.to_vec(),
             mirror_averaged_policy: true,
-            fine_tune_critic_first: true,
+            fine_tune_critic_first: false,
         }
     }
 
