@@ -285,9 +285,9 @@ pub struct TrainConfig {
     /// Whether a policy started from the pretrained writer holds still through the value
     /// burn-in ([`VracerConfig::critic_first`], with the writer's input normalisation kept):
     /// its critic learns this target's values of the writer's own roll-outs before the policy
-    /// moves. Off in a job for now: measured on every held-out curve at 8 cm only (15 of 20
-    /// fine-tunes beat scratch with it, 14 without; BENCHMARKS.md "The critic first"), not yet
-    /// at 2 and 5 cm. Off in checkpoints written before it existed.
+    /// moves. Off in a job: on the held-out curves 15 of 20 fine-tunes beat scratch with it at
+    /// 8 cm (14 without), but at 2 cm about 14 of 19 (17 of 20 without; BENCHMARKS.md "The
+    /// critic first"). Off in checkpoints written before it existed.
     #[serde(default)]
     pub fine_tune_critic_first: bool,
 }
