@@ -449,10 +449,26 @@ fn a_pretrained_job_sends_the_writers_zero_shot_path_first_then_fine_tunes() {
         );
         let gcode = first["gcode"].as_str().expect("the zero-shot G-code");
         assert!(gcode_moves(gcode).expect("it parses").len() > 10);
-        assert_eq!(
-            events.iter().filter(|e| e["phase"] == "zero-shot").count(),
-            1
-        );
+        // The first is a first look: the best of some of the writer's prints; the second, the
+        // best of them all, follows before any training.
+        assert_eq!(first["zero_shot_search"], "first", "{first}");
+        let prints = first["zero_shot_prints"]
+            .as_u64()
+            .expect("zero_shot_prints");
+        let of = first["zero_shot_prints_of"]
+            .as_u64()
+            .expect("zero_shot_prints_of");
+        assert!(0 < prints && prints < of, "{prints} of {of}");
+        assert!(first["init"]["fine_tune_deadband"].is_null(), "{first}");
+        let zero_shots: Vec<&Value> = events
+            .iter()
+            .filter(|e| e["phase"] == "zero-shot")
+            .collect();
+        assert_eq!(zero_shots.len(), 2, "{zero_shots:?}");
+        let complete = zero_shots[1];
+        assert_eq!(complete, &events[1], "before any training event");
+        assert_eq!(complete["zero_shot_search"], "complete", "{complete}");
+        assert!(gcode_moves(complete["gcode"].as_str().expect("its G-code")).is_ok());
         let result = service
             .get_json(&format!("/api/jobs/{id}/result"))
             .expect("result");
@@ -506,11 +522,13 @@ fn a_pretrained_job_sends_the_writers_zero_shot_path_first_then_fine_tunes() {
             .iter()
             .find(|b| b["name"] == "pretrained")
             .expect("the pretrained controller");
-        // The zero-shot event carried the path the result scores.
+        // The complete zero-shot event carried the path the result scores, and the init the
+        // result names.
         assert_eq!(
             pretrained["metrics"]["composite_score_m"].as_f64(),
-            first["eval_composite_score_m"].as_f64()
+            complete["eval_composite_score_m"].as_f64()
         );
+        assert_eq!(complete["init"], result["init"]);
         check_every_gcode(&service, id, &result);
     }
     let result = service

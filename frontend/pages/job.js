@@ -177,6 +177,12 @@ export async function renderJob(main, { id }) {
       ['Curvature error ε', Number.isFinite(r.curvature_error) ? number(r.curvature_error, 3) : '—'],
       ['Print time', Number.isFinite(r.print_time_s) ? `${number(r.print_time_s, 3)} s` : '—'],
     ];
+    // A first look comes seconds before the best of all the writer's prints, which replaces it.
+    if (r.zero_shot_search === 'first' && Number.isFinite(r.zero_shot_prints) && Number.isFinite(r.zero_shot_prints_of)) {
+      rows.push(['Search', `first look: the best of ${r.zero_shot_prints} of the ${r.zero_shot_prints_of} prints tried on this target; the best of all follows`]);
+    } else if (r.zero_shot_search === 'complete') {
+      rows.push(['Search', 'the best of all the prints tried on this target']);
+    }
     if (Number.isFinite(r.init?.deadband)) {
       rows.push(['Dead band', r.init.deadband > 0
         ? `${number(r.init.deadband * 100, 2)} % of each correction's bound (chosen among those tried on this target)`

@@ -417,6 +417,8 @@ pub fn run(args: PretrainArgs) -> Result<()> {
             init_weights_sha256: started_from.map(|s| s.weights_sha256.clone()),
         },
         license: "MIT OR Apache-2.0".into(),
+        // the default fine-tune: a shipped manifest sets its recipe from the held-out bench
+        fine_tune: Default::default(),
     };
     let written = Pretrained::write_dir(&args.out, manifest, &named, normaliser)
         .with_context(|| format!("writing the weights into {}", args.out.display()))?;

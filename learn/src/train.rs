@@ -82,12 +82,21 @@ pub fn run(args: TrainArgs) -> Result<()> {
         eprintln!("ropetrick: resumed at step {}", trainer.steps_done());
         trainer
     } else {
-        Trainer::with_pretrained(config, pretrained).context("setting up the training")?
+        Trainer::with_pretrained_and_first_look(config, pretrained, &mut |first| {
+            eprintln!(
+                "ropetrick: zero-shot first look (best of {} of {} prints) in {:.1} s: composite {:.3} mm",
+                first.prints,
+                first.of,
+                started.elapsed().as_secs_f64(),
+                first.rollout.metrics.composite_score_m * 1e3
+            );
+        })
+        .context("setting up the training")?
     };
     if let Some(zero_shot) = trainer.zero_shot() {
         let m = &zero_shot.metrics;
         eprintln!(
-            "ropetrick: zero-shot (pretrained writer) in {:.1} s: composite {:.3} mm (mean deviation {:.3} mm, Hausdorff {:.3} mm, curvature error {:.3})",
+            "ropetrick: zero-shot (pretrained writer, best of all its prints) in {:.1} s: composite {:.3} mm (mean deviation {:.3} mm, Hausdorff {:.3} mm, curvature error {:.3})",
             started.elapsed().as_secs_f64(),
             m.composite_score_m * 1e3,
             m.mean_deviation_m * 1e3,

@@ -446,6 +446,10 @@ test('a running job shows the latest deposit live and the zero-shot path; Cancel
   assert.match(await p.page.textContent('#zero-shot-facts'), /Smoothing\s*(none|30 %|50 %|70 %|85 %)/);
   // and whether the writer acted as trained or averaged with its mirror image
   assert.match(await p.page.textContent('#zero-shot-facts'), /Writer\s*(as trained|averaged with its mirror image)/);
+  // the first look is replaced by the best of all the writer's prints
+  await p.page.waitForFunction(
+    () => /Search\s*the best of all the prints tried on this target/.test(document.querySelector('#zero-shot-facts')?.textContent ?? ''),
+    null, { timeout: 30_000 });
   await shot(p.page, 'desktop-job-running');
   await p.page.click('#cancel-job');
   const state = await waitForState(p.page, ['cancelled', 'failed', 'succeeded'], 90_000);

@@ -84,7 +84,7 @@ pub fn convert(spec: &JobSpec) -> Result<TrainConfig> {
             None => trainer::ZERO_SHOT_LAG_TURNS.to_vec(),
         },
         mirror_averaged_policy: true,
-        fine_tune_critic_first: false,
+        fine_tune_critic_first: None,
         init: match training.init {
             jobs::Init::Pretrained => InitKind::Pretrained,
             jobs::Init::Scratch => InitKind::Scratch,

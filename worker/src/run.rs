@@ -558,6 +558,95 @@ fn thin_xy(deposited: &[[f64; 4]], max_points: usize) -> Vec<[f64; 2]> {
         .collect()
 }
 
+/// The progress event of a zero-shot print: the first look's (`first`: the prints it was
+/// chosen from, of all the choice's) or the whole choice's (`None`).
+fn zero_shot_payload(
+    zero_shot: &trainer::Rollout,
+    env: &trainer::PrintingEnv,
+    init: &trainer::InitReport,
+    first: Option<(usize, usize)>,
+    context: &ArtifactContext<'_>,
+) -> serde_json::Value {
+    let given = &env.config().target;
+    let heading_rad = trainer::start_heading_rad(given);
+    let gcode = match gcode_for(env.lead_in(), &zero_shot.nozzle, heading_rad, context) {
+        Ok(g) => Some(g),
+        Err(error) => {
+            warn!(error = %format!("{error:#}"), "no G-code for the zero-shot path");
+            None
+        }
+    };
+    let start = env.target().point_at_m(0.0);
+    let deposited: Vec<[f64; 2]> = thin_xy(&zero_shot.deposited, LIVE_DEPOSIT_POINTS)
+        .into_iter()
+        .map(|p| trainer::unplace_point(given, start, p))
+        .collect();
+    let m = &zero_shot.metrics;
+    let (search, prints, of) = match first {
+        Some((prints, of)) => ("first", prints, of),
+        None => ("complete", 0, 0),
+    };
+    let mut payload = serde_json::json!({
+        "episode": 0,
+        "phase": "zero-shot",
+        "zero_shot_search": search,
+        "controller": zero_shot.name,
+        "eval_composite_score_m": m.composite_score_m,
+        "eval_mean_deviation_m": m.mean_deviation_m,
+        "hausdorff_m": m.hausdorff_m,
+        "curvature_error": m.curvature_error,
+        "metrics": m,
+        "print_time_s": zero_shot.print_time_s,
+        "deposited_m": deposited,
+        "deposited_from": "zero-shot",
+        "gcode": gcode,
+        "init": init,
+    });
+    if first.is_some() {
+        payload["zero_shot_prints"] = prints.into();
+        payload["zero_shot_prints_of"] = of.into();
+    }
+    payload
+}
+
+/// Record a zero-shot progress event; true when the lease was lost.
+fn send_zero_shot(
+    queue: &Queue,
+    handle: &Handle,
+    lease: &Lease,
+    total_steps: usize,
+    payload: serde_json::Value,
+) -> bool {
+    let composite_mm = payload["eval_composite_score_m"]
+        .as_f64()
+        .unwrap_or(f64::NAN)
+        * 1e3;
+    let search = payload["zero_shot_search"]
+        .as_str()
+        .unwrap_or("")
+        .to_string();
+    let progress = Progress {
+        episode: 0,
+        episodes: total_steps as u32,
+        best_reward: None,
+        payload,
+    };
+    match handle.block_on(queue.progress(lease, &progress)) {
+        Ok(_) => {
+            info!(
+                composite_mm,
+                search, "zero-shot path of the pretrained writer sent"
+            );
+            false
+        }
+        Err(QueueError::LeaseLost { .. }) => true,
+        Err(error) => {
+            warn!(%error, "could not record the zero-shot progress");
+            false
+        }
+    }
+}
+
 /// Everything the training thread needs.
 struct JobContext {
     queue: Queue,
@@ -596,6 +685,28 @@ fn train_job(context: JobContext) -> Result<JobEnd> {
     let total_steps = train_config.total_steps();
 
     let resume_from = checkpoint_to_resume(&queue, &handle, &store, &data_dir, &lease);
+    let normalised = spec
+        .clone()
+        .normalised()
+        .map_err(|e| anyhow!("job spec field `{}`: {}", e.field, e.reason))?;
+    let context = ArtifactContext {
+        spec: &normalised,
+        job_id: Some(lease.job_id.to_string()),
+    };
+    // The pretrained writer's first zero-shot print, seconds after the claim: the first event
+    // the job page shows, with its metrics, deposit and G-code; the best of all the writer's
+    // prints follows once they are made.
+    let mut first_lease_lost = false;
+    let mut send_first = |first: trainer::FirstZeroShot<'_>| {
+        let payload = zero_shot_payload(
+            first.rollout,
+            first.env,
+            first.init,
+            Some((first.prints, first.of)),
+            &context,
+        );
+        first_lease_lost |= send_zero_shot(&queue, &handle, &lease, total_steps, payload);
+    };
     let mut trainer = match resume_from {
         Some(from) => {
             match Trainer::load_checkpoint_with_pretrained(train_config.clone(), &from, pretrained)
@@ -606,15 +717,21 @@ fn train_job(context: JobContext) -> Result<JobEnd> {
                 }
                 Err(error) => {
                     warn!(%error, from = %from.display(), "checkpoint unusable; training from the start");
-                    Trainer::with_pretrained(train_config, pretrained)
-                        .context("setting up the training")?
+                    Trainer::with_pretrained_and_first_look(
+                        train_config,
+                        pretrained,
+                        &mut send_first,
+                    )
+                    .context("setting up the training")?
                 }
             }
         }
-        None => {
-            Trainer::with_pretrained(train_config, pretrained).context("setting up the training")?
-        }
+        None => Trainer::with_pretrained_and_first_look(train_config, pretrained, &mut send_first)
+            .context("setting up the training")?,
     };
+    if first_lease_lost {
+        return Ok(JobEnd::LeaseLost);
+    }
 
     // Saves a checkpoint and publishes and records it; true when the lease was lost.
     let save_and_record = |trainer: &Trainer, what: &'static str| -> Result<bool> {
@@ -629,67 +746,13 @@ fn train_job(context: JobContext) -> Result<JobEnd> {
             trainer.steps_done(),
         ))
     };
-    // The pretrained writer's zero-shot path, seconds after the claim: the first event the
-    // job page shows, with its metrics, deposit and G-code (a resumed run sent it already).
+    // The writer's zero-shot path, the best of all its prints (a resumed run sent it already).
     if trainer.steps_done() == 0
         && let Some(zero_shot) = trainer.zero_shot()
     {
-        let normalised = spec
-            .clone()
-            .normalised()
-            .map_err(|e| anyhow!("job spec field `{}`: {}", e.field, e.reason))?;
-        let context = ArtifactContext {
-            spec: &normalised,
-            job_id: Some(lease.job_id.to_string()),
-        };
-        let heading_rad = trainer::start_heading_rad(&trainer.config().env.target);
-        let gcode = match gcode_for(
-            trainer.env().lead_in(),
-            &zero_shot.nozzle,
-            heading_rad,
-            &context,
-        ) {
-            Ok(g) => Some(g),
-            Err(error) => {
-                warn!(error = %format!("{error:#}"), "no G-code for the zero-shot path");
-                None
-            }
-        };
-        let given = &trainer.config().env.target;
-        let start = trainer.env().target().point_at_m(0.0);
-        let deposited: Vec<[f64; 2]> = thin_xy(&zero_shot.deposited, LIVE_DEPOSIT_POINTS)
-            .into_iter()
-            .map(|p| trainer::unplace_point(given, start, p))
-            .collect();
-        let m = &zero_shot.metrics;
-        let payload = serde_json::json!({
-            "episode": 0,
-            "phase": "zero-shot",
-            "controller": zero_shot.name,
-            "eval_composite_score_m": m.composite_score_m,
-            "eval_mean_deviation_m": m.mean_deviation_m,
-            "hausdorff_m": m.hausdorff_m,
-            "curvature_error": m.curvature_error,
-            "metrics": m,
-            "print_time_s": zero_shot.print_time_s,
-            "deposited_m": deposited,
-            "deposited_from": "zero-shot",
-            "gcode": gcode,
-            "init": trainer.init(),
-        });
-        let progress = Progress {
-            episode: 0,
-            episodes: total_steps as u32,
-            best_reward: None,
-            payload,
-        };
-        match handle.block_on(queue.progress(&lease, &progress)) {
-            Ok(_) => info!(
-                composite_mm = m.composite_score_m * 1e3,
-                "zero-shot path of the pretrained writer sent"
-            ),
-            Err(QueueError::LeaseLost { .. }) => return Ok(JobEnd::LeaseLost),
-            Err(error) => warn!(%error, "could not record the zero-shot progress"),
+        let payload = zero_shot_payload(zero_shot, trainer.env(), trainer.init(), None, &context);
+        if send_zero_shot(&queue, &handle, &lease, total_steps, payload) {
+            return Ok(JobEnd::LeaseLost);
         }
     }
     let mut last_checkpoint = Instant::now();

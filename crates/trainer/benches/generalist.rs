@@ -1,7 +1,7 @@
 //! The pretrained generalist on curves it never saw (BENCHMARKS.md "The pretrained writer"):
 //! `cargo bench -p trainer --bench generalist -- [--weights DIR (default: the shipped writers, each at its heights)] [--curves N] [--heights 2,5,8]
 //! [--curve-seed 1000] [--deadbands D,..] [--smoothings S,..] [--lag-turns A,..] [--composite-only 1] [--no-mirror 1] [--no-steady-lag 1]
-//! [--finetune-episodes N] [--finetune-cases K] [--finetune-held-out 1] [--finetune-std S] [--finetune-critic-first 1] [--base-lag-turns A,..] [--no-finetune 1] [--no-scratch 1]
+//! [--finetune-episodes N] [--finetune-cases K] [--finetune-held-out 1] [--finetune-std S] [--finetune-critic-first 0|1] [--base-lag-turns A,..] [--no-finetune 1] [--no-scratch 1]
 //! [--out DIR]`. Cargo runs a bench in its package's directory, so a relative `--weights` or
 //! `--out` is relative to `crates/trainer/`.
 //!
@@ -22,9 +22,11 @@
 //! fine-tuned from the writer (on the base of its best print) and one from scratch (on the best
 //! base print of `--base-lag-turns`, default a job's 0.25, 0.5, 0.75, and follow-tangent; `1`
 //! keeps follow-tangent), N episodes each, same seed (`--finetune-std` replaces the σ the
-//! fine-tune explores with, a fresh run's √0.2, scratch keeps it; `--finetune-critic-first` holds the
-//! fine-tune's policy still through the value burn-in, `trainer::TrainConfig::fine_tune_critic_first`); and, for the presets, the time from the start of a job's set-up
-//! (the stabilisation included) to its zero-shot result. Writes `generalist.csv` and one PNG
+//! fine-tune explores with, a fresh run's √0.2, scratch keeps it; `--finetune-critic-first 1` holds the
+//! fine-tune's policy still through the value burn-in and `0` does not, where a job does as
+//! its writer's manifest says, `trainer::TrainConfig::fine_tune_critic_first`); and, for the presets, the time from the start of a job's set-up
+//! (the stabilisation included) to its first result (the first look's zero-shot print,
+//! `trainer::ZERO_SHOT_FIRST_PAIRS`) and to its whole zero-shot choice. Writes `generalist.csv` and one PNG
 //! per case (target grey; zero-shot red, follow-tangent green, follow-lagged orange) under
 //! `--out` (default `target/generalist/`).
 
@@ -408,8 +410,9 @@ fn main() {
                         if init == InitKind::Pretrained {
                             cfg.learner.initial_std =
                                 finetune_std.unwrap_or(cfg.learner.initial_std);
-                            cfg.fine_tune_critic_first |=
-                                args.contains_key("finetune-critic-first");
+                            if let Some(v) = args.get("finetune-critic-first") {
+                                cfg.fine_tune_critic_first = Some(v != "0");
+                            }
                         }
                         trained_composite(cfg, weights)
                     }
@@ -513,8 +516,10 @@ fn main() {
         }
     }
     // Time to the first result: what a job does before its first event (set-up with the
-    // stabilisation, the zero-shot roll-out), on the presets at each height.
+    // stabilisation, the rivals' and bases' prints, the first look's prints and its zero-shot
+    // print), and to the whole zero-shot choice, on the presets at each height.
     let mut times = Vec::new();
+    let mut complete_times = Vec::new();
     for &h in &heights {
         let weights = writers.for_height(h).expect("a writer");
         let [lo, hi] = weights.manifest().height_range_m;
@@ -523,9 +528,11 @@ fn main() {
         }
         for (name, curve) in presets() {
             let started = Instant::now();
-            let trainer = Trainer::with_pretrained(
+            let mut first_s = None;
+            let trainer = Trainer::with_pretrained_and_first_look(
                 job_config(&curve, h, 0, InitKind::Pretrained, &base_lag_turns),
                 Some(weights),
+                &mut |_| first_s = Some(started.elapsed().as_secs_f64()),
             )
             .expect("trainer");
             let took = started.elapsed().as_secs_f64();
@@ -533,22 +540,29 @@ fn main() {
                 trainer.zero_shot().is_some(),
                 "{name} at {h} m had no zero-shot path"
             );
-            times.push((took, format!("{name} at {} cm", cm(h))));
+            // without a first look (its pairs were all of them) the first result is the whole
+            times.push((first_s.unwrap_or(took), format!("{name} at {} cm", cm(h))));
+            complete_times.push((took, format!("{name} at {} cm", cm(h))));
         }
     }
     if times.is_empty() {
         println!("\nno asked height is inside the weights' range: no job timed");
         return;
     }
-    times.sort_by(|a, b| a.0.total_cmp(&b.0));
-    let median = times[times.len() / 2].0;
-    let worst = times.last().unwrap();
-    println!(
-        "\ntime from a job's set-up to its zero-shot result: median {median:.2} s, worst {:.2} s ({}), over {} jobs",
-        worst.0,
-        worst.1,
-        times.len()
-    );
+    for (what, mut times) in [
+        ("its first result (the first look's zero-shot print)", times),
+        ("its whole zero-shot choice", complete_times),
+    ] {
+        times.sort_by(|a, b| a.0.total_cmp(&b.0));
+        let median = times[times.len() / 2].0;
+        let worst = times.last().unwrap();
+        println!(
+            "\ntime from a job's set-up to {what}: median {median:.2} s, worst {:.2} s ({}), over {} jobs",
+            worst.0,
+            worst.1,
+            times.len()
+        );
+    }
     println!("pictures and generalist.csv in {}", out.display());
 }
 

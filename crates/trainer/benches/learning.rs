@@ -125,7 +125,7 @@ fn main() {
         init: trainer::InitKind::Scratch,
         base_lag_turns: Vec::new(),
         mirror_averaged_policy: false,
-        fine_tune_critic_first: false,
+        fine_tune_critic_first: None,
     };
     if case == "throughput" {
         throughput(cfg);

@@ -41,9 +41,11 @@ pub use printing::{
 };
 pub use trainer::{
     ActionKind, Algorithm, BASE_LAG_TURN_MARGIN, BaseKind, BasePrint, Delivered, EpisodeReport,
-    InitKind, InitReport, RESIDUAL_VALUE_BURN_IN_STEPS, Rollout, TrainConfig, TrainOutcome,
-    Trainer, ZERO_SHOT_DEADBANDS, ZERO_SHOT_LAG_TURNS, ZERO_SHOT_MIRRORINGS, ZERO_SHOT_SMOOTHINGS,
-    ZERO_SHOT_STEADY_LAGS, ZeroShotChoice, ZeroShotFilter, ZeroShotRivals, beats_on_all_three,
-    choose_base_lag_turn, choose_lag_turn, choose_zero_shot_filter, print_bases, print_zero_shot,
+    FirstLook, FirstZeroShot, InitKind, InitReport, RESIDUAL_VALUE_BURN_IN_STEPS, Rollout,
+    TrainConfig, TrainOutcome, Trainer, ZERO_SHOT_DEADBANDS, ZERO_SHOT_FIRST_PAIRS,
+    ZERO_SHOT_LAG_TURNS, ZERO_SHOT_MIRRORINGS, ZERO_SHOT_SMOOTHINGS, ZERO_SHOT_STEADY_LAGS,
+    ZeroShotChoice, ZeroShotFilter, ZeroShotLists, ZeroShotRivals, beats_on_all_three,
+    choose_base_lag_turn, choose_lag_turn, choose_zero_shot_filter,
+    choose_zero_shot_filter_after_a_first_look, print_bases, print_zero_shot,
     second_zero_shot_lag_turn,
 };

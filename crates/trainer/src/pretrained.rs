@@ -107,6 +107,24 @@ pub struct Manifest {
     pub training: TrainingRecord,
     /// The weights' licence (SPDX).
     pub license: String,
+    /// How a job fine-tunes them. `ropetrick pretrain` writes the default; like
+    /// `height_range_m`, a shipped manifest sets it from the held-out bench. Absent in
+    /// manifests written before it existed (the default).
+    #[serde(default)]
+    pub fine_tune: FineTuneRecipe,
+}
+
+/// How a job that starts its policy from the weights fine-tunes them.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FineTuneRecipe {
+    /// Hold the writer still (its layers and its input normalisation) while the job's critic
+    /// burns in ([`crate::TrainConfig::fine_tune_critic_first`], which overrides it). On in
+    /// the shipped 6.5–10 cm manifest: at 8 cm its fine-tunes beat scratch on 15 of the 20
+    /// held-out curves with it, 14 without. Off in the 2–5 cm one: at 2 cm about 14 of 19 with
+    /// it, 17 of 20 without (BENCHMARKS.md "The critic first").
+    #[serde(default)]
+    pub critic_first: bool,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

@@ -139,6 +139,11 @@ pub struct InitReport {
     /// before it existed.
     #[serde(default)]
     pub base_lag_turn: Option<f64>,
+    /// Whether the policy started from the writer held the writer still while its critic burned
+    /// in ([`TrainConfig::fine_tune_critic_first`], else the writer's manifest); `None` where the
+    /// policy did not start from the writer and in results written before it existed.
+    #[serde(default)]
+    pub fine_tune_critic_first: Option<bool>,
 }
 
 /// The dead bands the writer's zero-shot print tries on each target, beside the one its
@@ -167,6 +172,39 @@ pub const ZERO_SHOT_SMOOTHINGS: [f64; 5] = [0.0, 0.3, 0.5, 0.7, 0.85];
 /// follow-tangent alone (BENCHMARKS.md "Turning part of the lag"). At 2 and 5 cm follow-tangent's composite is the best of them on 14 to 17 of 20.
 /// Three prints of the base without the writer, a small share of the first result's time.
 pub const ZERO_SHOT_LAG_TURNS: [f64; 3] = [0.25, 0.5, 0.75];
+
+/// The pairs of dead band and smoothing whose prints (on every base, both ways) a job's zero-shot
+/// choice makes first, for its first result ([`Trainer::with_pretrained_and_first_look`]): 8 of
+/// the 20, so about 40 % of the prints. Chosen on curves of a distribution seed used neither in
+/// training nor in the held-out bench, by dropping one pair at a time where that cost the
+/// fewest cases beating follow-lagged on all three measures and within 1 % of follow-tangent,
+/// then the least composite (BENCHMARKS.md "A first look at the zero-shot prints").
+pub const ZERO_SHOT_FIRST_PAIRS: [(f64, f64); 8] = [
+    (0.0, 0.3),
+    (0.0, 0.5),
+    (0.0, 0.7),
+    (0.0, 0.85),
+    (0.05, 0.7),
+    (0.15, 0.0),
+    (0.15, 0.3),
+    (0.3, 0.85),
+];
+
+/// The writer's first zero-shot print, made from the first look's prints
+/// ([`ZERO_SHOT_FIRST_PAIRS`]) while the rest of the choice's prints are still to be made.
+pub struct FirstZeroShot<'a> {
+    /// The print (controller `pretrained`), its deposit recorded.
+    pub rollout: &'a Rollout,
+    /// The task it was printed on (the run's target, lead-in and nozzle).
+    pub env: &'a PrintingEnv,
+    /// What the run starts from so far: the first print's filter and base; the fine-tune's
+    /// (`fine_tune_*`) are not chosen yet.
+    pub init: &'a InitReport,
+    /// The prints it was chosen from.
+    pub prints: usize,
+    /// All the prints the choice makes ([`Trainer::zero_shot`] is the best of them).
+    pub of: usize,
+}
 
 /// Whether the zero-shot print tries the writer as it is, and averaged with its mirror image
 /// ([`ZeroShotFilter::mirror_averaged`]), through every pair and base: the averaged writer
@@ -227,6 +265,7 @@ impl InitReport {
             steady_lag: None,
             fine_tune_steady_lag: None,
             base_lag_turn: None,
+            fine_tune_critic_first: None,
         }
     }
 }
@@ -285,11 +324,12 @@ pub struct TrainConfig {
     /// Whether a policy started from the pretrained writer holds still through the value
     /// burn-in ([`VracerConfig::critic_first`], with the writer's input normalisation kept):
     /// its critic learns this target's values of the writer's own roll-outs before the policy
-    /// moves. Off in a job: on the held-out curves 15 of 20 fine-tunes beat scratch with it at
-    /// 8 cm (14 without), but at 2 cm about 14 of 19 (17 of 20 without; BENCHMARKS.md "The
-    /// critic first"). Off in checkpoints written before it existed.
+    /// moves. `None` (a job's): as the writer's manifest says
+    /// ([`crate::pretrained::FineTuneRecipe`]: on for the 6.5–10 cm writer, off for the
+    /// 2–5 cm one). `Some(false)` in checkpoints written while it was a plain switch, off in
+    /// jobs.
     #[serde(default)]
-    pub fine_tune_critic_first: bool,
+    pub fine_tune_critic_first: Option<bool>,
 }
 
 fn mirror_averaged_policy_default() -> bool {
@@ -348,7 +388,7 @@ impl TrainConfig {
             init: InitKind::Pretrained,
             base_lag_turns: ZERO_SHOT_LAG_TURNS.to_vec(),
             mirror_averaged_policy: true,
-            fine_tune_critic_first: false,
+            fine_tune_critic_first: None,
         }
     }
 
@@ -800,24 +840,21 @@ struct ZeroShotCandidate {
     evaluation: Evaluation,
 }
 
-/// Print the target with `policy` through every pair of a dead band from `deadbands` and a
-/// smoothing from `smoothings`, each list with the writer's own (from `writer`) added, smaller
-/// values first, on the base of each share of the lag in `lag_turns` and the writer's own;
-/// never empty. The prints are independent and each is deterministic, so they
-/// run on one copy of `env` per core, in order within each, and come back in pair order: the
-/// same candidates as one after the other, in about half the time on 2 cores (the first result
-/// of a job waits for all of them).
+/// The prints [`choose_zero_shot_filter`] makes of the target: every pair of a dead band from
+/// `deadbands` and a smoothing from `smoothings`, each list with the writer's own (from
+/// `writer`) added, smaller values first, on the base of each share of the lag in `lag_turns`
+/// and the writer's own, as it is and (where the task has a mirror and `mirrorings` asks)
+/// averaged with its mirror image; never empty. Their order settles ties.
 #[allow(clippy::too_many_arguments)]
-fn print_zero_shot_candidates(
-    env: &mut ResidualEnv,
-    policy: &Vracer,
+fn zero_shot_filters(
+    env: &ResidualEnv,
     writer: &ResidualConfig,
     deadbands: &[f64],
     smoothings: &[f64],
     mirrorings: &[bool],
     steady_lags: &[bool],
     lag_turns: &[f64],
-) -> Result<Vec<ZeroShotCandidate>, TrainError> {
+) -> Vec<ZeroShotFilter> {
     let with_own = |own: f64, list: &[f64]| {
         let mut all = vec![own];
         all.extend_from_slice(list);
@@ -852,7 +889,7 @@ fn print_zero_shot_candidates(
     {
         bases.push((writer.lag_turn, true));
     }
-    let filters: Vec<ZeroShotFilter> = mirrorings
+    mirrorings
         .iter()
         .flat_map(|&mirror_averaged| {
             let (deadbands, smoothings) = (&deadbands, &smoothings);
@@ -868,7 +905,21 @@ fn print_zero_shot_candidates(
                 })
             })
         })
-        .collect();
+        .collect()
+}
+
+/// Print the target with `policy` through each of `filters`. The prints are independent and
+/// each is deterministic, so they run on one copy of `env` per core, in order within each, and
+/// come back in the order of `filters`: the same candidates as one after the other, in about
+/// half the time on 2 cores (the first result of a job waits for them).
+fn print_candidates(
+    env: &mut ResidualEnv,
+    policy: &Vracer,
+    filters: &[ZeroShotFilter],
+) -> Result<Vec<ZeroShotCandidate>, TrainError> {
+    if filters.is_empty() {
+        return Ok(Vec::new());
+    }
     let frames = policy.input_frames();
     let threads = std::thread::available_parallelism()
         .map_or(1, |n| n.get())
@@ -1186,25 +1237,127 @@ pub fn choose_zero_shot_filter(
     bases: &[BasePrint],
     rivals: Option<&ZeroShotRivals>,
 ) -> Result<ZeroShotChoice, TrainError> {
-    let turns: Vec<f64> = second_zero_shot_lag_turn(writer.lag_turn, bases, rivals)
-        .into_iter()
-        .collect();
-    let candidates = print_zero_shot_candidates(
+    choose_zero_shot_filter_after_a_first_look(
         env,
         policy,
         writer,
-        deadbands,
-        smoothings,
-        mirrorings,
-        steady_lags,
+        &ZeroShotLists {
+            deadbands,
+            smoothings,
+            mirrorings,
+            steady_lags,
+        },
+        bases,
+        rivals,
+        None,
+    )
+}
+
+/// The lists of dead bands, smoothings, mirrorings and lags a zero-shot choice tries
+/// ([`choose_zero_shot_filter`]).
+#[derive(Debug, Clone, Copy)]
+pub struct ZeroShotLists<'a> {
+    /// The dead bands (the writer's own is added).
+    pub deadbands: &'a [f64],
+    /// The smoothings (the writer's own is added).
+    pub smoothings: &'a [f64],
+    /// Whether to print the writer as it is (always) and averaged with its mirror image.
+    pub mirrorings: &'a [bool],
+    /// Whether to print the writer's own base on the steady lag too.
+    pub steady_lags: &'a [bool],
+}
+
+/// A first look at a zero-shot choice: the prints through `pairs` (dead band, smoothing) are
+/// made first, on every base and both ways, and `then` is called with `env` acting through the
+/// best of those alone (chosen by the same rule), before the other prints are made.
+pub struct FirstLook<'a> {
+    /// The pairs of the first prints.
+    pub pairs: &'a [(f64, f64)],
+    /// Called once: with the task, the first look's choice, the prints it was chosen from and
+    /// all the choice prints. Where `pairs` hold every pair or none, it is called with the
+    /// whole choice.
+    #[allow(clippy::type_complexity)]
+    pub then: &'a mut dyn FnMut(
+        &mut ResidualEnv,
+        &ZeroShotChoice,
+        usize,
+        usize,
+    ) -> Result<(), TrainError>,
+}
+
+/// [`choose_zero_shot_filter`] with `lists`, making the prints of `first`'s pairs first and
+/// handing their choice to it ([`FirstLook`]). The whole choice is the same as without a first
+/// look: every print is deterministic and the candidates are weighed in the same order.
+#[allow(clippy::too_many_arguments)]
+pub fn choose_zero_shot_filter_after_a_first_look(
+    env: &mut ResidualEnv,
+    policy: &Vracer,
+    writer: &ResidualConfig,
+    lists: &ZeroShotLists<'_>,
+    bases: &[BasePrint],
+    rivals: Option<&ZeroShotRivals>,
+    first: Option<FirstLook<'_>>,
+) -> Result<ZeroShotChoice, TrainError> {
+    let turns: Vec<f64> = second_zero_shot_lag_turn(writer.lag_turn, bases, rivals)
+        .into_iter()
+        .collect();
+    let filters = zero_shot_filters(
+        env,
+        writer,
+        lists.deadbands,
+        lists.smoothings,
+        lists.mirrorings,
+        lists.steady_lags,
         &turns,
-    )?;
+    );
+    let (early, late): (Vec<usize>, Vec<usize>) = (0..filters.len()).partition(|&i| {
+        first.as_ref().is_some_and(|first| {
+            first
+                .pairs
+                .contains(&(filters[i].deadband, filters[i].smoothing))
+        })
+    });
+    let candidates = match first {
+        Some(first) if !early.is_empty() && !late.is_empty() => {
+            let pick = |indices: &[usize]| indices.iter().map(|&i| filters[i]).collect::<Vec<_>>();
+            let printed_early = print_candidates(env, policy, &pick(&early))?;
+            let look = choose_among(&printed_early, rivals);
+            act_through(env, look.print)?;
+            (first.then)(env, &look, early.len(), filters.len())?;
+            let printed_late = print_candidates(env, policy, &pick(&late))?;
+            // back in the order of `filters`, which settles ties
+            let mut slots: Vec<Option<ZeroShotCandidate>> =
+                (0..filters.len()).map(|_| None).collect();
+            for (i, c) in early
+                .iter()
+                .zip(printed_early)
+                .chain(late.iter().zip(printed_late))
+            {
+                slots[*i] = Some(c);
+            }
+            slots.into_iter().flatten().collect()
+        }
+        Some(first) => {
+            let candidates = print_candidates(env, policy, &filters)?;
+            let choice = choose_among(&candidates, rivals);
+            act_through(env, choice.print)?;
+            (first.then)(env, &choice, filters.len(), filters.len())?;
+            candidates
+        }
+        None => print_candidates(env, policy, &filters)?,
+    };
     let choice = choose_among(&candidates, rivals);
-    env.set_lag_turn(choice.print.lag_turn)?;
-    env.set_steady_lag(choice.print.steady_lag)?;
-    env.set_deadband(choice.print.deadband)?;
-    env.set_smoothing(choice.print.smoothing)?;
+    act_through(env, choice.print)?;
     Ok(choice)
+}
+
+/// Leave `env` acting through `filter`.
+fn act_through(env: &mut ResidualEnv, filter: ZeroShotFilter) -> Result<(), TrainError> {
+    env.set_lag_turn(filter.lag_turn)?;
+    env.set_steady_lag(filter.steady_lag)?;
+    env.set_deadband(filter.deadband)?;
+    env.set_smoothing(filter.smoothing)?;
+    Ok(())
 }
 
 impl Trainer {
@@ -1223,8 +1376,21 @@ impl Trainer {
         cfg: TrainConfig,
         pretrained: Option<&Pretrained>,
     ) -> Result<Self, TrainError> {
+        Self::with_pretrained_and_first_look(cfg, pretrained, &mut |_| {})
+    }
+
+    /// [`with_pretrained`](Self::with_pretrained), handing `on_first` the writer's first
+    /// zero-shot print as soon as it is made ([`FirstZeroShot`]): the best of the prints
+    /// through [`ZERO_SHOT_FIRST_PAIRS`], seconds before the rest of the choice's prints are
+    /// made and the zero-shot path ([`zero_shot`](Self::zero_shot)) is the best of them all. A
+    /// job sends it as its first result. Not called without a zero-shot print.
+    pub fn with_pretrained_and_first_look(
+        cfg: TrainConfig,
+        pretrained: Option<&Pretrained>,
+        on_first: &mut dyn FnMut(FirstZeroShot<'_>),
+    ) -> Result<Self, TrainError> {
         let mut trainer = Self::build(cfg)?;
-        let started_from_writer = trainer.attach_pretrained(pretrained, None)?;
+        let started_from_writer = trainer.attach_pretrained(pretrained, None, on_first)?;
         trainer.policy_start = trainer.init.policy_start();
         if started_from_writer.is_none() {
             trainer.adopt_best_base()?;
@@ -1302,6 +1468,7 @@ impl Trainer {
         &mut self,
         pretrained: Option<&Pretrained>,
         resumed: Option<Option<&PolicyStart>>,
+        on_first: &mut dyn FnMut(FirstZeroShot<'_>),
     ) -> Result<Option<Evaluation>, TrainError> {
         let requested = self.cfg.init;
         if requested == InitKind::Scratch {
@@ -1359,26 +1526,6 @@ impl Trainer {
         // The zero-shot print is chosen against follow-lagged's and follow-tangent's prints of
         // the same target. A resumed run gets the same pairs again: the prints are
         // deterministic.
-        let (rivals, bases) = self.rivals_and_bases();
-        let bases: Vec<BasePrint> = bases
-            .into_iter()
-            .filter(|p| ZERO_SHOT_LAG_TURNS.contains(&p.lag_turn))
-            .collect();
-        let choice = choose_zero_shot_filter(
-            &mut env,
-            &policy,
-            &weights.manifest().residual,
-            &ZERO_SHOT_DEADBANDS,
-            &ZERO_SHOT_SMOOTHINGS,
-            &ZERO_SHOT_MIRRORINGS,
-            &ZERO_SHOT_STEADY_LAGS,
-            &bases,
-            rivals.as_ref(),
-        )?;
-        env.inner_mut().set_recording(true);
-        let summary = print_zero_shot(&mut env, &policy, choice.print)?;
-        let zero_shot = rollout_of(env.inner(), "pretrained", summary.episode_return)?;
-        env.inner_mut().set_recording(false);
         let would_fine_tune = self.cfg.base == BaseKind::FollowTangent
             && self.cfg.action == ActionKind::Residual
             && outside_heights.is_none();
@@ -1394,39 +1541,12 @@ impl Trainer {
         };
         let on_base = would_fine_tune && started_elsewhere.is_none();
         let loaded = on_base && resumed.is_none();
-        let filter = choice.fine_tune;
-        if loaded {
-            // the policy started from the writer acts through the best-composite pair (a
-            // resumed one through its checkpoint's, which is that pair again)
-            self.cfg.residual.deadband = filter.deadband;
-            self.cfg.residual.smoothing = filter.smoothing;
-            self.set_base_lag_turn(filter.lag_turn)?;
-            self.set_base_steady_lag(filter.steady_lag)?;
-            if let Task::Residual(task) = &mut self.task {
-                task.set_deadband(filter.deadband)?;
-                task.set_smoothing(filter.smoothing)?;
-            }
-            weights.load_into(&mut self.learner)?;
-            if self.cfg.fine_tune_critic_first {
-                // Through the burn-in the writer acts as it printed (its layers and its input
-                // normalisation held) while only its value row learns this target's values;
-                // its shared layers otherwise move with the critic's loss and the policy with
-                // them (BENCHMARKS.md "The critic first").
-                self.cfg.learner.critic_first = true;
-                self.learner.hold_policy_through_burn_in();
-                let norm = self.learner.normaliser().clone();
-                self.learner.adopt_normaliser(norm);
-            }
-            // The writer's σ shrank over pretraining (about 0.13 of each bound in the shipped
-            // one); a fine-tune with it explores too little around the writer in its few
-            // hundred episodes. It explores like a fresh run instead (BENCHMARKS.md
-            // "Fine-tuning from the writer, exploring afresh"); its mean, and so every
-            // evaluation, is the writer's.
-            self.learner.net_mut().set_std(self.cfg.learner.initial_std);
-            self.best_params = self.learner.net().snapshot();
-            self.best_norm = self.learner.normaliser().clone();
-        }
-        self.init = InitReport {
+        let critic_first = self
+            .cfg
+            .fine_tune_critic_first
+            .unwrap_or(weights.manifest().fine_tune.critic_first);
+        let report = |print: ZeroShotFilter, fine_tune: Option<ZeroShotFilter>| {
+            InitReport {
             requested,
             policy_init: if on_base {
                 InitKind::Pretrained
@@ -1446,18 +1566,116 @@ impl Trainer {
                 ),
                 (None, true, None) => None,
             },
-            weights_sha256: Some(weights.manifest().weights_sha256.clone()),
-            deadband: Some(choice.print.deadband),
-            smoothing: Some(choice.print.smoothing),
-            fine_tune_deadband: on_base.then_some(filter.deadband),
-            fine_tune_smoothing: on_base.then_some(filter.smoothing),
-            lag_turn: Some(choice.print.lag_turn),
-            fine_tune_lag_turn: on_base.then_some(filter.lag_turn),
-            mirror_averaged: Some(choice.print.mirror_averaged),
-            steady_lag: Some(choice.print.steady_lag),
-            fine_tune_steady_lag: on_base.then_some(filter.steady_lag),
+            weights_sha256: Some(weights_sha.clone()),
+            deadband: Some(print.deadband),
+            smoothing: Some(print.smoothing),
+            fine_tune_deadband: fine_tune.filter(|_| on_base).map(|f| f.deadband),
+            fine_tune_smoothing: fine_tune.filter(|_| on_base).map(|f| f.smoothing),
+            lag_turn: Some(print.lag_turn),
+            fine_tune_lag_turn: fine_tune.filter(|_| on_base).map(|f| f.lag_turn),
+            mirror_averaged: Some(print.mirror_averaged),
+            steady_lag: Some(print.steady_lag),
+            fine_tune_steady_lag: fine_tune.filter(|_| on_base).map(|f| f.steady_lag),
             base_lag_turn: None,
+            fine_tune_critic_first: on_base.then_some(critic_first),
+        }
         };
+        // The zero-shot print is chosen against follow-lagged's and follow-tangent's prints of
+        // the same target. A resumed run gets the same pairs again: the prints are
+        // deterministic.
+        let (rivals, bases) = self.rivals_and_bases();
+        let bases: Vec<BasePrint> = bases
+            .into_iter()
+            .filter(|p| ZERO_SHOT_LAG_TURNS.contains(&p.lag_turn))
+            .collect();
+        // The first look's print, made (with the deposit recorded) as soon as its prints are
+        // chosen from: the run's first result ([`FirstZeroShot`]); the whole choice's print
+        // where that is another.
+        let mut first_print: Option<(ZeroShotFilter, Rollout)> = None;
+        let mut then = |env: &mut ResidualEnv,
+                        look: &ZeroShotChoice,
+                        prints: usize,
+                        of: usize|
+         -> Result<(), TrainError> {
+            env.inner_mut().set_recording(true);
+            let summary = print_zero_shot(env, &policy, look.print)?;
+            let rollout = rollout_of(env.inner(), "pretrained", summary.episode_return)?;
+            env.inner_mut().set_recording(false);
+            // where the first look is the whole choice, the run's zero-shot path is its only
+            // result
+            if prints < of {
+                let provisional = report(look.print, None);
+                on_first(FirstZeroShot {
+                    rollout: &rollout,
+                    env: env.inner(),
+                    init: &provisional,
+                    prints,
+                    of,
+                });
+            }
+            first_print = Some((look.print, rollout));
+            Ok(())
+        };
+        let choice = choose_zero_shot_filter_after_a_first_look(
+            &mut env,
+            &policy,
+            &weights.manifest().residual,
+            &ZeroShotLists {
+                deadbands: &ZERO_SHOT_DEADBANDS,
+                smoothings: &ZERO_SHOT_SMOOTHINGS,
+                mirrorings: &ZERO_SHOT_MIRRORINGS,
+                steady_lags: &ZERO_SHOT_STEADY_LAGS,
+            },
+            &bases,
+            rivals.as_ref(),
+            Some(FirstLook {
+                pairs: &ZERO_SHOT_FIRST_PAIRS,
+                then: &mut then,
+            }),
+        )?;
+        let zero_shot = match first_print {
+            Some((filter, rollout)) if filter == choice.print => rollout,
+            _ => {
+                env.inner_mut().set_recording(true);
+                let summary = print_zero_shot(&mut env, &policy, choice.print)?;
+                let rollout = rollout_of(env.inner(), "pretrained", summary.episode_return)?;
+                env.inner_mut().set_recording(false);
+                rollout
+            }
+        };
+        let filter = choice.fine_tune;
+        if loaded {
+            // the policy started from the writer acts through the best-composite pair (a
+            // resumed one through its checkpoint's, which is that pair again)
+            self.cfg.residual.deadband = filter.deadband;
+            self.cfg.residual.smoothing = filter.smoothing;
+            self.set_base_lag_turn(filter.lag_turn)?;
+            self.set_base_steady_lag(filter.steady_lag)?;
+            if let Task::Residual(task) = &mut self.task {
+                task.set_deadband(filter.deadband)?;
+                task.set_smoothing(filter.smoothing)?;
+            }
+            weights.load_into(&mut self.learner)?;
+            if critic_first {
+                // Through the burn-in the writer acts as it printed (its layers and its input
+                // normalisation held) while only its value row learns this target's values;
+                // its shared layers otherwise move with the critic's loss and the policy with
+                // them (BENCHMARKS.md "The critic first").
+                self.cfg.learner.critic_first = true;
+                self.learner.hold_policy_through_burn_in();
+                let norm = self.learner.normaliser().clone();
+                self.learner.adopt_normaliser(norm);
+            }
+            // The writer's σ shrank over pretraining (about 0.13 of each bound in the shipped
+            // one); a fine-tune with it explores too little around the writer in its few
+            // hundred episodes. It explores like a fresh run instead (BENCHMARKS.md
+            // "Fine-tuning from the writer, exploring afresh"); its mean, and so every
+            // evaluation, is the writer's.
+            self.learner.net_mut().set_std(self.cfg.learner.initial_std);
+            self.best_params = self.learner.net().snapshot();
+            self.best_norm = self.learner.normaliser().clone();
+        }
+        self.init = report(choice.print, Some(filter));
         self.zero_shot = Some(zero_shot);
         let start = if self.cfg.mirror_averaged_policy {
             choice.fine_tune_evaluation
@@ -2019,7 +2237,8 @@ impl Trainer {
         if trainer.cfg.uses_refine() {
             trainer.refine = state.refine;
         }
-        trainer.attach_pretrained(pretrained, Some(state.policy_start.as_ref()))?;
+        // (a resumed run sent its first result before)
+        trainer.attach_pretrained(pretrained, Some(state.policy_start.as_ref()), &mut |_| {})?;
         trainer.policy_start = state
             .policy_start
             .unwrap_or_else(|| trainer.init.policy_start());

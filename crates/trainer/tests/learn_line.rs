@@ -34,7 +34,7 @@ fn vracer_beats_follow_on_the_straight_line() {
             init: trainer::InitKind::Scratch,
             base_lag_turns: Vec::new(),
             mirror_averaged_policy: false,
-            fine_tune_critic_first: false,
+            fine_tune_critic_first: None,
         };
         let mut trainer = Trainer::new(cfg.clone()).unwrap();
         for _ in 0..cfg.episodes {

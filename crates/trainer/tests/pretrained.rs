@@ -3,12 +3,14 @@
 //! the manifest's network, each with a message that says so; `fits` names why a job cannot use
 //! them; a job started from them rolls out their zero-shot path first and, on follow-tangent,
 //! starts its policy from them, through their dead band; the shipped weights pass every check;
-//! at 2 cm the zero-shot line is printed on the steady lag and beats follow-lagged.
+//! at 2 cm the zero-shot line is printed on the steady lag and beats follow-lagged; a fine-tune
+//! holds the writer still through its critic's burn-in where the writer's manifest or the job
+//! asks.
 
 use trainer::generalist::max_steps_for;
 use trainer::pretrained::{
-    FORMAT, FORMAT_VERSION, MANIFEST_FILE, Manifest, Pretrained, TrainingRecord, WEIGHTS_FILE,
-    Writers,
+    FORMAT, FORMAT_VERSION, FineTuneRecipe, MANIFEST_FILE, Manifest, Pretrained, TrainingRecord,
+    WEIGHTS_FILE, Writers,
 };
 use trainer::{
     BaseKind, Dof, EnvConfig, InitKind, TrainConfig, TrainError, Trainer, Vracer,
@@ -90,6 +92,7 @@ fn write_weights_with_std(
             init_weights_sha256: None,
         },
         license: "MIT OR Apache-2.0".into(),
+        fine_tune: Default::default(),
     };
     Pretrained::write_dir(dir, manifest, &named, learner.normaliser()).unwrap()
 }
@@ -687,6 +690,97 @@ fn the_zero_shot_filter_is_the_best_scoring_pair_of_band_and_smoothing() {
     assert_eq!(prints[2], prints[3]);
 }
 
+/// A first look makes the prints through its pairs first and hands over their best (by the
+/// same rule), with the task acting through it, before the other prints; the whole choice is
+/// the one made without a first look.
+#[test]
+fn a_first_look_chooses_among_its_pairs_and_the_whole_choice_is_unchanged() {
+    let writer = NudgedWriter::new();
+    let (bands, smoothings) = ([0.0, 0.5], [0.0, 0.7]);
+    let lists = trainer::ZeroShotLists {
+        deadbands: &bands,
+        smoothings: &smoothings,
+        mirrorings: &[false],
+        steady_lags: &[false],
+    };
+    let first_pairs = [(0.5, 0.0), (0.5, 0.7)];
+    let mut looks = Vec::new();
+    let mut env = writer.task();
+    let mut then = |env: &mut trainer::residual::ResidualEnv,
+                    look: &trainer::ZeroShotChoice,
+                    prints: usize,
+                    of: usize| {
+        looks.push((
+            look.print,
+            (env.config().deadband, env.config().smoothing),
+            prints,
+            of,
+        ));
+        Ok(())
+    };
+    let whole = trainer::choose_zero_shot_filter_after_a_first_look(
+        &mut env,
+        &writer.policy,
+        &writer.cfg.residual,
+        &lists,
+        &[],
+        None,
+        Some(trainer::FirstLook {
+            pairs: &first_pairs,
+            then: &mut then,
+        }),
+    )
+    .unwrap();
+    assert_eq!(looks.len(), 1);
+    let (look, acting, prints, of) = looks[0];
+    assert!(
+        first_pairs.contains(&(look.deadband, look.smoothing)),
+        "{look:?}"
+    );
+    assert_eq!(acting, (look.deadband, look.smoothing));
+    assert_eq!((prints, of), (2, 4));
+    // inside the band the nudged writer never acts: both first prints are its base, and the
+    // tie keeps the first
+    assert_eq!((look.deadband, look.smoothing), (0.5, 0.0));
+    let (print, fine_tune, _) = writer.choose(&bands, &smoothings, None);
+    assert_eq!((whole.print.deadband, whole.print.smoothing), print);
+    assert_eq!(
+        (whole.fine_tune.deadband, whole.fine_tune.smoothing),
+        fine_tune
+    );
+}
+
+/// A job's first result is the first look's zero-shot print, handed over once while the run is
+/// set up, with fewer prints than the whole choice and no fine-tune chosen yet; the run's
+/// zero-shot path is the one a run without it has.
+#[test]
+fn a_job_hands_over_its_first_look_before_the_whole_zero_shot_choice() {
+    let dir = tempfile::tempdir().unwrap();
+    let weights = write_weights(dir.path(), &job(0.05));
+    let mut firsts = Vec::new();
+    let trainer = Trainer::with_pretrained_and_first_look(job(0.05), Some(&weights), &mut |f| {
+        firsts.push((
+            f.rollout.deposited.len(),
+            f.rollout.metrics.composite_score_m,
+            f.init.deadband,
+            f.init.fine_tune_deadband,
+            f.prints,
+            f.of,
+        ))
+    })
+    .unwrap();
+    assert_eq!(firsts.len(), 1);
+    let (deposited, composite_m, band, fine_band, prints, of) = firsts[0];
+    assert!(deposited > 10 && composite_m.is_finite());
+    assert!(band.is_some() && fine_band.is_none());
+    assert!(0 < prints && prints < of, "{prints} of {of}");
+    let plain = Trainer::with_pretrained(job(0.05), Some(&weights)).unwrap();
+    let (a, b) = (trainer.zero_shot().unwrap(), plain.zero_shot().unwrap());
+    assert_eq!(a.deposited, b.deposited);
+    assert_eq!(trainer.init(), plain.init());
+    assert!(trainer.init().fine_tune_deadband.is_some());
+}
+
 /// The nudged writer acts with a handedness: the same normal-offset rate whatever it
 /// observes. Averaged with its mirror image that rate cancels exactly, so it prints its base
 /// bit for bit (a zero action is the base, exactly); as it is, it moves off the base.
@@ -922,19 +1016,28 @@ fn a_fine_tune_from_the_writer_explores_with_a_fresh_runs_std() {
 }
 
 /// Through the value burn-in a policy started from the writer acts as the writer (every layer
-/// but the value row of the head, and the input normalisation, held) while its critic learns;
-/// without `fine_tune_critic_first` the critic's loss moves the shared layers, and the policy.
+/// but the value row of the head, and the input normalisation, held) while its critic learns,
+/// where the writer's manifest asks for it (`fine_tune.critic_first`) and the job leaves it to
+/// the writer, or the job asks for it; otherwise the critic's loss moves the shared layers, and
+/// the policy. The result says which.
 #[test]
 fn a_fine_tune_holds_the_writer_still_while_its_critic_burns_in() {
     let dir = tempfile::tempdir().unwrap();
     let mut cfg = job(0.05);
     cfg.episodes = 200;
-    let weights = write_weights(dir.path(), &cfg);
+    let plain = write_weights(dir.path(), &cfg);
+    let holding_dir = tempfile::tempdir().unwrap();
+    let holding = with_fine_tune_recipe(
+        &plain,
+        dir.path(),
+        holding_dir.path(),
+        FineTuneRecipe { critic_first: true },
+    );
     let burn_in = cfg.learner.value_burn_in_steps;
-    let trained = |critic_first: bool| {
+    let trained = |weights: &Pretrained, critic_first: Option<bool>| {
         let mut cfg = cfg.clone();
         cfg.fine_tune_critic_first = critic_first;
-        let mut trainer = Trainer::with_pretrained(cfg, Some(&weights)).unwrap();
+        let mut trainer = Trainer::with_pretrained(cfg, Some(weights)).unwrap();
         assert_eq!(trainer.init().policy_init, InitKind::Pretrained);
         let writer = trainer.learner().net().snapshot();
         let writer_norm = trainer.learner().normaliser().clone();
@@ -963,6 +1066,7 @@ fn a_fine_tune_holds_the_writer_still_while_its_critic_burns_in() {
         let head = names.iter().position(|n| n == "head.weight").unwrap();
         let value_row_moved = !now[head].get(0).equal(&writer[head].get(0));
         (
+            trainer.init().fine_tune_critic_first,
             moved,
             value_row_moved,
             // the reward scale is this target's own
@@ -970,15 +1074,54 @@ fn a_fine_tune_holds_the_writer_still_while_its_critic_burns_in() {
                 && trainer.learner().normaliser().std == writer_norm.std,
         )
     };
-    let (moved, value_row_moved, same_norm) = trained(true);
-    assert!(moved.is_empty(), "{moved:?} moved in the burn-in");
-    assert!(value_row_moved, "the critic did not learn");
-    assert!(same_norm, "the writer's input normalisation was replaced");
-    let (moved, _, same_norm) = trained(false);
-    assert!(
-        !moved.is_empty() && !same_norm,
-        "nothing held, yet nothing moved"
-    );
+    for (weights, asked) in [(&holding, None), (&plain, Some(true))] {
+        let (reported, moved, value_row_moved, same_norm) = trained(weights, asked);
+        assert_eq!(reported, Some(true), "asked {asked:?}");
+        assert!(moved.is_empty(), "{moved:?} moved in the burn-in");
+        assert!(value_row_moved, "the critic did not learn");
+        assert!(same_norm, "the writer's input normalisation was replaced");
+    }
+    for (weights, asked) in [(&plain, None), (&holding, Some(false))] {
+        let (reported, moved, _, same_norm) = trained(weights, asked);
+        assert_eq!(reported, Some(false), "asked {asked:?}");
+        assert!(
+            !moved.is_empty() && !same_norm,
+            "nothing held, yet nothing moved (asked {asked:?})"
+        );
+    }
+}
+
+/// The shipped writers' fine-tune recipes are the ones the held-out bench chose (BENCHMARKS.md
+/// "The critic first"): the 6.5–10 cm writer holds still while a job's critic burns in, the
+/// 2–5 cm one does not.
+#[test]
+fn the_high_writer_alone_fine_tunes_critic_first() {
+    let writers = Writers::shipped().unwrap();
+    let low = writers.for_height(0.03).unwrap().manifest();
+    let high = writers.for_height(0.08).unwrap().manifest();
+    assert_eq!(low.height_range_m, [0.02, 0.05]);
+    assert!(!low.fine_tune.critic_first);
+    assert_eq!(high.height_range_m, [0.065, 0.10]);
+    assert!(high.fine_tune.critic_first);
+}
+
+/// `weights` (written to `source`) written again to `dir` with the fine-tune recipe `recipe`
+/// in its manifest.
+fn with_fine_tune_recipe(
+    weights: &Pretrained,
+    source: &std::path::Path,
+    dir: &std::path::Path,
+    recipe: FineTuneRecipe,
+) -> Pretrained {
+    std::fs::copy(source.join(WEIGHTS_FILE), dir.join(WEIGHTS_FILE)).unwrap();
+    let mut manifest = weights.manifest().clone();
+    manifest.fine_tune = recipe;
+    std::fs::write(
+        dir.join(MANIFEST_FILE),
+        serde_json::to_vec_pretty(&manifest).unwrap(),
+    )
+    .unwrap();
+    Pretrained::load_dir(dir).unwrap()
 }
 
 /// The base a zero-shot print also tries is the blend whose print (no writer) scores best among

@@ -34,7 +34,7 @@ fn config(network: NetworkKind) -> TrainConfig {
         init: trainer::InitKind::Scratch,
         base_lag_turns: Vec::new(),
         mirror_averaged_policy: false,
-        fine_tune_critic_first: false,
+        fine_tune_critic_first: None,
     }
 }
 
