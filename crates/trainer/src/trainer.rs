@@ -175,10 +175,12 @@ pub const ZERO_SHOT_LAG_TURNS: [f64; 3] = [0.25, 0.5, 0.75];
 
 /// The pairs of dead band and smoothing whose prints (on every base, both ways) a job's zero-shot
 /// choice makes first, for its first result ([`Trainer::with_pretrained_and_first_look`]): 8 of
-/// the 20, so about 40 % of the prints. Chosen on curves of a distribution seed used neither in
-/// training nor in the held-out bench, by dropping one pair at a time where that cost the
-/// fewest cases beating follow-lagged on all three measures and within 1 % of follow-tangent,
-/// then the least composite (BENCHMARKS.md "A first look at the zero-shot prints").
+/// the 20, so 40 % of the prints. Chosen on the 6.5–10 cm curves and presets of distribution
+/// seed 2000 (neither the writers' training seeds nor the held-out bench's), by dropping one
+/// pair at a time where that cost the fewest cases beating follow-lagged on all three measures
+/// or within 1 % of follow-tangent, then the least composite. On the held-out curves at 2, 5 and
+/// 8 cm the first look beats follow-lagged on all three on as many as the whole choice does,
+/// at a composite 3–11 % higher (BENCHMARKS.md "A first look at the zero-shot prints").
 pub const ZERO_SHOT_FIRST_PAIRS: [(f64, f64); 8] = [
     (0.0, 0.3),
     (0.0, 0.5),
