@@ -327,9 +327,8 @@ pub struct TrainConfig {
     /// burn-in ([`VracerConfig::critic_first`], with the writer's input normalisation kept):
     /// its critic learns this target's values of the writer's own roll-outs before the policy
     /// moves. `None` (a job's): as the writer's manifest says
-    /// ([`crate::pretrained::FineTuneRecipe`]: on for the 6.5–10 cm writer, off for the
-    /// 2–5 cm one). `Some(false)` in checkpoints written while it was a plain switch, off in
-    /// jobs.
+    /// ([`crate::pretrained::FineTuneRecipe`], off in both shipped ones). `Some(false)` in
+    /// checkpoints written while it was a plain switch, off in jobs.
     #[serde(default)]
     pub fine_tune_critic_first: Option<bool>,
 }

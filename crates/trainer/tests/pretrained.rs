@@ -1092,17 +1092,21 @@ fn a_fine_tune_holds_the_writer_still_while_its_critic_burns_in() {
 }
 
 /// The shipped writers' fine-tune recipes are the ones the held-out bench chose (BENCHMARKS.md
-/// "The critic first"): the 6.5–10 cm writer holds still while a job's critic burns in, the
-/// 2–5 cm one does not.
+/// "The fine-tune recipe per writer"): neither holds its writer still while a job's critic
+/// burns in (worse at 2 cm with the 2–5 cm writer, and no better at 8 and 10 cm with the
+/// 6.5–10 cm one).
 #[test]
-fn the_high_writer_alone_fine_tunes_critic_first() {
+fn the_shipped_writers_fine_tune_with_their_policy_free_to_move() {
     let writers = Writers::shipped().unwrap();
-    let low = writers.for_height(0.03).unwrap().manifest();
-    let high = writers.for_height(0.08).unwrap().manifest();
-    assert_eq!(low.height_range_m, [0.02, 0.05]);
-    assert!(!low.fine_tune.critic_first);
-    assert_eq!(high.height_range_m, [0.065, 0.10]);
-    assert!(high.fine_tune.critic_first);
+    for height_m in [0.03, 0.08] {
+        let writer = writers.for_height(height_m).unwrap().manifest();
+        assert!(writer.height_range_m[0] <= height_m && height_m <= writer.height_range_m[1]);
+        assert!(
+            !writer.fine_tune.critic_first,
+            "{:?}",
+            writer.height_range_m
+        );
+    }
 }
 
 /// `weights` (written to `source`) written again to `dir` with the fine-tune recipe `recipe`
