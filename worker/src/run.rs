@@ -609,22 +609,18 @@ fn zero_shot_payload(
     payload
 }
 
-/// Record a zero-shot progress event; true when the lease was lost.
+/// Record the progress event of `zero_shot` ([`zero_shot_payload`]); true when the lease was
+/// lost.
 fn send_zero_shot(
     queue: &Queue,
     handle: &Handle,
     lease: &Lease,
     total_steps: usize,
+    zero_shot: &trainer::Rollout,
     payload: serde_json::Value,
 ) -> bool {
-    let composite_mm = payload["eval_composite_score_m"]
-        .as_f64()
-        .unwrap_or(f64::NAN)
-        * 1e3;
-    let search = payload["zero_shot_search"]
-        .as_str()
-        .unwrap_or("")
-        .to_string();
+    let composite_mm = zero_shot.metrics.composite_score_m * 1e3;
+    let search = payload["zero_shot_search"].clone();
     let progress = Progress {
         episode: 0,
         episodes: total_steps as u32,
@@ -633,10 +629,7 @@ fn send_zero_shot(
     };
     match handle.block_on(queue.progress(lease, &progress)) {
         Ok(_) => {
-            info!(
-                composite_mm,
-                search, "zero-shot path of the pretrained writer sent"
-            );
+            info!(composite_mm, %search, "zero-shot path of the pretrained writer sent");
             false
         }
         Err(QueueError::LeaseLost { .. }) => true,
@@ -686,9 +679,9 @@ fn train_job(context: JobContext) -> Result<JobEnd> {
 
     let resume_from = checkpoint_to_resume(&queue, &handle, &store, &data_dir, &lease);
     let normalised = spec
-        .clone()
         .normalised()
         .map_err(|e| anyhow!("job spec field `{}`: {}", e.field, e.reason))?;
+    // the artifacts' context: the zero-shot events' G-code and the final files
     let context = ArtifactContext {
         spec: &normalised,
         job_id: Some(lease.job_id.to_string()),
@@ -705,7 +698,8 @@ fn train_job(context: JobContext) -> Result<JobEnd> {
             Some((first.prints, first.of)),
             &context,
         );
-        first_lease_lost |= send_zero_shot(&queue, &handle, &lease, total_steps, payload);
+        first_lease_lost |=
+            send_zero_shot(&queue, &handle, &lease, total_steps, first.rollout, payload);
     };
     let mut trainer = match resume_from {
         Some(from) => {
@@ -751,7 +745,7 @@ fn train_job(context: JobContext) -> Result<JobEnd> {
         && let Some(zero_shot) = trainer.zero_shot()
     {
         let payload = zero_shot_payload(zero_shot, trainer.env(), trainer.init(), None, &context);
-        if send_zero_shot(&queue, &handle, &lease, total_steps, payload) {
+        if send_zero_shot(&queue, &handle, &lease, total_steps, zero_shot, payload) {
             return Ok(JobEnd::LeaseLost);
         }
     }
@@ -829,13 +823,6 @@ fn train_job(context: JobContext) -> Result<JobEnd> {
     trainer
         .save_checkpoint(&checkpoint_dir)
         .context("saving the final checkpoint")?;
-    let normalised = spec
-        .normalised()
-        .map_err(|e| anyhow!("job spec field `{}`: {}", e.field, e.reason))?;
-    let context = ArtifactContext {
-        spec: &normalised,
-        job_id: Some(lease.job_id.to_string()),
-    };
     let mut written = write_artifacts(&outcome, &context, &dir)?;
     written.push(WrittenArtifact {
         kind: ArtifactKind::Checkpoint,

@@ -912,7 +912,7 @@ fn zero_shot_filters(
 /// Print the target with `policy` through each of `filters`. The prints are independent and
 /// each is deterministic, so they run on one copy of `env` per core, in order within each, and
 /// come back in the order of `filters`: the same candidates as one after the other, in about
-/// half the time on 2 cores (the first result of a job waits for them).
+/// half the time on 2 cores (a job's first result waits for its first look's).
 fn print_candidates(
     env: &mut ResidualEnv,
     policy: &Vracer,
@@ -1318,8 +1318,10 @@ pub fn choose_zero_shot_filter_after_a_first_look(
                 .contains(&(filters[i].deadband, filters[i].smoothing))
         })
     });
-    let candidates = match first {
-        Some(first) if !early.is_empty() && !late.is_empty() => {
+    let split = !early.is_empty() && !late.is_empty();
+    let mut first = first;
+    let candidates = match first.as_mut() {
+        Some(first) if split => {
             let pick = |indices: &[usize]| indices.iter().map(|&i| filters[i]).collect::<Vec<_>>();
             let printed_early = print_candidates(env, policy, &pick(&early))?;
             let look = choose_among(&printed_early, rivals);
@@ -1338,18 +1340,29 @@ pub fn choose_zero_shot_filter_after_a_first_look(
             }
             slots.into_iter().flatten().collect()
         }
-        Some(first) => {
-            let candidates = print_candidates(env, policy, &filters)?;
-            let choice = choose_among(&candidates, rivals);
-            act_through(env, choice.print)?;
-            (first.then)(env, &choice, filters.len(), filters.len())?;
-            candidates
-        }
-        None => print_candidates(env, policy, &filters)?,
+        _ => print_candidates(env, policy, &filters)?,
     };
     let choice = choose_among(&candidates, rivals);
     act_through(env, choice.print)?;
+    if let Some(first) = first.filter(|_| !split) {
+        // the first look's pairs are all of them, or none: its choice is the whole one
+        (first.then)(env, &choice, filters.len(), filters.len())?;
+    }
     Ok(choice)
+}
+
+/// The writer's zero-shot print through `filter` ([`print_zero_shot`]) with its deposit and
+/// nozzle path recorded: the `pretrained` controller's rollout.
+fn recorded_zero_shot(
+    env: &mut ResidualEnv,
+    policy: &Vracer,
+    filter: ZeroShotFilter,
+) -> Result<Rollout, TrainError> {
+    env.inner_mut().set_recording(true);
+    let summary = print_zero_shot(env, policy, filter)?;
+    let rollout = rollout_of(env.inner(), "pretrained", summary.episode_return);
+    env.inner_mut().set_recording(false);
+    rollout
 }
 
 /// Leave `env` acting through `filter`.
@@ -1598,10 +1611,7 @@ impl Trainer {
                         prints: usize,
                         of: usize|
          -> Result<(), TrainError> {
-            env.inner_mut().set_recording(true);
-            let summary = print_zero_shot(env, &policy, look.print)?;
-            let rollout = rollout_of(env.inner(), "pretrained", summary.episode_return)?;
-            env.inner_mut().set_recording(false);
+            let rollout = recorded_zero_shot(env, &policy, look.print)?;
             // where the first look is the whole choice, the run's zero-shot path is its only
             // result
             if prints < of {
@@ -1636,13 +1646,7 @@ impl Trainer {
         )?;
         let zero_shot = match first_print {
             Some((filter, rollout)) if filter == choice.print => rollout,
-            _ => {
-                env.inner_mut().set_recording(true);
-                let summary = print_zero_shot(&mut env, &policy, choice.print)?;
-                let rollout = rollout_of(env.inner(), "pretrained", summary.episode_return)?;
-                env.inner_mut().set_recording(false);
-                rollout
-            }
+            _ => recorded_zero_shot(&mut env, &policy, choice.print)?,
         };
         let filter = choice.fine_tune;
         if loaded {
