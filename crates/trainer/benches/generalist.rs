@@ -1,7 +1,7 @@
 //! The pretrained generalist on curves it never saw (BENCHMARKS.md "The pretrained writer"):
 //! `cargo bench -p trainer --bench generalist -- [--weights DIR (default: the shipped writers, each at its heights)] [--curves N] [--heights 2,5,8]
 //! [--curve-seed 1000] [--deadbands D,..] [--smoothings S,..] [--lag-turns A,..] [--composite-only 1] [--no-mirror 1] [--no-steady-lag 1]
-//! [--finetune-episodes N] [--finetune-cases K] [--finetune-held-out 1] [--finetune-std S] [--finetune-critic-first 0|1] [--base-lag-turns A,..] [--no-finetune 1] [--no-scratch 1]
+//! [--finetune-episodes N] [--finetune-cases K] [--finetune-held-out 1] [--finetune-std S] [--finetune-critic-first 0|1] [--job-seed S] [--base-lag-turns A,..] [--no-finetune 1] [--no-scratch 1]
 //! [--out DIR]`. Cargo runs a bench in its package's directory, so a relative `--weights` or
 //! `--out` is relative to `crates/trainer/`.
 //!
@@ -21,13 +21,14 @@
 //! held-out curve), a job
 //! fine-tuned from the writer (on the base of its best print) and one from scratch (on the best
 //! base print of `--base-lag-turns`, default a job's 0.25, 0.5, 0.75, and follow-tangent; `1`
-//! keeps follow-tangent), N episodes each, same seed (`--finetune-std` replaces the σ the
+//! keeps follow-tangent), N episodes each, the same seed (`--job-seed`, default 0) (`--finetune-std` replaces the σ the
 //! fine-tune explores with, a fresh run's √0.2, scratch keeps it; `--finetune-critic-first 1` holds the
 //! fine-tune's policy still through the value burn-in and `0` does not, where a job does as
 //! its writer's manifest says, `trainer::TrainConfig::fine_tune_critic_first`); and, for the presets, the time from the start of a job's set-up
 //! (the stabilisation included) to its first result (the first look's zero-shot print,
 //! `trainer::ZERO_SHOT_FIRST_PAIRS`) and to its whole zero-shot choice. Writes `generalist.csv` and one PNG
-//! per case (target grey; zero-shot red, follow-tangent green, follow-lagged orange) under
+//! per case (target grey; zero-shot red, follow-tangent green, follow-lagged orange), and for
+//! each fine-tuned case `*-trained.png` (the fine-tuned job's kept policy red, scratch's blue), under
 //! `--out` (default `target/generalist/`).
 
 mod pictures;
@@ -106,6 +107,9 @@ fn scored(env: &PrintingEnv, name: &'static str) -> Scored {
 
 const COLOURS: [&str; 3] = ["#d62728", "#2ca02c", "#ff7f0e"];
 
+/// The scratch job's print beside the fine-tuned one (red) in `*-trained.png`.
+const TRAINED_FROM_SCRATCH_COLOUR: &str = "#1f77b4";
+
 /// Target and each run's deposit, one panel each, to scale, as PNG.
 fn png(target: &pattern::Polyline, runs: &[Scored], path: &std::path::Path) {
     let panels: Vec<(&str, Vec<[f64; 2]>)> = runs
@@ -134,8 +138,16 @@ fn job_config(
     cfg
 }
 
-/// The kept policy's composite score after a job of `cfg`.
-fn trained_composite(cfg: TrainConfig, weights: Option<&Pretrained>) -> (f64, f64) {
+/// What a trained job delivered as its `policy` path.
+struct Trained {
+    composite_m: f64,
+    seconds: f64,
+    deposit: Vec<[f64; 2]>,
+}
+
+/// The kept policy's print after a job of `cfg`: its composite score, the job's time and the
+/// deposit.
+fn trained(cfg: TrainConfig, weights: Option<&Pretrained>) -> Trained {
     let started = Instant::now();
     let mut trainer = Trainer::with_pretrained(cfg, weights).expect("trainer");
     while !trainer.is_done() {
@@ -155,10 +167,16 @@ fn trained_composite(cfg: TrainConfig, weights: Option<&Pretrained>) -> (f64, f6
         evaluations.join(" ")
     );
     let outcome = trainer.finish().expect("finish");
-    (
-        outcome.policy.metrics.composite_score_m,
-        started.elapsed().as_secs_f64(),
-    )
+    Trained {
+        composite_m: outcome.policy.metrics.composite_score_m,
+        seconds: started.elapsed().as_secs_f64(),
+        deposit: outcome
+            .policy
+            .deposited
+            .iter()
+            .map(|p| [p[0], p[1]])
+            .collect(),
+    }
 }
 
 fn main() {
@@ -203,6 +221,8 @@ fn main() {
         .map(|h| h.parse::<f64>().expect("a height in cm") / 100.0)
         .collect();
     let finetune_episodes: usize = arg(&args, "finetune-episodes", 0);
+    // the fine-tune and scratch jobs' seed (their training windows and exploration)
+    let job_seed: u64 = arg(&args, "job-seed", 0);
     let finetune_cases: usize = arg(&args, "finetune-cases", 3);
     let finetune_held_out_only = args.contains_key("finetune-held-out");
     // σ a fine-tune explores with from its first episode (a job's: a fresh run's, √0.2)
@@ -403,10 +423,15 @@ fn main() {
                 // one job of the case from `init`, unless `skip` names a flag that was given
                 let job = |skip: &str, init: InitKind, weights: Option<&Pretrained>| {
                     if args.contains_key(skip) {
-                        (f64::NAN, 0.0)
+                        Trained {
+                            composite_m: f64::NAN,
+                            seconds: 0.0,
+                            deposit: Vec::new(),
+                        }
                     } else {
                         let mut cfg =
                             job_config(curve, h, finetune_episodes, init, &base_lag_turns);
+                        cfg.seed = job_seed;
                         if init == InitKind::Pretrained {
                             cfg.learner.initial_std =
                                 finetune_std.unwrap_or(cfg.learner.initial_std);
@@ -414,11 +439,22 @@ fn main() {
                                 cfg.fine_tune_critic_first = Some(v != "0");
                             }
                         }
-                        trained_composite(cfg, weights)
+                        trained(cfg, weights)
                     }
                 };
-                let (fine, fine_s) = job("no-finetune", InitKind::Pretrained, Some(weights));
-                let (scratch, scratch_s) = job("no-scratch", InitKind::Scratch, None);
+                let fine_tuned = job("no-finetune", InitKind::Pretrained, Some(weights));
+                let from_scratch = job("no-scratch", InitKind::Scratch, None);
+                // the two kept policies' prints to scale: fine-tuned red, scratch blue
+                pictures::panels_png(
+                    residual.inner().target(),
+                    &[
+                        (COLOURS[0], fine_tuned.deposit),
+                        (TRAINED_FROM_SCRATCH_COLOUR, from_scratch.deposit),
+                    ],
+                    &out.join(format!("{name}-{}cm-trained.png", cm(h))),
+                );
+                let (fine, fine_s) = (fine_tuned.composite_m, fine_tuned.seconds);
+                let (scratch, scratch_s) = (from_scratch.composite_m, from_scratch.seconds);
                 finetune_better.push((h, fine < scratch));
                 finetune_rows.push(format!(
                     "| {name} | {} | {:.3} | {:.3} ({fine_s:.0} s) | {:.3} ({scratch_s:.0} s) | {} |",
