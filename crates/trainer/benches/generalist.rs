@@ -1,7 +1,7 @@
 //! The pretrained generalist on curves it never saw (BENCHMARKS.md "The pretrained writer"):
 //! `cargo bench -p trainer --bench generalist -- [--weights DIR (default: the shipped writers, each at its heights)] [--curves N] [--heights 2,5,8]
 //! [--curve-seed 1000] [--deadbands D,..] [--smoothings S,..] [--lag-turns A,..] [--composite-only 1] [--no-mirror 1] [--no-steady-lag 1]
-//! [--finetune-episodes N] [--finetune-cases K] [--finetune-held-out 1] [--finetune-std S] [--finetune-critic-first 0|1] [--job-seed S] [--base-lag-turns A,..] [--no-finetune 1] [--no-scratch 1]
+//! [--finetune-episodes N] [--finetune-cases K] [--finetune-held-out 1] [--finetune-std S] [--finetune-critic-first 0|1] [--job-seed S] [--scratch-base refine] [--base-lag-turns A,..] [--no-finetune 1] [--no-scratch 1]
 //! [--out DIR]`. Cargo runs a bench in its package's directory, so a relative `--weights` or
 //! `--out` is relative to `crates/trainer/`.
 //!
@@ -21,7 +21,8 @@
 //! held-out curve), a job
 //! fine-tuned from the writer (on the base of its best print) and one from scratch (on the best
 //! base print of `--base-lag-turns`, default a job's 0.25, 0.5, 0.75, and follow-tangent; `1`
-//! keeps follow-tangent), N episodes each, the same seed (`--job-seed`, default 0) (`--finetune-std` replaces the σ the
+//! keeps follow-tangent; `--scratch-base refine`: refine first and V-RACER on its plan, as a
+//! default job trains), N episodes each, the same seed (`--job-seed`, default 0) (`--finetune-std` replaces the σ the
 //! fine-tune explores with, a fresh run's √0.2, scratch keeps it; `--finetune-critic-first 1` holds the
 //! fine-tune's policy still through the value burn-in and `0` does not, where a job does as
 //! its writer's manifest says, `trainer::TrainConfig::fine_tune_critic_first`); and, for the presets, the time from the start of a job's set-up
@@ -223,6 +224,8 @@ fn main() {
     let finetune_episodes: usize = arg(&args, "finetune-episodes", 0);
     // the fine-tune and scratch jobs' seed (their training windows and exploration)
     let job_seed: u64 = arg(&args, "job-seed", 0);
+    // the scratch job as a default job trains it: refine first, then V-RACER on its plan
+    let scratch_on_refine = args.get("scratch-base").is_some_and(|b| b == "refine");
     let finetune_cases: usize = arg(&args, "finetune-cases", 3);
     let finetune_held_out_only = args.contains_key("finetune-held-out");
     // σ a fine-tune explores with from its first episode (a job's: a fresh run's, √0.2)
@@ -432,6 +435,9 @@ fn main() {
                         let mut cfg =
                             job_config(curve, h, finetune_episodes, init, &base_lag_turns);
                         cfg.seed = job_seed;
+                        if init == InitKind::Scratch && scratch_on_refine {
+                            cfg.base = BaseKind::Refine;
+                        }
                         if init == InitKind::Pretrained {
                             cfg.learner.initial_std =
                                 finetune_std.unwrap_or(cfg.learner.initial_std);
