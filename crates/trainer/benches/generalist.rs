@@ -22,7 +22,7 @@
 //! fine-tuned from the writer (on the base of its best print) and one from scratch (on the best
 //! base print of `--base-lag-turns`, default a job's 0.25, 0.5, 0.75, and follow-tangent; `1`
 //! keeps follow-tangent; `--scratch-base refine`: refine first and V-RACER on its plan, as a
-//! default job trains), N episodes each, the same seed (`--job-seed`, default 0) (`--finetune-std` replaces the σ the
+//! default job trains; `follow-tangent`, the default, as above), N episodes each, the same seed (`--job-seed`, default 0) (`--finetune-std` replaces the σ the
 //! fine-tune explores with, a fresh run's √0.2, scratch keeps it; `--finetune-critic-first 1` holds the
 //! fine-tune's policy still through the value burn-in and `0` does not, where a job does as
 //! its writer's manifest says, `trainer::TrainConfig::fine_tune_critic_first`); and, for the presets, the time from the start of a job's set-up
@@ -225,7 +225,14 @@ fn main() {
     // the fine-tune and scratch jobs' seed (their training windows and exploration)
     let job_seed: u64 = arg(&args, "job-seed", 0);
     // the scratch job as a default job trains it: refine first, then V-RACER on its plan
-    let scratch_on_refine = args.get("scratch-base").is_some_and(|b| b == "refine");
+    let scratch_on_refine = match args.get("scratch-base").map(String::as_str) {
+        None | Some("follow-tangent") => false,
+        Some("refine") => true,
+        Some(other) => {
+            eprintln!("--scratch-base {other:?}: expected refine or follow-tangent");
+            std::process::exit(2);
+        }
+    };
     let finetune_cases: usize = arg(&args, "finetune-cases", 3);
     let finetune_held_out_only = args.contains_key("finetune-held-out");
     // σ a fine-tune explores with from its first episode (a job's: a fresh run's, √0.2)
@@ -451,12 +458,17 @@ fn main() {
                 let fine_tuned = job("no-finetune", InitKind::Pretrained, Some(weights));
                 let from_scratch = job("no-scratch", InitKind::Scratch, None);
                 // the two kept policies' prints to scale: fine-tuned red, scratch blue
+                // (a side skipped by `--no-finetune` or `--no-scratch` has no panel)
+                let panels: Vec<(&str, Vec<[f64; 2]>)> = [
+                    (COLOURS[0], fine_tuned.deposit),
+                    (TRAINED_FROM_SCRATCH_COLOUR, from_scratch.deposit),
+                ]
+                .into_iter()
+                .filter(|(_, deposit)| !deposit.is_empty())
+                .collect();
                 pictures::panels_png(
                     residual.inner().target(),
-                    &[
-                        (COLOURS[0], fine_tuned.deposit),
-                        (TRAINED_FROM_SCRATCH_COLOUR, from_scratch.deposit),
-                    ],
+                    &panels,
                     &out.join(format!("{name}-{}cm-trained.png", cm(h))),
                 );
                 let (fine, fine_s) = (fine_tuned.composite_m, fine_tuned.seconds);
