@@ -121,8 +121,9 @@ pub struct FineTuneRecipe {
     /// Hold the writer still (its layers and its input normalisation) while the job's critic
     /// burns in ([`crate::TrainConfig::fine_tune_critic_first`], which overrides it). Off in
     /// both shipped manifests. With the 2–5 cm writer at 2 cm about 14 of 19 fine-tunes beat
-    /// scratch with it, 17 of 20 without. With the 6.5–10 cm writer at 8 cm 15 of 20 did
-    /// against 14, but at a higher mean composite (6.70 mm against 6.62), and at 10 cm its
+    /// scratch with it, 17 of 20 without. With the 6.5–10 cm writer shipped before the present
+    /// one (seed 0 of its command), at 8 cm 15 of 20 did against 14, but at a higher mean
+    /// composite (6.70 mm against 6.62), and at 10 cm its
     /// fine-tunes' mean rose from 23.14 to 23.76 mm (BENCHMARKS.md "The fine-tune recipe per
     /// writer").
     #[serde(default)]
